@@ -1,0 +1,20 @@
+# agv_planner: grid map, cost model, inflation, A*, D*, D* Lite, map file formats.
+# Depends on std only (no I/O beyond map files, no threads, no logging).
+agv_add_library(agv_planner
+  src/astar.cpp
+  src/dstar.cpp
+  src/dstar_lite.cpp
+  src/grid_graph.cpp
+  src/inflation.cpp
+  src/map_generator.cpp
+  src/map_io.cpp
+  src/occupancy_grid.cpp
+  src/planner.cpp
+  src/scenario_runner.cpp
+)
+
+if(AGV_BUILD_TOOLS)
+  find_package(ZLIB REQUIRED)
+  add_executable(agv-plan tools/agv_plan.cpp tools/render.cpp tools/json_writer.cpp)
+  target_link_libraries(agv-plan PRIVATE agv_planner ZLIB::ZLIB agv_warnings agv_options)
+endif()

@@ -1,0 +1,114 @@
+#pragma once
+
+#include <array>
+#include <cstddef>
+#include <cstdint>
+#include <limits>
+#include <vector>
+
+#include "agv/planner/occupancy_grid.hpp"
+
+namespace agv::planner {
+
+/// Path costs are integers: one straight move over a free cell costs kCostScale, a diagonal one
+/// round(sqrt(2) * kCostScale). Integers make costs exactly comparable across algorithms (D* and
+/// D* Lite compare sums for equality); the rounding error is below 1e-5 relative.
+using Cost = std::uint64_t;
+inline constexpr Cost kCostScale = 10000;
+inline constexpr Cost kInfiniteCost = std::numeric_limits<Cost>::max();
+
+/// Saturating addition: anything plus infinity is infinity.
+inline Cost addCost(Cost a, Cost b) {
+  return (a == kInfiniteCost || b == kInfiniteCost) ? kInfiniteCost : a + b;
+}
+/// A cost in cells (one straight move = 1.0), the unit of Moving AI benchmark lengths.
+inline double costInCells(Cost c) {
+  return c == kInfiniteCost ? std::numeric_limits<double>::infinity()
+                            : static_cast<double>(c) / static_cast<double>(kCostScale);
+}
+
+/// How cell costs turn into move costs.
+struct CostOptions {
+  /// A move of length L (1 or sqrt(2) cells) into a cell of cost c (0..252) costs
+  /// L * (1 + cost_weight * c / 252). 0 gives plain octile distance.
+  double cost_weight = 1.0;
+  /// Unknown cells (255) are traversable at cost 0 (the free-space assumption), or blocked.
+  bool unknown_is_free = true;
+};
+
+/// The 8-connected search graph over an OccupancyGrid.
+///
+/// Cells are addressed by a *node index* into a grid padded with one blocked cell on every side, so
+/// that neighbour lookups never need bounds checks. Directions 0..7 are E, NE, N, NW, W, SW, S, SE
+/// (N is towards row 0); even directions are straight, odd ones diagonal. A diagonal move is allowed
+/// only when both straight cells beside it are passable (no corner cutting). Not thread-safe.
+class GridGraph {
+ public:
+  using Node = std::uint32_t;
+  static constexpr int kDirections = 8;
+  static constexpr std::array<int, 8> kDx = {1, 1, 0, -1, -1, -1, 0, 1};
+  static constexpr std::array<int, 8> kDy = {0, -1, -1, -1, 0, 1, 1, 1};
+  static constexpr int opposite(int d) { return (d + 4) & 7; }
+
+  GridGraph() = default;
+  GridGraph(const OccupancyGrid& grid, const CostOptions& options);
+
+  int width() const { return width_; }
+  int height() const { return height_; }
+  /// Number of node indices (the padded grid).
+  std::size_t nodeCount() const { return costs_.size(); }
+  const CostOptions& options() const { return options_; }
+
+  bool inBounds(Cell c) const { return c.x >= 0 && c.y >= 0 && c.x < width_ && c.y < height_; }
+  Node node(Cell c) const {
+    return static_cast<Node>((c.y + 1) * stride_ + (c.x + 1));
+  }
+  Cell cell(Node n) const {
+    return {static_cast<int>(n) % stride_ - 1, static_cast<int>(n) / stride_ - 1};
+  }
+  Node neighbour(Node n, int d) const {
+    return static_cast<Node>(static_cast<std::int64_t>(n) + offset_[static_cast<std::size_t>(d)]);
+  }
+
+  std::uint8_t cost(Node n) const { return costs_[n]; }
+  std::uint8_t cost(Cell c) const { return costs_[node(c)]; }
+  bool passable(Node n) const { return passable_[costs_[n]]; }
+  bool passable(Cell c) const { return inBounds(c) && passable(node(c)); }
+  /// Sets the cost of a cell; returns whether it changed.
+  bool setCost(Cell c, std::uint8_t cost);
+
+  /// Cost of entering node `v` by a move in direction `d`, not checking passability.
+  Cost enterCost(Node v, int d) const { return move_cost_[static_cast<std::size_t>(d & 1)][costs_[v]]; }
+  /// Whether the two straight cells beside the diagonal move from `u` in direction `d` are passable.
+  bool diagonalClear(Node u, int d) const {
+    return passable(neighbour(u, (d + 7) & 7)) && passable(neighbour(u, (d + 1) & 7));
+  }
+  /// Cost of the move from `u` in direction `d`; infinite if either end is blocked or a corner is cut.
+  Cost arcCost(Node u, int d) const {
+    const Node v = neighbour(u, d);
+    if (!passable(u) || !passable(v)) return kInfiniteCost;
+    if ((d & 1) != 0 && !diagonalClear(u, d)) return kInfiniteCost;
+    return enterCost(v, d);
+  }
+  /// Octile distance in cost units, a consistent lower bound on the cost between two nodes.
+  Cost heuristic(Node a, Node b) const {
+    const int ax = static_cast<int>(a) % stride_, ay = static_cast<int>(a) / stride_;
+    const int bx = static_cast<int>(b) % stride_, by = static_cast<int>(b) / stride_;
+    const auto dx = static_cast<Cost>(ax > bx ? ax - bx : bx - ax);
+    const auto dy = static_cast<Cost>(ay > by ? ay - by : by - ay);
+    return dx > dy ? dy * diagonal_ + (dx - dy) * kCostScale : dx * diagonal_ + (dy - dx) * kCostScale;
+  }
+
+ private:
+  int width_ = 0;
+  int height_ = 0;
+  int stride_ = 2;
+  CostOptions options_{};
+  Cost diagonal_ = 14142;
+  std::array<std::int64_t, 8> offset_{};
+  std::array<bool, 256> passable_{};
+  std::array<std::array<Cost, 256>, 2> move_cost_{};
+  std::vector<std::uint8_t> costs_;
+};
+
+}  // namespace agv::planner

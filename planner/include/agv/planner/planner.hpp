@@ -1,0 +1,142 @@
+#pragma once
+
+#include <chrono>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <span>
+#include <string_view>
+#include <vector>
+
+#include "agv/planner/grid_graph.hpp"
+#include "agv/planner/occupancy_grid.hpp"
+
+namespace agv::planner {
+
+/// Outcome of a planning call (OMPL PlannerStatus idea with nav2's error taxonomy).
+enum class PlanStatus {
+  Found,            ///< a path from start to goal; PlanResult::path holds it
+  NoPath,           ///< the search finished: the goal cannot be reached from the start
+  StartBlocked,     ///< the start cell is not passable
+  GoalBlocked,      ///< the goal cell is not passable
+  OutOfBounds,      ///< start or goal lies outside the grid
+  Cancelled,        ///< PlanBudget::cancel returned true; incremental planners resume next call
+  BudgetExhausted,  ///< the expansion or time budget ran out; incremental planners resume
+};
+std::string_view toString(PlanStatus status);
+
+/// Limits on one planning call. Zero means unlimited.
+struct PlanBudget {
+  std::uint64_t max_expansions = 0;
+  double max_seconds = 0.0;
+  /// Polled every few hundred expansions; return true to stop the search.
+  std::function<bool()> cancel;
+};
+
+struct PlanResult {
+  PlanStatus status = PlanStatus::NoPath;
+  std::vector<Cell> path;          ///< start ... goal when Found
+  Cost cost = kInfiniteCost;       ///< path cost in cost units (kCostScale per straight free move)
+  std::uint64_t expansions = 0;    ///< states expanded by this call
+  bool found() const { return status == PlanStatus::Found; }
+  /// Path cost in cells (Moving AI lengths); multiply by the resolution for metres.
+  double costCells() const { return costInCells(cost); }
+};
+
+struct PlannerOptions {
+  CostOptions cost;
+  /// Extract the path by descending cost-to-goal with a fixed tie-break (prefer the previous
+  /// direction, then the direction closest to the goal) instead of each algorithm's own pointers.
+  /// Every optimal planner then returns the very same path. D* Lite always does this.
+  bool canonical_path = false;
+};
+
+/// The interface of all grid planners. A planner keeps its own copy of the grid costs, searches
+/// backwards from the goal (A* too, so that all three compute cost-to-goal), and is told of cost
+/// changes through updateCell(s). Incremental planners (D*, D* Lite) keep their search state across
+/// start moves and cost changes; A* searches from scratch each call. Not thread-safe.
+class Planner {
+ public:
+  Planner(const OccupancyGrid& grid, const PlannerOptions& options);
+  virtual ~Planner() = default;
+  Planner(const Planner&) = delete;
+  Planner& operator=(const Planner&) = delete;
+
+  virtual std::string_view name() const = 0;
+
+  /// Sets the goal; discards the search state if it differs from the current goal.
+  void setGoal(Cell goal);
+  /// Moves the start (the vehicle's cell); incremental planners keep their state.
+  void setStart(Cell start);
+  /// Reports a changed cell cost; returns whether it differed from what the planner knew.
+  bool updateCell(Cell cell, std::uint8_t cost);
+  /// Reports many changed cells; returns how many actually changed.
+  std::size_t updateCells(std::span<const CellChange> changes);
+  /// Plans (or re-plans, for incremental planners) from the current start to the goal.
+  /// `previous_direction` (0..7, or -1) is the direction of the vehicle's last move, used by the
+  /// canonical path tie-break to keep going straight.
+  PlanResult plan(const PlanBudget& budget = {}, int previous_direction = -1);
+
+  Cell start() const { return start_; }
+  Cell goal() const { return goal_; }
+  const GridGraph& graph() const { return graph_; }
+  const PlannerOptions& options() const { return options_; }
+  /// Bytes of search state the planner holds now (grid copy included).
+  virtual std::size_t memoryBytes() const = 0;
+
+ protected:
+  using Node = GridGraph::Node;
+
+  /// Search state carried between calls of run().
+  struct Budget {
+    const PlanBudget& limits;
+    std::chrono::steady_clock::time_point started;
+    std::uint64_t expansions = 0;
+    PlanStatus stop_reason = PlanStatus::Found;
+    /// Counts one expansion; returns false when the search must stop now.
+    bool spend();
+  };
+
+  /// Forget all search state (new goal).
+  virtual void reset() = 0;
+  /// The start moved from `from` to the current start.
+  virtual void onStartMoved(Node from) { (void)from; }
+  /// The cost of `node` changed in graph_ (already applied).
+  virtual void onCostChanged(Node node) = 0;
+  /// Runs the search until the start's cost-to-goal is final or the budget stops it. Returns false
+  /// if stopped by the budget (the reason is in budget.stop_reason).
+  virtual bool search(Budget& budget) = 0;
+  /// Cost-to-goal of `node` as the finished search knows it (infinite if unknown).
+  virtual Cost costToGoal(Node node) const = 0;
+  /// The algorithm's own path from start (pointers); empty if it has none.
+  virtual std::vector<Node> nativePath() const { return {}; }
+
+  Node startNode() const { return graph_.node(start_); }
+  Node goalNode() const { return graph_.node(goal_); }
+
+  GridGraph graph_;
+
+ private:
+  std::vector<Node> canonicalPath(int previous_direction) const;
+
+  PlannerOptions options_;
+  Cell start_{};
+  Cell goal_{};
+  bool has_goal_ = false;
+};
+
+enum class Algorithm { AStar, DStar, DStarLite };
+std::string_view toString(Algorithm algorithm);
+/// Parses "astar", "dstar" or "dstarlite"; false if the name is none of these.
+bool parseAlgorithm(std::string_view name, Algorithm& out);
+std::unique_ptr<Planner> makePlanner(Algorithm algorithm, const OccupancyGrid& grid,
+                                     const PlannerOptions& options = {});
+
+/// Checks a path the way a vehicle would drive it: consecutive cells 8-adjacent, every cell
+/// passable, no corner cut. Returns the path cost, or kInfiniteCost if the path is invalid.
+Cost pathCost(const GridGraph& graph, std::span<const Cell> path);
+
+/// Direction index (0..7) of the move from `a` to the 8-adjacent cell `b`, or -1.
+int directionOf(Cell a, Cell b);
+
+}  // namespace agv::planner

@@ -1,0 +1,41 @@
+#include "agv/planner/grid_graph.hpp"
+
+#include <cmath>
+
+namespace agv::planner {
+
+GridGraph::GridGraph(const OccupancyGrid& grid, const CostOptions& options)
+    : width_(grid.width()), height_(grid.height()), stride_(grid.width() + 2), options_(options) {
+  for (int d = 0; d < kDirections; ++d) {
+    offset_[static_cast<std::size_t>(d)] =
+        static_cast<std::int64_t>(kDy[static_cast<std::size_t>(d)]) * stride_ +
+        kDx[static_cast<std::size_t>(d)];
+  }
+  const double lengths[2] = {1.0, std::sqrt(2.0)};
+  diagonal_ = static_cast<Cost>(std::llround(lengths[1] * static_cast<double>(kCostScale)));
+  for (int c = 0; c < 256; ++c) {
+    const auto byte = static_cast<std::uint8_t>(c);
+    passable_[static_cast<std::size_t>(c)] =
+        byte < kInscribedCost || (byte == kUnknownCost && options.unknown_is_free);
+    const double graded = byte <= kMaxGradedCost ? static_cast<double>(byte) : 0.0;
+    for (int k = 0; k < 2; ++k) {
+      const double factor = 1.0 + options.cost_weight * graded / kMaxGradedCost;
+      move_cost_[static_cast<std::size_t>(k)][static_cast<std::size_t>(c)] = static_cast<Cost>(
+          std::llround(lengths[k] * factor * static_cast<double>(kCostScale)));
+    }
+  }
+  costs_.assign(static_cast<std::size_t>(stride_) * static_cast<std::size_t>(height_ + 2),
+                kLethalCost);
+  for (int y = 0; y < height_; ++y) {
+    for (int x = 0; x < width_; ++x) costs_[node({x, y})] = grid.cost({x, y});
+  }
+}
+
+bool GridGraph::setCost(Cell c, std::uint8_t cost) {
+  std::uint8_t& slot = costs_[node(c)];
+  if (slot == cost) return false;
+  slot = cost;
+  return true;
+}
+
+}  // namespace agv::planner

@@ -1,0 +1,211 @@
+#include "agv/planner/planner.hpp"
+
+#include <cassert>
+#include <cmath>
+
+#include "agv/planner/astar.hpp"
+#include "agv/planner/dstar.hpp"
+#include "agv/planner/dstar_lite.hpp"
+
+namespace agv::planner {
+
+std::string_view toString(PlanStatus status) {
+  switch (status) {
+    case PlanStatus::Found: return "found";
+    case PlanStatus::NoPath: return "no path";
+    case PlanStatus::StartBlocked: return "start blocked";
+    case PlanStatus::GoalBlocked: return "goal blocked";
+    case PlanStatus::OutOfBounds: return "out of bounds";
+    case PlanStatus::Cancelled: return "cancelled";
+    case PlanStatus::BudgetExhausted: return "budget exhausted";
+  }
+  return "unknown";
+}
+
+std::string_view toString(Algorithm algorithm) {
+  switch (algorithm) {
+    case Algorithm::AStar: return "astar";
+    case Algorithm::DStar: return "dstar";
+    case Algorithm::DStarLite: return "dstarlite";
+  }
+  return "unknown";
+}
+
+bool parseAlgorithm(std::string_view name, Algorithm& out) {
+  for (Algorithm a : {Algorithm::AStar, Algorithm::DStar, Algorithm::DStarLite}) {
+    if (name == toString(a)) {
+      out = a;
+      return true;
+    }
+  }
+  return false;
+}
+
+std::unique_ptr<Planner> makePlanner(Algorithm algorithm, const OccupancyGrid& grid,
+                                     const PlannerOptions& options) {
+  switch (algorithm) {
+    case Algorithm::AStar: return std::make_unique<AStar>(grid, options);
+    case Algorithm::DStar: return std::make_unique<DStar>(grid, options);
+    case Algorithm::DStarLite: return std::make_unique<DStarLite>(grid, options);
+  }
+  return nullptr;
+}
+
+int directionOf(Cell a, Cell b) {
+  for (int d = 0; d < GridGraph::kDirections; ++d) {
+    if (a.x + GridGraph::kDx[static_cast<std::size_t>(d)] == b.x &&
+        a.y + GridGraph::kDy[static_cast<std::size_t>(d)] == b.y) {
+      return d;
+    }
+  }
+  return -1;
+}
+
+Cost pathCost(const GridGraph& graph, std::span<const Cell> path) {
+  if (path.empty()) return kInfiniteCost;
+  if (!graph.passable(path.front())) return kInfiniteCost;
+  Cost total = 0;
+  for (std::size_t i = 1; i < path.size(); ++i) {
+    const int d = directionOf(path[i - 1], path[i]);
+    if (d < 0 || !graph.inBounds(path[i])) return kInfiniteCost;
+    const Cost c = graph.arcCost(graph.node(path[i - 1]), d);
+    if (c == kInfiniteCost) return kInfiniteCost;
+    total += c;
+  }
+  return total;
+}
+
+Planner::Planner(const OccupancyGrid& grid, const PlannerOptions& options)
+    : graph_(grid, options.cost), options_(options) {
+  assert(options.cost.cost_weight >= 0.0 && "a negative cost weight breaks the heuristic");
+}
+
+void Planner::setGoal(Cell goal) {
+  if (has_goal_ && goal == goal_) return;
+  goal_ = goal;
+  has_goal_ = true;
+  reset();
+}
+
+void Planner::setStart(Cell start) {
+  if (start == start_) return;
+  const Cell from = start_;
+  start_ = start;
+  if (graph_.inBounds(from) && graph_.inBounds(start)) onStartMoved(graph_.node(from));
+}
+
+bool Planner::updateCell(Cell cell, std::uint8_t cost) {
+  if (!graph_.inBounds(cell) || !graph_.setCost(cell, cost)) return false;
+  if (has_goal_) onCostChanged(graph_.node(cell));
+  return true;
+}
+
+std::size_t Planner::updateCells(std::span<const CellChange> changes) {
+  std::size_t changed = 0;
+  for (const CellChange& change : changes) changed += updateCell(change.cell, change.cost) ? 1 : 0;
+  return changed;
+}
+
+bool Planner::Budget::spend() {
+  if (limits.max_expansions != 0 && expansions >= limits.max_expansions) {
+    stop_reason = PlanStatus::BudgetExhausted;
+    return false;
+  }
+  ++expansions;
+  if ((expansions & 255U) == 0) {
+    if (limits.cancel && limits.cancel()) {
+      stop_reason = PlanStatus::Cancelled;
+      return false;
+    }
+    if (limits.max_seconds > 0.0 &&
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count() >
+            limits.max_seconds) {
+      stop_reason = PlanStatus::BudgetExhausted;
+      return false;
+    }
+  }
+  return true;
+}
+
+PlanResult Planner::plan(const PlanBudget& budget, int previous_direction) {
+  PlanResult result;
+  if (!has_goal_ || !graph_.inBounds(start_) || !graph_.inBounds(goal_)) {
+    result.status = PlanStatus::OutOfBounds;
+    return result;
+  }
+  if (!graph_.passable(start_)) {
+    result.status = PlanStatus::StartBlocked;
+    return result;
+  }
+  if (!graph_.passable(goal_)) {
+    result.status = PlanStatus::GoalBlocked;
+    return result;
+  }
+  if (start_ == goal_) {
+    result.status = PlanStatus::Found;
+    result.path = {start_};
+    result.cost = 0;
+    return result;
+  }
+  Budget spent{budget, std::chrono::steady_clock::now()};
+  const bool finished = search(spent);
+  result.expansions = spent.expansions;
+  if (!finished) {
+    result.status = spent.stop_reason;
+    return result;
+  }
+  result.cost = costToGoal(startNode());
+  if (result.cost == kInfiniteCost) {
+    result.status = PlanStatus::NoPath;
+    return result;
+  }
+  std::vector<Node> nodes;
+  if (!options_.canonical_path) nodes = nativePath();
+  if (nodes.empty()) nodes = canonicalPath(previous_direction);
+  result.path.reserve(nodes.size());
+  for (Node n : nodes) result.path.push_back(graph_.cell(n));
+  result.status = PlanStatus::Found;
+  assert(pathCost(graph_, result.path) == result.cost && "planner returned a non-optimal path");
+  return result;
+}
+
+std::vector<GridGraph::Node> Planner::canonicalPath(int previous_direction) const {
+  // Greedy descent on cost-to-goal. Among successors that keep the path optimal, prefer the
+  // previous direction (fewest turns), then the direction closest to the straight line to the goal.
+  std::vector<Node> path{startNode()};
+  const Node goal = goalNode();
+  const Cell goal_cell = goal_;
+  int dir = previous_direction;
+  Node at = startNode();
+  const std::size_t limit = graph_.nodeCount();
+  while (at != goal && path.size() <= limit) {
+    const Cell here = graph_.cell(at);
+    const double gx = goal_cell.x - here.x, gy = goal_cell.y - here.y;
+    const double gnorm = std::hypot(gx, gy);
+    Cost best = kInfiniteCost;
+    double best_pref = 0.0;
+    int best_dir = -1;
+    for (int d = 0; d < GridGraph::kDirections; ++d) {
+      const Cost arc = graph_.arcCost(at, d);
+      if (arc == kInfiniteCost) continue;
+      const Cost total = addCost(arc, costToGoal(graph_.neighbour(at, d)));
+      if (total == kInfiniteCost || total > best) continue;
+      const double dx = GridGraph::kDx[static_cast<std::size_t>(d)];
+      const double dy = GridGraph::kDy[static_cast<std::size_t>(d)];
+      const double pref = d == dir ? -2.0 : -(dx * gx + dy * gy) / (std::hypot(dx, dy) * gnorm);
+      if (total < best || pref < best_pref) {
+        best = total;
+        best_pref = pref;
+        best_dir = d;
+      }
+    }
+    if (best_dir < 0) return {};
+    at = graph_.neighbour(at, best_dir);
+    dir = best_dir;
+    path.push_back(at);
+  }
+  if (at != goal) return {};
+  return path;
+}
+
+}  // namespace agv::planner

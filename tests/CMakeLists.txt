@@ -1,0 +1,34 @@
+find_package(Catch2 2 REQUIRED)
+include(Catch)
+
+# One executable per library (shared/STYLE.md 3.6). Tests read the public data from ../shared/data.
+set(AGV_SHARED_DATA "${PROJECT_SOURCE_DIR}/../shared/data" CACHE PATH "shared test data (Moving AI maps, SICK recordings)")
+
+add_executable(planner_tests
+  planner/astar_test.cpp
+  planner/dstar_lite_test.cpp
+  planner/dstar_test.cpp
+  planner/grid_graph_test.cpp
+  planner/indexed_heap_test.cpp
+  planner/inflation_test.cpp
+  planner/map_io_test.cpp
+  planner/movingai_benchmark_test.cpp
+  planner/occupancy_grid_test.cpp
+  planner/planner_property_test.cpp
+  planner/scenario_runner_test.cpp
+)
+target_link_libraries(planner_tests PRIVATE agv_planner Catch2::Catch2WithMain agv_warnings agv_options)
+target_compile_definitions(planner_tests PRIVATE AGV_SHARED_DATA="${AGV_SHARED_DATA}")
+catch_discover_tests(planner_tests TEST_PREFIX "planner: " PROPERTIES TIMEOUT 600)
+
+# The planner tool driven the way a user drives it.
+if(AGV_BUILD_TOOLS)
+  add_test(NAME "tool: agv-plan end to end"
+           COMMAND ${CMAKE_COMMAND} -E env AGV_PLAN=$<TARGET_FILE:agv-plan> AGV_SHARED_DATA=${AGV_SHARED_DATA}
+                   bash ${CMAKE_CURRENT_SOURCE_DIR}/tools/agv_plan_cli_test.sh)
+  set_tests_properties("tool: agv-plan end to end" PROPERTIES TIMEOUT 900)
+endif()
+
+# Layering: planner/ must not include the server, Beast or JSON (shared/DESIGN.md).
+add_test(NAME "layering: planner depends on std only"
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/tools/check_layering.sh ${PROJECT_SOURCE_DIR})
