@@ -21,27 +21,28 @@ OccupancyGrid warehouse(const MapGeneratorOptions& o, SplitMix64& rng) {
   fillBox(grid, {0, h - 1, w, h}, kLethalCost);
   fillBox(grid, {0, 0, 1, h}, kLethalCost);
   fillBox(grid, {w - 1, 0, w, h}, kLethalCost);
-  // Racks: double rows 2 cells deep, 3-cell aisles between them, running along x, broken by
-  // cross aisles every so often; a loading zone free of racks along the bottom.
-  const int margin = std::max(3, w / 16);
-  const int dock = std::max(4, h / 8);
-  const int cross_every = std::max(12, w / 6);
-  for (int y = margin; y + 2 < h - dock; y += 5) {
-    for (int x0 = margin; x0 < w - margin; x0 += cross_every) {
-      const int x1 = std::min(w - margin, x0 + cross_every - 3);
-      if (x1 - x0 >= 2) fillBox(grid, {x0, y, x1, y + 2}, kLethalCost);
+  // Racks (1.2 m deep: 4 cells) in rows along x with 2.4 m aisles (8 cells) between them, broken
+  // by cross aisles; a loading dock free of racks along the bottom with a few pillars.
+  const int margin = std::max(4, w / 20);
+  const int dock = std::max(8, h / 6);
+  const int depth = 4, aisle = 8, cross = 8;
+  const int run = std::max(16, w / 5);
+  for (int y = margin; y + depth <= h - dock; y += depth + aisle) {
+    for (int x0 = margin; x0 < w - margin; x0 += run + cross) {
+      const int x1 = std::min(w - margin, x0 + run);
+      if (x1 - x0 >= 4) fillBox(grid, {x0, y, x1, y + depth}, kLethalCost);
     }
   }
-  // Pillars in the loading zone and a few random gaps opened in the racks.
-  for (int i = 0; i < std::max(2, w / 24); ++i) {
+  for (int i = 0; i < std::max(2, w / 16); ++i) {
     const int px = margin + rng.below(std::max(1, w - 2 * margin));
-    const int py = h - dock + 1 + rng.below(std::max(1, dock - 3));
-    fillBox(grid, {px, py, px + 1, py + 1}, kLethalCost);
+    const int py = h - dock + 3 + rng.below(std::max(1, dock - 6));
+    fillBox(grid, {px, py, px + 2, py + 2}, kLethalCost);
   }
-  for (int i = 0; i < std::max(2, (w * h) / 2000); ++i) {
+  // A few pallets left in the aisles.
+  for (int i = 0; i < std::max(2, (w * h) / 4000); ++i) {
     const int gx = margin + rng.below(std::max(1, w - 2 * margin));
     const int gy = margin + rng.below(std::max(1, h - dock - margin));
-    fillBox(grid, {gx, gy, gx + 2, gy + 2}, kFreeCost);
+    if (grid.cost({gx, gy}) == kFreeCost) fillBox(grid, {gx, gy, gx + 2, gy + 2}, kLethalCost);
   }
   return grid;
 }

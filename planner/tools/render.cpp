@@ -123,7 +123,9 @@ void renderPng(const OccupancyGrid& grid, const RenderOptions& o, const std::fil
   for (std::size_t i = 0; i < o.path.size(); ++i) {
     const Cell c = o.path[i];
     const Rgb colour = i == 0 ? kStart : i + 1 == o.path.size() ? kGoal : kPathDot;
-    const double radius = (i == 0 || i + 1 == o.path.size()) ? s * 0.9 : std::max(0.6, s * 0.3);
+    const bool end = i == 0 || i + 1 == o.path.size();
+    if (!end && s < 4 && i % 2 == 1) continue;  // dotted, as in the paper
+    const double radius = end ? std::max(3.0, s * 1.5) : std::max(1.0, s * 0.35);
     canvas.disc((c.x + 0.5) * s, (c.y + 0.5) * s, radius, colour);
   }
   writePng(canvas, file);

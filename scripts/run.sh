@@ -1,0 +1,41 @@
+#!/usr/bin/env bash
+# Sets up and runs the main job. For now that is the planner benchmark on a warehouse map of
+# agvd's own: it builds agv-plan, generates the map with queries and a dynamic scenario, and runs
+# A*, D* and D* Lite on them (static queries, dynamic patches, navigation in unknown terrain).
+# Usage: scripts/run.sh [--size N] [--queries N]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+size=512
+queries=300
+while (($#)); do
+  case "$1" in
+    --size) size=$2; shift 2 ;;
+    --queries) queries=$2; shift 2 ;;
+    -h|--help) sed -n '2,5p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    *) echo "run.sh: unknown argument '$1'" >&2; exit 2 ;;
+  esac
+done
+
+scripts/bootstrap.sh
+cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release >/dev/null
+cmake --build build -j "$(nproc)" --target agv-plan
+
+out=build/demo
+mkdir -p "$out"
+plan=build/bin/agv-plan
+map="$out/warehouse-$size.map"
+echo "== generating $map (${size}x${size} cells of 0.30 m) with $queries queries"
+"$plan" generate --kind warehouse --width "$size" --height "$size" --seed 7 --out "$map" \
+  --scen "$map.scen" --queries "$queries" --dynamic "$out/warehouse-$size-dynamic.scen" --goals 40 --steps 12
+"$plan" show --map "$map" --inflate --weight 1 --out "$out/warehouse-$size.png" --scale 2 \
+  --start 20,20 --goal $((size - 20)),$((size - 30)) || true
+for algo in astar dstarlite dstar; do
+  echo "== bench $algo"
+  "$plan" bench --map "$map" --scen "$map.scen" --algo "$algo"
+  echo "== dynamic $algo"
+  "$plan" dynamic --map "$map" --scen "$out/warehouse-$size-dynamic.scen" --algo "$algo"
+done
+echo "== navigate in unknown terrain (sense radius 10 cells)"
+"$plan" navigate --map "$map" --scen "$map.scen" --algo dstarlite,dstar,astar --sense-radius 10 --limit 40
+echo "== done: picture of the map and a planned path in $out/warehouse-$size.png"
