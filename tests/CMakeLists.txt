@@ -14,6 +14,7 @@ add_executable(planner_tests
   planner/map_io_test.cpp
   planner/movingai_benchmark_test.cpp
   planner/occupancy_grid_test.cpp
+  planner/planner_test.cpp
   planner/planner_property_test.cpp
   planner/scenario_runner_test.cpp
 )

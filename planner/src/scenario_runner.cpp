@@ -88,16 +88,21 @@ Percentiles percentiles(std::vector<double> values) {
   return {median, values[std::clamp<std::size_t>(k, 1, n) - 1]};
 }
 
-BenchSummary runBench(const OccupancyGrid& grid, const std::vector<ScenarioQuery>& queries,
-                      const BenchOptions& options) {
+void checkScenarioFits(const OccupancyGrid& grid, const std::vector<ScenarioQuery>& queries,
+                       const std::string& scenario_name) {
   for (const ScenarioQuery& q : queries) {
     if (q.map_width != grid.width() || q.map_height != grid.height()) {
-      throw MapFormatError("scenario", q.line,
+      throw MapFormatError(scenario_name, q.line,
                            "query is for a " + std::to_string(q.map_width) + "x" +
                                std::to_string(q.map_height) + " map, but the map is " +
                                std::to_string(grid.width()) + "x" + std::to_string(grid.height()));
     }
   }
+}
+
+BenchSummary runBench(const OccupancyGrid& grid, const std::vector<ScenarioQuery>& queries,
+                      const BenchOptions& options) {
+  checkScenarioFits(grid, queries, "scenario");
   BenchSummary summary;
   ResultTally tally(summary, options.tolerance);
   auto planner = makePlanner(options.algorithm, grid, options.planner);

@@ -238,7 +238,9 @@ int cmdBench(const Args& args, bool dynamic) {
   if (dynamic) {
     s = runDynamic(grid, loadDynamicScenario(scen_file), o);
   } else {
-    s = runBench(grid, loadScenario(scen_file), o);
+    const auto queries = loadScenario(scen_file);
+    checkScenarioFits(grid, queries, scen_file);
+    s = runBench(grid, queries, o);
   }
   for (const Mismatch& m : s.first_mismatches) {
     std::fprintf(stderr, "agv-plan: mismatch at %s:%d: (%d,%d)->(%d,%d) expected %.5f, got %.5f (%s)\n",
@@ -267,11 +269,7 @@ int cmdNavigate(const Args& args) {
   o.cost = costArgs(args, 0.0);
   const OccupancyGrid grid = loadMap(map_file, args.number("resolution", 0.30));
   auto queries = loadScenario(scen_file);
-  for (const ScenarioQuery& q : queries) {
-    if (q.map_width != grid.width() || q.map_height != grid.height()) {
-      throw MapFormatError(scen_file, q.line, "query is for a map of another size than " + map_file);
-    }
-  }
+  checkScenarioFits(grid, queries, scen_file);
   Progress progress("navigate", args.has("quiet"));
   o.progress = progress.fn();
   const NavigateReport report = runNavigate(grid, queries, o);

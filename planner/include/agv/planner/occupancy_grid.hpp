@@ -31,6 +31,7 @@ struct CellChange {
 struct Point2 {
   double x = 0.0;
   double y = 0.0;
+  friend bool operator==(const Point2&, const Point2&) = default;
 };
 
 /// Cell-aligned rectangle [x0, x1) x [y0, y1). Empty when x0 >= x1 or y0 >= y1.

@@ -55,6 +55,11 @@ struct BenchSummary {
   std::vector<Mismatch> first_mismatches;  ///< up to 10
 };
 
+/// Throws MapFormatError (naming `scenario_name` and the line) if a query was made for a map of
+/// another size than `grid`.
+void checkScenarioFits(const OccupancyGrid& grid, const std::vector<ScenarioQuery>& queries,
+                       const std::string& scenario_name);
+
 /// Solves each query with one planner (a new goal per query) and compares with the optimum.
 /// Throws MapFormatError if the scenario was made for a map of another size.
 BenchSummary runBench(const OccupancyGrid& grid, const std::vector<ScenarioQuery>& queries,

@@ -1,0 +1,112 @@
+#include "agv/planner/dstar_lite.hpp"
+
+#include <catch2/catch.hpp>
+
+#include "test_grids.hpp"
+
+using namespace agv::planner;
+using namespace agv::planner::test;
+
+TEST_CASE("D* Lite re-plans only the affected area", "[planner][dstarlite]") {
+  OccupancyGrid grid(300, 300);
+  DStarLite d(grid);
+  d.setGoal({250, 150});
+  d.setStart({20, 150});
+  const PlanResult first = d.plan();
+  REQUIRE(first.found());
+  SECTION("an obstacle across the path") {
+    for (int y = 140; y <= 160; ++y) {
+      grid.setCost({100, y}, kLethalCost);
+      d.updateCell({100, y}, kLethalCost);
+    }
+    const PlanResult again = d.plan();
+    REQUIRE(again.found());
+    CHECK(again.cost == referencePlan(grid, {20, 150}, {250, 150}).cost);
+    // Re-planning costs less than searching the changed map from scratch.
+    DStarLite fresh(grid);
+    fresh.setGoal({250, 150});
+    fresh.setStart({20, 150});
+    const PlanResult scratch = fresh.plan();
+    CHECK(scratch.cost == again.cost);
+    CHECK(again.expansions < scratch.expansions);
+  }
+  SECTION("nothing changed: nothing to do") {
+    const PlanResult again = d.plan();
+    REQUIRE(again.found());
+    CHECK(again.expansions == 0);
+    CHECK(again.cost == first.cost);
+  }
+  SECTION("a change behind the goal, off every shortest path") {
+    grid.setCost({290, 20}, kLethalCost);
+    d.updateCell({290, 20}, kLethalCost);
+    const PlanResult again = d.plan();
+    CHECK(again.cost == first.cost);
+    CHECK(again.expansions < 10);
+  }
+}
+
+TEST_CASE("D* Lite keeps its state when the start moves (k_m)", "[planner][dstarlite]") {
+  OccupancyGrid grid = randomGrid(120, 120, 0.2, 17, true);
+  grid.setCost({5, 5}, kFreeCost);
+  grid.setCost({110, 110}, kFreeCost);
+  DStarLite d(grid);
+  d.setGoal({110, 110});
+  d.setStart({5, 5});
+  PlanResult r = d.plan();
+  REQUIRE(r.found());
+  const std::uint64_t initial = r.expansions;
+  std::uint64_t later = 0;
+  SplitMix64 rng(3);
+  // Walk along the path, dropping obstacles ahead now and then, as a vehicle would.
+  for (int step = 0; step < 40 && r.path.size() > 12; ++step) {
+    const Cell next = r.path[3];
+    d.setStart(next);
+    const Cell ahead = r.path[10];
+    if (step % 3 == 0 && !(ahead == Cell{110, 110})) {
+      grid.setCost(ahead, kLethalCost);
+      d.updateCell(ahead, kLethalCost);
+    }
+    r = d.plan();
+    const PlanResult ref = referencePlan(grid, next, {110, 110});
+    REQUIRE(r.status == ref.status);
+    if (!r.found()) break;
+    CHECK(r.cost == ref.cost);
+    later += r.expansions;
+  }
+  CHECK(later < initial * 10);
+}
+
+TEST_CASE("D* Lite state stays within 32 bytes per cell", "[planner][dstarlite]") {
+  const OccupancyGrid grid = randomGrid(512, 512, 0.1, 8, false);
+  DStarLite d(grid);
+  d.setGoal({511, 511});
+  d.setStart({0, 0});
+  d.plan();
+  const double per_cell = static_cast<double>(d.memoryBytes()) / static_cast<double>(grid.size());
+  CHECK(per_cell <= 32.0);
+}
+
+TEST_CASE("D* Lite resumes a search cut short by its budget", "[planner][dstarlite]") {
+  OccupancyGrid grid(150, 150);
+  DStarLite d(grid);
+  d.setGoal({149, 0});
+  d.setStart({0, 149});
+  PlanBudget budget;
+  budget.max_expansions = 20;
+  std::uint64_t total = 0;
+  PlanResult r;
+  int calls = 0;
+  do {
+    r = d.plan(budget);
+    total += r.expansions;
+    ++calls;
+  } while (r.status == PlanStatus::BudgetExhausted && calls < 100000);
+  REQUIRE(r.found());
+  CHECK(calls > 1);
+  DStarLite fresh(grid);
+  fresh.setGoal({149, 0});
+  fresh.setStart({0, 149});
+  const PlanResult once = fresh.plan();
+  CHECK(r.cost == once.cost);
+  CHECK(total == once.expansions);  // the pieces add up to the one search: nothing redone
+}

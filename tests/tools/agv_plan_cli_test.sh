@@ -1,0 +1,90 @@
+#!/usr/bin/env bash
+# Drives build/bin/agv-plan the way a user does and checks its exit codes, JSON summaries and files.
+# Needs AGV_PLAN (the binary) and AGV_SHARED_DATA (../shared/data).
+set -uo pipefail
+plan=${AGV_PLAN:?set AGV_PLAN to the agv-plan binary}
+data=${AGV_SHARED_DATA:?set AGV_SHARED_DATA}/movingai
+tmp=$(mktemp -d)
+trap 'rm -rf "$tmp"' EXIT
+failures=0
+passes=0
+
+ok() { passes=$((passes + 1)); }
+bad() { echo "FAIL: $*"; failures=$((failures + 1)); }
+
+# run NAME EXPECTED_STATUS ARGS...: runs agv-plan, keeps stdout/stderr in $tmp/NAME.{out,err}
+run() {
+  local name=$1 want=$2
+  shift 2
+  "$plan" "$@" >"$tmp/$name.out" 2>"$tmp/$name.err"
+  local got=$?
+  if [[ $got -ne $want ]]; then
+    bad "$name: exit status $got, expected $want (agv-plan $*)"
+    sed 's/^/    /' "$tmp/$name.err" | tail -5
+    return 1
+  fi
+  ok
+}
+# expect NAME REGEX: the last stdout line of NAME matches
+expect() {
+  if tail -n 1 "$tmp/$1.out" | grep -Eq -- "$2"; then ok; else bad "$1: summary does not match /$2/: $(tail -n 1 "$tmp/$1.out" | cut -c1-300)"; fi
+}
+# expect_err NAME TEXT: stderr of NAME contains TEXT
+expect_err() {
+  if grep -Fq -- "$2" "$tmp/$1.err"; then ok; else bad "$1: stderr lacks '$2': $(head -c 300 "$tmp/$1.err")"; fi
+}
+
+run help 0 --help && grep -q "agv-plan bench" "$tmp/help.out" && ok
+
+for algo in astar dstar dstarlite; do
+  run "bench-$algo" 0 bench --map "$data/arena.map" --scen "$data/arena.map.scen" --algo "$algo" --quiet &&
+    expect "bench-$algo" '"queries":160,"solved":160,"mismatches":0,'
+  expect "bench-$algo" '"expansionsPerSec":[0-9]'
+done
+
+# A scenario with a wrong optimal length is a failed check (status 1), reported with its line.
+sed '3s/\t[0-9.]*$/\t99.5/' "$data/arena.map.scen" >"$tmp/wrong.scen"
+run wrong 1 bench --map "$data/arena.map" --scen "$tmp/wrong.scen" --algo dstarlite --quiet &&
+  expect wrong '"mismatches":1,' && expect_err wrong "wrong.scen:3"
+
+# Bad input: clear errors naming the file and line, status 2, a JSON error summary.
+run missing 2 bench --map "$tmp/nope.map" --scen "$data/arena.map.scen" --algo astar && expect_err missing "nope.map: cannot open"
+printf 'type octile\nheight 2\nwidth 3\nmap\n...\n.?.\n' >"$tmp/bad.map"
+run malformed 2 bench --map "$tmp/bad.map" --scen "$data/arena.map.scen" --algo astar && expect_err malformed "bad.map:6: unknown terrain character '?'"
+expect malformed '"error":true'
+run badalgo 2 bench --map "$data/arena.map" --scen "$data/arena.map.scen" --algo dijkstra && expect_err badalgo "unknown algorithm 'dijkstra'"
+run wrongsize 2 bench --map "$data/arena.map" --scen "$data/ht_chantry.map.scen" --algo astar && expect_err wrongsize "ht_chantry.map.scen:2: query is for a 162x141 map, but the map is 49x49"
+run badflag 2 bench --map "$data/arena.map" --frobnicate 3 && expect_err badflag "unknown option --frobnicate"
+run nocmd 2 fly && expect_err nocmd "unknown subcommand 'fly'"
+run badlimit 2 bench --map "$data/arena.map" --scen "$data/arena.map.scen" --algo astar --limit -4 && expect_err badlimit "--limit must be an integer"
+
+# Maps of our own: generate, bench, dynamic, navigate.
+run generate 0 generate --kind warehouse --width 96 --height 80 --seed 3 --out "$tmp/w.map" \
+  --scen "$tmp/w.map.scen" --queries 30 --dynamic "$tmp/w-dyn.scen" --goals 6 --steps 6 &&
+  expect generate '"queries":30' && [[ -s "$tmp/w-dyn.patch" ]] && ok
+for algo in astar dstar dstarlite; do
+  run "gen-bench-$algo" 0 bench --map "$tmp/w.map" --scen "$tmp/w.map.scen" --algo "$algo" --quiet &&
+    expect "gen-bench-$algo" '"queries":30,"solved":30,"mismatches":0,'
+  run "dynamic-$algo" 0 dynamic --map "$tmp/w.map" --scen "$tmp/w-dyn.scen" --algo "$algo" --quiet &&
+    expect "dynamic-$algo" '"mismatches":0,'
+done
+run navigate 0 navigate --map "$tmp/w.map" --scen "$tmp/w.map.scen" --algo dstarlite,dstar,astar --sense-radius 8 --limit 5 &&
+  expect navigate '"travelMismatches":0,"travelledCostEqual":true' &&
+  expect navigate '"dstarlite":\{"queries":5,"reached":5,' && expect navigate '"speedupVsAstar":' &&
+  expect_err navigate "navigate: 5/5 queries"
+
+# Formats: Moving AI -> ROS -> Moving AI is lossless for free/blocked maps.
+run to-ros 0 convert --in "$data/arena.map" --out "$tmp/arena.yaml" && [[ -s "$tmp/arena.pgm" ]] && ok
+run from-ros 0 convert --in "$tmp/arena.yaml" --out "$tmp/arena2.map"
+"$plan" convert --in "$data/arena.map" --out "$tmp/arena1.map" >/dev/null
+if cmp -s "$tmp/arena1.map" "$tmp/arena2.map"; then ok; else bad "Moving AI -> ROS -> Moving AI changed the map"; fi
+
+# Pictures.
+run show-png 0 show --map "$tmp/w.map" --inflate --out "$tmp/w.png" --start 10,10 --goal 80,70 &&
+  expect show-png '"status":"found"'
+if [[ $(head -c 8 "$tmp/w.png" | od -An -tx1 | tr -d ' \n') == 89504e470d0a1a0a ]]; then ok; else bad "show did not write a PNG"; fi
+run show-svg 0 show --map "$data/arena.map" --out "$tmp/a.svg" --start 1,11 --goal 40,40 && grep -q "<polyline" "$tmp/a.svg" && ok
+run show-bad 2 show --map "$data/arena.map" --out "$tmp/a.gif" && expect_err show-bad "must end in .png or .svg"
+
+echo "$passes passed, $failures failed"
+((failures == 0))

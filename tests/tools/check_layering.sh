@@ -1,0 +1,20 @@
+#!/usr/bin/env bash
+# Fails if a lower layer includes an upper one (shared/DESIGN.md: arrows point one way).
+# planner/ may use std and Eigen only; devices/ and db/ may not include the server or JSON.
+set -euo pipefail
+root=${1:?usage: check_layering.sh REPO_ROOT}
+status=0
+check() {  # check DIR PATTERN WHY
+  local dir=$root/$1
+  [[ -d $dir ]] || return 0
+  if hits=$(grep -rnE "#include *[<\"]($2)" "$dir" --include='*.hpp' --include='*.cpp' --include='*.h'); then
+    echo "layering violation in $1/ ($3):"
+    echo "$hits"
+    status=1
+  fi
+}
+check planner 'boost/|agv/server|agv/devices|agv/db|nlohmann|sqlite|SQLiteCpp|thread>|mutex>' "std and Eigen only"
+check devices 'agv/server|agv/db|nlohmann|sqlite|SQLiteCpp' "knows nothing of the server or the database"
+check db 'agv/server|agv/devices|agv/planner|boost/' "knows nothing of the rest"
+((status == 0)) && echo "layering: ok"
+exit $status
