@@ -68,6 +68,7 @@ bool AStar::search(Budget& budget) {
   stamp_[goal] = generation_;
   g_[goal] = 0;
   flags_[goal] = kNoParent;
+  const int sx = graph_.paddedX(start), sy = graph_.paddedY(start);
   push({graph_.heuristic(goal, start), tieOf(0), goal});
   while (!open_.empty()) {
     const OpenEntry top = pop();
@@ -77,6 +78,7 @@ bool AStar::search(Budget& budget) {
     flags_[v] |= kClosed;
     if (v == start) return true;
     const Cost gv = g_[v];
+    const int vx = graph_.paddedX(v), vy = graph_.paddedY(v);
     for (int d = 0; d < GridGraph::kDirections; ++d) {
       const Node u = graph_.neighbour(v, d);
       if (!graph_.passable(u)) continue;
@@ -89,7 +91,9 @@ bool AStar::search(Budget& budget) {
       }
       g_[u] = gu;
       flags_[u] = static_cast<std::uint8_t>(GridGraph::opposite(d));
-      push({gu + graph_.heuristic(u, start), tieOf(gu), u});
+      const int ux = vx + GridGraph::kDx[static_cast<std::size_t>(d)];
+      const int uy = vy + GridGraph::kDy[static_cast<std::size_t>(d)];
+      push({gu + graph_.octile(ux, uy, sx, sy), tieOf(gu), u});
     }
   }
   return true;  // open list exhausted: the start is unreachable

@@ -75,8 +75,19 @@ Cost pathCost(const GridGraph& graph, std::span<const Cell> path) {
   return total;
 }
 
+std::vector<Point2> toWorld(const OccupancyGrid& grid, std::span<const Cell> cells) {
+  std::vector<Point2> points;
+  points.reserve(cells.size());
+  for (const Cell c : cells) points.push_back(grid.cellCenter(c));
+  return points;
+}
+
 Planner::Planner(const OccupancyGrid& grid, const PlannerOptions& options)
-    : graph_(grid, options.cost), options_(options) {
+    : graph_(grid, options.cost),
+      options_(options),
+      geometry_(grid.width(), grid.height(), grid.resolution(), grid.origin(), kFreeCost) {
+  geometry_.costs().clear();
+  geometry_.costs().shrink_to_fit();
   assert(options.cost.cost_weight >= 0.0 && "a negative cost weight breaks the heuristic");
 }
 
@@ -144,6 +155,7 @@ PlanResult Planner::plan(const PlanBudget& budget, int previous_direction) {
   if (start_ == goal_) {
     result.status = PlanStatus::Found;
     result.path = {start_};
+    result.world_path = toWorld(geometry_, result.path);
     result.cost = 0;
     return result;
   }
@@ -164,6 +176,7 @@ PlanResult Planner::plan(const PlanBudget& budget, int previous_direction) {
   if (nodes.empty()) nodes = canonicalPath(previous_direction);
   result.path.reserve(nodes.size());
   for (Node n : nodes) result.path.push_back(graph_.cell(n));
+  result.world_path = toWorld(geometry_, result.path);
   result.status = PlanStatus::Found;
   assert(pathCost(graph_, result.path) == result.cost && "planner returned a non-optimal path");
   return result;

@@ -36,6 +36,13 @@ TEST_CASE("planners find the optimal path and a valid one", "[planner][interface
   CHECK(pathCost(p->graph(), r.path) == r.cost);
   CHECK(r.cost == referencePlan(grid, {0, 0}, {0, 4}).cost);
   CHECK(r.expansions > 0);
+  // The same path in metres: cell centres in the map frame, 0.3 m apart (or 0.42 diagonally).
+  REQUIRE(r.world_path.size() == r.path.size());
+  for (std::size_t i = 0; i < r.path.size(); ++i) {
+    CHECK(r.world_path[i].x == Approx(grid.cellCenter(r.path[i]).x));
+    CHECK(r.world_path[i].y == Approx(grid.cellCenter(r.path[i]).y));
+  }
+  CHECK(r.world_path.front().y == Approx(0.3 * 4.5));  // row 0 is the top of a 5-row map
 }
 
 TEST_CASE("start equal to goal gives a one-cell path of cost 0", "[planner][interface]") {

@@ -92,12 +92,18 @@ class GridGraph {
   }
   /// Octile distance in cost units, a consistent lower bound on the cost between two nodes.
   Cost heuristic(Node a, Node b) const {
-    const int ax = static_cast<int>(a) % stride_, ay = static_cast<int>(a) / stride_;
-    const int bx = static_cast<int>(b) % stride_, by = static_cast<int>(b) / stride_;
+    return octile(static_cast<int>(a) % stride_, static_cast<int>(a) / stride_,
+                  static_cast<int>(b) % stride_, static_cast<int>(b) / stride_);
+  }
+  /// The same from padded coordinates (node % stride, node / stride), without divisions.
+  Cost octile(int ax, int ay, int bx, int by) const {
     const auto dx = static_cast<Cost>(ax > bx ? ax - bx : bx - ax);
     const auto dy = static_cast<Cost>(ay > by ? ay - by : by - ay);
     return dx > dy ? dy * diagonal_ + (dx - dy) * kCostScale : dx * diagonal_ + (dy - dx) * kCostScale;
   }
+  /// Padded coordinates of a node, for octile().
+  int paddedX(Node n) const { return static_cast<int>(n) % stride_; }
+  int paddedY(Node n) const { return static_cast<int>(n) / stride_; }
 
  private:
   int width_ = 0;

@@ -36,12 +36,16 @@ struct PlanBudget {
 struct PlanResult {
   PlanStatus status = PlanStatus::NoPath;
   std::vector<Cell> path;          ///< start ... goal when Found
+  std::vector<Point2> world_path;  ///< the same path as cell centres in the map frame, metres
   Cost cost = kInfiniteCost;       ///< path cost in cost units (kCostScale per straight free move)
   std::uint64_t expansions = 0;    ///< states expanded by this call
   bool found() const { return status == PlanStatus::Found; }
   /// Path cost in cells (Moving AI lengths); multiply by the resolution for metres.
   double costCells() const { return costInCells(cost); }
 };
+
+/// Centres of `cells` in the map frame of `grid` (metres).
+std::vector<Point2> toWorld(const OccupancyGrid& grid, std::span<const Cell> cells);
 
 struct PlannerOptions {
   CostOptions cost;
@@ -120,6 +124,7 @@ class Planner {
   std::vector<Node> canonicalPath(int previous_direction) const;
 
   PlannerOptions options_;
+  OccupancyGrid geometry_;  ///< size, resolution and origin of the map (no costs), for world paths
   Cell start_{};
   Cell goal_{};
   bool has_goal_ = false;
