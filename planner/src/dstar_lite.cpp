@@ -8,7 +8,8 @@ DStarLite::DStarLite(const OccupancyGrid& grid, const PlannerOptions& options)
     : Planner(grid, options),
       g_(graph_.nodeCount(), kInfiniteCost),
       rhs_(graph_.nodeCount(), kInfiniteCost),
-      open_(graph_.nodeCount()) {}
+      open_(graph_.nodeCount()),
+      deep_ties_(!options.canonical_path) {}
 
 std::size_t DStarLite::memoryBytes() const {
   return graph_.nodeCount() * (2 * sizeof(Cost) + 1) + open_.memoryBytes() +
@@ -21,20 +22,7 @@ void DStarLite::reset() {
   open_.clear();
   km_ = 0;
   initialised_ = false;
-}
-
-HeapKey DStarLite::keyOf(Node s) const {
-  const Cost m = std::min(g_[s], rhs_[s]);
-  if (m == kInfiniteCost) return {kInfiniteCost, kInfiniteCost};
-  return {m + graph_.heuristic(startNode(), s) + km_, m};
-}
-
-void DStarLite::updateVertex(Node s) {
-  if (g_[s] != rhs_[s]) {
-    open_.upsert(s, keyOf(s));
-  } else if (open_.contains(s)) {
-    open_.remove(s);
-  }
+  deep_ties_ = !options().canonical_path;
 }
 
 Cost DStarLite::bestSuccessor(Node s) const {
@@ -52,10 +40,16 @@ Cost DStarLite::bestSuccessor(Node s) const {
 void DStarLite::onStartMoved(Node from) {
   // k_m grows by h(s_last, s_start); stored keys stay lower bounds of the true keys.
   if (initialised_) km_ += graph_.heuristic(from, startNode());
+  start_x_ = graph_.paddedX(startNode());
+  start_y_ = graph_.paddedY(startNode());
 }
 
 void DStarLite::onCostChanged(Node node) {
   if (!initialised_) return;
+  if (deep_ties_) {
+    deep_ties_ = false;
+    open_.rekey([this](std::uint32_t s) { return keyOf(s); });
+  }
   // Every arc whose cost depends on this cell starts at the cell or one of its 8 neighbours
   // (arcs into it, out of it, and the diagonals that pass its corner): recompute their rhs.
   const Node goal = goalNode();
@@ -74,6 +68,8 @@ void DStarLite::onCostChanged(Node node) {
 bool DStarLite::search(Budget& budget) {
   const Node start = startNode();
   const Node goal = goalNode();
+  start_x_ = graph_.paddedX(start);
+  start_y_ = graph_.paddedY(start);
   if (!initialised_) {
     initialised_ = true;
     touch(goal);
@@ -94,6 +90,7 @@ bool DStarLite::search(Budget& budget) {
       g_[u] = rhs_[u];
       open_.remove(u);
       const Cost gu = g_[u];
+      const int ux = graph_.paddedX(u), uy = graph_.paddedY(u);
       for (int d = 0; d < GridGraph::kDirections; ++d) {
         const Node s = graph_.neighbour(u, d);
         if (s == goal || !graph_.passable(s)) continue;
@@ -102,7 +99,8 @@ bool DStarLite::search(Budget& budget) {
         if (via < rhs_[s]) {
           touch(s);
           rhs_[s] = via;
-          updateVertex(s);
+          updateVertexAt(s, ux + GridGraph::kDx[static_cast<std::size_t>(d)],
+                         uy + GridGraph::kDy[static_cast<std::size_t>(d)]);
         }
       }
     } else {

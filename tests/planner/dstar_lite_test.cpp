@@ -22,8 +22,11 @@ TEST_CASE("D* Lite re-plans only the affected area", "[planner][dstarlite]") {
     const PlanResult again = d.plan();
     REQUIRE(again.found());
     CHECK(again.cost == referencePlan(grid, {20, 150}, {250, 150}).cost);
-    // Re-planning costs less than searching the changed map from scratch.
-    DStarLite fresh(grid);
+    // Re-planning costs less than searching the changed map from scratch in the same key order
+    // (the paper's [k1; min(g, rhs)], which canonical_path keeps from the start).
+    PlannerOptions paper_order;
+    paper_order.canonical_path = true;
+    DStarLite fresh(grid, paper_order);
     fresh.setGoal({250, 150});
     fresh.setStart({20, 150});
     const PlanResult scratch = fresh.plan();
@@ -109,4 +112,35 @@ TEST_CASE("D* Lite resumes a search cut short by its budget", "[planner][dstarli
   const PlanResult once = fresh.plan();
   CHECK(r.cost == once.cost);
   CHECK(total == once.expansions);  // the pieces add up to the one search: nothing redone
+}
+
+TEST_CASE("D* Lite switches from A*-like ties to the paper's key order mid-search",
+          "[planner][dstarlite]") {
+  // The first search breaks ties towards the start; a cost change while it is cut short by its
+  // budget re-keys the queue, and the resumed search must still be optimal.
+  for (std::uint64_t seed = 1; seed <= 200; ++seed) {
+    OccupancyGrid grid = randomGrid(40, 30, 0.25, seed, seed % 2 == 0);
+    SplitMix64 rng(seed);
+    const Cell start{rng.below(40), rng.below(30)}, goal{rng.below(40), rng.below(30)};
+    DStarLite d(grid);
+    d.setGoal(goal);
+    d.setStart(start);
+    PlanBudget budget;
+    budget.max_expansions = static_cast<std::uint64_t>(1 + rng.below(200));
+    d.plan(budget);
+    for (int k = 0; k < 6; ++k) {
+      const Cell c{rng.below(40), rng.below(30)};
+      const std::uint8_t cost = rng.below(2) == 0 ? kLethalCost : kFreeCost;
+      grid.setCost(c, cost);
+      d.updateCell(c, cost);
+    }
+    const PlanResult r = d.plan();
+    const PlanResult ref = referencePlan(grid, start, goal);
+    INFO("seed " << seed);
+    REQUIRE(r.status == ref.status);
+    if (r.found()) {
+      CHECK(r.cost == ref.cost);
+      CHECK(pathCost(d.graph(), r.path) == r.cost);
+    }
+  }
 }

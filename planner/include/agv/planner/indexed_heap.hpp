@@ -80,6 +80,12 @@ class IndexedHeap {
       heap_.pop_back();
     }
   }
+  /// Gives every entry the key `key_of(id)` and restores the heap order, in O(n).
+  template <typename KeyOf>
+  void rekey(KeyOf key_of) {
+    for (Entry& e : heap_) e.key = key_of(e.id);
+    for (std::size_t i = heap_.size() / 2; i-- > 0;) siftDown(i);
+  }
   std::uint32_t pop() {
     const std::uint32_t id = top();
     remove(id);
