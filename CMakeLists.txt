@@ -24,6 +24,7 @@ option(AGV_BUILD_TOOLS "Build the command-line tools (agv-plan)" ON)
 include(cmake/AgvOptions.cmake)
 
 add_subdirectory(planner)
+add_subdirectory(devices)
 
 if(AGV_BUILD_TESTS)
   enable_testing()

@@ -7,6 +7,7 @@ PACKAGES=(
   build-essential cmake ninja-build ccache pkg-config   # toolchain
   catch2                                                 # unit tests (Catch2 2.x)
   libeigen3-dev                                          # planner geometry, localization
+  nlohmann-json3-dev                                     # JSON in tools and tests (captures)
   zlib1g-dev                                             # PNG output of agv-plan show
 )
 

@@ -33,3 +33,18 @@ endif()
 # Layering: planner/ must not include the server, Beast or JSON (shared/DESIGN.md).
 add_test(NAME "layering: planner depends on std only"
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/tools/check_layering.sh ${PROJECT_SOURCE_DIR})
+
+add_executable(devices_tests
+  devices/lms_scan_test.cpp
+  devices/nav200_codec_test.cpp
+  devices/sopas_test.cpp
+)
+target_link_libraries(devices_tests PRIVATE agv_device_codecs agv_capture Catch2::Catch2WithMain agv_warnings agv_options)
+target_compile_definitions(devices_tests PRIVATE AGV_SHARED_DATA="${AGV_SHARED_DATA}")
+catch_discover_tests(devices_tests TEST_PREFIX "devices: " PROPERTIES TIMEOUT 600)
+
+if(AGV_BUILD_TOOLS)
+  add_test(NAME "tool: agv-devtool end to end"
+           COMMAND ${CMAKE_COMMAND} -E env AGV_DEVTOOL=$<TARGET_FILE:agv-devtool> AGV_SHARED_DATA=${AGV_SHARED_DATA}
+                   bash ${CMAKE_CURRENT_SOURCE_DIR}/tools/agv_devtool_cli_test.sh)
+endif()

@@ -13,8 +13,10 @@ check() {  # check DIR PATTERN WHY
     status=1
   fi
 }
-check planner 'boost/|agv/server|agv/devices|agv/db|nlohmann|sqlite|SQLiteCpp|thread>|mutex>' "std and Eigen only"
-check devices 'agv/server|agv/db|nlohmann|sqlite|SQLiteCpp' "knows nothing of the server or the database"
+check planner/include 'boost/|agv/server|agv/devices|agv/db|nlohmann|sqlite|SQLiteCpp|thread>|mutex>' "std and Eigen only"
+check planner/src 'boost/|agv/server|agv/devices|agv/db|nlohmann|sqlite|SQLiteCpp|thread>|mutex>' "std and Eigen only"
+check devices/include 'agv/server|agv/db|agv/planner|nlohmann|sqlite|SQLiteCpp|boost/beast' "knows nothing of the server or the database"
+check devices/src 'agv/server|agv/db|agv/planner|nlohmann|sqlite|SQLiteCpp|boost/beast' "knows nothing of the server or the database"
 check db 'agv/server|agv/devices|agv/planner|boost/' "knows nothing of the rest"
 ((status == 0)) && echo "layering: ok"
 exit $status

@@ -1,0 +1,20 @@
+# devices/: wire codecs (pure functions, no I/O), transports, drivers, emulators.
+# agv_device_codecs depends on std only; drivers and emulators come in later steps.
+agv_add_library(agv_device_codecs
+  src/sick/lms_scan.cpp
+  src/sick/sopas.cpp
+  src/nav200/nav200_codec.cpp
+)
+
+if(AGV_BUILD_TOOLS)
+  find_package(nlohmann_json 3 REQUIRED)
+  # Reading the JSON packet captures of shared/data/sick (tools and tests only: the libraries
+  # carry no JSON).
+  add_library(agv_capture STATIC tools/capture_file.cpp)
+  target_include_directories(agv_capture PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/tools)
+  target_link_libraries(agv_capture PRIVATE nlohmann_json::nlohmann_json agv_warnings agv_options)
+
+  add_executable(agv-devtool tools/agv_devtool.cpp)
+  target_link_libraries(agv-devtool PRIVATE agv_device_codecs agv_capture nlohmann_json::nlohmann_json
+                                            agv_warnings agv_options)
+endif()
