@@ -4,96 +4,47 @@
 
 namespace agv::planner {
 
-namespace {
-// Min-heap order on (f, tie).
-bool after(Cost fa, Cost ta, Cost fb, Cost tb) { return fa > fb || (fa == fb && ta > tb); }
-}  // namespace
-
 AStar::AStar(const OccupancyGrid& grid, const PlannerOptions& options)
-    : Planner(grid, options),
-      g_(graph_.nodeCount(), kInfiniteCost),
-      stamp_(graph_.nodeCount(), 0),
-      flags_(graph_.nodeCount(), kNoParent) {}
+    : Planner(grid, options), state_(graph_.nodeCount()), open_(graph_.nodeCount()) {}
 
 std::size_t AStar::memoryBytes() const {
-  return graph_.nodeCount() * (sizeof(Cost) + sizeof(std::uint32_t) + 2) +
-         open_.capacity() * sizeof(OpenEntry);
-}
-
-void AStar::push(OpenEntry entry) {
-  open_.push_back(entry);
-  std::size_t i = open_.size() - 1;
-  while (i > 0) {
-    const std::size_t parent = (i - 1) / 2;
-    if (!after(open_[parent].f, open_[parent].tie, entry.f, entry.tie)) break;
-    open_[i] = open_[parent];
-    i = parent;
-  }
-  open_[i] = entry;
-}
-
-AStar::OpenEntry AStar::pop() {
-  const OpenEntry top = open_.front();
-  const OpenEntry last = open_.back();
-  open_.pop_back();
-  const std::size_t n = open_.size();
-  if (n == 0) return top;
-  std::size_t i = 0;
-  while (true) {
-    std::size_t child = 2 * i + 1;
-    if (child >= n) break;
-    if (child + 1 < n && after(open_[child].f, open_[child].tie, open_[child + 1].f,
-                               open_[child + 1].tie)) {
-      ++child;
-    }
-    if (!after(last.f, last.tie, open_[child].f, open_[child].tie)) break;
-    open_[i] = open_[child];
-    i = child;
-  }
-  open_[i] = last;
-  return top;
+  return graph_.nodeCount() * (sizeof(State) + 1) + open_.memoryBytes();
 }
 
 bool AStar::search(Budget& budget) {
   if (++generation_ == 0) {  // wrapped: clear the stamps once every 2^32 searches
-    std::fill(stamp_.begin(), stamp_.end(), 0);
+    for (State& st : state_) st.stamp = 0;
     generation_ = 1;
   }
-  open_.clear();
+  open_.clear();  // O(open states of the last search)
   const Node start = startNode();
   const Node goal = goalNode();
   const bool canonical = options().canonical_path;
   const auto tieOf = [canonical](Cost g) { return canonical ? g : kInfiniteCost - g; };
 
-  stamp_[goal] = generation_;
-  g_[goal] = 0;
-  flags_[goal] = kNoParent;
+  state_[goal] = {0, generation_, kNoParent};
   const int sx = graph_.paddedX(start), sy = graph_.paddedY(start);
-  push({graph_.heuristic(goal, start), tieOf(0), goal});
+  open_.insert(goal, {graph_.heuristic(goal, start), tieOf(0)});
   while (!open_.empty()) {
-    const OpenEntry top = pop();
-    const Node v = top.node;
-    if ((flags_[v] & kClosed) != 0 || top.tie != tieOf(g_[v])) continue;  // stale entry
+    const Node v = open_.top();
+    State& sv = state_[v];
     if (!budget.spend()) return false;
-    flags_[v] |= kClosed;
+    open_.remove(v);
+    sv.flags |= kClosed;
     if (v == start) return true;
-    const Cost gv = g_[v];
+    const Cost gv = sv.g;
     const int vx = graph_.paddedX(v), vy = graph_.paddedY(v);
     for (int d = 0; d < GridGraph::kDirections; ++d) {
       const Node u = graph_.neighbour(v, d);
       if (!graph_.passable(u)) continue;
       if ((d & 1) != 0 && !graph_.diagonalClear(v, d)) continue;
       const Cost gu = gv + graph_.enterCost(v, d);
-      if (seen(u)) {
-        if ((flags_[u] & kClosed) != 0 || gu >= g_[u]) continue;
-      } else {
-        stamp_[u] = generation_;
-      }
-      g_[u] = gu;
-      flags_[u] = static_cast<std::uint8_t>(GridGraph::opposite(d));
+      State& su = state_[u];
+      if (su.stamp == generation_ && ((su.flags & kClosed) != 0 || gu >= su.g)) continue;
+      su = {gu, generation_, static_cast<std::uint8_t>(GridGraph::opposite(d))};
       const int ux = vx + GridGraph::kDx[static_cast<std::size_t>(d)];
       const int uy = vy + GridGraph::kDy[static_cast<std::size_t>(d)];
-      push({gu + graph_.octile(ux, uy, sx, sy), tieOf(gu), u});
+      open_.upsert(u, {gu + graph_.octile(ux, uy, sx, sy), tieOf(gu)});
     }
   }
   return true;  // open list exhausted: the start is unreachable
@@ -102,7 +53,7 @@ bool AStar::search(Budget& budget) {
 Cost AStar::costToGoal(Node node) const {
   // Only closed states are final; open ones are upper bounds, which the canonical descent never
   // mistakes for optimal ones (an over-estimate cannot tie with the optimum).
-  return seen(node) ? g_[node] : kInfiniteCost;
+  return seen(node) ? state_[node].g : kInfiniteCost;
 }
 
 std::vector<GridGraph::Node> AStar::nativePath() const {
@@ -110,7 +61,7 @@ std::vector<GridGraph::Node> AStar::nativePath() const {
   const Node goal = goalNode();
   Node at = startNode();
   while (at != goal) {
-    const std::uint8_t dir = flags_[at] & 0x0F;
+    const std::uint8_t dir = state_[at].flags & 0x0F;
     if (!seen(at) || dir == kNoParent || path.size() > graph_.nodeCount()) return {};
     at = graph_.neighbour(at, dir);
     path.push_back(at);

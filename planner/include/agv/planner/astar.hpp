@@ -3,6 +3,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "agv/planner/indexed_heap.hpp"
 #include "agv/planner/planner.hpp"
 
 namespace agv::planner {
@@ -13,7 +14,8 @@ namespace agv::planner {
 /// so that it computes cost-to-goal like D* and D* Lite. Among equal f it expands the state nearer
 /// the start first (fewer expansions), or with canonical_path the one nearer the goal, which settles
 /// every optimal state so that the canonical path is the same as the other planners'. Per-call
-/// set-up is O(1): state is stamped with a search generation instead of being cleared.
+/// set-up is O(1): state is stamped with a search generation instead of being cleared. The open
+/// list is an indexed heap with decrease-key, shared with D* Lite.
 class AStar final : public Planner {
  public:
   AStar(const OccupancyGrid& grid, const PlannerOptions& options = {});
@@ -28,22 +30,19 @@ class AStar final : public Planner {
   std::vector<Node> nativePath() const override;
 
  private:
-  struct OpenEntry {
-    Cost f;
-    Cost tie;
-    Node node;
-  };
   static constexpr std::uint8_t kClosed = 0x80;
   static constexpr std::uint8_t kNoParent = 0x0F;
 
-  bool seen(Node n) const { return stamp_[n] == generation_; }
-  void push(OpenEntry entry);
-  OpenEntry pop();
+  /// Per-cell state in one 16-byte record, so that a neighbour costs one cache line.
+  struct State {
+    Cost g = kInfiniteCost;
+    std::uint32_t stamp = 0;   ///< search generation that wrote this record
+    std::uint8_t flags = kNoParent;  ///< kClosed | direction to the next state towards the goal
+  };
+  bool seen(Node n) const { return state_[n].stamp == generation_; }
 
-  std::vector<Cost> g_;
-  std::vector<std::uint32_t> stamp_;
-  std::vector<std::uint8_t> flags_;  ///< kClosed | direction to the next state towards the goal
-  std::vector<OpenEntry> open_;
+  std::vector<State> state_;
+  IndexedHeap open_;  ///< keyed [f; tie], decrease-key in place: no stale entries
   std::uint32_t generation_ = 0;
 };
 
