@@ -1,6 +1,7 @@
 # devices/: wire codecs (pure functions, no I/O), transports, drivers, emulators.
 # agv_device_codecs depends on std only; drivers and emulators come in later steps.
 agv_add_library(agv_device_codecs
+  src/sick/lms151_protocol.cpp
   src/sick/lms_scan.cpp
   src/sick/sopas.cpp
   src/nav200/nav200_codec.cpp
@@ -18,3 +19,17 @@ if(AGV_BUILD_TOOLS)
   target_link_libraries(agv-devtool PRIVATE agv_device_codecs agv_capture nlohmann_json::nlohmann_json
                                             agv_warnings agv_options)
 endif()
+
+# Transports and drivers (POSIX sockets and termios; no Asio).
+agv_add_library(agv_devices
+  src/emulators/lms151_emulator.cpp
+  src/io/endpoint.cpp
+  src/io/memory_stream.cpp
+  src/io/serial_stream.cpp
+  src/io/tcp_stream.cpp
+  src/link.cpp
+  src/sick/lms151_driver.cpp
+)
+find_package(Threads REQUIRED)
+target_link_libraries(agv_devices PUBLIC agv_device_codecs Threads::Threads)
+target_link_libraries(agv_devices PRIVATE util)  # openpty

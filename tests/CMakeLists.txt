@@ -35,11 +35,12 @@ add_test(NAME "layering: planner depends on std only"
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/tools/check_layering.sh ${PROJECT_SOURCE_DIR})
 
 add_executable(devices_tests
+  devices/lms151_driver_test.cpp
   devices/lms_scan_test.cpp
   devices/nav200_codec_test.cpp
   devices/sopas_test.cpp
 )
-target_link_libraries(devices_tests PRIVATE agv_device_codecs agv_capture Catch2::Catch2WithMain agv_warnings agv_options)
+target_link_libraries(devices_tests PRIVATE agv_devices agv_device_codecs agv_capture Catch2::Catch2WithMain agv_warnings agv_options)
 target_compile_definitions(devices_tests PRIVATE AGV_SHARED_DATA="${AGV_SHARED_DATA}")
 catch_discover_tests(devices_tests TEST_PREFIX "devices: " PROPERTIES TIMEOUT 600)
 

@@ -1,0 +1,87 @@
+#pragma once
+
+#include <atomic>
+#include <chrono>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "agv/devices/sick/lms151_protocol.hpp"
+
+namespace agv::devices::emulators {
+
+/// What a scan source is asked for: the beams of one scan in the sensor frame (x ahead, angles
+/// counter-clockwise) at `time_s` since the emulator started.
+struct ScanRequest {
+  double time_s = 0.0;
+  double angle_min_rad = 0.0;
+  double angle_increment_rad = 0.0;
+  std::size_t beams = 0;
+};
+
+/// Fills one range per beam in metres (<= 0 or non-finite: no echo) and optionally intensities.
+using ScanSource = std::function<void(const ScanRequest&, std::vector<float>& ranges_m,
+                                      std::vector<float>& intensities)>;
+
+/// Faults an emulator can inject on demand.
+enum class Fault {
+  CloseConnection,  ///< drop the client's connection now
+  Stall,            ///< send no data for the given duration
+  Garbage,          ///< write random bytes into the stream once
+  CorruptChecksum,  ///< corrupt the next data telegram (bad XOR in CoLa B, bad byte in CoLa A)
+};
+
+struct Lms151EmulatorConfig {
+  std::string bind_address = "127.0.0.1";
+  int port = 0;  ///< 0: any free port
+  std::uint32_t serial_number = 0x0114097A;
+  std::uint32_t password = sick::kAuthorizedClientPassword;
+  std::chrono::milliseconds ready_delay{100};  ///< LMCstartmeas until STlms reports 7
+  double max_range_m = 20.0;                   ///< LMS151: 50 m at 10% reflectivity; 20 m typical here
+};
+
+/// An LMS151 on TCP: accepts CoLa A and CoLa B on its port and answers each request in its own
+/// dialect, runs the start-up sequence as the device does (refusing a bad password and
+/// unauthorised writes with sFA), and streams sSN LMDscandata at the configured frequency from
+/// the scan source once measurement runs and the stream is enabled. One client at a time.
+class Lms151Emulator {
+ public:
+  Lms151Emulator(Lms151EmulatorConfig config, ScanSource source);
+  ~Lms151Emulator();
+  Lms151Emulator(const Lms151Emulator&) = delete;
+  Lms151Emulator& operator=(const Lms151Emulator&) = delete;
+
+  /// Starts listening and serving in a thread; returns the port.
+  int start();
+  void stop();
+  int port() const { return port_; }
+  void injectFault(Fault fault, std::chrono::milliseconds duration = std::chrono::milliseconds(0));
+
+  std::uint64_t scansSent() const { return scans_sent_; }
+  std::uint64_t connections() const { return connections_; }
+  bool streaming() const { return streaming_; }
+
+ private:
+  void serve();
+  struct Session;
+  void runSession(Session& s);
+
+  Lms151EmulatorConfig config_;
+  ScanSource source_;
+  std::unique_ptr<class TcpListenerHolder> listener_;
+  std::thread thread_;
+  std::atomic<bool> stopping_{false};
+  std::atomic<int> port_{0};
+  std::atomic<std::uint64_t> scans_sent_{0};
+  std::atomic<std::uint64_t> connections_{0};
+  std::atomic<bool> streaming_{false};
+  std::mutex fault_mutex_;
+  std::vector<std::pair<Fault, std::chrono::milliseconds>> faults_;
+  std::chrono::steady_clock::time_point started_;
+};
+
+}  // namespace agv::devices::emulators

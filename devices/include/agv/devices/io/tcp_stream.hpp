@@ -1,0 +1,52 @@
+#pragma once
+
+#include <atomic>
+#include <chrono>
+#include <memory>
+#include <string>
+
+#include "agv/devices/io/byte_stream.hpp"
+
+namespace agv::devices::io {
+
+/// A TCP connection over POSIX sockets with poll() timeouts (no Asio: 0.2 s per TU).
+class TcpStream final : public ByteStream {
+ public:
+  /// Connects to host:port; throws DeviceError naming the address if that fails in time.
+  static std::unique_ptr<TcpStream> connect(const std::string& host, int port,
+                                            std::chrono::milliseconds timeout);
+  /// Takes ownership of a connected socket.
+  TcpStream(int fd, std::string peer);
+  ~TcpStream() override;
+  TcpStream(const TcpStream&) = delete;
+  TcpStream& operator=(const TcpStream&) = delete;
+
+  ReadResult readSome(std::span<std::uint8_t> out, std::chrono::milliseconds timeout) override;
+  void writeAll(std::span<const std::uint8_t> bytes, std::chrono::milliseconds timeout) override;
+  void close() override;
+  std::string describe() const override { return "tcp://" + peer_; }
+
+ private:
+  std::atomic<int> fd_;
+  std::string peer_;
+};
+
+/// A listening TCP socket for emulators. Port 0 picks a free port.
+class TcpListener {
+ public:
+  TcpListener(const std::string& bind_address, int port);
+  ~TcpListener();
+  TcpListener(const TcpListener&) = delete;
+  TcpListener& operator=(const TcpListener&) = delete;
+
+  int port() const { return port_; }
+  /// Waits up to `timeout` for a client; nullptr on timeout or after close().
+  std::unique_ptr<TcpStream> accept(std::chrono::milliseconds timeout);
+  void close();
+
+ private:
+  std::atomic<int> fd_;
+  int port_ = 0;
+};
+
+}  // namespace agv::devices::io

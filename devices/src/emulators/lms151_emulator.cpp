@@ -1,0 +1,338 @@
+#include "agv/devices/emulators/lms151_emulator.hpp"
+
+#include <cmath>
+#include <numbers>
+
+#include "agv/devices/io/tcp_stream.hpp"
+#include "agv/devices/sick/lms_scan.hpp"
+
+namespace agv::devices::emulators {
+
+using namespace agv::devices::sick;
+using Clock = std::chrono::steady_clock;
+using std::chrono::milliseconds;
+
+class TcpListenerHolder {
+ public:
+  TcpListenerHolder(const std::string& bind, int port) : listener(bind, port) {}
+  io::TcpListener listener;
+};
+
+namespace {
+
+constexpr std::uint16_t kErrMethodAccessDenied = 1;
+constexpr std::uint16_t kErrMethodUnknown = 2;
+constexpr std::uint16_t kErrVariableUnknown = 3;
+constexpr std::uint16_t kErrWriteAccessDenied = 10;
+constexpr std::uint16_t kErrUnknownColaCommand = 12;
+constexpr std::uint16_t kErrEventUnknown = 15;
+constexpr std::uint16_t kErrInvalidData = 5;
+
+bool supported(const ScanConfig& c, std::uint8_t& error) {
+  const bool freq_ok = c.frequency == 2500 || c.frequency == 5000;
+  const bool res_ok = c.resolution == 2500 || c.resolution == 5000;
+  if (!freq_ok) {
+    error = 1;
+  } else if (!res_ok) {
+    error = 2;
+  } else if (c.frequency == 5000 && c.resolution == 2500) {
+    error = 3;  // 50 Hz needs 0.5 deg
+  } else if (c.sectors != 1 || c.start_angle < kLms1xxStartAngle || c.stop_angle > kLms1xxStopAngle ||
+             c.start_angle >= c.stop_angle) {
+    error = 4;
+  } else {
+    error = 0;
+  }
+  return error == 0;
+}
+
+}  // namespace
+
+struct Lms151Emulator::Session {
+  std::unique_ptr<io::TcpStream> stream;
+  SopasFramer framer;
+  int access_level = 0;
+  ScanConfig config;
+  ScanDataConfig content;
+  bool measuring = false;
+  Clock::time_point ready_at{};
+  bool running = false;  // after sMN Run
+  bool streaming = false;
+  Dialect stream_dialect = Dialect::ColaA;
+  Clock::time_point next_scan{};
+  std::uint16_t telegram_counter = 0;
+  std::uint16_t scan_counter = 0;
+  Clock::time_point stall_until{};
+  bool corrupt_next = false;
+  bool poll_pending = false;
+  Dialect poll_dialect = Dialect::ColaA;
+};
+
+Lms151Emulator::Lms151Emulator(Lms151EmulatorConfig config, ScanSource source)
+    : config_(std::move(config)), source_(std::move(source)) {}
+
+Lms151Emulator::~Lms151Emulator() { stop(); }
+
+int Lms151Emulator::start() {
+  listener_ = std::make_unique<TcpListenerHolder>(config_.bind_address, config_.port);
+  port_ = listener_->listener.port();
+  started_ = Clock::now();
+  stopping_ = false;
+  thread_ = std::thread([this] { serve(); });
+  return port_;
+}
+
+void Lms151Emulator::stop() {
+  stopping_ = true;
+  if (thread_.joinable()) thread_.join();
+  if (listener_) listener_->listener.close();
+}
+
+void Lms151Emulator::injectFault(Fault fault, milliseconds duration) {
+  std::lock_guard lock(fault_mutex_);
+  faults_.emplace_back(fault, duration);
+}
+
+void Lms151Emulator::serve() {
+  while (!stopping_) {
+    auto client = listener_->listener.accept(milliseconds(50));
+    if (!client) continue;
+    ++connections_;
+    Session s;
+    s.stream = std::move(client);
+    try {
+      runSession(s);
+    } catch (const io::DeviceError&) {
+      // the client went away; wait for the next one
+    }
+    streaming_ = false;
+    s.stream->close();
+  }
+}
+
+void Lms151Emulator::runSession(Session& s) {
+  std::uint8_t buf[4096];
+  std::uint64_t garbage_seed = 0x9E3779B97F4A7C15ULL;
+  while (!stopping_) {
+    // Faults requested from outside.
+    {
+      std::lock_guard lock(fault_mutex_);
+      for (const auto& [fault, duration] : faults_) {
+        switch (fault) {
+          case Fault::CloseConnection:
+            faults_.clear();
+            return;
+          case Fault::Stall:
+            s.stall_until = Clock::now() + duration;
+            break;
+          case Fault::Garbage: {
+            std::vector<std::uint8_t> junk(37);
+            for (auto& b : junk) {
+              garbage_seed = garbage_seed * 6364136223846793005ULL + 1442695040888963407ULL;
+              b = static_cast<std::uint8_t>(garbage_seed >> 56);
+              if (b == 0x02) b = 0x55;  // junk that never looks like a frame start
+            }
+            s.stream->writeAll(junk, milliseconds(500));
+            break;
+          }
+          case Fault::CorruptChecksum:
+            s.corrupt_next = true;
+            break;
+        }
+      }
+      faults_.clear();
+    }
+    const auto now = Clock::now();
+    const bool stalled = now < s.stall_until;
+    if (!stalled) {
+      const io::ReadResult r = s.stream->readSome(buf, milliseconds(2));
+      if (r.status == io::ReadStatus::Closed) return;
+      if (r.status == io::ReadStatus::Ok) s.framer.feed(std::span(buf, r.bytes));
+    } else {
+      std::this_thread::sleep_for(milliseconds(2));
+      continue;
+    }
+    while (auto req = s.framer.next()) {
+      const Dialect d = req->dialect;
+      auto send = [&](Telegram t) {
+        t.dialect = d;
+        s.stream->writeAll(encodeFrame(t), milliseconds(500));
+      };
+      const std::string& type = req->type;
+      const std::string& name = req->name;
+      std::string error;
+      if (type == "sMN" && name == "SetAccessMode") {
+        std::uint8_t level = 0;
+        std::uint32_t password = 0;
+        bool ok = false;
+        if (d == Dialect::ColaB) {
+          BinaryReader r(req->args);
+          ok = r.u8(level) && r.u32(password);
+        } else {
+          AsciiReader r(req->args);
+          ok = r.u8(level) && r.u32(password);
+        }
+        if (!ok) {
+          send(errorReply(d, kErrInvalidData));
+          continue;
+        }
+        const bool granted = level == 3 && password == config_.password;
+        s.access_level = granted ? 3 : 0;
+        if (granted) s.measuring = false;  // logging in stops measurement
+        send(replyCode(d, "sAN", name, granted ? 1 : 0));
+      } else if (type == "sWN" && name == "EIHstCola") {
+        send(reply(d, "sWA", name));
+      } else if (type == "sRN" && name == "SCdevicestate") {
+        send(replyCode(d, "sRA", name, s.access_level == 3 ? 0 : 1));
+      } else if (type == "sRN" && name == "FirmwareVersion") {
+        Telegram t;
+        t.type = "sRA";
+        t.name = name;
+        if (d == Dialect::ColaB) {
+          BinaryWriter w;
+          w.string16("agvd-emu 1.0");
+          t.args = w.bytes();
+        } else {
+          AsciiWriter w;
+          w.string16("agvd-emu 1.0");
+          t.args = w.bytes();
+        }
+        send(t);
+      } else if (type == "sRN" && name == "LMPscancfg") {
+        send(scanConfigReply(d, s.config));
+      } else if (type == "sMN" && name == "mLMPsetscancfg") {
+        if (s.access_level < 3) {
+          send(errorReply(d, kErrMethodAccessDenied));
+          continue;
+        }
+        const auto wanted = parseSetScanConfigRequest(*req, error);
+        if (!wanted) {
+          send(errorReply(d, kErrInvalidData));
+          continue;
+        }
+        ScanConfigReply rep;
+        if (supported(*wanted, rep.error)) s.config = *wanted;
+        rep.applied = s.config;
+        send(setScanConfigReply(d, rep));
+      } else if (type == "sWN" && name == "LMDscandatacfg") {
+        if (s.access_level < 3) {
+          send(errorReply(d, kErrWriteAccessDenied));
+          continue;
+        }
+        const auto content = parseScanDataConfigRequest(*req, error);
+        if (!content) {
+          send(errorReply(d, kErrInvalidData));
+          continue;
+        }
+        s.content = *content;
+        send(reply(d, "sWA", name));
+      } else if (type == "sMN" && name == "LMCstartmeas") {
+        if (s.access_level < 3) {
+          send(errorReply(d, kErrMethodAccessDenied));
+          continue;
+        }
+        s.measuring = true;
+        s.ready_at = Clock::now() + config_.ready_delay;
+        send(replyCode(d, "sAN", name, 0));
+      } else if (type == "sMN" && name == "LMCstopmeas") {
+        s.measuring = false;
+        send(replyCode(d, "sAN", name, 0));
+      } else if (type == "sRN" && name == "STlms") {
+        LmsStatus st = LmsStatus::Idle;
+        if (s.measuring) st = Clock::now() >= s.ready_at ? LmsStatus::Measurement : LmsStatus::InPreparation;
+        send(statusReply(d, st));
+      } else if (type == "sMN" && name == "Run") {
+        s.access_level = 0;
+        s.running = true;
+        send(replyCode(d, "sAN", name, 1));
+      } else if (type == "sEN" && name == "LMDscandata") {
+        std::uint8_t on = 0;
+        bool ok = false;
+        if (d == Dialect::ColaB) {
+          BinaryReader r(req->args);
+          ok = r.u8(on);
+        } else {
+          AsciiReader r(req->args);
+          ok = r.u8(on);
+        }
+        if (!ok) {
+          send(errorReply(d, kErrInvalidData));
+          continue;
+        }
+        s.streaming = on != 0;
+        s.stream_dialect = d;
+        s.next_scan = Clock::now();
+        streaming_ = s.streaming;
+        send(replyCode(d, "sEA", name, on));
+      } else if (type == "sRN" && name == "LMDscandata") {
+        s.poll_dialect = d;
+        s.poll_pending = true;  // answered below with the next scan, as sRA
+      } else if (type == "sRN" || type == "sWN") {
+        send(errorReply(d, kErrVariableUnknown));
+      } else if (type == "sMN") {
+        send(errorReply(d, kErrMethodUnknown));
+      } else if (type == "sEN") {
+        send(errorReply(d, kErrEventUnknown));
+      } else {
+        send(errorReply(d, kErrUnknownColaCommand));
+      }
+    }
+    // Stream scans when measuring, logged out (Run) and the event is registered.
+    const auto t_now = Clock::now();
+    const bool stream_due = s.streaming && s.measuring && t_now >= s.ready_at && t_now >= s.next_scan;
+    if (stream_due || s.poll_pending) {
+      const double period_s = 100.0 / s.config.frequency;
+      const auto beams = static_cast<std::size_t>((s.config.stop_angle - s.config.start_angle) / s.config.resolution) + 1;
+      ScanRequest request;
+      request.time_s = std::chrono::duration<double>(t_now - started_).count();
+      request.angle_min_rad = (s.config.start_angle / 10000.0 - 90.0) * std::numbers::pi / 180.0;
+      request.angle_increment_rad = s.config.resolution / 10000.0 * std::numbers::pi / 180.0;
+      request.beams = beams;
+      std::vector<float> ranges(beams, 0.0f), intensities;
+      if (source_) source_(request, ranges, intensities);
+      ScanData data;
+      data.serial_number = config_.serial_number;
+      data.telegram_counter = ++s.telegram_counter;
+      data.scan_counter = ++s.scan_counter;
+      data.time_since_startup_us = static_cast<std::uint32_t>(request.time_s * 1e6);
+      data.time_of_transmission_us = data.time_since_startup_us + 3000;
+      data.scan_frequency = s.config.frequency;
+      data.measurement_frequency = 360;
+      ScanChannel dist{"DIST1", 1.0f, 0.0f, s.config.start_angle, static_cast<std::uint16_t>(s.config.resolution), {}};
+      dist.values.reserve(beams);
+      for (float r : ranges) {
+        const bool echo = std::isfinite(r) && r > 0.0f && r <= config_.max_range_m;
+        dist.values.push_back(echo ? static_cast<std::uint16_t>(std::lround(std::min(r * 1000.0f, 65535.0f))) : 0);
+      }
+      data.channels16.push_back(std::move(dist));
+      if (s.content.remission) {
+        ScanChannel rssi{"RSSI1", 1.0f, 0.0f, s.config.start_angle, static_cast<std::uint16_t>(s.config.resolution), {}};
+        for (std::size_t i = 0; i < beams; ++i) {
+          const float v = i < intensities.size() ? intensities[i] : (data.channels16[0].values[i] ? 200.0f : 0.0f);
+          rssi.values.push_back(static_cast<std::uint16_t>(std::clamp(v, 0.0f, 255.0f)));
+        }
+        data.channels8.push_back(std::move(rssi));
+      }
+      if (s.content.time) data.time = ScanTime{};
+      const bool polled = !stream_due;
+      const Dialect out_dialect = polled ? s.poll_dialect : s.stream_dialect;
+      s.poll_pending = false;
+      auto frame = encodeFrame(makeScanTelegram(data, out_dialect, polled ? "sRA" : "sSN"));
+      if (s.corrupt_next) {
+        s.corrupt_next = false;
+        if (out_dialect == Dialect::ColaB) {
+          frame.back() ^= 0x5A;
+        } else {
+          frame[frame.size() / 2] = 0x01;
+        }
+      }
+      s.stream->writeAll(frame, milliseconds(500));
+      ++scans_sent_;
+      if (polled) continue;
+      s.next_scan += std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(period_s));
+      if (s.next_scan < t_now) s.next_scan = t_now;  // do not burst after a stall
+    }
+  }
+}
+
+}  // namespace agv::devices::emulators
