@@ -22,7 +22,10 @@ endif()
 
 # Transports and drivers (POSIX sockets and termios; no Asio).
 agv_add_library(agv_devices
+  src/emulators/fault.cpp
   src/emulators/lms151_emulator.cpp
+  src/emulators/nav200_emulator.cpp
+  src/nav200/nav200_driver.cpp
   src/io/endpoint.cpp
   src/io/memory_stream.cpp
   src/io/serial_stream.cpp

@@ -38,6 +38,7 @@ add_executable(devices_tests
   devices/lms151_driver_test.cpp
   devices/lms_scan_test.cpp
   devices/nav200_codec_test.cpp
+  devices/nav200_driver_test.cpp
   devices/sopas_test.cpp
 )
 target_link_libraries(devices_tests PRIVATE agv_devices agv_device_codecs agv_capture Catch2::Catch2WithMain agv_warnings agv_options)

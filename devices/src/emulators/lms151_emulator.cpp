@@ -12,12 +12,6 @@ using namespace agv::devices::sick;
 using Clock = std::chrono::steady_clock;
 using std::chrono::milliseconds;
 
-class TcpListenerHolder {
- public:
-  TcpListenerHolder(const std::string& bind, int port) : listener(bind, port) {}
-  io::TcpListener listener;
-};
-
 namespace {
 
 constexpr std::uint16_t kErrMethodAccessDenied = 1;
@@ -48,8 +42,11 @@ bool supported(const ScanConfig& c, std::uint8_t& error) {
 
 }  // namespace
 
-struct Lms151Emulator::Session {
-  std::unique_ptr<io::TcpStream> stream;
+namespace {
+
+/// The state of one client's connection, as the device keeps it.
+struct Session {
+  io::ByteStream* stream = nullptr;
   SopasFramer framer;
   int access_level = 0;
   ScanConfig config;
@@ -68,79 +65,43 @@ struct Lms151Emulator::Session {
   Dialect poll_dialect = Dialect::ColaA;
 };
 
+}  // namespace
+
 Lms151Emulator::Lms151Emulator(Lms151EmulatorConfig config, ScanSource source)
     : config_(std::move(config)), source_(std::move(source)) {}
 
 Lms151Emulator::~Lms151Emulator() { stop(); }
 
 int Lms151Emulator::start() {
-  listener_ = std::make_unique<TcpListenerHolder>(config_.bind_address, config_.port);
-  port_ = listener_->listener.port();
+  listener_ = std::make_unique<io::TcpListener>(config_.bind_address, config_.port);
+  port_ = listener_->port();
   started_ = Clock::now();
-  stopping_ = false;
-  thread_ = std::thread([this] { serve(); });
+  host_.start([this](milliseconds timeout) -> std::unique_ptr<io::ByteStream> { return listener_->accept(timeout); },
+              [this](io::ByteStream& stream) {
+                runSession(stream);
+                streaming_ = false;
+              });
   return port_;
 }
 
 void Lms151Emulator::stop() {
-  stopping_ = true;
-  if (thread_.joinable()) thread_.join();
-  if (listener_) listener_->listener.close();
+  host_.stop();
+  if (listener_) listener_->close();
 }
 
-void Lms151Emulator::injectFault(Fault fault, milliseconds duration) {
-  std::lock_guard lock(fault_mutex_);
-  faults_.emplace_back(fault, duration);
-}
-
-void Lms151Emulator::serve() {
-  while (!stopping_) {
-    auto client = listener_->listener.accept(milliseconds(50));
-    if (!client) continue;
-    ++connections_;
-    Session s;
-    s.stream = std::move(client);
-    try {
-      runSession(s);
-    } catch (const io::DeviceError&) {
-      // the client went away; wait for the next one
-    }
-    streaming_ = false;
-    s.stream->close();
-  }
-}
-
-void Lms151Emulator::runSession(Session& s) {
+void Lms151Emulator::runSession(io::ByteStream& stream) {
+  Session s;
+  s.stream = &stream;
   std::uint8_t buf[4096];
   std::uint64_t garbage_seed = 0x9E3779B97F4A7C15ULL;
-  while (!stopping_) {
-    // Faults requested from outside.
-    {
-      std::lock_guard lock(fault_mutex_);
-      for (const auto& [fault, duration] : faults_) {
-        switch (fault) {
-          case Fault::CloseConnection:
-            faults_.clear();
-            return;
-          case Fault::Stall:
-            s.stall_until = Clock::now() + duration;
-            break;
-          case Fault::Garbage: {
-            std::vector<std::uint8_t> junk(37);
-            for (auto& b : junk) {
-              garbage_seed = garbage_seed * 6364136223846793005ULL + 1442695040888963407ULL;
-              b = static_cast<std::uint8_t>(garbage_seed >> 56);
-              if (b == 0x02) b = 0x55;  // junk that never looks like a frame start
-            }
-            s.stream->writeAll(junk, milliseconds(500));
-            break;
-          }
-          case Fault::CorruptChecksum:
-            s.corrupt_next = true;
-            break;
-        }
+  while (!host_.stopping()) {
+    for (const auto& [fault, duration] : host_.takeFaults()) {
+      switch (fault) {
+        case Fault::CloseConnection: return;
+        case Fault::Stall: s.stall_until = Clock::now() + duration; break;
+        case Fault::Garbage: s.stream->writeAll(EmulatorHost::garbage(37, garbage_seed), milliseconds(500)); break;
+        case Fault::CorruptChecksum: s.corrupt_next = true; break;
       }
-      faults_.clear();
     }
     const auto now = Clock::now();
     const bool stalled = now < s.stall_until;

@@ -10,6 +10,8 @@
 #include <thread>
 #include <vector>
 
+#include "agv/devices/emulators/fault.hpp"
+#include "agv/devices/io/tcp_stream.hpp"
 #include "agv/devices/sick/lms151_protocol.hpp"
 
 namespace agv::devices::emulators {
@@ -26,14 +28,6 @@ struct ScanRequest {
 /// Fills one range per beam in metres (<= 0 or non-finite: no echo) and optionally intensities.
 using ScanSource = std::function<void(const ScanRequest&, std::vector<float>& ranges_m,
                                       std::vector<float>& intensities)>;
-
-/// Faults an emulator can inject on demand.
-enum class Fault {
-  CloseConnection,  ///< drop the client's connection now
-  Stall,            ///< send no data for the given duration
-  Garbage,          ///< write random bytes into the stream once
-  CorruptChecksum,  ///< corrupt the next data telegram (bad XOR in CoLa B, bad byte in CoLa A)
-};
 
 struct Lms151EmulatorConfig {
   std::string bind_address = "127.0.0.1";
@@ -59,28 +53,24 @@ class Lms151Emulator {
   int start();
   void stop();
   int port() const { return port_; }
-  void injectFault(Fault fault, std::chrono::milliseconds duration = std::chrono::milliseconds(0));
+  void injectFault(Fault fault, std::chrono::milliseconds duration = std::chrono::milliseconds(0)) {
+    host_.inject(fault, duration);
+  }
 
   std::uint64_t scansSent() const { return scans_sent_; }
-  std::uint64_t connections() const { return connections_; }
+  std::uint64_t connections() const { return host_.connections(); }
   bool streaming() const { return streaming_; }
 
  private:
-  void serve();
-  struct Session;
-  void runSession(Session& s);
+  void runSession(io::ByteStream& stream);
 
   Lms151EmulatorConfig config_;
   ScanSource source_;
-  std::unique_ptr<class TcpListenerHolder> listener_;
-  std::thread thread_;
-  std::atomic<bool> stopping_{false};
+  std::unique_ptr<io::TcpListener> listener_;
+  EmulatorHost host_;
   std::atomic<int> port_{0};
   std::atomic<std::uint64_t> scans_sent_{0};
-  std::atomic<std::uint64_t> connections_{0};
   std::atomic<bool> streaming_{false};
-  std::mutex fault_mutex_;
-  std::vector<std::pair<Fault, std::chrono::milliseconds>> faults_;
   std::chrono::steady_clock::time_point started_;
 };
 
