@@ -35,6 +35,7 @@ add_test(NAME "layering: planner depends on std only"
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/tools/check_layering.sh ${PROJECT_SOURCE_DIR})
 
 add_executable(devices_tests
+  devices/io_test.cpp
   devices/lms151_driver_test.cpp
   devices/lms_scan_test.cpp
   devices/nav200_codec_test.cpp
