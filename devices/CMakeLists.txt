@@ -4,6 +4,7 @@ agv_add_library(agv_device_codecs
   src/sick/lms151_protocol.cpp
   src/sick/lms_scan.cpp
   src/sick/sopas.cpp
+  src/motor/motor_codec.cpp
   src/nav200/nav200_codec.cpp
 )
 
@@ -24,7 +25,9 @@ endif()
 agv_add_library(agv_devices
   src/emulators/fault.cpp
   src/emulators/lms151_emulator.cpp
+  src/emulators/motor_emulator.cpp
   src/emulators/nav200_emulator.cpp
+  src/motor/motor_driver.cpp
   src/nav200/nav200_driver.cpp
   src/io/endpoint.cpp
   src/io/memory_stream.cpp
@@ -36,3 +39,6 @@ agv_add_library(agv_devices
 find_package(Threads REQUIRED)
 target_link_libraries(agv_devices PUBLIC agv_device_codecs Threads::Threads)
 target_link_libraries(agv_devices PRIVATE util)  # openpty
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(MODBUS REQUIRED IMPORTED_TARGET libmodbus)
+target_link_libraries(agv_devices PRIVATE PkgConfig::MODBUS)

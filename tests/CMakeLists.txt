@@ -38,6 +38,7 @@ add_executable(devices_tests
   devices/io_test.cpp
   devices/lms151_driver_test.cpp
   devices/lms_scan_test.cpp
+  devices/motor_driver_test.cpp
   devices/nav200_codec_test.cpp
   devices/nav200_driver_test.cpp
   devices/sopas_test.cpp

@@ -120,6 +120,12 @@ void SerialStream::writeAll(std::span<const std::uint8_t> bytes, std::chrono::mi
 }
 
 PtyPair openPty() {
+  std::string path;
+  const int master = openPtyMaster(path);
+  return {std::make_unique<PtyMaster>(master, path), path};
+}
+
+int openPtyMaster(std::string& slave_path) {
   int master = -1, slave = -1;
   char name[256] = {0};
   if (::openpty(&master, &slave, name, nullptr, nullptr) != 0) {
@@ -132,7 +138,8 @@ PtyPair openPty() {
   ::tcsetattr(slave, TCSANOW, &tio);
   ::fcntl(master, F_SETFD, FD_CLOEXEC);
   ::close(slave);  // the driver opens it by path; the master keeps the pair alive
-  return {std::make_unique<PtyMaster>(master, name), name};
+  slave_path = name;
+  return master;
 }
 
 }  // namespace agv::devices::io

@@ -35,5 +35,8 @@ struct PtyPair {
   std::string slave_path;
 };
 PtyPair openPty();
+/// The same as a raw master file descriptor (the caller closes it), for code that drives the
+/// line itself (the libmodbus RTU emulator).
+int openPtyMaster(std::string& slave_path);
 
 }  // namespace agv::devices::io
