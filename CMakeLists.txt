@@ -19,7 +19,8 @@ option(AGV_WARNINGS_AS_ERRORS "Treat compiler warnings as errors" ${PROJECT_IS_T
 set(AGV_SANITIZE "" CACHE STRING "Sanitizers to build with: empty, address,undefined or thread")
 option(AGV_ENABLE_CCACHE "Use ccache when it is installed" ON)
 option(AGV_BUILD_TESTS "Build the Catch2 test executables" ON)
-option(AGV_BUILD_TOOLS "Build the command-line tools (agv-plan)" ON)
+option(AGV_BUILD_TOOLS "Build the command-line tools (agv-plan, agv-devtool)" ON)
+option(AGV_BUILD_FUZZERS "Build the libFuzzer targets (needs clang)" OFF)
 
 include(cmake/AgvOptions.cmake)
 
@@ -29,4 +30,8 @@ add_subdirectory(devices)
 if(AGV_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
+endif()
+
+if(AGV_BUILD_FUZZERS)
+  add_subdirectory(tests/fuzz)
 endif()

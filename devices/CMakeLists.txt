@@ -8,18 +8,6 @@ agv_add_library(agv_device_codecs
   src/nav200/nav200_codec.cpp
 )
 
-if(AGV_BUILD_TOOLS)
-  find_package(nlohmann_json 3 REQUIRED)
-  # Reading the JSON packet captures of shared/data/sick (tools and tests only: the libraries
-  # carry no JSON).
-  add_library(agv_capture STATIC tools/capture_file.cpp)
-  target_include_directories(agv_capture PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/tools)
-  target_link_libraries(agv_capture PRIVATE nlohmann_json::nlohmann_json agv_warnings agv_options)
-
-  add_executable(agv-devtool tools/agv_devtool.cpp)
-  target_link_libraries(agv-devtool PRIVATE agv_device_codecs agv_capture nlohmann_json::nlohmann_json
-                                            agv_warnings agv_options)
-endif()
 
 # Transports and drivers (POSIX sockets and termios; no Asio).
 agv_add_library(agv_devices
@@ -42,3 +30,16 @@ target_link_libraries(agv_devices PRIVATE util)  # openpty
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(MODBUS REQUIRED IMPORTED_TARGET libmodbus)
 target_link_libraries(agv_devices PRIVATE PkgConfig::MODBUS)
+
+if(AGV_BUILD_TOOLS)
+  find_package(nlohmann_json 3 REQUIRED)
+  # Reading the JSON packet captures of shared/data/sick (tools and tests only: the libraries
+  # carry no JSON).
+  add_library(agv_capture STATIC tools/capture_file.cpp)
+  target_include_directories(agv_capture PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/tools)
+  target_link_libraries(agv_capture PRIVATE nlohmann_json::nlohmann_json agv_warnings agv_options)
+
+  add_executable(agv-devtool tools/agv_devtool.cpp)
+  target_link_libraries(agv-devtool PRIVATE agv_devices agv_device_codecs agv_capture nlohmann_json::nlohmann_json
+                                            agv_warnings agv_options)
+endif()

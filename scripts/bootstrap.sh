@@ -4,11 +4,13 @@
 set -euo pipefail
 
 PACKAGES=(
-  build-essential cmake ninja-build ccache pkg-config   # toolchain
+  build-essential cmake ninja-build ccache pkgconf      # toolchain
   catch2                                                 # unit tests (Catch2 2.x)
   libeigen3-dev                                          # planner geometry, localization
   nlohmann-json3-dev                                     # JSON in tools and tests (captures)
   zlib1g-dev                                             # PNG output of agv-plan show
+  libmodbus-dev                                          # motor board: Modbus RTU/TCP
+  clang libclang-rt-14-dev                               # libFuzzer targets of the wire decoders
 )
 
 missing=()

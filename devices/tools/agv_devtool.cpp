@@ -2,10 +2,27 @@
 // packet capture (the JSON format of shared/data/sick) and prints one JSON object per telegram.
 
 #include <cstdio>
+#include <atomic>
+#include <cmath>
+#include <filesystem>
+#include <limits>
+#include <map>
+#include <set>
+#include <fstream>
 #include <iostream>
 #include <nlohmann/json.hpp>
 #include <string>
 
+#include <csignal>
+#include <thread>
+
+#include "agv/devices/emulators/lms151_emulator.hpp"
+#include "agv/devices/emulators/motor_emulator.hpp"
+#include "agv/devices/emulators/nav200_emulator.hpp"
+#include "agv/devices/io/endpoint.hpp"
+#include "agv/devices/motor/motor_driver.hpp"
+#include "agv/devices/nav200/nav200_driver.hpp"
+#include "agv/devices/sick/lms151_driver.hpp"
 #include "agv/devices/sick/lms_scan.hpp"
 #include "agv/devices/sick/sopas.hpp"
 #include "capture_file.hpp"
@@ -18,13 +35,25 @@ using json = nlohmann::ordered_json;
 constexpr const char* kUsage = R"(agv-devtool: device protocol tool of agvd
 
 Usage:
-  agv-devtool sopas-decode FILE   decode every SOPAS telegram (CoLa A or B) of a packet capture
+  agv-devtool sopas-decode FILE          decode every SOPAS telegram (CoLa A or B) of a packet capture
+  agv-devtool capture-extract FILE DIR   write each payload of a capture to DIR/NNNN.bin (fuzz seeds)
+  agv-devtool probe URI lms151|nav200|motor [--count N] [--dialect A|B] [--timeout S]
+                                         talk to a device (or an emulator), print what it reads
+  agv-devtool emulate lms151|nav200|motor [--listen URI]
+                                         run a standalone emulator until interrupted
+                                         (URI tcp://HOST:PORT, or pty for nav200 and motor)
 
 FILE is a JSON array of packets whose elements carry _source.layers.tcp["tcp.payload"] as
 colon-separated hex (the format of shared/data/sick). One JSON object per telegram is printed on
 its own line: {"dialect":"A"|"B","type":"sSN","name":"LMDscandata",...}, with "scan" for scan
 data; a telegram that cannot be decoded prints {"error":"...","offset":N} and decoding goes on.
 Exit status: 0 all decoded, 1 some telegrams had errors, 2 bad usage or unreadable file.
+
+probe prints one JSON object per reading (a scan, a pose, the motor feedback) and exits 1 if the
+device gave no reading within the timeout (default 5 s). emulate prints one JSON line with the
+address it serves ({"emulate":"lms151","listen":"tcp://127.0.0.1:2111"}) and then serves: the
+LMS151 sees a round room of 5 m radius, the NAV200 stands at (1, 2) heading 0, the motor board
+turns its simulated wheels.
 )";
 
 std::string hex(std::span<const std::uint8_t> bytes) {
@@ -124,6 +153,183 @@ int sopasDecode(const std::string& file) {
   return errors == 0 ? 0 : 1;
 }
 
+int captureExtract(const std::string& file, const std::string& dir) {
+  const auto packets = agv::devices::tools::loadCapture(file);
+  std::filesystem::create_directories(dir);
+  for (const auto& p : packets) {
+    char name[32];
+    std::snprintf(name, sizeof name, "%04zu.bin", p.index);
+    std::ofstream out(std::filesystem::path(dir) / name, std::ios::binary);
+    out.write(reinterpret_cast<const char*>(p.bytes.data()), static_cast<std::streamsize>(p.bytes.size()));
+    if (!out) throw std::runtime_error(dir + "/" + name + ": write failed");
+  }
+  std::cout << json{{"command", "capture-extract"}, {"payloads", packets.size()}, {"dir", dir}}.dump() << '\n';
+  return 0;
+}
+
+struct UsageError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+/// --key value options after the positional arguments.
+std::map<std::string, std::string> options(int argc, char** argv, int first, const std::set<std::string>& known) {
+  std::map<std::string, std::string> out;
+  for (int i = first; i < argc; ++i) {
+    std::string a = argv[i];
+    if (a.rfind("--", 0) != 0) throw UsageError("unexpected argument '" + a + "'");
+    a = a.substr(2);
+    if (known.count(a) == 0) throw UsageError("unknown option --" + a);
+    if (i + 1 >= argc) throw UsageError("option --" + a + " needs a value");
+    out[a] = argv[++i];
+  }
+  return out;
+}
+
+long number(const std::map<std::string, std::string>& o, const std::string& key, long fallback, long min, long max) {
+  const auto it = o.find(key);
+  if (it == o.end()) return fallback;
+  char* end = nullptr;
+  const long v = std::strtol(it->second.c_str(), &end, 10);
+  if (it->second.empty() || *end != '\0' || v < min || v > max) {
+    throw UsageError("--" + key + " must be an integer in " + std::to_string(min) + ".." + std::to_string(max));
+  }
+  return v;
+}
+
+int probe(int argc, char** argv) {
+  if (argc < 4) throw UsageError("probe takes URI and a device kind (lms151, nav200, motor)");
+  const std::string uri = argv[2], kind = argv[3];
+  const auto o = options(argc, argv, 4, {"count", "dialect", "timeout"});
+  const long count = number(o, "count", 5, 1, 1000000);
+  const auto timeout = std::chrono::seconds(number(o, "timeout", 5, 1, 3600));
+  agv::devices::io::parseEndpoint(uri);  // a bad URI is a usage error, said before anything else
+  const auto deadline = std::chrono::steady_clock::now() + timeout;
+  long got = 0;
+  std::string last_error;
+  if (kind == "lms151") {
+    agv::devices::sick::Lms151Config c;
+    c.endpoint = uri;
+    const std::string dialect = o.count("dialect") ? o.at("dialect") : "A";
+    if (dialect != "A" && dialect != "B") throw UsageError("--dialect must be A or B");
+    c.dialect = dialect == "A" ? Dialect::ColaA : Dialect::ColaB;
+    agv::devices::sick::Lms151Driver d(c);
+    while (got < count && std::chrono::steady_clock::now() < deadline) {
+      const auto s = d.poll(std::chrono::milliseconds(100));
+      if (!s) continue;
+      ++got;
+      float lo = std::numeric_limits<float>::infinity(), hi = 0;
+      std::size_t echoes = 0;
+      for (float r : s->ranges_m) {
+        if (!std::isfinite(r)) continue;
+        ++echoes;
+        lo = std::min(lo, r);
+        hi = std::max(hi, r);
+      }
+      std::cout << json{{"device", "lms151"}, {"scanCounter", s->scan_counter}, {"beams", s->ranges_m.size()},
+                        {"echoes", echoes}, {"minRangeM", echoes ? lo : 0.0f}, {"maxRangeM", hi},
+                        {"angleMinDeg", s->angle_min_rad * 180 / 3.141592653589793},
+                        {"scanPeriodS", s->scan_period_s}, {"link", std::string(agv::devices::toString(d.state()))}}
+                       .dump()
+                << std::endl;
+    }
+    last_error = d.lastError();
+    d.shutdown();
+  } else if (kind == "nav200") {
+    agv::devices::nav200::Nav200Config c;
+    c.endpoint = uri;
+    agv::devices::nav200::Nav200Driver d(c);
+    while (got < count && std::chrono::steady_clock::now() < deadline) {
+      const auto p = d.poll(std::chrono::milliseconds(200));
+      if (!p) continue;
+      ++got;
+      std::cout << json{{"device", "nav200"}, {"xM", p->x_m}, {"yM", p->y_m}, {"headingRad", p->heading_rad},
+                        {"quality", p->quality}, {"reflectors", p->reflectors}, {"valid", p->valid}}
+                       .dump()
+                << std::endl;
+    }
+    last_error = d.lastError();
+  } else if (kind == "motor") {
+    agv::devices::motor::MotorConfig c;
+    c.endpoint = uri;
+    agv::devices::motor::MotorDriver d(c);
+    while (got < count && std::chrono::steady_clock::now() < deadline) {
+      const auto m = d.poll();
+      if (!m) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(100));
+        continue;
+      }
+      ++got;
+      std::cout << json{{"device", "motor"}, {"leftSpeedMS", m->left_speed_m_s}, {"rightSpeedMS", m->right_speed_m_s},
+                        {"leftCounts", m->left_counts}, {"rightCounts", m->right_counts}, {"faults", m->faults},
+                        {"enabled", m->enabled}, {"watchdogTripped", m->watchdog_tripped}}
+                       .dump()
+                << std::endl;
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    }
+    last_error = d.lastError();
+    d.shutdown();
+  } else {
+    throw UsageError("unknown device kind '" + kind + "' (expected lms151, nav200 or motor)");
+  }
+  if (got < count) {
+    std::cerr << "agv-devtool: error: " << got << " of " << count << " readings from " << uri << " within "
+              << timeout.count() << " s" << (last_error.empty() ? "" : ": " + last_error) << '\n';
+    return 1;
+  }
+  return 0;
+}
+
+std::atomic<bool> g_stop{false};
+
+int emulate(int argc, char** argv) {
+  if (argc < 3) throw UsageError("emulate takes a device kind (lms151, nav200, motor)");
+  const std::string kind = argv[2];
+  const auto o = options(argc, argv, 3, {"listen"});
+  const std::string listen = o.count("listen") ? o.at("listen") : "tcp://127.0.0.1:0";
+  std::signal(SIGINT, [](int) { g_stop = true; });
+  std::signal(SIGTERM, [](int) { g_stop = true; });
+  std::string host = "127.0.0.1";
+  int port = 0;
+  const bool pty = listen == "pty";
+  if (!pty) {
+    if (listen.rfind("tcp://", 0) != 0) throw UsageError("--listen must be tcp://HOST:PORT or pty");
+    const std::string rest = listen.substr(6);
+    const auto colon = rest.rfind(':');
+    if (colon == std::string::npos) throw UsageError("--listen must be tcp://HOST:PORT or pty");
+    host = rest.substr(0, colon);
+    char* end = nullptr;
+    port = static_cast<int>(std::strtol(rest.c_str() + colon + 1, &end, 10));
+    if (*end != '\0' || port < 0 || port > 65535) throw UsageError("--listen port must be 0..65535");
+  }
+  using namespace agv::devices::emulators;
+  std::string address;
+  std::unique_ptr<Lms151Emulator> lms;
+  std::unique_ptr<Nav200Emulator> nav;
+  std::unique_ptr<MotorEmulator> motor;
+  if (kind == "lms151") {
+    if (pty) throw UsageError("the LMS151 speaks TCP only");
+    Lms151EmulatorConfig c;
+    c.bind_address = host;
+    c.port = port;
+    lms = std::make_unique<Lms151Emulator>(c, [](const ScanRequest& r, std::vector<float>& ranges, std::vector<float>&) {
+      std::fill(ranges.begin(), ranges.begin() + static_cast<std::ptrdiff_t>(r.beams), 5.0f);
+    });
+    address = "tcp://" + host + ":" + std::to_string(lms->start());
+  } else if (kind == "nav200") {
+    nav = std::make_unique<Nav200Emulator>(Nav200EmulatorConfig{}, [](double) { return PoseSample{1.0, 2.0, 0.0, 6}; });
+    address = pty ? "serial://" + nav->startPty() : "tcp://" + host + ":" + std::to_string(nav->startTcp(host, port));
+  } else if (kind == "motor") {
+    motor = std::make_unique<MotorEmulator>();
+    address = pty ? "serial://" + motor->startRtuPty() + "?baud=115200&parity=none"
+                  : "tcp://" + host + ":" + std::to_string(motor->startTcp(host, port));
+  } else {
+    throw UsageError("unknown device kind '" + kind + "' (expected lms151, nav200 or motor)");
+  }
+  std::cout << json{{"emulate", kind}, {"listen", address}}.dump() << std::endl;
+  while (!g_stop) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -140,7 +346,18 @@ int main(int argc, char** argv) {
       }
       return sopasDecode(argv[2]);
     }
+    if (command == "probe") return probe(argc, argv);
+    if (command == "emulate") return emulate(argc, argv);
+    if (command == "capture-extract") {
+      if (argc != 4) {
+        std::cerr << "agv-devtool: error: capture-extract takes FILE and DIR\n";
+        return 2;
+      }
+      return captureExtract(argv[2], argv[3]);
+    }
     std::cerr << "agv-devtool: error: unknown subcommand '" << command << "' (run 'agv-devtool --help')\n";
+  } catch (const UsageError& e) {
+    std::cerr << "agv-devtool: error: " << e.what() << " (run 'agv-devtool --help')\n";
   } catch (const std::exception& e) {
     std::cerr << "agv-devtool: error: " << e.what() << '\n';
   }

@@ -41,5 +41,37 @@ check "missing file" "[[ $? -eq 2 ]] && grep -q 'cannot open' '$tmp/none.err'"
 "$tool" frobnicate >/dev/null 2>&1
 check "unknown subcommand" "[[ $? -eq 2 ]]"
 
+# emulate + probe: each device over its transport, as a user would check a wiring.
+emulate() {  # emulate KIND LISTEN: starts an emulator in the background, sets $address
+  "$tool" emulate "$1" --listen "$2" >"$tmp/emu-$1.out" 2>&1 &
+  pids+=($!)
+  for _ in $(seq 50); do
+    address=$(grep -o '"listen":"[^"]*"' "$tmp/emu-$1.out" | cut -d'"' -f4)
+    [[ -n $address ]] && return 0
+    sleep 0.1
+  done
+  return 1
+}
+pids=()
+trap 'kill "${pids[@]}" 2>/dev/null; rm -rf "$tmp"' EXIT
+emulate lms151 tcp://127.0.0.1:0
+for dialect in A B; do
+  "$tool" probe "$address" lms151 --count 3 --dialect $dialect >"$tmp/probe-lms-$dialect.jsonl"
+  check "probe lms151 CoLa $dialect" "[[ $? -eq 0 && \$(grep -c '\"beams\":1081' '$tmp/probe-lms-$dialect.jsonl') -eq 3 ]]"
+done
+emulate nav200 pty
+"$tool" probe "$address" nav200 --count 2 >"$tmp/probe-nav.jsonl"
+check "probe nav200 over a pty" "[[ $? -eq 0 ]] && grep -q '\"valid\":true' '$tmp/probe-nav.jsonl'"
+emulate motor pty
+"$tool" probe "$address" motor --count 2 >"$tmp/probe-motor-rtu.jsonl"
+check "probe motor over Modbus RTU" "[[ $? -eq 0 ]] && grep -q '\"enabled\":true' '$tmp/probe-motor-rtu.jsonl'"
+emulate motor tcp://127.0.0.1:0
+"$tool" probe "$address" motor --count 1 >"$tmp/probe-motor-tcp.jsonl"
+check "probe motor over Modbus TCP" "[[ $? -eq 0 ]] && grep -q '\"faults\":\[\]' '$tmp/probe-motor-tcp.jsonl'"
+"$tool" probe tcp://127.0.0.1:1 nav200 --count 1 --timeout 1 2>"$tmp/probe-none.err"
+check "probe of nothing: status 1 with the reason" "[[ $? -eq 1 ]] && grep -q 'cannot connect' '$tmp/probe-none.err'"
+"$tool" probe tcp://127.0.0.1:1 laser 2>/dev/null
+check "unknown device kind" "[[ $? -eq 2 ]]"
+
 echo "$passes passed, $failures failed"
 ((failures == 0))

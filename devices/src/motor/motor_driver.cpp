@@ -106,7 +106,7 @@ std::optional<MotorState> MotorDriver::poll() {
   const double sign_right = config_.geometry.right_inverted ? -1.0 : 1.0;
   MotorState s;
   s.left_speed_m_s = speedForRpm(f.speed_left_decirpm / 10.0, config_.geometry);
-  s.right_speed_m_s = sign_right * speedForRpm(f.speed_right_decirpm / 10.0, config_.geometry);
+  s.right_speed_m_s = sign_right * speedForRpm(f.speed_right_decirpm / 10.0, config_.geometry) + 0.0;  // no -0
   s.left_counts = f.counts_left;
   s.right_counts = static_cast<std::int32_t>(sign_right * f.counts_right);
   if (!have_origin_) {
