@@ -2,6 +2,8 @@
 // and the RMS CoLa A session, re-encoding byte for byte, and CoLa A re-encodings of the binary scans.
 #include "agv/devices/sick/lms_scan.hpp"
 
+#include "agv/devices/sick/lms151_protocol.hpp"
+
 #include <catch2/catch.hpp>
 #include <filesystem>
 
@@ -209,4 +211,72 @@ TEST_CASE("truncated or padded scans are refused, never crash", "[devices][lms]"
   DecodeError error;
   CHECK_FALSE(decodeScanData(other, error).has_value());
   CHECK_THAT(error.message, Catch::Contains("not an LMDscandata"));
+}
+
+TEST_CASE("the recorded handshake replies decode with their parsers", "[devices][lms][recording]") {
+  std::size_t checked = 0;
+  for (const char* file : {"20210302_lms111.pcapng.json", "20221018_rms_1xxx_ascii_rms2_objects.pcapng.json"}) {
+    const auto packets = agv::devices::tools::loadCapture(kSick / file);
+    for (const auto& p : packets) {
+      const FrameResult r = decodeFrame(p.bytes);
+      REQUIRE(r.status == FrameStatus::Ok);
+      const Telegram& t = r.telegram;
+      std::string error;
+      INFO(file << " packet " << p.index << " " << t.type << " " << t.name);
+      if (t.type == "sAN" && (t.name == "SetAccessMode" || t.name == "Run")) {
+        CHECK(parseResultCode(t, error) == 1u);
+        ++checked;
+      } else if (t.type == "sAN" && t.name == "LMCstartmeas") {
+        CHECK(parseResultCode(t, error) == 0u);
+        ++checked;
+      } else if (t.type == "sRA" && t.name == "SCdevicestate") {
+        const auto v = parseDeviceState(t, error);
+        REQUIRE(v.has_value());
+        CHECK(*v <= 3);
+        ++checked;
+      } else if (t.type == "sRA" && (t.name == "FirmwareVersion" || t.name == "LocationName")) {
+        const auto v = parseStringVariable(t, t.name.c_str(), error);
+        REQUIRE(v.has_value());
+        CHECK_FALSE(v->empty());
+        ++checked;
+      } else if (t.type == "sRA" && (t.name == "ODoprh" || t.name == "ODpwrc")) {
+        CHECK(parseU32Variable(t, t.name.c_str(), error).has_value());
+        ++checked;
+      } else if (t.type == "sRA" && t.name == "LMPoutputRange") {
+        const auto range = parseOutputRange(t, error);
+        REQUIRE(range.has_value());
+        CHECK(range->resolution == 5000);
+        CHECK(range->start_angle == -449997);
+        CHECK(range->stop_angle == 2249997);
+        ++checked;
+      } else if (t.type == "sEA" && t.name == "LMDscandata") {
+        CHECK(parseResultCode(t, error) == 1u);
+        ++checked;
+      }
+    }
+  }
+  CHECK(checked >= 14);
+}
+
+TEST_CASE("STlms reports decode in full", "[devices][lms]") {
+  const std::vector<std::uint8_t> frame = text("\x02sRA STlms 7 0 8 00:34:19 A 01.01.1970 0 0 0\x03");
+  const FrameResult r = decodeFrame(frame);
+  REQUIRE(r.status == FrameStatus::Ok);
+  std::string error;
+  const auto report = parseStatusReport(r.telegram, error);
+  INFO(error);
+  REQUIRE(report.has_value());
+  CHECK(report->status == LmsStatus::Measurement);
+  CHECK_FALSE(report->temperature_out_of_range);
+  CHECK(report->time == "00:34:19");
+  CHECK(report->date == "01.01.1970");
+  for (Dialect d : {Dialect::ColaA, Dialect::ColaB}) {
+    const auto again = parseStatusReport(statusReply(d, LmsStatus::Ready), error);
+    REQUIRE(again.has_value());
+    CHECK(again->status == LmsStatus::Ready);
+  }
+  Telegram refused = errorReply(Dialect::ColaA, 4);
+  refused.name = "";
+  CHECK_FALSE(parseStatusReport(refused, error).has_value());
+  CHECK_THAT(error, Catch::Contains("Sopas_Error_LOCALCONDITIONFAILED"));
 }

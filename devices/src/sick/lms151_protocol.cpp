@@ -145,6 +145,9 @@ Telegram stopMeasurement(Dialect d) { return make(d, "sMN", "LMCstopmeas"); }
 Telegram readStatus(Dialect d) { return make(d, "sRN", "STlms"); }
 Telegram run(Dialect d) { return make(d, "sMN", "Run"); }
 Telegram readScan(Dialect d) { return make(d, "sRN", "LMDscandata"); }
+Telegram readVariable(Dialect d, const std::string& name) { return make(d, "sRN", name); }
+Telegram saveToEeprom(Dialect d) { return make(d, "sMN", "mEEwriteall"); }
+Telegram standby(Dialect d) { return make(d, "sMN", "LMCstandby"); }
 Telegram enableScanStream(Dialect d, bool on) {
   return make(d, "sEN", "LMDscandata", args(d, [&](auto& w, auto) { w.u8(on ? 1 : 0); }));
 }
@@ -210,6 +213,66 @@ std::optional<LmsStatus> parseStatus(const Telegram& t, std::string& error) {
     return std::nullopt;
   }
   return static_cast<LmsStatus>(status);
+}
+
+std::optional<StatusReport> parseStatusReport(const Telegram& t, std::string& error) {
+  if (!expect(t, "sRA", "STlms", error)) return std::nullopt;
+  StatusReport r;
+  std::uint16_t status = 0;
+  std::uint8_t temperature = 0;
+  std::uint32_t leds[3] = {};
+  if (!read(t, error, [&](auto& rd) {
+        return rd.u16(status) && rd.u8(temperature) && rd.string16(r.time) && rd.string16(r.date) &&
+               rd.u32(leds[0]) && rd.u32(leds[1]) && rd.u32(leds[2]);
+      })) {
+    return std::nullopt;
+  }
+  r.status = static_cast<LmsStatus>(status);
+  r.temperature_out_of_range = temperature != 0;
+  return r;
+}
+
+std::optional<OutputRange> parseOutputRange(const Telegram& t, std::string& error) {
+  if (!expect(t, "sRA", "LMPoutputRange", error)) return std::nullopt;
+  OutputRange r;
+  if (!read(t, error, [&](auto& rd) {
+        if (!(rd.u16(r.sectors) && r.sectors >= 1)) return false;
+        for (std::uint16_t i = 0; i < r.sectors; ++i) {
+          std::uint32_t res = 0;
+          std::int32_t start = 0, stop = 0;
+          if (!(rd.u32(res) && rd.i32(start) && rd.i32(stop))) return false;
+          if (i == 0) {
+            r.resolution = res;
+            r.start_angle = start;
+            r.stop_angle = stop;
+          }
+        }
+        return true;
+      })) {
+    return std::nullopt;
+  }
+  return r;
+}
+
+std::optional<std::uint8_t> parseDeviceState(const Telegram& t, std::string& error) {
+  if (!expect(t, "sRA", "SCdevicestate", error)) return std::nullopt;
+  std::uint8_t v = 0;
+  if (!read(t, error, [&](auto& rd) { return rd.u8(v); })) return std::nullopt;
+  return v;
+}
+
+std::optional<std::string> parseStringVariable(const Telegram& t, const char* name, std::string& error) {
+  if (!expect(t, "sRA", name, error)) return std::nullopt;
+  std::string v;
+  if (!read(t, error, [&](auto& rd) { return rd.string16(v); })) return std::nullopt;
+  return v;
+}
+
+std::optional<std::uint32_t> parseU32Variable(const Telegram& t, const char* name, std::string& error) {
+  if (!expect(t, "sRA", name, error)) return std::nullopt;
+  std::uint32_t v = 0;
+  if (!read(t, error, [&](auto& rd) { return rd.u32(v); })) return std::nullopt;
+  return v;
 }
 
 std::optional<std::uint32_t> parseResultCode(const Telegram& t, std::string& error) {

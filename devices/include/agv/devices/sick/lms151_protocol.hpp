@@ -55,6 +55,9 @@ Telegram readStatus(Dialect d);
 Telegram run(Dialect d);
 Telegram enableScanStream(Dialect d, bool on);
 Telegram readScan(Dialect d);
+Telegram readVariable(Dialect d, const std::string& name);  ///< sRN NAME
+Telegram saveToEeprom(Dialect d);                           ///< sMN mEEwriteall
+Telegram standby(Dialect d);                                ///< sMN LMCstandby
 
 /// A reply to mLMPsetscancfg: an error code (0 ok, 1 invalid frequency, 2 invalid resolution,
 /// 3 invalid combination, 4 invalid scan area, 5 other) and the values actually applied.
@@ -68,6 +71,30 @@ std::optional<ScanConfig> parseScanConfig(const Telegram& t, std::string& error)
 std::optional<ScanConfig> parseSetScanConfigRequest(const Telegram& t, std::string& error);
 std::optional<ScanDataConfig> parseScanDataConfigRequest(const Telegram& t, std::string& error);
 std::optional<LmsStatus> parseStatus(const Telegram& t, std::string& error);  ///< sRA STlms
+
+/// Every field of sRA STlms: status, temperature flag, time and date strings, three LED words.
+struct StatusReport {
+  LmsStatus status = LmsStatus::Undefined;
+  bool temperature_out_of_range = false;
+  std::string time;  ///< "HH:MM:SS"
+  std::string date;  ///< "DD.MM.YYYY"
+};
+std::optional<StatusReport> parseStatusReport(const Telegram& t, std::string& error);
+
+/// sRA LMPoutputRange: sectors, then resolution, start and stop angle of the first (1/10000 deg).
+struct OutputRange {
+  std::uint16_t sectors = 1;
+  std::uint32_t resolution = 0;
+  std::int32_t start_angle = 0;
+  std::int32_t stop_angle = 0;
+};
+std::optional<OutputRange> parseOutputRange(const Telegram& t, std::string& error);
+/// sRA SCdevicestate: 0 busy, 1 ready, 2 error, 3 standby.
+std::optional<std::uint8_t> parseDeviceState(const Telegram& t, std::string& error);
+/// A variable holding one length-prefixed string: FirmwareVersion, LocationName, DeviceIdent.
+std::optional<std::string> parseStringVariable(const Telegram& t, const char* name, std::string& error);
+/// A variable holding one UInt32: ODoprh (operating hours x 0.1 h), ODpwrc (power-on count).
+std::optional<std::uint32_t> parseU32Variable(const Telegram& t, const char* name, std::string& error);
 /// The first argument of a method reply as a number (sAN SetAccessMode 1, sAN LMCstartmeas 0, ...).
 std::optional<std::uint32_t> parseResultCode(const Telegram& t, std::string& error);
 std::string describeScanConfigError(std::uint8_t code);
