@@ -6,12 +6,16 @@ agv_add_library(agv_planner
   src/dstar_lite.cpp
   src/grid_graph.cpp
   src/inflation.cpp
+  src/localization.cpp
   src/map_generator.cpp
   src/map_io.cpp
   src/occupancy_grid.cpp
   src/planner.cpp
   src/scenario_runner.cpp
 )
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+target_link_libraries(agv_planner PUBLIC Eigen3::Eigen)
 
 if(AGV_BUILD_TOOLS)
   find_package(ZLIB REQUIRED)

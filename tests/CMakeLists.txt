@@ -11,6 +11,7 @@ add_executable(planner_tests
   planner/grid_graph_test.cpp
   planner/indexed_heap_test.cpp
   planner/inflation_test.cpp
+  planner/localization_test.cpp
   planner/map_io_test.cpp
   planner/movingai_benchmark_test.cpp
   planner/occupancy_grid_test.cpp
