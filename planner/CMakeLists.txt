@@ -11,6 +11,7 @@ agv_add_library(agv_planner
   src/map_io.cpp
   src/occupancy_grid.cpp
   src/planner.cpp
+  src/scan_mapper.cpp
   src/scenario_runner.cpp
 )
 

@@ -17,6 +17,7 @@ add_executable(planner_tests
   planner/occupancy_grid_test.cpp
   planner/planner_test.cpp
   planner/planner_property_test.cpp
+  planner/scan_mapper_test.cpp
   planner/scenario_runner_test.cpp
 )
 target_link_libraries(planner_tests PRIVATE agv_planner Catch2::Catch2WithMain agv_warnings agv_options)

@@ -1,0 +1,63 @@
+#pragma once
+
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include "agv/planner/inflation.hpp"
+#include "agv/planner/localization.hpp"
+#include "agv/planner/occupancy_grid.hpp"
+
+namespace agv::planner {
+
+struct ScanMapperOptions {
+  double max_range_m = 20.0;  ///< a beam without echo clears up to here
+  double min_range_m = 0.05;  ///< closer echoes are ignored (the vehicle itself)
+  /// Where the scanner sits on the vehicle (vehicle frame) and which way it looks.
+  double mount_x_m = 0.0;
+  double mount_y_m = 0.0;
+  double mount_yaw_rad = 0.0;
+  InflationOptions inflation;
+};
+
+/// Adds what the laser scanner sees to the map the planner searches.
+///
+/// Each beam is traced through the grid (an exact cell traversal, Amanatides & Woo): the cells it
+/// passes are free, the cell of its echo is lethal. Obstacles of the static map are never cleared;
+/// sensed obstacles are cleared again when beams pass through them, so an obstacle that moved away
+/// stops blocking. Within one scan a hit wins over a pass, so beams grazing an obstacle's cell do
+/// not erase it. The inflated cost grid is then updated for the changed region only, and the cells
+/// whose inflated cost changed are returned, ready for Planner::updateCells. Not thread-safe.
+class ScanMapper {
+ public:
+  ScanMapper(const OccupancyGrid& static_map, const ScanMapperOptions& options = {});
+
+  /// Integrates one scan taken with the vehicle at `vehicle_pose`. Ranges in metres, angles in
+  /// the scanner frame (x ahead, counter-clockwise); a non-finite range is a beam without echo.
+  std::vector<CellChange> integrate(const Pose2& vehicle_pose, std::span<const float> ranges_m,
+                                    double angle_min_rad, double angle_increment_rad);
+
+  /// Obstacles known now: the static map plus what was sensed (lethal, free, unknown).
+  const OccupancyGrid& obstacles() const { return base_; }
+  /// The inflated cost grid the planner searches.
+  const OccupancyGrid& costs() const { return inflated_; }
+  /// Cells of the base layer the last scan changed.
+  std::size_t lastChangedCells() const { return last_changed_; }
+  const Inflator& inflator() const { return inflator_; }
+
+ private:
+  template <typename Visit>
+  void trace(double x0, double y0, double x1, double y1, Visit visit) const;
+
+  ScanMapperOptions options_;
+  OccupancyGrid static_;
+  OccupancyGrid base_;
+  OccupancyGrid inflated_;
+  Inflator inflator_;
+  std::vector<std::uint32_t> hit_stamp_;
+  std::vector<std::uint32_t> free_stamp_;
+  std::uint32_t scan_ = 0;
+  std::size_t last_changed_ = 0;
+};
+
+}  // namespace agv::planner

@@ -1,0 +1,113 @@
+#include "agv/planner/scan_mapper.hpp"
+
+#include <catch2/catch.hpp>
+#include <cmath>
+#include <numbers>
+
+#include "agv/planner/dstar_lite.hpp"
+
+using namespace agv::planner;
+
+namespace {
+
+/// A synthetic scan: 181 beams over -90..90 deg; `wall_x` is a wall across the view at that
+/// distance ahead (beams that would pass it end there), no echo otherwise.
+std::vector<float> wallScan(double wall_x, double half_width) {
+  std::vector<float> ranges(181, std::numeric_limits<float>::infinity());
+  for (int i = 0; i < 181; ++i) {
+    const double a = (i - 90) * std::numbers::pi / 180.0;
+    if (std::cos(a) <= 1e-6) continue;
+    const double r = wall_x / std::cos(a);
+    if (std::abs(r * std::sin(a)) <= half_width) ranges[static_cast<std::size_t>(i)] = static_cast<float>(r);
+  }
+  return ranges;
+}
+
+constexpr double kMin = -std::numbers::pi / 2, kInc = std::numbers::pi / 180.0;
+
+}  // namespace
+
+TEST_CASE("a sensed wall becomes lethal, its surroundings costlier; the change goes to the planner",
+          "[planner][mapper]") {
+  OccupancyGrid map(100, 60, 0.1);  // 10 x 6 m of 10 cm cells, origin (0, 0)
+  ScanMapperOptions o;
+  o.max_range_m = 8.0;
+  o.inflation.inscribed_radius_m = 0.2;
+  o.inflation.inflation_radius_m = 0.6;
+  ScanMapper mapper(map, o);
+  const Pose2 pose{1.0, 3.0, 0.0};  // looking along +x
+  const auto changes = mapper.integrate(pose, wallScan(4.0, 1.0), kMin, kInc);
+  REQUIRE_FALSE(changes.empty());
+  const Cell wall = *mapper.obstacles().worldToCell({5.0 + 0.05, 3.0});
+  CHECK(mapper.obstacles().cost(wall) == kLethalCost);
+  CHECK(mapper.costs().cost(wall) == kLethalCost);
+  const Cell near = *mapper.obstacles().worldToCell({4.85, 3.0});
+  CHECK(mapper.costs().cost(near) >= kInscribedCost);  // 0.2 m: within the inscribed radius
+  const Cell graded = *mapper.obstacles().worldToCell({4.65, 3.0});
+  CHECK(mapper.costs().cost(graded) > kFreeCost);  // darker near the obstacle
+  CHECK(mapper.costs().cost(graded) < kInscribedCost);
+  const Cell behind_vehicle = *mapper.obstacles().worldToCell({0.5, 3.0});
+  CHECK(mapper.costs().cost(behind_vehicle) == kFreeCost);
+  // The changes are exactly the cells whose planner cost changed.
+  for (const CellChange& c : changes) CHECK(mapper.costs().cost(c.cell) == c.cost);
+  // The same scan again changes nothing: nothing is handed to the planner.
+  CHECK(mapper.integrate(pose, wallScan(4.0, 1.0), kMin, kInc).empty());
+  CHECK(mapper.lastChangedCells() == 0);
+
+  // The planner re-plans around it from the changes alone.
+  DStarLite planner(map);
+  planner.setGoal(*map.worldToCell({8.0, 3.0}));
+  planner.setStart(*map.worldToCell({1.0, 3.0}));
+  const PlanResult before = planner.plan();
+  REQUIRE(before.found());
+  planner.updateCells(changes);
+  const PlanResult after = planner.plan();
+  REQUIRE(after.found());
+  CHECK(after.cost > before.cost);
+  for (const Cell c : after.path) CHECK(mapper.costs().cost(c) < kInscribedCost);
+}
+
+TEST_CASE("an obstacle that moves away is cleared; the static map never is", "[planner][mapper]") {
+  OccupancyGrid map(80, 40, 0.1);
+  for (int y = 0; y < 40; ++y) map.setCost({70, y}, kLethalCost);  // a static wall at x = 7.0..7.1 m
+  ScanMapperOptions o;
+  o.max_range_m = 10.0;
+  ScanMapper mapper(map, o);
+  const Pose2 pose{1.0, 2.0, 0.0};
+  mapper.integrate(pose, wallScan(2.0, 0.5), kMin, kInc);  // a person 2 m ahead
+  const Cell person = *map.worldToCell({3.05, 2.0});
+  REQUIRE(mapper.obstacles().cost(person) == kLethalCost);
+  // The person walked off: the beams now reach the static wall 6 m ahead.
+  const auto changes = mapper.integrate(pose, wallScan(6.0, 3.0), kMin, kInc);
+  CHECK(mapper.obstacles().cost(person) == kFreeCost);
+  CHECK_FALSE(changes.empty());
+  CHECK(mapper.obstacles().cost({70, 20}) == kLethalCost);
+  // Beams without echo pass the static wall's cells? They cannot clear them.
+  mapper.integrate(pose, std::vector<float>(181, std::numeric_limits<float>::infinity()), kMin, kInc);
+  CHECK(mapper.obstacles().cost({70, 20}) == kLethalCost);
+}
+
+TEST_CASE("unknown cells become known as the scanner sees them", "[planner][mapper]") {
+  OccupancyGrid map(50, 50, 0.1, {}, kUnknownCost);
+  ScanMapperOptions o;
+  o.max_range_m = 3.0;
+  o.inflation.inflation_radius_m = 0.3;
+  ScanMapper mapper(map, o);
+  mapper.integrate({2.5, 2.5, 0.0}, wallScan(1.0, 0.2), kMin, kInc);
+  CHECK(mapper.obstacles().cost(*map.worldToCell({3.0, 2.5})) == kFreeCost);    // seen through
+  CHECK(mapper.obstacles().cost(*map.worldToCell({3.55, 2.5})) == kLethalCost); // the hit
+  CHECK(mapper.obstacles().cost(*map.worldToCell({1.0, 2.5})) == kUnknownCost); // behind: not seen
+}
+
+TEST_CASE("the scanner mount offset and beams leaving the map", "[planner][mapper]") {
+  OccupancyGrid map(40, 40, 0.1);
+  ScanMapperOptions o;
+  o.mount_x_m = 0.5;             // half a metre ahead of the vehicle's centre
+  o.mount_yaw_rad = std::numbers::pi;  // looking backwards
+  ScanMapper mapper(map, o);
+  // Vehicle at (2, 2) heading +x; the scanner at (2.5, 2) looking along -x sees a wall 1 m away.
+  mapper.integrate({2.0, 2.0, 0.0}, wallScan(1.0, 0.3), kMin, kInc);
+  CHECK(mapper.obstacles().cost(*map.worldToCell({1.45, 2.0})) == kLethalCost);
+  // Beams far beyond the map end at its border without harm.
+  CHECK_NOTHROW(mapper.integrate({0.05, 0.05, 0.0}, std::vector<float>(181, 100.0f), kMin, kInc));
+}
