@@ -10,6 +10,7 @@ agv_add_library(agv_planner
   src/map_generator.cpp
   src/map_io.cpp
   src/occupancy_grid.cpp
+  src/path_follower.cpp
   src/planner.cpp
   src/scan_mapper.cpp
   src/scenario_runner.cpp

@@ -16,6 +16,7 @@ add_executable(planner_tests
   planner/movingai_benchmark_test.cpp
   planner/occupancy_grid_test.cpp
   planner/planner_test.cpp
+  planner/path_follower_test.cpp
   planner/planner_property_test.cpp
   planner/scan_mapper_test.cpp
   planner/scenario_runner_test.cpp

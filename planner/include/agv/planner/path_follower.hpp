@@ -1,0 +1,88 @@
+#pragma once
+
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "agv/planner/localization.hpp"
+#include "agv/planner/occupancy_grid.hpp"
+
+namespace agv::planner {
+
+/// Turns a grid path (cell centres) into a path a vehicle can drive: collinear points dropped,
+/// corners rounded with arcs of up to `corner_radius_m` (less where segments are short), sampled
+/// every `spacing_m`. The first and last points are kept exactly.
+std::vector<Point2> smoothPath(const std::vector<Point2>& cell_path, double corner_radius_m = 0.5,
+                               double spacing_m = 0.05);
+
+/// Distance from `p` to the polyline, and the arc length of the closest point along it.
+struct PathProjection {
+  double distance_m = 0.0;
+  double along_m = 0.0;
+  std::size_t segment = 0;
+};
+PathProjection projectOnPath(const std::vector<Point2>& path, Point2 p, std::size_t hint = 0,
+                             std::size_t window = 0);
+
+struct FollowerOptions {
+  double max_speed_m_s = 1.0;
+  double max_accel_m_s2 = 0.5;
+  double max_decel_m_s2 = 0.8;
+  double max_yaw_rate_rad_s = 1.2;
+  double max_lateral_accel_m_s2 = 0.6;  ///< slows down in curves: v <= sqrt(a / curvature)
+  double lookahead_min_m = 0.3;
+  double lookahead_time_s = 0.4;  ///< lookahead = max(min, v * time)
+  double goal_tolerance_m = 0.03;
+  double heading_tolerance_rad = 0.05;
+  double rotate_in_place_rad = 0.7;  ///< a heading error above this: turn on the spot first
+  double slow_distance_m = 1.5;      ///< obstacles nearer than this ahead slow the vehicle
+  double stop_distance_m = 0.4;      ///< ... and nearer than this stop it (emergency stop)
+  double wheel_base_m = 0.5;
+};
+
+/// What the follower asks of the drive.
+struct DriveCommand {
+  double v_m_s = 0.0;
+  double omega_rad_s = 0.0;
+  double left_m_s = 0.0;
+  double right_m_s = 0.0;
+  bool arrived = false;         ///< at the goal within position and heading tolerance
+  bool emergency_stop = false;  ///< an obstacle inside the stop distance ahead
+  double cross_track_m = 0.0;   ///< distance from the path now
+};
+
+/// A pure-pursuit path follower with a speed profile: it accelerates and brakes within limits,
+/// slows before curves and near obstacles, stops at the goal within tolerance and turns to the
+/// goal heading there, and stops at once when an obstacle is inside the safety distance ahead.
+/// Not thread-safe.
+class PathFollower {
+ public:
+  explicit PathFollower(const FollowerOptions& options = {});
+
+  /// A new path (already smooth); `goal_heading` is the heading wanted at the end, if any.
+  void setPath(std::vector<Point2> path, std::optional<double> goal_heading = std::nullopt);
+  /// Keeps the current speed but follows a re-planned path from here.
+  void replacePath(std::vector<Point2> path);
+  bool hasPath() const { return !path_.empty(); }
+  const std::vector<Point2>& path() const { return path_; }
+
+  /// One control step: the pose now, the time since the last step, and the free distance ahead
+  /// along the direction of travel (from the scanner; infinity when clear).
+  DriveCommand update(const Pose2& pose, double dt_s, double obstacle_ahead_m);
+  void stop() { speed_ = 0.0; }
+
+ private:
+  DriveCommand finish(double v, double omega, const Pose2& pose, double dt,
+                      std::optional<double> curvature = std::nullopt);
+
+  FollowerOptions options_;
+  std::vector<Point2> path_;
+  std::vector<double> along_;  ///< arc length at each point
+  std::optional<double> goal_heading_;
+  std::size_t progress_ = 0;  ///< segment index of the last projection
+  double speed_ = 0.0;
+  double omega_ = 0.0;
+  bool final_turn_ = false;
+};
+
+}  // namespace agv::planner

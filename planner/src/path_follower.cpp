@@ -1,0 +1,211 @@
+#include "agv/planner/path_follower.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <numbers>
+
+namespace agv::planner {
+
+namespace {
+
+double dist(Point2 a, Point2 b) { return std::hypot(a.x - b.x, a.y - b.y); }
+
+/// Drops points that lie on the line of their neighbours.
+std::vector<Point2> simplify(const std::vector<Point2>& in) {
+  if (in.size() < 3) return in;
+  std::vector<Point2> out{in.front()};
+  for (std::size_t i = 1; i + 1 < in.size(); ++i) {
+    const Point2 a = out.back(), b = in[i], c = in[i + 1];
+    const double cross = (b.x - a.x) * (c.y - b.y) - (b.y - a.y) * (c.x - b.x);
+    if (std::abs(cross) > 1e-9) out.push_back(b);
+  }
+  out.push_back(in.back());
+  return out;
+}
+
+void sampleLine(Point2 a, Point2 b, double spacing, std::vector<Point2>& out) {
+  const double len = dist(a, b);
+  const int n = std::max(1, static_cast<int>(std::ceil(len / spacing)));
+  for (int k = 1; k <= n; ++k) {
+    const double t = static_cast<double>(k) / n;
+    out.push_back({a.x + t * (b.x - a.x), a.y + t * (b.y - a.y)});
+  }
+}
+
+}  // namespace
+
+std::vector<Point2> smoothPath(const std::vector<Point2>& cell_path, double radius, double spacing) {
+  const std::vector<Point2> pts = simplify(cell_path);
+  if (pts.size() < 2) return pts;
+  std::vector<Point2> out{pts.front()};
+  Point2 cursor = pts.front();
+  for (std::size_t i = 1; i + 1 < pts.size(); ++i) {
+    const Point2 a = pts[i - 1], b = pts[i], c = pts[i + 1];
+    const double l1 = dist(a, b), l2 = dist(b, c);
+    const double ux = (b.x - a.x) / l1, uy = (b.y - a.y) / l1;
+    const double vx = (c.x - b.x) / l2, vy = (c.y - b.y) / l2;
+    const double turn = std::acos(std::clamp(ux * vx + uy * vy, -1.0, 1.0));  // deflection angle
+    // Tangent length for radius r: t = r * tan(turn / 2); at most half of each segment.
+    const double tan_half = std::tan(turn / 2);
+    const double t = std::min({radius * tan_half, 0.5 * l1, 0.5 * l2});
+    const double r = tan_half > 1e-9 ? t / tan_half : 0.0;
+    const Point2 p1{b.x - ux * t, b.y - uy * t}, p2{b.x + vx * t, b.y + vy * t};
+    sampleLine(cursor, p1, spacing, out);
+    if (r > 1e-6) {
+      // The arc from p1 to p2 about the centre at distance r, on the inside of the turn.
+      const double side = (ux * vy - uy * vx) > 0 ? 1.0 : -1.0;
+      const Point2 centre{p1.x - side * uy * r, p1.y + side * ux * r};
+      const double a0 = std::atan2(p1.y - centre.y, p1.x - centre.x);
+      const int n = std::max(1, static_cast<int>(std::ceil(turn * r / spacing)));
+      for (int k = 1; k <= n; ++k) {
+        const double angle = a0 + side * turn * k / n;
+        out.push_back({centre.x + r * std::cos(angle), centre.y + r * std::sin(angle)});
+      }
+    }
+    cursor = p2;
+  }
+  sampleLine(cursor, pts.back(), spacing, out);
+  out.back() = pts.back();
+  return out;
+}
+
+PathProjection projectOnPath(const std::vector<Point2>& path, Point2 p, std::size_t hint, std::size_t window) {
+  PathProjection best{std::numeric_limits<double>::infinity(), 0.0, 0};
+  if (path.empty()) return best;
+  if (path.size() == 1) return {dist(path[0], p), 0.0, 0};
+  const std::size_t first = window == 0 ? 0 : (hint > window ? hint - window : 0);
+  const std::size_t last = window == 0 ? path.size() - 1 : std::min(path.size() - 1, hint + window);
+  double along = 0.0;
+  for (std::size_t i = 0; i < first; ++i) along += dist(path[i], path[i + 1]);
+  for (std::size_t i = first; i < last; ++i) {
+    const Point2 a = path[i], b = path[i + 1];
+    const double len = dist(a, b);
+    double t = 0.0;
+    if (len > 0) t = std::clamp(((p.x - a.x) * (b.x - a.x) + (p.y - a.y) * (b.y - a.y)) / (len * len), 0.0, 1.0);
+    const Point2 q{a.x + t * (b.x - a.x), a.y + t * (b.y - a.y)};
+    const double d = dist(q, p);
+    if (d < best.distance_m) best = {d, along + t * len, i};
+    along += len;
+  }
+  return best;
+}
+
+PathFollower::PathFollower(const FollowerOptions& options) : options_(options) {}
+
+void PathFollower::setPath(std::vector<Point2> path, std::optional<double> goal_heading) {
+  goal_heading_ = goal_heading;
+  final_turn_ = false;
+  replacePath(std::move(path));
+}
+
+void PathFollower::replacePath(std::vector<Point2> path) {
+  path_ = std::move(path);
+  along_.assign(path_.size(), 0.0);
+  for (std::size_t i = 1; i < path_.size(); ++i) along_[i] = along_[i - 1] + dist(path_[i - 1], path_[i]);
+  progress_ = 0;
+  final_turn_ = false;
+}
+
+DriveCommand PathFollower::finish(double v, double omega, const Pose2& pose, double dt,
+                                  std::optional<double> curvature) {
+  // Acceleration limits; on the path the turn rate follows the curvature at the speed reached.
+  const double dv_max = (std::abs(v) > std::abs(speed_) ? options_.max_accel_m_s2 : options_.max_decel_m_s2) * dt;
+  speed_ += std::clamp(v - speed_, -dv_max, dv_max);
+  if (curvature) {
+    omega_ = speed_ * *curvature;
+  } else {
+    const double dw_max = 3.0 * options_.max_yaw_rate_rad_s * dt;
+    omega_ += std::clamp(omega - omega_, -dw_max, dw_max);
+  }
+  omega_ = std::clamp(omega_, -options_.max_yaw_rate_rad_s, options_.max_yaw_rate_rad_s);
+  DriveCommand c;
+  c.v_m_s = speed_;
+  c.omega_rad_s = omega_;
+  c.left_m_s = speed_ - omega_ * options_.wheel_base_m / 2;
+  c.right_m_s = speed_ + omega_ * options_.wheel_base_m / 2;
+  if (!path_.empty()) c.cross_track_m = projectOnPath(path_, {pose.x, pose.y}, progress_, 40).distance_m;
+  return c;
+}
+
+DriveCommand PathFollower::update(const Pose2& pose, double dt, double obstacle_ahead_m) {
+  if (path_.empty()) return finish(0.0, 0.0, pose, dt);
+  const Point2 here{pose.x, pose.y};
+  const PathProjection proj = projectOnPath(path_, here, progress_, 40);
+  progress_ = proj.segment;
+  const double remaining = along_.back() - proj.along_m;
+  const double to_goal = dist(here, path_.back());
+
+  // At the goal: turn to the goal heading, then report arrival.
+  if (final_turn_ || (remaining < options_.goal_tolerance_m && to_goal < options_.goal_tolerance_m * 2)) {
+    final_turn_ = true;
+    speed_ = std::min(speed_, 0.05);
+    const double err = goal_heading_ ? wrapAngle(*goal_heading_ - pose.theta) : 0.0;
+    if (std::abs(err) <= options_.heading_tolerance_rad) {
+      speed_ = 0.0;
+      omega_ = 0.0;
+      DriveCommand c = finish(0.0, 0.0, pose, dt);
+      c.arrived = true;
+      return c;
+    }
+    return finish(0.0, std::clamp(2.0 * err, -options_.max_yaw_rate_rad_s, options_.max_yaw_rate_rad_s), pose, dt);
+  }
+
+  // Lookahead point along the path.
+  const double lookahead = std::max(options_.lookahead_min_m, options_.lookahead_time_s * std::abs(speed_));
+  const double target_along = std::min(along_.back(), proj.along_m + lookahead);
+  std::size_t k = proj.segment;
+  while (k + 1 < path_.size() && along_[k + 1] < target_along) ++k;
+  Point2 target = path_.back();
+  if (k + 1 < path_.size()) {
+    const double seg = along_[k + 1] - along_[k];
+    const double t = seg > 0 ? (target_along - along_[k]) / seg : 0.0;
+    target = {path_[k].x + t * (path_[k + 1].x - path_[k].x), path_[k].y + t * (path_[k + 1].y - path_[k].y)};
+  }
+  const double dx = target.x - pose.x, dy = target.y - pose.y;
+  const double c = std::cos(pose.theta), s = std::sin(pose.theta);
+  const double lx = c * dx + s * dy, ly = -s * dx + c * dy;  // target in the vehicle frame
+  const double heading_err = std::atan2(ly, lx);
+
+  // Far off heading (a new path behind us): turn on the spot first.
+  if (std::abs(heading_err) > options_.rotate_in_place_rad && speed_ < 0.1) {
+    return finish(0.0, std::clamp(2.0 * heading_err, -options_.max_yaw_rate_rad_s, options_.max_yaw_rate_rad_s),
+                  pose, dt);
+  }
+  const double l2 = lx * lx + ly * ly;
+  const double curvature = l2 > 1e-9 ? 2.0 * ly / l2 : 0.0;
+
+  // Speed profile: the limit, curves ahead, the stop at the goal, obstacles ahead.
+  double v = options_.max_speed_m_s;
+  for (std::size_t i = proj.segment + 1; i + 1 < path_.size() && along_[i] < proj.along_m + 1.5; ++i) {
+    const Point2 a = path_[i - 1], b = path_[i], n = path_[i + 1];
+    const double h1 = std::atan2(b.y - a.y, b.x - a.x), h2 = std::atan2(n.y - b.y, n.x - b.x);
+    const double ds = 0.5 * (dist(a, b) + dist(b, n));
+    if (ds > 1e-6) {
+      const double k_here = std::abs(wrapAngle(h2 - h1)) / ds;
+      // Brake in time for the curvature at that distance.
+      const double d_ahead = std::max(0.0, along_[i] - proj.along_m);
+      const double v_curve = std::sqrt(options_.max_lateral_accel_m_s2 / std::max(k_here, 1e-6));
+      v = std::min(v, std::sqrt(v_curve * v_curve + 2.0 * options_.max_decel_m_s2 * d_ahead));
+    }
+  }
+  v = std::min(v, std::sqrt(options_.max_lateral_accel_m_s2 / std::max(std::abs(curvature), 1e-6)));
+  v = std::min(v, std::sqrt(2.0 * options_.max_decel_m_s2 * std::max(0.0, remaining)) + 0.02);
+  if (obstacle_ahead_m < options_.stop_distance_m) {
+    speed_ = 0.0;  // emergency stop: at once
+    omega_ = 0.0;
+    DriveCommand stop = finish(0.0, 0.0, pose, dt);
+    stop.emergency_stop = true;
+    return stop;
+  }
+  if (obstacle_ahead_m < options_.slow_distance_m) {
+    const double room = obstacle_ahead_m - options_.stop_distance_m;
+    v = std::min(v, std::sqrt(2.0 * options_.max_decel_m_s2 * std::max(0.0, room)));
+  }
+  if (options_.max_yaw_rate_rad_s > 0 && std::abs(curvature) > 1e-9) {
+    v = std::min(v, options_.max_yaw_rate_rad_s / std::abs(curvature));
+  }
+  return finish(v, 0.0, pose, dt, curvature);
+}
+
+}  // namespace agv::planner

@@ -1,0 +1,133 @@
+#include "agv/planner/path_follower.hpp"
+
+#include <catch2/catch.hpp>
+#include <cmath>
+#include <numbers>
+
+using namespace agv::planner;
+
+namespace {
+
+/// Drives a unicycle with the follower's commands (perfect wheels) until arrival or `max_s`.
+struct Run {
+  bool arrived = false;
+  double max_cross_track = 0.0;
+  double rms_cross_track = 0.0;
+  double duration = 0.0;
+  double top_speed = 0.0;
+  Pose2 end;
+};
+
+Run drive(PathFollower& f, Pose2 pose, double max_s, double obstacle_ahead = 1e9, double skip_first_s = 0.0) {
+  Run run;
+  const double dt = 0.02;
+  double sum = 0;
+  int n = 0;
+  for (double t = 0; t < max_s; t += dt) {
+    const DriveCommand c = f.update(pose, dt, obstacle_ahead);
+    if (c.arrived) {
+      run.arrived = true;
+      run.duration = t;
+      break;
+    }
+    if (t >= skip_first_s) {
+      run.max_cross_track = std::max(run.max_cross_track, c.cross_track_m);
+      sum += c.cross_track_m * c.cross_track_m;
+      ++n;
+    }
+    run.top_speed = std::max(run.top_speed, c.v_m_s);
+    const double v = 0.5 * (c.left_m_s + c.right_m_s), w = (c.right_m_s - c.left_m_s) / 0.5;
+    pose.x += v * std::cos(pose.theta + 0.5 * w * dt) * dt;
+    pose.y += v * std::sin(pose.theta + 0.5 * w * dt) * dt;
+    pose.theta = wrapAngle(pose.theta + w * dt);
+  }
+  run.rms_cross_track = n ? std::sqrt(sum / n) : 0;
+  run.end = pose;
+  return run;
+}
+
+/// An L-shaped grid path of 0.3 m cells: 5 m east, then 4 m north, with a 45-degree cut.
+std::vector<Point2> gridL() {
+  std::vector<Point2> p;
+  for (int i = 0; i <= 16; ++i) p.push_back({0.15 + 0.3 * i, 0.15});
+  for (int i = 1; i <= 3; ++i) p.push_back({0.15 + 0.3 * (16 + i), 0.15 + 0.3 * i});
+  for (int i = 4; i <= 16; ++i) p.push_back({0.15 + 0.3 * 19, 0.15 + 0.3 * i});
+  return p;
+}
+
+}  // namespace
+
+TEST_CASE("smoothing keeps the ends, rounds corners and samples densely", "[planner][follower]") {
+  const auto raw = gridL();
+  const auto smooth = smoothPath(raw, 0.5, 0.05);
+  REQUIRE(smooth.size() > raw.size());
+  CHECK(smooth.front().x == raw.front().x);
+  CHECK(smooth.back().x == raw.back().x);
+  CHECK(smooth.back().y == raw.back().y);
+  for (std::size_t i = 1; i < smooth.size(); ++i) {
+    CHECK(std::hypot(smooth[i].x - smooth[i - 1].x, smooth[i].y - smooth[i - 1].y) <= 0.051);
+  }
+  // The smoothed path stays close to the grid path (corners cut by at most a few cm).
+  for (const Point2 p : smooth) CHECK(projectOnPath(raw, p).distance_m < 0.06);
+  CHECK(smoothPath({{0, 0}}).size() == 1);
+}
+
+TEST_CASE("the follower tracks the planned path within 5 cm at 1 m/s", "[planner][follower]") {
+  FollowerOptions o;
+  o.max_speed_m_s = 1.0;
+  PathFollower f(o);
+  f.setPath(smoothPath(gridL()), std::numbers::pi / 2);
+  const Run run = drive(f, {0.15, 0.15, 0.0}, 60.0);
+  REQUIRE(run.arrived);
+  CHECK(run.max_cross_track <= 0.05);
+  CHECK(run.rms_cross_track <= 0.02);
+  CHECK(run.top_speed == Approx(1.0).margin(0.01));
+  CHECK(std::hypot(run.end.x - (0.15 + 0.3 * 19), run.end.y - (0.15 + 0.3 * 16)) < 0.05);
+  CHECK(std::abs(wrapAngle(run.end.theta - std::numbers::pi / 2)) < 0.06);
+}
+
+TEST_CASE("an offset start converges onto the path", "[planner][follower]") {
+  PathFollower f;
+  f.setPath(smoothPath({{0, 0}, {10, 0}}));
+  const Run run = drive(f, {0.0, 0.3, 0.0}, 30.0, 1e9, 4.0);
+  REQUIRE(run.arrived);
+  CHECK(run.max_cross_track < 0.02);  // after the first 4 s
+}
+
+TEST_CASE("a path behind the vehicle: it turns on the spot first", "[planner][follower]") {
+  PathFollower f;
+  f.setPath(smoothPath({{0, 0}, {-3, 0}}));
+  const DriveCommand c = f.update({0, 0, 0}, 0.02, 1e9);
+  CHECK(c.v_m_s == 0.0);
+  CHECK(std::abs(c.omega_rad_s) > 0.0);
+  CHECK(drive(f, {0, 0, 0}, 30.0).arrived);
+}
+
+TEST_CASE("obstacles ahead slow the vehicle down and stop it inside the safety distance", "[planner][follower]") {
+  FollowerOptions o;
+  PathFollower f(o);
+  f.setPath(smoothPath({{0, 0}, {20, 0}}));
+  Pose2 pose{0, 0, 0};
+  for (int i = 0; i < 200; ++i) f.update(pose, 0.02, 1e9);  // up to speed (pose held: the speed is what matters)
+  const DriveCommand cruising = f.update(pose, 0.02, 1e9);
+  CHECK(cruising.v_m_s > 0.9);
+  const DriveCommand slowing = f.update(pose, 0.02, 0.8);
+  CHECK(slowing.v_m_s < cruising.v_m_s);
+  CHECK_FALSE(slowing.emergency_stop);
+  const DriveCommand stop = f.update(pose, 0.02, 0.3);
+  CHECK(stop.emergency_stop);
+  CHECK(stop.v_m_s == 0.0);
+  CHECK(stop.left_m_s == 0.0);
+  CHECK(stop.right_m_s == 0.0);
+}
+
+TEST_CASE("projection onto a polyline", "[planner][follower]") {
+  const std::vector<Point2> path{{0, 0}, {2, 0}, {2, 2}};
+  const PathProjection p = projectOnPath(path, {1.0, 0.5});
+  CHECK(p.distance_m == Approx(0.5));
+  CHECK(p.along_m == Approx(1.0));
+  const PathProjection q = projectOnPath(path, {2.5, 1.0});
+  CHECK(q.distance_m == Approx(0.5));
+  CHECK(q.along_m == Approx(3.0));
+  CHECK(q.segment == 1);
+}
