@@ -43,3 +43,4 @@ if(AGV_BUILD_TOOLS)
   target_link_libraries(agv-devtool PRIVATE agv_devices agv_device_codecs agv_capture nlohmann_json::nlohmann_json
                                             agv_warnings agv_options)
 endif()
+add_subdirectory(sim)

@@ -55,3 +55,9 @@ if(AGV_BUILD_TOOLS)
            COMMAND ${CMAKE_COMMAND} -E env AGV_DEVTOOL=$<TARGET_FILE:agv-devtool> AGV_SHARED_DATA=${AGV_SHARED_DATA}
                    bash ${CMAKE_CURRENT_SOURCE_DIR}/tools/agv_devtool_cli_test.sh)
 endif()
+
+add_executable(sim_tests
+  sim/world_test.cpp
+)
+target_link_libraries(sim_tests PRIVATE agv_sim Catch2::Catch2WithMain agv_warnings agv_options)
+catch_discover_tests(sim_tests TEST_PREFIX "sim: " PROPERTIES TIMEOUT 600)

@@ -17,6 +17,7 @@ check planner/include 'boost/|agv/server|agv/devices|agv/db|nlohmann|sqlite|SQLi
 check planner/src 'boost/|agv/server|agv/devices|agv/db|nlohmann|sqlite|SQLiteCpp|thread>|mutex>' "std and Eigen only"
 check devices/include 'agv/server|agv/db|agv/planner|nlohmann|sqlite|SQLiteCpp|boost/beast' "knows nothing of the server or the database"
 check devices/src 'agv/server|agv/db|agv/planner|nlohmann|sqlite|SQLiteCpp|boost/beast' "knows nothing of the server or the database"
+check devices/sim 'agv/server|agv/db|nlohmann|sqlite|SQLiteCpp|boost/beast' "the world knows nothing of the server"
 check db 'agv/server|agv/devices|agv/planner|boost/' "knows nothing of the rest"
 ((status == 0)) && echo "layering: ok"
 exit $status

@@ -1,0 +1,216 @@
+#include "agv/sim/world.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <numbers>
+
+namespace agv::sim {
+
+namespace {
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+double cross(Point2 a, Point2 b) { return a.x * b.y - a.y * b.x; }
+
+/// Distance along the ray (origin o, unit direction d) to segment [a, b], or infinity.
+double raySegment(Point2 o, Point2 d, Point2 a, Point2 b) {
+  const Point2 e{b.x - a.x, b.y - a.y};
+  const double denom = cross(d, e);
+  if (std::abs(denom) < 1e-12) return kInf;
+  const Point2 ao{a.x - o.x, a.y - o.y};
+  const double t = cross(ao, e) / denom;
+  const double u = cross(ao, d) / denom;
+  return (t >= 0 && u >= 0 && u <= 1) ? t : kInf;
+}
+
+/// Distance along the ray to a disc, or infinity.
+double rayDisc(Point2 o, Point2 d, Point2 c, double r) {
+  const Point2 oc{o.x - c.x, o.y - c.y};
+  const double b = oc.x * d.x + oc.y * d.y;
+  const double cc = oc.x * oc.x + oc.y * oc.y - r * r;
+  const double disc = b * b - cc;
+  if (disc < 0) return kInf;
+  const double s = std::sqrt(disc);
+  const double t0 = -b - s, t1 = -b + s;
+  if (t0 >= 0) return t0;
+  return t1 >= 0 ? 0.0 : kInf;  // the origin inside the disc
+}
+
+bool insidePolygon(const std::vector<Point2>& poly, Point2 p) {
+  bool in = false;
+  for (std::size_t i = 0, j = poly.size() - 1; i < poly.size(); j = i++) {
+    const Point2 a = poly[i], b = poly[j];
+    if ((a.y > p.y) != (b.y > p.y) && p.x < (b.x - a.x) * (p.y - a.y) / (b.y - a.y) + a.x) in = !in;
+  }
+  return in;
+}
+
+double segmentPointDistance(Point2 a, Point2 b, Point2 p) {
+  const double len2 = (b.x - a.x) * (b.x - a.x) + (b.y - a.y) * (b.y - a.y);
+  double t = len2 > 0 ? ((p.x - a.x) * (b.x - a.x) + (p.y - a.y) * (b.y - a.y)) / len2 : 0.0;
+  t = std::clamp(t, 0.0, 1.0);
+  return std::hypot(a.x + t * (b.x - a.x) - p.x, a.y + t * (b.y - a.y) - p.y);
+}
+
+}  // namespace
+
+std::vector<Point2> footprint(const SimVehicle& v) {
+  const double c = std::cos(v.pose.theta), s = std::sin(v.pose.theta);
+  const double hl = v.params.length_m / 2, hw = v.params.width_m / 2;
+  std::vector<Point2> out;
+  for (const auto& [lx, ly] : {std::pair{hl, -hw}, std::pair{hl, hw}, std::pair{-hl, hw}, std::pair{-hl, -hw}}) {
+    out.push_back({v.pose.x + c * lx - s * ly, v.pose.y + s * lx + c * ly});
+  }
+  return out;
+}
+
+World::World(OccupancyGrid truth) : truth_(std::move(truth)) {}
+
+void World::addBox(const HiddenBox& box) {
+  boxes_.push_back(box);
+  const auto a = truth_.worldToCellClamped(box.min), b = truth_.worldToCellClamped(box.max);
+  for (int y = std::min(a.y, b.y); y <= std::max(a.y, b.y); ++y) {
+    for (int x = std::min(a.x, b.x); x <= std::max(a.x, b.x); ++x) truth_.setCost({x, y}, planner::kLethalCost);
+  }
+}
+
+void World::addMovingObstacle(MovingObstacle o) {
+  if (!o.waypoints.empty()) {
+    o.position = o.waypoints.front();
+    o.next = o.waypoints.size() > 1 ? 1 : 0;
+  }
+  moving_.push_back(std::move(o));
+}
+
+std::size_t World::addVehicle(SimVehicle v) {
+  vehicles_.push_back(std::move(v));
+  return vehicles_.size() - 1;
+}
+
+void World::step(double dt) {
+  time_s_ += dt;
+  for (MovingObstacle& o : moving_) {
+    double left = o.speed_m_s * dt;
+    while (left > 0 && o.waypoints.size() > 1) {
+      const Point2 target = o.waypoints[o.next];
+      const double d = std::hypot(target.x - o.position.x, target.y - o.position.y);
+      if (d <= left) {
+        o.position = target;
+        left -= d;
+        o.next = (o.next + 1) % o.waypoints.size();
+      } else {
+        o.position.x += (target.x - o.position.x) / d * left;
+        o.position.y += (target.y - o.position.y) / d * left;
+        left = 0;
+      }
+    }
+  }
+  for (SimVehicle& v : vehicles_) {
+    // Wheel surface speeds from motor speeds (the right motor mirrored).
+    const double k = 2.0 * std::numbers::pi * v.params.wheel_radius_m / (60.0 * v.params.gear_ratio);
+    const double vl = v.left_rpm * k, vr = -v.right_rpm * k;
+    const double lin = 0.5 * (vl + vr), ang = (vr - vl) / v.params.wheel_base_m;
+    const double mid = v.pose.theta + 0.5 * ang * dt;
+    v.pose.x += lin * std::cos(mid) * dt;
+    v.pose.y += lin * std::sin(mid) * dt;
+    v.pose.theta = std::remainder(v.pose.theta + ang * dt, 2.0 * std::numbers::pi);
+    v.distance_m += std::abs(lin) * dt;
+  }
+}
+
+double World::raycast(Point2 from, double angle, double max_range, std::optional<std::size_t> ignore) const {
+  const Point2 d{std::cos(angle), std::sin(angle)};
+  double best = kInf;
+  // Truth grid: exact traversal in cell coordinates (u along columns, v along rows downwards).
+  const double res = truth_.resolution();
+  const Point2 o = truth_.origin();
+  const double h = truth_.height();
+  double u = (from.x - o.x) / res, vv = h - (from.y - o.y) / res;
+  const double du = d.x, dv = -d.y;  // per metre / res
+  int cx = static_cast<int>(std::floor(u)), cy = static_cast<int>(std::floor(vv));
+  const int sx = du > 0 ? 1 : -1, sy = dv > 0 ? 1 : -1;
+  const double tdx = du != 0 ? std::abs(res / du) : kInf, tdy = dv != 0 ? std::abs(res / dv) : kInf;
+  double tx = du != 0 ? ((sx > 0 ? (cx + 1 - u) : (u - cx)) * tdx) : kInf;
+  double ty = dv != 0 ? ((sy > 0 ? (cy + 1 - vv) : (vv - cy)) * tdy) : kInf;
+  double t = 0.0;
+  while (t <= max_range) {
+    if (!truth_.inBounds({cx, cy})) break;
+    const std::uint8_t c = truth_.cost({cx, cy});
+    if (c == planner::kLethalCost || c == planner::kInscribedCost) {
+      best = t;
+      break;
+    }
+    if (tx < ty) {
+      t = tx;
+      tx += tdx;
+      cx += sx;
+    } else {
+      t = ty;
+      ty += tdy;
+      cy += sy;
+    }
+  }
+  for (const MovingObstacle& m : moving_) best = std::min(best, rayDisc(from, d, m.position, m.radius_m));
+  for (std::size_t i = 0; i < vehicles_.size(); ++i) {
+    if (ignore && *ignore == i) continue;
+    const auto fp = footprint(vehicles_[i]);
+    for (std::size_t k = 0; k < fp.size(); ++k) best = std::min(best, raySegment(from, d, fp[k], fp[(k + 1) % fp.size()]));
+  }
+  return best <= max_range ? best : kInf;
+}
+
+int World::visibleReflectors(Point2 from, double range_m) const {
+  int n = 0;
+  for (const Point2 r : reflectors_) {
+    const double d = std::hypot(r.x - from.x, r.y - from.y);
+    if (d > range_m || d < 0.05) continue;
+    const double hit = raycast(from, std::atan2(r.y - from.y, r.x - from.x), d);
+    if (hit >= d - truth_.resolution()) ++n;  // nothing in between (the reflector may sit on a wall)
+  }
+  return n;
+}
+
+bool World::collides(std::size_t i) const {
+  const SimVehicle& v = vehicles_[i];
+  const auto fp = footprint(v);
+  double minx = kInf, miny = kInf, maxx = -kInf, maxy = -kInf;
+  for (const Point2 p : fp) {
+    minx = std::min(minx, p.x);
+    miny = std::min(miny, p.y);
+    maxx = std::max(maxx, p.x);
+    maxy = std::max(maxy, p.y);
+  }
+  const auto a = truth_.worldToCellClamped({minx, miny}), b = truth_.worldToCellClamped({maxx, maxy});
+  for (int y = std::min(a.y, b.y); y <= std::max(a.y, b.y); ++y) {
+    for (int x = std::min(a.x, b.x); x <= std::max(a.x, b.x); ++x) {
+      if (truth_.cost({x, y}) != planner::kLethalCost) continue;
+      if (insidePolygon(fp, truth_.cellCenter({x, y}))) return true;
+    }
+  }
+  for (const MovingObstacle& m : moving_) {
+    if (insidePolygon(fp, m.position)) return true;
+    for (std::size_t k = 0; k < fp.size(); ++k) {
+      if (segmentPointDistance(fp[k], fp[(k + 1) % fp.size()], m.position) < m.radius_m) return true;
+    }
+  }
+  for (std::size_t j = 0; j < vehicles_.size(); ++j) {
+    if (j == i) continue;
+    const auto other = footprint(vehicles_[j]);
+    for (const Point2 p : other) {
+      if (insidePolygon(fp, p)) return true;
+    }
+    for (const Point2 p : fp) {
+      if (insidePolygon(other, p)) return true;
+    }
+  }
+  return false;
+}
+
+SimPose World::scannerPose(std::size_t i) const {
+  const SimVehicle& v = vehicles_[i];
+  return {v.pose.x + std::cos(v.pose.theta) * v.params.scanner_x_m, v.pose.y + std::sin(v.pose.theta) * v.params.scanner_x_m,
+          v.pose.theta};
+}
+
+}  // namespace agv::sim

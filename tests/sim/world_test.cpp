@@ -1,0 +1,126 @@
+#include "agv/sim/world.hpp"
+
+#include <catch2/catch.hpp>
+#include <cmath>
+#include <numbers>
+
+using namespace agv::sim;
+using agv::planner::kLethalCost;
+
+namespace {
+
+/// A 10 x 6 m room of 5 cm cells with walls all round.
+World room() {
+  OccupancyGrid g(200, 120, 0.05);
+  for (int x = 0; x < 200; ++x) {
+    g.setCost({x, 0}, kLethalCost);
+    g.setCost({x, 119}, kLethalCost);
+  }
+  for (int y = 0; y < 120; ++y) {
+    g.setCost({0, y}, kLethalCost);
+    g.setCost({199, y}, kLethalCost);
+  }
+  return World(g);
+}
+
+}  // namespace
+
+TEST_CASE("ray casting finds walls, hidden boxes, moving discs and other vehicles", "[sim][world]") {
+  World w = room();
+  // From the middle (5, 3) east: the inner face of the east wall is at x = 9.95.
+  CHECK(w.raycast({5.0, 3.0}, 0.0, 20.0) == Approx(4.95).margin(1e-9));
+  CHECK(w.raycast({5.0, 3.0}, std::numbers::pi / 2, 20.0) == Approx(2.95).margin(1e-9));
+  CHECK(std::isinf(w.raycast({5.0, 3.0}, 0.0, 4.0)));  // beyond the range: no echo
+  w.addBox({{7.0, 2.5}, {7.5, 3.5}});
+  CHECK(w.raycast({5.0, 3.0}, 0.0, 20.0) == Approx(2.0).margin(0.051));
+  MovingObstacle person;
+  person.radius_m = 0.25;
+  person.waypoints = {{6.0, 3.0}};
+  w.addMovingObstacle(person);
+  CHECK(w.raycast({5.0, 3.0}, 0.0, 20.0) == Approx(0.75).margin(1e-9));
+  SimVehicle other;
+  other.pose = {5.0, 1.5, 0.0};  // below, footprint 0.8 x 0.6
+  w.addVehicle(other);
+  CHECK(w.raycast({5.0, 3.0}, -std::numbers::pi / 2, 20.0) == Approx(1.2).margin(1e-9));
+  CHECK(std::isinf(w.raycast({5.0, 3.0}, -std::numbers::pi / 2, 1.0)));
+  CHECK(w.raycast({5.0, 3.0}, -std::numbers::pi / 2, 20.0, 0) == Approx(2.95).margin(1e-9));  // ignoring itself
+}
+
+TEST_CASE("moving obstacles follow their waypoint loop at their speed", "[sim][world]") {
+  World w = room();
+  MovingObstacle o;
+  o.speed_m_s = 1.0;
+  o.waypoints = {{1, 1}, {3, 1}, {3, 2}};
+  w.addMovingObstacle(o);
+  w.step(1.5);
+  CHECK(w.movingObstacles()[0].position.x == Approx(2.5));
+  w.step(1.0);  // 0.5 to the corner, then 0.5 up
+  CHECK(w.movingObstacles()[0].position.x == Approx(3.0));
+  CHECK(w.movingObstacles()[0].position.y == Approx(1.5));
+  w.step(0.5 + std::hypot(2.0, 1.0));  // on to the last waypoint and back to the first
+  CHECK(w.movingObstacles()[0].position.x == Approx(1.0));
+  CHECK(w.movingObstacles()[0].position.y == Approx(1.0));
+}
+
+TEST_CASE("vehicles move by their wheel speeds (differential drive)", "[sim][world]") {
+  World w = room();
+  SimVehicle v;
+  v.params.wheel_radius_m = 0.1;
+  v.params.gear_ratio = 10.0;
+  v.params.wheel_base_m = 0.5;
+  v.pose = {2.0, 3.0, 0.0};
+  const std::size_t i = w.addVehicle(v);
+  // 0.5 m/s: 477.46 r/min on the left, mirrored on the right.
+  const double rpm = 0.5 / (2 * std::numbers::pi * 0.1) * 60 * 10;
+  w.vehicles()[i].left_rpm = rpm;
+  w.vehicles()[i].right_rpm = -rpm;
+  for (int k = 0; k < 100; ++k) w.step(0.02);
+  CHECK(w.vehicles()[i].pose.x == Approx(3.0).margin(1e-6));
+  CHECK(w.vehicles()[i].pose.y == Approx(3.0).margin(1e-9));
+  // Turn on the spot: both motors the same way.
+  w.vehicles()[i].right_rpm = rpm;
+  const double quarter_s = (std::numbers::pi / 2) * 0.25 / 0.5;  // angle * (b/2) / v
+  const int steps = 100;
+  for (int k = 0; k < steps; ++k) w.step(quarter_s / steps);
+  CHECK(w.vehicles()[i].pose.theta == Approx(-std::numbers::pi / 2).margin(1e-9));
+  CHECK(w.vehicles()[i].pose.x == Approx(3.0).margin(1e-6));
+  CHECK(w.scannerPose(i).y == Approx(3.0 - 0.3).margin(1e-6));
+}
+
+TEST_CASE("collisions: walls, boxes, moving discs, other vehicles", "[sim][world]") {
+  World w = room();
+  SimVehicle v;
+  v.pose = {5.0, 3.0, 0.0};
+  const std::size_t i = w.addVehicle(v);
+  CHECK_FALSE(w.collides(i));
+  w.vehicles()[i].pose = {0.3, 3.0, 0.0};  // its back through the west wall
+  CHECK(w.collides(i));
+  w.vehicles()[i].pose = {5.0, 3.0, 0.0};
+  w.addBox({{5.3, 2.9}, {5.6, 3.1}});
+  CHECK(w.collides(i));
+  World w2 = room();
+  const std::size_t j = w2.addVehicle(v);
+  MovingObstacle near;
+  near.radius_m = 0.3;
+  near.waypoints = {{5.0, 3.55}};
+  w2.addMovingObstacle(near);
+  CHECK(w2.collides(j));
+  World w3 = room();
+  const std::size_t a = w3.addVehicle(v);
+  SimVehicle b = v;
+  b.pose = {5.7, 3.0, std::numbers::pi / 4};
+  w3.addVehicle(b);
+  CHECK(w3.collides(a));
+}
+
+TEST_CASE("reflectors are seen in range and line of sight", "[sim][world]") {
+  World w = room();
+  w.addReflector({0.1, 0.1});
+  w.addReflector({9.9, 0.1});
+  w.addReflector({9.9, 5.9});
+  w.addReflector({0.1, 5.9});
+  CHECK(w.visibleReflectors({5.0, 3.0}, 30.0) == 4);
+  CHECK(w.visibleReflectors({1.0, 1.0}, 4.0) == 1);
+  w.addBox({{8.5, 4.5}, {9.5, 5.5}});  // hides the north-east one from the middle
+  CHECK(w.visibleReflectors({5.0, 3.0}, 30.0) == 3);
+}
