@@ -57,6 +57,7 @@ if(AGV_BUILD_TOOLS)
 endif()
 
 add_executable(sim_tests
+  sim/site_test.cpp
   sim/world_test.cpp
 )
 target_link_libraries(sim_tests PRIVATE agv_sim Catch2::Catch2WithMain agv_warnings agv_options)

@@ -123,4 +123,9 @@ TEST_CASE("reflectors are seen in range and line of sight", "[sim][world]") {
   CHECK(w.visibleReflectors({1.0, 1.0}, 4.0) == 1);
   w.addBox({{8.5, 4.5}, {9.5, 5.5}});  // hides the north-east one from the middle
   CHECK(w.visibleReflectors({5.0, 3.0}, 30.0) == 3);
+  SimVehicle carrier;
+  carrier.pose = {5.0, 3.0, 0.0};
+  const std::size_t own = w.addVehicle(carrier);
+  CHECK(w.visibleReflectors({5.0, 3.0}, 30.0, own) == 3);  // its own body does not hide them
+  CHECK(w.visibleReflectors({5.0, 3.0}, 30.0) == 0);       // seen from inside another body: hidden
 }

@@ -89,6 +89,11 @@ std::size_t World::addVehicle(SimVehicle v) {
 }
 
 void World::step(double dt) {
+  stepObstacles(dt);
+  for (std::size_t i = 0; i < vehicles_.size(); ++i) driveVehicle(i, vehicles_[i].left_rpm, vehicles_[i].right_rpm, dt);
+}
+
+void World::stepObstacles(double dt) {
   time_s_ += dt;
   for (MovingObstacle& o : moving_) {
     double left = o.speed_m_s * dt;
@@ -106,17 +111,21 @@ void World::step(double dt) {
       }
     }
   }
-  for (SimVehicle& v : vehicles_) {
-    // Wheel surface speeds from motor speeds (the right motor mirrored).
-    const double k = 2.0 * std::numbers::pi * v.params.wheel_radius_m / (60.0 * v.params.gear_ratio);
-    const double vl = v.left_rpm * k, vr = -v.right_rpm * k;
-    const double lin = 0.5 * (vl + vr), ang = (vr - vl) / v.params.wheel_base_m;
-    const double mid = v.pose.theta + 0.5 * ang * dt;
-    v.pose.x += lin * std::cos(mid) * dt;
-    v.pose.y += lin * std::sin(mid) * dt;
-    v.pose.theta = std::remainder(v.pose.theta + ang * dt, 2.0 * std::numbers::pi);
-    v.distance_m += std::abs(lin) * dt;
-  }
+}
+
+void World::driveVehicle(std::size_t i, double left_rpm, double right_rpm, double dt) {
+  SimVehicle& v = vehicles_[i];
+  v.left_rpm = left_rpm;
+  v.right_rpm = right_rpm;
+  // Wheel surface speeds from motor speeds (the right motor mirrored).
+  const double k = 2.0 * std::numbers::pi * v.params.wheel_radius_m / (60.0 * v.params.gear_ratio);
+  const double vl = left_rpm * k, vr = -right_rpm * k;
+  const double lin = 0.5 * (vl + vr), ang = (vr - vl) / v.params.wheel_base_m;
+  const double mid = v.pose.theta + 0.5 * ang * dt;
+  v.pose.x += lin * std::cos(mid) * dt;
+  v.pose.y += lin * std::sin(mid) * dt;
+  v.pose.theta = std::remainder(v.pose.theta + ang * dt, 2.0 * std::numbers::pi);
+  v.distance_m += std::abs(lin) * dt;
 }
 
 double World::raycast(Point2 from, double angle, double max_range, std::optional<std::size_t> ignore) const {
@@ -160,12 +169,12 @@ double World::raycast(Point2 from, double angle, double max_range, std::optional
   return best <= max_range ? best : kInf;
 }
 
-int World::visibleReflectors(Point2 from, double range_m) const {
+int World::visibleReflectors(Point2 from, double range_m, std::optional<std::size_t> ignore) const {
   int n = 0;
   for (const Point2 r : reflectors_) {
     const double d = std::hypot(r.x - from.x, r.y - from.y);
     if (d > range_m || d < 0.05) continue;
-    const double hit = raycast(from, std::atan2(r.y - from.y, r.x - from.x), d);
+    const double hit = raycast(from, std::atan2(r.y - from.y, r.x - from.x), d, ignore);
     if (hit >= d - truth_.resolution()) ++n;  // nothing in between (the reflector may sit on a wall)
   }
   return n;

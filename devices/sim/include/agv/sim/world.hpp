@@ -70,14 +70,20 @@ class World {
 
   /// Advances time: moving obstacles along their loops, vehicles by their wheel speeds.
   void step(double dt_s);
+  /// Moves only the moving obstacles (and the clock).
+  void stepObstacles(double dt_s);
+  /// Moves vehicle `i` for `dt_s` with its motors at these speeds (r/min, the right one mirrored).
+  void driveVehicle(std::size_t i, double left_rpm, double right_rpm, double dt_s);
   double time() const { return time_s_; }
 
   /// Distance from `from` along `angle_rad` to the first obstacle (truth grid, moving discs, other
   /// vehicles), or +infinity within `max_range_m`. `ignore_vehicle` is the scanning vehicle itself.
   double raycast(Point2 from, double angle_rad, double max_range_m,
                  std::optional<std::size_t> ignore_vehicle = std::nullopt) const;
-  /// Reflectors within `range_m` in line of sight of `from`.
-  int visibleReflectors(Point2 from, double range_m) const;
+  /// Reflectors within `range_m` in line of sight of `from` (vehicle `ignore_vehicle`, the one
+  /// carrying the NAV200, does not hide them).
+  int visibleReflectors(Point2 from, double range_m,
+                        std::optional<std::size_t> ignore_vehicle = std::nullopt) const;
   /// Whether vehicle `i`'s footprint overlaps an obstacle, a moving disc or another vehicle.
   bool collides(std::size_t i) const;
   /// The scanner position of vehicle `i` in the world.

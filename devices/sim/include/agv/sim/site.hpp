@@ -1,0 +1,70 @@
+#pragma once
+
+#include <atomic>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "agv/devices/emulators/lms151_emulator.hpp"
+#include "agv/devices/emulators/motor_emulator.hpp"
+#include "agv/devices/emulators/nav200_emulator.hpp"
+#include "agv/sim/world.hpp"
+
+namespace agv::sim {
+
+/// Where one vehicle's emulated devices listen.
+struct VehicleEndpoints {
+  std::string lms151;  ///< tcp://127.0.0.1:PORT
+  std::string nav200;  ///< tcp://127.0.0.1:PORT (serial-over-TCP)
+  std::string motor;   ///< tcp://127.0.0.1:PORT (Modbus TCP)
+};
+
+struct SiteOptions {
+  std::string bind_address = "127.0.0.1";
+  double step_s = 0.01;  ///< world step of the moving obstacles
+  double reflector_range_m = 30.0;
+  devices::emulators::Nav200EmulatorConfig nav200;
+  devices::emulators::Lms151EmulatorConfig lms151;
+};
+
+/// A simulated site in real time: the world plus, for every vehicle, an LMS151 emulator whose
+/// scans are ray cast in the world, a NAV200 emulator reporting the vehicle's true pose (with the
+/// emulator's noise) and the reflectors it sees, and a motor board emulator whose wheel speeds
+/// move the vehicle. A thread steps the moving obstacles. The world is shared under a mutex.
+class Site {
+ public:
+  Site(World world, SiteOptions options = {});
+  ~Site();
+  Site(const Site&) = delete;
+  Site& operator=(const Site&) = delete;
+
+  /// Starts the world thread and every emulator; returns the endpoints per vehicle.
+  const std::vector<VehicleEndpoints>& start();
+  void stop();
+
+  /// Runs `fn(World&)` under the world's lock (to read ground truth or add obstacles live).
+  template <typename Fn>
+  auto withWorld(Fn fn) {
+    std::lock_guard lock(mutex_);
+    return fn(world_);
+  }
+  devices::emulators::Lms151Emulator& lms151(std::size_t vehicle) { return *lms_[vehicle]; }
+  devices::emulators::Nav200Emulator& nav200(std::size_t vehicle) { return *nav_[vehicle]; }
+  devices::emulators::MotorEmulator& motor(std::size_t vehicle) { return *motor_[vehicle]; }
+  const std::vector<VehicleEndpoints>& endpoints() const { return endpoints_; }
+
+ private:
+  World world_;
+  SiteOptions options_;
+  std::mutex mutex_;
+  std::vector<std::unique_ptr<devices::emulators::Lms151Emulator>> lms_;
+  std::vector<std::unique_ptr<devices::emulators::Nav200Emulator>> nav_;
+  std::vector<std::unique_ptr<devices::emulators::MotorEmulator>> motor_;
+  std::vector<VehicleEndpoints> endpoints_;
+  std::thread stepper_;
+  std::atomic<bool> stopping_{false};
+};
+
+}  // namespace agv::sim

@@ -1,0 +1,74 @@
+#include "agv/sim/site.hpp"
+
+#include <chrono>
+
+namespace agv::sim {
+
+using namespace agv::devices::emulators;
+
+Site::Site(World world, SiteOptions options) : world_(std::move(world)), options_(std::move(options)) {}
+
+Site::~Site() { stop(); }
+
+const std::vector<VehicleEndpoints>& Site::start() {
+  const std::size_t n = world_.vehicles().size();
+  const std::string host = options_.bind_address;
+  for (std::size_t i = 0; i < n; ++i) {
+    Lms151EmulatorConfig lc = options_.lms151;
+    lc.bind_address = host;
+    lc.port = 0;
+    lc.max_range_m = world_.vehicles()[i].params.scanner_range_m;
+    lms_.push_back(std::make_unique<Lms151Emulator>(lc, [this, i](const ScanRequest& r, std::vector<float>& ranges,
+                                                                  std::vector<float>&) {
+      std::lock_guard lock(mutex_);
+      const SimPose s = world_.scannerPose(i);
+      const double range = world_.vehicles()[i].params.scanner_range_m;
+      for (std::size_t k = 0; k < r.beams; ++k) {
+        const double a = s.theta + r.angle_min_rad + static_cast<double>(k) * r.angle_increment_rad;
+        ranges[k] = static_cast<float>(world_.raycast({s.x, s.y}, a, range, i));
+      }
+    }));
+    Nav200EmulatorConfig nc = options_.nav200;
+    nc.seed = options_.nav200.seed + i;
+    nav_.push_back(std::make_unique<Nav200Emulator>(nc, [this, i](double) {
+      std::lock_guard lock(mutex_);
+      const SimPose p = world_.vehicles()[i].pose;
+      return PoseSample{p.x, p.y, p.theta, world_.visibleReflectors({p.x, p.y}, options_.reflector_range_m, i)};
+    }));
+    MotorEmulatorConfig mc;
+    motor_.push_back(std::make_unique<MotorEmulator>(mc));
+    // The motor board's wheels move the vehicle: each emulator step integrates its kinematics.
+    motor_.back()->onStep([this, i](double left_rpm, double right_rpm, double dt) {
+      std::lock_guard lock(mutex_);
+      world_.driveVehicle(i, left_rpm, right_rpm, dt);
+    });
+    VehicleEndpoints e;
+    e.lms151 = "tcp://" + host + ":" + std::to_string(lms_.back()->start());
+    e.nav200 = "tcp://" + host + ":" + std::to_string(nav_.back()->startTcp(host, 0));
+    e.motor = "tcp://" + host + ":" + std::to_string(motor_.back()->startTcp(host, 0));
+    endpoints_.push_back(e);
+  }
+  stopping_ = false;
+  stepper_ = std::thread([this] {
+    auto last = std::chrono::steady_clock::now();
+    while (!stopping_) {
+      std::this_thread::sleep_for(std::chrono::duration<double>(options_.step_s));
+      const auto now = std::chrono::steady_clock::now();
+      const double dt = std::chrono::duration<double>(now - last).count();
+      last = now;
+      std::lock_guard lock(mutex_);
+      world_.stepObstacles(dt);  // vehicles are moved by their motor emulators
+    }
+  });
+  return endpoints_;
+}
+
+void Site::stop() {
+  stopping_ = true;
+  if (stepper_.joinable()) stepper_.join();
+  for (auto& e : lms_) e->stop();
+  for (auto& e : nav_) e->stop();
+  for (auto& e : motor_) e->stop();
+}
+
+}  // namespace agv::sim
