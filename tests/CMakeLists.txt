@@ -62,3 +62,9 @@ add_executable(sim_tests
 )
 target_link_libraries(sim_tests PRIVATE agv_sim Catch2::Catch2WithMain agv_warnings agv_options)
 catch_discover_tests(sim_tests TEST_PREFIX "sim: " PROPERTIES TIMEOUT 600)
+
+add_executable(integration_tests
+  integration/navigation_test.cpp
+)
+target_link_libraries(integration_tests PRIVATE agv_server_core agv_sim Catch2::Catch2WithMain agv_warnings agv_options)
+catch_discover_tests(integration_tests TEST_PREFIX "integration: " PROPERTIES TIMEOUT 600)

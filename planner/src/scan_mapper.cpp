@@ -8,34 +8,53 @@ namespace agv::planner {
 
 ScanMapper::ScanMapper(const OccupancyGrid& static_map, const ScanMapperOptions& options)
     : options_(options),
+      k_(std::max(1, options.subdivision)),
       static_(static_map),
+      fine_(static_map.width() * std::max(1, options.subdivision), static_map.height() * std::max(1, options.subdivision),
+            static_map.resolution() / std::max(1, options.subdivision), static_map.origin(), kUnknownCost),
       base_(static_map),
       inflator_(options.inflation, static_map.resolution()),
-      hit_stamp_(static_map.size(), 0),
-      free_stamp_(static_map.size(), 0) {
+      evidence_(fine_.size(), 0),
+      hit_stamp_(fine_.size(), 0),
+      free_stamp_(fine_.size(), 0) {
   inflated_ = inflator_.inflate(base_);
+}
+
+std::uint8_t ScanMapper::mapCost(Cell c) const {
+  const std::uint8_t fixed = static_.cost(c);
+  if (fixed == kLethalCost) return kLethalCost;
+  bool observed = false;
+  for (int dy = 0; dy < k_; ++dy) {
+    for (int dx = 0; dx < k_; ++dx) {
+      const std::uint8_t f = fine_.cost({c.x * k_ + dx, c.y * k_ + dy});
+      if (f == kLethalCost) return kLethalCost;
+      observed = observed || f == kFreeCost;
+    }
+  }
+  return fixed == kUnknownCost && observed ? kFreeCost : fixed;
 }
 
 template <typename Visit>
 void ScanMapper::trace(double x0, double y0, double x1, double y1, Visit visit) const {
-  // Continuous grid coordinates: u along columns, v along rows (rows grow downwards).
-  const double res = base_.resolution();
-  const Point2 o = base_.origin();
-  const double h = base_.height();
+  // Continuous sensing-grid coordinates: u along columns, v along rows (rows grow downwards).
+  const double res = fine_.resolution();
+  const Point2 o = fine_.origin();
+  const double h = fine_.height();
   double u = (x0 - o.x) / res, v = h - (y0 - o.y) / res;
   const double u1 = (x1 - o.x) / res, v1 = h - (y1 - o.y) / res;
   int cx = static_cast<int>(std::floor(u)), cy = static_cast<int>(std::floor(v));
-  const int ex = static_cast<int>(std::floor(u1)), ey = static_cast<int>(std::floor(v1));
   const double du = u1 - u, dv = v1 - v;
   const int sx = du > 0 ? 1 : -1, sy = dv > 0 ? 1 : -1;
   const double inf = std::numeric_limits<double>::infinity();
+  // tx, ty: the fraction of the segment at which the ray crosses the next column or row line.
   const double tdx = du != 0 ? std::abs(1.0 / du) : inf;
   const double tdy = dv != 0 ? std::abs(1.0 / dv) : inf;
   double tx = du != 0 ? ((sx > 0 ? (cx + 1 - u) : (u - cx)) * tdx) : inf;
   double ty = dv != 0 ? ((sy > 0 ? (cy + 1 - v) : (v - cy)) * tdy) : inf;
-  const int max_steps = std::abs(ex - cx) + std::abs(ey - cy) + 2;
+  const int max_steps = static_cast<int>(std::abs(du) + std::abs(dv)) + 4;
   for (int step = 0; step <= max_steps; ++step) {
-    const bool last = cx == ex && cy == ey;
+    // The segment ends inside this cell when it crosses no further line before t = 1.
+    const bool last = std::min(tx, ty) >= 1.0 || step == max_steps;
     if (!visit(Cell{cx, cy}, last) || last) return;
     if (tx < ty) {
       tx += tdx;
@@ -65,10 +84,11 @@ std::vector<CellChange> ScanMapper::integrate(const Pose2& pose, std::span<const
     if (std::isfinite(r) && r < options_.min_range_m) continue;
     const double length = echo ? r : options_.max_range_m;
     const double a = yaw + angle_min + static_cast<double>(i) * angle_inc;
-    const double ex = sx + length * std::cos(a), ey = sy + length * std::sin(a);
+    const double ca = std::cos(a), sa = std::sin(a);
+    const double ex = sx + length * ca, ey = sy + length * sa;
     trace(sx, sy, ex, ey, [&](Cell cell, bool last) {
-      if (!base_.inBounds(cell)) return false;  // left the map
-      const std::size_t idx = base_.index(cell);
+      if (!fine_.inBounds(cell)) return false;  // left the map
+      const std::size_t idx = fine_.index(cell);
       if (last && echo) {
         if (hit_stamp_[idx] != scan_) {
           hit_stamp_[idx] = scan_;
@@ -83,20 +103,31 @@ std::vector<CellChange> ScanMapper::integrate(const Pose2& pose, std::span<const
       return true;
     });
   }
+  // Update the sensing grid (a hit in this scan wins over a pass), then the map cells above it.
   CellBox changed;
-  std::size_t count = 0;
-  auto set = [&](std::size_t idx, std::uint8_t cost) {
-    if (base_.costs()[idx] == cost) return;
-    base_.costs()[idx] = cost;
-    changed.include(base_.cellAt(idx));
-    ++count;
+  std::vector<Cell> touched;
+  const int cap = std::clamp(options_.max_evidence, 1, 127);
+  auto set = [&](std::size_t idx, int delta) {
+    std::int8_t& e = evidence_[idx];
+    e = static_cast<std::int8_t>(std::clamp(e + delta, -cap, cap));
+    const std::uint8_t cost = e > 0 ? kLethalCost : kFreeCost;
+    if (fine_.costs()[idx] == cost) return;
+    fine_.costs()[idx] = cost;
+    const Cell f = fine_.cellAt(idx);
+    touched.push_back({f.x / k_, f.y / k_});
   };
   for (std::size_t idx : frees) {
-    if (hit_stamp_[idx] == scan_) continue;  // a hit in this scan wins
-    if (static_.costs()[idx] == kLethalCost) continue;  // the static map stays
-    set(idx, static_.costs()[idx] == kUnknownCost ? kFreeCost : static_.costs()[idx]);
+    if (hit_stamp_[idx] != scan_) set(idx, -1);
   }
-  for (std::size_t idx : hits) set(idx, kLethalCost);
+  for (std::size_t idx : hits) set(idx, std::max(1, options_.hit_weight));
+  std::size_t count = 0;
+  for (const Cell cell : touched) {
+    const std::uint8_t cost = mapCost(cell);
+    if (base_.cost(cell) == cost) continue;
+    base_.setCost(cell, cost);
+    changed.include(cell);
+    ++count;
+  }
   last_changed_ = count;
   if (count == 0) return {};
   return inflator_.update(base_, changed, inflated_);

@@ -15,7 +15,7 @@ double gauss(SplitMix64& rng) {
 }
 }  // namespace
 
-TEST_CASE("angles wrap to (-pi, pi]", "[planner][localization]") {
+TEST_CASE("angles wrap to the range from -pi (exclusive) to pi", "[planner][localization]") {
   CHECK(wrapAngle(3 * std::numbers::pi) == Approx(std::numbers::pi));
   CHECK(wrapAngle(-std::numbers::pi) == Approx(std::numbers::pi));
   CHECK(wrapAngle(0.25) == Approx(0.25));

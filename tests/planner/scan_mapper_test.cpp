@@ -77,8 +77,13 @@ TEST_CASE("an obstacle that moves away is cleared; the static map never is", "[p
   mapper.integrate(pose, wallScan(2.0, 0.5), kMin, kInc);  // a person 2 m ahead
   const Cell person = *map.worldToCell({3.05, 2.0});
   REQUIRE(mapper.obstacles().cost(person) == kLethalCost);
-  // The person walked off: the beams now reach the static wall 6 m ahead.
-  const auto changes = mapper.integrate(pose, wallScan(6.0, 3.0), kMin, kInc);
+  // The person walked off: the beams now reach the static wall 6 m ahead; a few scans of free
+  // space outweigh the one sighting.
+  std::vector<CellChange> changes;
+  for (int i = 0; i < 4; ++i) {
+    auto c = mapper.integrate(pose, wallScan(6.0, 3.0), kMin, kInc);
+    changes.insert(changes.end(), c.begin(), c.end());
+  }
   CHECK(mapper.obstacles().cost(person) == kFreeCost);
   CHECK_FALSE(changes.empty());
   CHECK(mapper.obstacles().cost({70, 20}) == kLethalCost);

@@ -18,12 +18,22 @@ struct ScanMapperOptions {
   double mount_y_m = 0.0;
   double mount_yaw_rad = 0.0;
   InflationOptions inflation;
+  /// Cells of the map are split into this many sensing cells per side: beams mark and clear the
+  /// finer grid, and a map cell is an obstacle if any of its sensing cells is. A beam passing the
+  /// free half of a 30 cm cell then cannot erase the obstacle in its other half.
+  int subdivision = 3;
+  /// Evidence per sensing cell (log-odds in integer steps): a hit adds `hit_weight` (up to
+  /// `max_evidence`), a pass takes one away (down to -`max_evidence`); the cell is an obstacle
+  /// while its evidence is positive. An obstacle seen often thus survives stray passes (pose
+  /// noise), and one that moved away is cleared after a few scans.
+  int hit_weight = 3;
+  int max_evidence = 12;
 };
 
 /// Adds what the laser scanner sees to the map the planner searches.
 ///
-/// Each beam is traced through the grid (an exact cell traversal, Amanatides & Woo): the cells it
-/// passes are free, the cell of its echo is lethal. Obstacles of the static map are never cleared;
+/// Each beam is traced through a sensing grid `subdivision` times finer than the map (an exact
+/// cell traversal, Amanatides & Woo): the sensing cells it passes are free, the cell of its echo is lethal; a map cell is lethal when any of its sensing cells is. Obstacles of the static map are never cleared;
 /// sensed obstacles are cleared again when beams pass through them, so an obstacle that moved away
 /// stops blocking. Within one scan a hit wins over a pass, so beams grazing an obstacle's cell do
 /// not erase it. The inflated cost grid is then updated for the changed region only, and the cells
@@ -48,12 +58,17 @@ class ScanMapper {
  private:
   template <typename Visit>
   void trace(double x0, double y0, double x1, double y1, Visit visit) const;
+  /// The map cost of `cell` from the static map and its sensing cells.
+  std::uint8_t mapCost(Cell cell) const;
 
   ScanMapperOptions options_;
+  int k_ = 1;
   OccupancyGrid static_;
+  OccupancyGrid fine_;  ///< sensing grid: 0 free, 254 sensed obstacle, 255 not observed
   OccupancyGrid base_;
   OccupancyGrid inflated_;
   Inflator inflator_;
+  std::vector<std::int8_t> evidence_;  ///< per sensing cell
   std::vector<std::uint32_t> hit_stamp_;
   std::vector<std::uint32_t> free_stamp_;
   std::uint32_t scan_ = 0;
