@@ -3,3 +3,9 @@ agv_add_library(agv_server_core
   src/core/vehicle_agent.cpp
 )
 target_link_libraries(agv_server_core PUBLIC agv_planner agv_devices)
+
+if(AGV_BUILD_TOOLS)
+  find_package(nlohmann_json 3 REQUIRED)
+  add_executable(agv-sim tools/agv_sim.cpp)
+  target_link_libraries(agv-sim PRIVATE agv_server_core agv_sim nlohmann_json::nlohmann_json agv_warnings agv_options)
+endif()

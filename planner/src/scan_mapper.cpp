@@ -34,6 +34,26 @@ std::uint8_t ScanMapper::mapCost(Cell c) const {
   return fixed == kUnknownCost && observed ? kFreeCost : fixed;
 }
 
+std::vector<CellChange> ScanMapper::forgetStale(std::uint32_t scans) {
+  CellBox changed;
+  std::vector<Cell> touched;
+  for (std::size_t i = 0; i < fine_.size(); ++i) {
+    if (fine_.costs()[i] != kLethalCost || scan_ - hit_stamp_[i] <= scans) continue;
+    fine_.costs()[i] = kUnknownCost;
+    evidence_[i] = 0;
+    const Cell f = fine_.cellAt(i);
+    touched.push_back({f.x / k_, f.y / k_});
+  }
+  for (const Cell cell : touched) {
+    const std::uint8_t cost = mapCost(cell);
+    if (base_.cost(cell) == cost) continue;
+    base_.setCost(cell, cost);
+    changed.include(cell);
+  }
+  if (changed.empty()) return {};
+  return inflator_.update(base_, changed, inflated_);
+}
+
 template <typename Visit>
 void ScanMapper::trace(double x0, double y0, double x1, double y1, Visit visit) const {
   // Continuous sensing-grid coordinates: u along columns, v along rows (rows grow downwards).

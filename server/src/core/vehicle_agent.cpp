@@ -49,6 +49,7 @@ void VehicleAgent::setGoal(const planner::Pose2& goal) {
   }
   planner_->setGoal(*cell);
   blocked_since_ = {};
+  goal_set_ = Clock::now();
 }
 
 double VehicleAgent::obstacleAhead(const devices::sick::LaserScan& scan) const {
@@ -81,6 +82,7 @@ void VehicleAgent::plan(bool changed) {
   }
   if (r.found()) {
     blocked_since_ = {};
+    forgot_ = false;
     // The grid path runs between cell centres; it ends at the goal itself.
     std::vector<planner::Point2> corners = r.world_path;
     corners.back() = {goal_->x, goal_->y};
@@ -97,6 +99,26 @@ void VehicleAgent::plan(bool changed) {
   // No path now: stop and wait (a moving obstacle may clear), give up after the timeout.
   const auto now = Clock::now();
   if (blocked_since_ == Clock::time_point{}) blocked_since_ = now;
+  // Obstacles seen earlier but out of view now (a person who crossed) may be gone: after a while
+  // forget those not seen for a second and try again.
+  if (now - blocked_since_ > std::chrono::seconds(2) && !forgot_) {
+    forgot_ = true;
+    const auto changes = mapper_.forgetStale(25);
+    if (!changes.empty()) {
+      planner_->updateCells(changes);
+      const planner::PlanResult retry = planner_->plan({}, previous_direction_);
+      ++replans_;
+      if (retry.found()) {
+        blocked_since_ = {};
+        forgot_ = false;
+        std::vector<planner::Point2> corners = retry.world_path;
+        corners.back() = {goal_->x, goal_->y};
+        follower_.replacePath(planner::smoothPath(corners, 0.4, 0.05));
+        state_ = AgentState::Moving;
+        return;
+      }
+    }
+  }
   state_ = AgentState::Blocked;
   follower_.stop();
   if (std::chrono::duration<double>(now - blocked_since_).count() > config_.blocked_timeout_s) {
@@ -120,9 +142,16 @@ void VehicleAgent::step(std::chrono::milliseconds timeout) {
   if (const auto fix = nav_.poll(std::chrono::milliseconds(0)); fix && fix->valid) {
     localization_.correct({fix->x_m, fix->y_m, fix->heading_rad}, now_s);
   }
+  if (!localization_.status(now_s).initialised) {
+    if (state_ == AgentState::Localizing && Clock::now() - goal_set_ > std::chrono::seconds(10)) {
+      state_ = AgentState::Failed;
+      failure_ = "no position fix from the NAV200 within 10 s (" +
+                 (nav_.lastError().empty() ? std::string("too few reflectors in view?") : nav_.lastError()) + ")";
+    }
+    return;
+  }
   if (!scan) return;
   const auto scan_received = scan->received;
-  if (!localization_.status(now_s).initialised) return;
   const double scan_s = std::chrono::duration<double>(scan_received - started_).count();
   const planner::Pose2 pose_now = localization_.poseAt(scan_s).value_or(pose());
 

@@ -47,6 +47,11 @@ class ScanMapper {
   std::vector<CellChange> integrate(const Pose2& vehicle_pose, std::span<const float> ranges_m,
                                     double angle_min_rad, double angle_increment_rad);
 
+  /// Forgets sensed obstacles not seen for more than `scans` scans (the static map stays): an
+  /// obstacle that moved away out of view, such as a person who crossed the path, then stops
+  /// blocking a plan. Returns the cells whose inflated cost changed.
+  std::vector<CellChange> forgetStale(std::uint32_t scans);
+
   /// Obstacles known now: the static map plus what was sensed (lethal, free, unknown).
   const OccupancyGrid& obstacles() const { return base_; }
   /// The inflated cost grid the planner searches.

@@ -83,6 +83,8 @@ class VehicleAgent {
   std::chrono::steady_clock::time_point started_;
   std::chrono::steady_clock::time_point last_step_;
   std::chrono::steady_clock::time_point blocked_since_{};
+  std::chrono::steady_clock::time_point goal_set_{};
+  bool forgot_ = false;
   std::uint64_t replans_ = 0, plans_from_scratch_ = 0, emergency_stops_ = 0;
   int previous_direction_ = -1;
   std::vector<double> replan_us_, scan_to_command_us_, tracking_error_m_;
