@@ -49,14 +49,7 @@ void Nav200Driver::fail(const std::string& why) {
 
 std::optional<Frame> Nav200Driver::readFrame(Clock::time_point deadline) {
   std::uint8_t buf[512];
-  while (true) {
-    if (auto f = framer_.next()) return f;
-    const auto left = std::chrono::duration_cast<milliseconds>(deadline - Clock::now());
-    if (left.count() <= 0) return std::nullopt;
-    const io::ReadResult r = stream_->readSome(buf, std::min(left, milliseconds(50)));
-    if (r.status == io::ReadStatus::Closed) throw io::DeviceError(stream_->describe() + ": connection closed by the device");
-    if (r.status == io::ReadStatus::Ok) framer_.feed(std::span(buf, r.bytes));
-  }
+  return readFramed(*stream_, framer_, deadline, buf);
 }
 
 Frame Nav200Driver::transact(const Frame& request, char expected_mode) {

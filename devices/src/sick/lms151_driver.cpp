@@ -71,14 +71,7 @@ void Lms151Driver::fail(const std::string& why) {
 
 std::optional<Telegram> Lms151Driver::readTelegram(Clock::time_point deadline) {
   std::uint8_t buf[4096];
-  while (true) {
-    if (auto t = framer_.next()) return t;
-    const auto left = std::chrono::duration_cast<milliseconds>(deadline - Clock::now());
-    if (left.count() <= 0) return std::nullopt;
-    const io::ReadResult r = stream_->readSome(buf, std::min(left, milliseconds(50)));
-    if (r.status == io::ReadStatus::Closed) throw io::DeviceError(stream_->describe() + ": connection closed by the device");
-    if (r.status == io::ReadStatus::Ok) framer_.feed(std::span(buf, r.bytes));
-  }
+  return readFramed(*stream_, framer_, deadline, buf);
 }
 
 Telegram Lms151Driver::transact(const Telegram& request, const char* reply_type) {

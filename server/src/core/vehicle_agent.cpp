@@ -72,7 +72,7 @@ void VehicleAgent::plan(bool changed) {
   const bool first = !follower_.hasPath();
   if (!changed && !first && state_ == AgentState::Moving) return;
   const auto t0 = Clock::now();
-  const planner::PlanResult r = planner_->plan({}, previous_direction_);
+  const planner::PlanResult r = planner_->plan();
   const double us = std::chrono::duration<double, std::micro>(Clock::now() - t0).count();
   if (first) {
     ++plans_from_scratch_;
@@ -106,7 +106,7 @@ void VehicleAgent::plan(bool changed) {
     const auto changes = mapper_.forgetStale(25);
     if (!changes.empty()) {
       planner_->updateCells(changes);
-      const planner::PlanResult retry = planner_->plan({}, previous_direction_);
+      const planner::PlanResult retry = planner_->plan();
       ++replans_;
       if (retry.found()) {
         blocked_since_ = {};

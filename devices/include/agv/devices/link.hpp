@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cstdint>
+#include <span>
 #include <string_view>
 
 #include "agv/devices/io/byte_stream.hpp"
@@ -38,5 +40,22 @@ class Backoff {
  private:
   std::chrono::milliseconds min_, max_, next_;
 };
+
+/// Reads from `stream` into `framer` until it yields a message or `deadline` passes (nothing
+/// then). Shared by the stream drivers; `Framer` has feed(span) and next() -> optional. Throws
+/// DeviceError when the device closed the connection.
+template <typename Framer>
+auto readFramed(io::ByteStream& stream, Framer& framer, std::chrono::steady_clock::time_point deadline,
+                std::span<std::uint8_t> buffer) -> decltype(framer.next()) {
+  using std::chrono::milliseconds;
+  while (true) {
+    if (auto message = framer.next()) return message;
+    const auto left = std::chrono::duration_cast<milliseconds>(deadline - std::chrono::steady_clock::now());
+    if (left.count() <= 0) return {};
+    const io::ReadResult r = stream.readSome(buffer, std::min(left, milliseconds(50)));
+    if (r.status == io::ReadStatus::Closed) throw io::DeviceError(stream.describe() + ": connection closed by the device");
+    if (r.status == io::ReadStatus::Ok) framer.feed(buffer.first(r.bytes));
+  }
+}
 
 }  // namespace agv::devices

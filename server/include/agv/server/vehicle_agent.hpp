@@ -86,7 +86,6 @@ class VehicleAgent {
   std::chrono::steady_clock::time_point goal_set_{};
   bool forgot_ = false;
   std::uint64_t replans_ = 0, plans_from_scratch_ = 0, emergency_stops_ = 0;
-  int previous_direction_ = -1;
   std::vector<double> replan_us_, scan_to_command_us_, tracking_error_m_;
 };
 
