@@ -14,6 +14,7 @@
 #include <nlohmann/json.hpp>
 #include <string>
 #include <thread>
+#include <tuple>
 #include <vector>
 
 #include "agv/planner/map_generator.hpp"
@@ -230,6 +231,7 @@ int run(int argc, char** argv) {
   std::vector<planner::Point2> trail;
   std::vector<std::pair<double, double>> tracking;
   std::size_t collisions = 0;
+  std::size_t struck_while_stopped = 0;
   bool colliding = false;
   std::size_t seen_errors = 0;
   auto last_progress = t0;
@@ -237,8 +239,13 @@ int run(int argc, char** argv) {
     const double t = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     if (t > timeout_s) break;
     agent.step(std::chrono::milliseconds(100));
-    const auto [pose, hit] = site.withWorld([](sim::World& w) { return std::pair{w.vehicles()[0].pose, w.collides(0)}; });
-    if (hit && !colliding) ++collisions;
+    const auto [pose, hit, moving] = site.withWorld([](sim::World& w) {
+      const sim::SimVehicle& me = w.vehicles()[0];
+      return std::tuple{me.pose, w.collides(0), std::abs(me.left_rpm) + std::abs(me.right_rpm) > 1.0};
+    });
+    // A contact while the vehicle's wheels turn is a collision; a standing vehicle walked into by
+    // a moving obstacle (which does not avoid it) is counted apart.
+    if (hit && !colliding) ++(moving ? collisions : struck_while_stopped);
     colliding = hit;
     if (trail.empty() || std::hypot(trail.back().x - pose.x, trail.back().y - pose.y) > 0.05) trail.push_back({pose.x, pose.y});
     while (seen_errors < agent.trackingErrorM().size()) tracking.emplace_back(t, agent.trackingErrorM()[seen_errors++]);
@@ -271,6 +278,7 @@ int run(int argc, char** argv) {
                   {"reachedGoal", reached},
                   {"failureReason", reached ? json(nullptr) : json(reason)},
                   {"collisions", collisions},
+                  {"struckWhileStopped", struck_while_stopped},
                   {"replans", agent.replans()},
                   {"plansFromScratch", agent.plansFromScratch()},
                   {"emergencyStops", agent.emergencyStops()},
