@@ -38,4 +38,8 @@ for algo in astar dstarlite dstar; do
 done
 echo "== navigate in unknown terrain (sense radius 10 cells)"
 "$plan" navigate --map "$map" --scen "$map.scen" --algo dstarlite,dstar,astar --sense-radius 10 --limit 40
-echo "== done: picture of the map and a planned path in $out/warehouse-$size.png"
+echo "== the paper's experiment and the warehouse floor, driven by the real loop (lockstep clock)"
+sim=build/bin/agv-sim
+"$sim" run --scenario "docker/scenarios/paper.json" --out "$out/paper" | tail -n 1 | cut -c1-400
+"$sim" run --scenario "docker/scenarios/warehouse.json" --out "$out/warehouse-sim" | tail -n 1 | cut -c1-400
+echo "== done: picture of the map and a planned path in $out/warehouse-$size.png; runs in $out/paper and $out/warehouse-sim"

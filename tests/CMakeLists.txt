@@ -65,13 +65,14 @@ catch_discover_tests(sim_tests TEST_PREFIX "sim: " PROPERTIES TIMEOUT 600)
 
 add_executable(integration_tests
   integration/navigation_test.cpp
+  integration/random_scenarios_test.cpp
 )
 target_link_libraries(integration_tests PRIVATE agv_server_core agv_sim Catch2::Catch2WithMain agv_warnings agv_options)
 catch_discover_tests(integration_tests TEST_PREFIX "integration: " PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
 
 if(AGV_BUILD_TOOLS)
   add_test(NAME "tool: agv-sim end to end"
-           COMMAND ${CMAKE_COMMAND} -E env AGV_SIM=$<TARGET_FILE:agv-sim>
+           COMMAND ${CMAKE_COMMAND} -E env AGV_SIM=$<TARGET_FILE:agv-sim> AGV_DEVTOOL=$<TARGET_FILE:agv-devtool>
                    bash ${CMAKE_CURRENT_SOURCE_DIR}/tools/agv_sim_cli_test.sh ${PROJECT_SOURCE_DIR})
   # Real time: run alone, so that a loaded machine does not starve the loop.
   set_tests_properties("tool: agv-sim end to end" PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)

@@ -128,7 +128,7 @@ DriveCommand PathFollower::finish(double v, double omega, const Pose2& pose, dou
   return c;
 }
 
-DriveCommand PathFollower::update(const Pose2& pose, double dt, double obstacle_ahead_m) {
+DriveCommand PathFollower::update(const Pose2& pose, double dt, double obstacle_ahead_m, bool may_turn) {
   if (path_.empty()) return finish(0.0, 0.0, pose, dt);
   const Point2 here{pose.x, pose.y};
   const PathProjection proj = projectOnPath(path_, here, progress_, 40);
@@ -194,7 +194,10 @@ DriveCommand PathFollower::update(const Pose2& pose, double dt, double obstacle_
   if (obstacle_ahead_m < options_.stop_distance_m) {
     speed_ = 0.0;  // emergency stop: at once
     omega_ = 0.0;
-    DriveCommand stop = finish(0.0, 0.0, pose, dt);
+    // Standing, the vehicle may still turn on the spot towards a path that leads away from the
+    // obstacle (else a path that bends away right in front of it would hold it there for good).
+    const bool turn = may_turn && std::abs(heading_err) > 0.2;
+    DriveCommand stop = finish(0.0, turn ? std::clamp(2.0 * heading_err, -options_.max_yaw_rate_rad_s, options_.max_yaw_rate_rad_s) : 0.0, pose, dt);
     stop.emergency_stop = true;
     return stop;
   }

@@ -86,6 +86,24 @@ void ScanMapper::trace(double x0, double y0, double x1, double y1, Visit visit) 
   }
 }
 
+bool ScanMapper::nearStatic(Point2 p) const {
+  const double snap = options_.static_snap_m;
+  if (snap <= 0) return false;
+  const auto c = static_.worldToCell(p);
+  if (!c) return false;
+  const double half = static_.resolution() / 2;
+  for (int dy = -1; dy <= 1; ++dy) {
+    for (int dx = -1; dx <= 1; ++dx) {
+      const Cell q{c->x + dx, c->y + dy};
+      if (!static_.inBounds(q) || static_.cost(q) != kLethalCost) continue;
+      const Point2 m = static_.cellCenter(q);
+      const double ex = std::max(0.0, std::abs(m.x - p.x) - half), ey = std::max(0.0, std::abs(m.y - p.y) - half);
+      if (ex * ex + ey * ey <= snap * snap) return true;
+    }
+  }
+  return false;
+}
+
 std::vector<CellChange> ScanMapper::integrate(const Pose2& pose, std::span<const float> ranges, double angle_min,
                                               double angle_inc) {
   if (++scan_ == 0) {
@@ -106,9 +124,13 @@ std::vector<CellChange> ScanMapper::integrate(const Pose2& pose, std::span<const
     const double a = yaw + angle_min + static_cast<double>(i) * angle_inc;
     const double ca = std::cos(a), sa = std::sin(a);
     const double ex = sx + length * ca, ey = sy + length * sa;
+    // An echo within a few centimetres of an obstacle of the static map is that obstacle (noise
+    // and cell boundaries would otherwise grow every known wall by a cell into the free space).
+    const bool known = echo && nearStatic({ex, ey});
     trace(sx, sy, ex, ey, [&](Cell cell, bool last) {
       if (!fine_.inBounds(cell)) return false;  // left the map
       const std::size_t idx = fine_.index(cell);
+      if (last && echo && known) return false;
       if (last && echo) {
         if (hit_stamp_[idx] != scan_) {
           hit_stamp_[idx] = scan_;

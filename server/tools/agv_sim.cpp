@@ -1,10 +1,9 @@
-// agv-sim: runs scenarios of the simulated world with the real navigation loop: one vehicle's
-// drivers talk to the emulators over loopback TCP, the loop plans with D* Lite (or D*), and the
-// run is measured against ground truth. Writes DIR/summary.json (its last line on stdout too),
-// DIR/map.svg (map, sensed obstacles, planned and executed paths, hidden obstacles) and
-// DIR/tracking.svg (tracking error over time, the paper's Fig. 9).
+// agv-sim: runs scenarios of the simulated world with the real navigation loop (each vehicle's
+// drivers talk to the emulators over loopback TCP; see server::runScenario) and writes what was
+// measured against ground truth; or serves a site's emulators on fixed ports for agvd to use.
 
 #include <algorithm>
+#include <csignal>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -17,10 +16,9 @@
 #include <tuple>
 #include <vector>
 
-#include "agv/planner/map_generator.hpp"
-#include "agv/planner/map_io.hpp"
 #include "agv/planner/scenario_runner.hpp"
-#include "agv/server/vehicle_agent.hpp"
+#include "agv/server/scenario_file.hpp"
+#include "agv/server/sim_runner.hpp"
 #include "agv/sim/site.hpp"
 
 namespace {
@@ -33,47 +31,26 @@ constexpr const char* kUsage = R"(agv-sim: scenarios of the simulated world, dri
 
 Usage:
   agv-sim run --scenario FILE.json --out DIR [--seed N] [--realtime] [--algo dstarlite|dstar]
+  agv-sim serve --site FILE.json [--bind ADDR] [--base-port N] [--seed N]
 
-The scenario names a map (a Moving AI .map relative to the scenario, or "generate" with kind,
-width, height, seed), the hidden boxes and moving obstacles that are not on the map, reflectors
-(default: every 4 m along the border), the vehicle's start and goal ([x, y, theta] in metres and
-radians) and noise levels; see docker/scenarios/ and docs/simulation.md. The world and the devices
-run in real time (--realtime is accepted; a faster-than-real-time clock is not implemented yet).
-
-Writes DIR/summary.json (reachedGoal, collisions, replans, maxTrackingErrorM, rmsTrackingErrorM,
-pathLengthM, durationS, replanUs, scanToCommandUs, ...), DIR/map.svg and DIR/tracking.svg. The
-last line on stdout is the summary. Exit status: 0 goal reached without collision, 1 not, 2 bad
+run: drives every vehicle of the scenario from its start to its goal. The scenario names a map (a
+Moving AI .map relative to the scenario, "generate" with kind, width, height, seed, or "random"
+for a whole seeded random scenario), the hidden boxes and moving obstacles that are not on the map,
+reflectors (default: every 4 m along the walls), the vehicles' starts and goals ([x, y, theta] in
+metres and radians) and noise levels; see docker/scenarios/ and docs/simulation.md. By default the
+world runs on a fixed-step lockstep clock, as fast as the machine allows and the same for the same
+seed; --realtime runs it on the wall clock (as agvd does). Writes DIR/summary.json (reachedGoal,
+collisions, replans, maxTrackingErrorM, rmsTrackingErrorM, pathLengthM, durationS, replanUs,
+scanToCommandUs, and per vehicle under "vehicles"), DIR/map.svg and DIR/tracking.svg. The last
+line on stdout is the summary. Exit status: 0 every goal reached without collision, 1 not, 2 bad
 usage or scenario.
+
+serve: runs the site's world in real time with the emulators of every vehicle (LMS151, NAV200,
+motor board) listening on ADDR (default 0.0.0.0): vehicle i on ports base+3i (LMS151), base+3i+1
+(NAV200, serial over TCP) and base+3i+2 (motor board, Modbus TCP); base defaults to 2111. Prints
+one JSON line per vehicle with its endpoints, then "ready", and runs until SIGINT or SIGTERM.
 )";
 
-struct ScenarioError : std::runtime_error {
-  using std::runtime_error::runtime_error;
-};
-
-const json& need(const json& j, const std::string& key, const std::string& where) {
-  if (!j.is_object() || !j.contains(key)) throw ScenarioError(where + ": missing key '" + key + "'");
-  return j.at(key);
-}
-
-double number(const json& j, const std::string& where) {
-  if (!j.is_number()) throw ScenarioError(where + ": expected a number, got " + j.dump());
-  return j.get<double>();
-}
-
-double numberOr(const json& j, const std::string& key, double fallback, const std::string& where) {
-  return j.contains(key) ? number(j.at(key), where + "." + key) : fallback;
-}
-
-std::vector<double> numbers(const json& j, std::size_t n, const std::string& where) {
-  if (!j.is_array() || j.size() != n) throw ScenarioError(where + ": expected an array of " + std::to_string(n) + " numbers");
-  std::vector<double> out;
-  for (std::size_t i = 0; i < n; ++i) out.push_back(number(j[i], where + "[" + std::to_string(i) + "]"));
-  return out;
-}
-
-struct Percentiles {
-  double median = 0, p99 = 0;
-};
 json percentileJson(const std::vector<double>& v) {
   const auto p = planner::percentiles(v);
   return {{"median", p.median}, {"p99", p.p99}};
@@ -87,261 +64,249 @@ std::string svgHeader(double w, double h, double scale) {
   return buf;
 }
 
-int run(int argc, char** argv) {
-  std::string scenario_file, out_dir, algo = "dstarlite";
-  std::uint32_t seed = 1;
-  for (int i = 2; i < argc; ++i) {
-    const std::string a = argv[i];
-    auto value = [&]() -> std::string {
-      if (i + 1 >= argc) throw std::invalid_argument("option " + a + " needs a value");
-      return argv[++i];
-    };
-    if (a == "--scenario") {
-      scenario_file = value();
-    } else if (a == "--out") {
-      out_dir = value();
-    } else if (a == "--seed") {
-      seed = static_cast<std::uint32_t>(std::stoul(value()));
-    } else if (a == "--algo") {
-      algo = value();
-    } else if (a == "--realtime") {
-    } else {
-      throw std::invalid_argument("unknown option " + a);
+json vehicleJson(const server::VehicleRunResult& r) {
+  return {{"name", r.name},
+          {"reachedGoal", r.reached_goal},
+          {"failureReason", r.reached_goal ? json(nullptr) : json(r.failure_reason)},
+          {"collisions", r.collisions},
+          {"movingObstacleCollisions", r.moving_obstacle_collisions},
+          {"struckWhileStopped", r.struck_while_stopped},
+          {"stoppedAtEnd", r.stopped_at_end},
+          {"replans", r.replans},
+          {"plansFromScratch", r.plans_from_scratch},
+          {"emergencyStops", r.emergency_stops},
+          {"maxTrackingErrorM", r.max_tracking_error_m},
+          {"rmsTrackingErrorM", r.rms_tracking_error_m},
+          {"pathLengthM", r.path_length_m},
+          {"durationS", r.duration_s},
+          {"replanUs", percentileJson(r.replan_us)},
+          {"scanToCommandUs", percentileJson(r.scan_to_command_us)}};
+}
+
+void writeMapSvg(const fs::path& file, const sim::Scenario& sc, const server::SimRunResult& run) {
+  // Grid rows run from the top (the highest y) down, as in the SVG. The map: known obstacles hatched, sensed ones hatched red, hidden boxes dashed, planned paths
+  // dotted, executed paths solid (the paper's Fig. 7/8).
+  const auto& known = sc.known;
+  const double resolution = known.resolution();
+  const double W = known.width() * resolution, H = known.height() * resolution;
+  const double scale = 40.0;
+  std::ofstream f(file);
+  f << svgHeader(W, H, scale)
+    << "<defs><pattern id=\"h\" width=\"0.1\" height=\"0.1\" patternUnits=\"userSpaceOnUse\" patternTransform=\"rotate(45)\">"
+       "<rect width=\"0.1\" height=\"0.1\" fill=\"#999\"/><rect width=\"0.04\" height=\"0.1\" fill=\"#222\"/></pattern>"
+       "<pattern id=\"s\" width=\"0.1\" height=\"0.1\" patternUnits=\"userSpaceOnUse\" patternTransform=\"rotate(-45)\">"
+       "<rect width=\"0.1\" height=\"0.1\" fill=\"#e99\"/><rect width=\"0.04\" height=\"0.1\" fill=\"#a00\"/></pattern></defs>\n"
+    << "<rect width=\"100%\" height=\"100%\" fill=\"#fff\"/>\n";
+  for (int y = 0; y < known.height(); ++y) {
+    for (int x = 0; x < known.width(); ++x) {
+      const bool fixed = known.cost({x, y}) == planner::kLethalCost;
+      bool seen = false;
+      for (const auto& v : run.vehicles) seen = seen || (v.sensed.size() == known.size() && v.sensed.cost({x, y}) == planner::kLethalCost);
+      if (!fixed && !seen) continue;
+      f << "<rect x=\"" << x * resolution << "\" y=\"" << y * resolution << "\" width=\"" << resolution
+        << "\" height=\"" << resolution << "\" fill=\"url(#" << (fixed ? "h" : "s") << ")\"/>\n";
     }
   }
+  for (const auto& b : sc.boxes) {
+    f << "<rect x=\"" << b.min.x << "\" y=\"" << H - b.max.y << "\" width=\"" << b.max.x - b.min.x << "\" height=\""
+      << b.max.y - b.min.y << "\" fill=\"none\" stroke=\"#a00\" stroke-width=\"0.03\" stroke-dasharray=\"0.1 0.05\"/>\n";
+  }
+  for (const auto& m : sc.moving) {
+    f << "<polyline fill=\"none\" stroke=\"#ef6c00\" stroke-width=\"0.02\" stroke-dasharray=\"0.05 0.05\" points=\"";
+    for (const auto& p : m.waypoints) f << p.x << ',' << H - p.y << ' ';
+    f << "\"/>\n";
+  }
+  auto polyline = [&](const std::vector<planner::Point2>& pts, const char* style) {
+    f << "<polyline fill=\"none\" " << style << " points=\"";
+    for (const auto& p : pts) f << p.x << ',' << H - p.y << ' ';
+    f << "\"/>\n";
+  };
+  for (std::size_t i = 0; i < run.vehicles.size(); ++i) {
+    polyline(run.vehicles[i].planned, "stroke=\"#1565c0\" stroke-width=\"0.06\" stroke-linecap=\"round\" stroke-dasharray=\"0.01 0.15\"");
+    polyline(run.vehicles[i].trail, "stroke=\"#2e7d32\" stroke-width=\"0.03\"");
+    const auto& v = sc.vehicles[i];
+    f << "<circle cx=\"" << v.start.x << "\" cy=\"" << H - v.start.y << "\" r=\"0.15\" fill=\"#2e7d32\"/>\n";
+    if (v.goal) f << "<circle cx=\"" << v.goal->x << "\" cy=\"" << H - v.goal->y << "\" r=\"0.15\" fill=\"#1565c0\"/>\n";
+  }
+  f << "</svg>\n";
+}
+
+void writeTrackingSvg(const fs::path& file, const server::SimRunResult& run) {
+  // Tracking error over time (cm) with the +-5 cm band of the paper, one line per vehicle.
+  double tw = 1.0;
+  for (const auto& v : run.vehicles) tw = std::max(tw, v.duration_s);
+  const double th = 10.0;  // 0..10 cm
+  std::ofstream f(file);
+  f << "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"800\" height=\"300\" viewBox=\"-2 -1 " << tw + 4 << ' ' << th + 2
+    << "\" preserveAspectRatio=\"none\">\n<rect x=\"0\" y=\"0\" width=\"" << tw << "\" height=\"" << th
+    << "\" fill=\"#fafafa\" stroke=\"#888\" stroke-width=\"0.02\"/>\n<line x1=\"0\" y1=\"" << th - 5 << "\" x2=\"" << tw
+    << "\" y2=\"" << th - 5 << "\" stroke=\"#c62828\" stroke-width=\"0.05\" stroke-dasharray=\"0.3 0.2\"/>\n";
+  const char* colours[] = {"#1565c0", "#2e7d32", "#6a1b9a", "#ef6c00"};
+  for (std::size_t i = 0; i < run.vehicles.size(); ++i) {
+    f << "<polyline fill=\"none\" stroke=\"" << colours[i % 4] << "\" stroke-width=\"0.05\" points=\"";
+    for (const auto& [t, e] : run.vehicles[i].tracking) f << t << ',' << th - std::min(th, e * 100.0) << ' ';
+    f << "\"/>\n";
+  }
+  f << "</svg>\n";
+}
+
+struct Args {
+  std::vector<std::pair<std::string, std::string>> values;
+  std::vector<std::string> flags;
+};
+
+Args parseArgs(int argc, char** argv, const std::vector<std::string>& with_value, const std::vector<std::string>& flags) {
+  Args a;
+  for (int i = 2; i < argc; ++i) {
+    const std::string k = argv[i];
+    if (std::find(flags.begin(), flags.end(), k) != flags.end()) {
+      a.flags.push_back(k);
+    } else if (std::find(with_value.begin(), with_value.end(), k) != with_value.end()) {
+      if (i + 1 >= argc) throw std::invalid_argument("option " + k + " needs a value");
+      a.values.emplace_back(k, argv[++i]);
+    } else {
+      throw std::invalid_argument("unknown option " + k);
+    }
+  }
+  return a;
+}
+
+std::string valueOr(const Args& a, const std::string& key, const std::string& fallback) {
+  for (const auto& [k, v] : a.values) {
+    if (k == key) return v;
+  }
+  return fallback;
+}
+
+std::uint32_t unsignedArg(const Args& a, const std::string& key, std::uint32_t fallback, std::uint32_t max) {
+  const std::string v = valueOr(a, key, "");
+  if (v.empty()) return fallback;
+  std::size_t used = 0;
+  unsigned long n = 0;
+  try {
+    n = std::stoul(v, &used);
+  } catch (const std::exception&) {
+    used = 0;
+  }
+  if (used != v.size() || n > max) throw std::invalid_argument(key + " must be a whole number up to " + std::to_string(max) + ", got '" + v + "'");
+  return static_cast<std::uint32_t>(n);
+}
+
+int run(int argc, char** argv) {
+  const Args args = parseArgs(argc, argv, {"--scenario", "--out", "--seed", "--algo"}, {"--realtime"});
+  const std::string scenario_file = valueOr(args, "--scenario", ""), out_dir = valueOr(args, "--out", "");
+  const std::string algo = valueOr(args, "--algo", "dstarlite");
+  const std::uint32_t seed = unsignedArg(args, "--seed", 1, 0xFFFFFFFFu);
+  const bool realtime = std::find(args.flags.begin(), args.flags.end(), "--realtime") != args.flags.end();
   if (scenario_file.empty() || out_dir.empty()) throw std::invalid_argument("run needs --scenario FILE and --out DIR");
   planner::Algorithm algorithm{};
   if (!planner::parseAlgorithm(algo, algorithm) || algorithm == planner::Algorithm::AStar) {
     throw std::invalid_argument("--algo must be dstarlite or dstar");
   }
+  sim::Scenario sc = server::loadScenario(scenario_file, seed);
+  for (std::size_t i = 0; i < sc.vehicles.size(); ++i) {
+    if (!sc.vehicles[i].goal) throw sim::ScenarioError(scenario_file + ": vehicle '" + sc.vehicles[i].name + "' has no goal");
+  }
 
-  std::ifstream in(scenario_file);
-  if (!in) throw ScenarioError(scenario_file + ": cannot open");
-  json sc;
-  try {
-    sc = json::parse(in);
-  } catch (const json::parse_error& e) {
-    throw ScenarioError(scenario_file + ": not valid JSON at byte " + std::to_string(e.byte));
-  }
-  const std::string where = scenario_file;
-  const double resolution = numberOr(sc, "resolution", 0.30, where);
-  const int sub = static_cast<int>(numberOr(sc, "truthSubdivision", 6, where));
-  if (sub < 1 || sub > 20) throw ScenarioError(where + ".truthSubdivision: must be 1..20");
+  server::SimRunOptions o;
+  o.realtime = realtime;
+  o.algorithm = algorithm;
+  o.seed = seed;
+  o.progress = [](double t, const std::string& status) { std::fprintf(stderr, "agv-sim: t=%.0f s %s\n", t, status.c_str()); };
+  const server::SimRunResult result = server::runScenario(sc, o);
 
-  planner::OccupancyGrid known;
-  if (sc.contains("map")) {
-    const fs::path map = fs::path(scenario_file).parent_path() / need(sc, "map", where).get<std::string>();
-    known = planner::loadMovingAiMap(map, resolution);
-  } else {
-    const json& g = need(sc, "generate", where);
-    planner::MapGeneratorOptions o;
-    o.kind = g.value("kind", std::string("warehouse")) == "random" ? planner::MapKind::Random : planner::MapKind::Warehouse;
-    o.width = static_cast<int>(numberOr(g, "width", 60, where + ".generate"));
-    o.height = static_cast<int>(numberOr(g, "height", 40, where + ".generate"));
-    o.seed = static_cast<std::uint32_t>(numberOr(g, "seed", seed, where + ".generate"));
-    o.density = numberOr(g, "density", 0.1, where + ".generate");
-    o.resolution_m = resolution;
-    known = planner::generateMap(o);
+  bool reached = true, stopped = true;
+  std::size_t collisions = 0, struck = 0;
+  std::uint64_t replans = 0, scratch = 0, estops = 0;
+  double max_err = 0, rms = 0, length = 0, duration = 0;
+  std::vector<double> replan_us, s2c_us;
+  std::string reason;
+  json vehicles = json::array();
+  for (const auto& v : result.vehicles) {
+    reached = reached && v.reached_goal;
+    stopped = stopped && v.stopped_at_end;
+    if (!v.reached_goal && reason.empty()) reason = v.name + ": " + v.failure_reason;
+    collisions += v.collisions;
+    struck += v.struck_while_stopped;
+    replans += v.replans;
+    scratch += v.plans_from_scratch;
+    estops += v.emergency_stops;
+    max_err = std::max(max_err, v.max_tracking_error_m);
+    rms = std::max(rms, v.rms_tracking_error_m);
+    length += v.path_length_m;
+    duration = std::max(duration, v.duration_s);
+    replan_us.insert(replan_us.end(), v.replan_us.begin(), v.replan_us.end());
+    s2c_us.insert(s2c_us.end(), v.scan_to_command_us.begin(), v.scan_to_command_us.end());
+    vehicles.push_back(vehicleJson(v));
   }
-  const double W = known.width() * resolution, H = known.height() * resolution;
-
-  // Ground truth: the known map at a finer resolution, plus what the vehicle does not know.
-  planner::OccupancyGrid truth(known.width() * sub, known.height() * sub, resolution / sub);
-  for (int y = 0; y < truth.height(); ++y) {
-    for (int x = 0; x < truth.width(); ++x) truth.setCost({x, y}, known.cost({x / sub, y / sub}) >= planner::kInscribedCost &&
-                                                                          known.cost({x / sub, y / sub}) != planner::kUnknownCost
-                                                                      ? planner::kLethalCost
-                                                                      : planner::kFreeCost);
-  }
-  sim::World world(truth);
-  std::vector<sim::HiddenBox> boxes;
-  if (sc.contains("hiddenBoxes")) {
-    for (std::size_t i = 0; i < sc["hiddenBoxes"].size(); ++i) {
-      const std::string w = where + ".hiddenBoxes[" + std::to_string(i) + "]";
-      const auto mn = numbers(need(sc["hiddenBoxes"][i], "min", w), 2, w + ".min");
-      const auto mx = numbers(need(sc["hiddenBoxes"][i], "max", w), 2, w + ".max");
-      boxes.push_back({{mn[0], mn[1]}, {mx[0], mx[1]}});
-      world.addBox(boxes.back());
-    }
-  }
-  if (sc.contains("movingObstacles")) {
-    for (std::size_t i = 0; i < sc["movingObstacles"].size(); ++i) {
-      const json& m = sc["movingObstacles"][i];
-      const std::string w = where + ".movingObstacles[" + std::to_string(i) + "]";
-      sim::MovingObstacle o;
-      o.radius_m = numberOr(m, "radius", 0.3, w);
-      o.speed_m_s = numberOr(m, "speed", 0.8, w);
-      for (std::size_t k = 0; k < need(m, "waypoints", w).size(); ++k) {
-        const auto p = numbers(m["waypoints"][k], 2, w + ".waypoints");
-        o.waypoints.push_back({p[0], p[1]});
-      }
-      world.addMovingObstacle(o);
-    }
-  }
-  if (sc.contains("reflectors")) {
-    for (const auto& r : sc["reflectors"]) {
-      const auto p = numbers(r, 2, where + ".reflectors");
-      world.addReflector({p[0], p[1]});
-    }
-  } else {
-    // On the inner face of the outer wall (one map cell thick), every 4 m.
-    const double d = resolution + 0.02;
-    for (double x = d; x < W - d; x += 4.0) world.addReflector({x, d}), world.addReflector({x, H - d});
-    for (double y = d + 4.0; y < H - d; y += 4.0) world.addReflector({d, y}), world.addReflector({W - d, y});
-  }
-  const json& veh = need(sc, "vehicle", where);
-  const auto start = numbers(need(veh, "start", where + ".vehicle"), 3, where + ".vehicle.start");
-  const auto goal = numbers(need(veh, "goal", where + ".vehicle"), 3, where + ".vehicle.goal");
-  sim::SimVehicle v;
-  v.name = veh.value("name", std::string("agv-1"));
-  v.pose = {start[0], start[1], start[2]};
-  world.addVehicle(v);
-
-  sim::SiteOptions so;
-  const json noise = sc.value("noise", json::object());
-  so.nav200.position_noise_m = numberOr(noise, "nav200PositionM", 0.003, where + ".noise");
-  so.nav200.heading_noise_rad = numberOr(noise, "nav200HeadingRad", 0.002, where + ".noise");
-  so.nav200.dropout_probability = numberOr(noise, "nav200Dropout", 0.0, where + ".noise");
-  so.nav200.seed = seed;
-  sim::Site site(std::move(world), so);
-  const auto endpoints = site.start();
-
-  server::AgentConfig c;
-  c.lms151.endpoint = endpoints[0].lms151;
-  c.nav200.endpoint = endpoints[0].nav200;
-  c.motor.endpoint = endpoints[0].motor;
-  c.motor.geometry.wheel_radius_m = v.params.wheel_radius_m;
-  c.motor.geometry.gear_ratio = v.params.gear_ratio;
-  c.motor.accel_ms = 200;
-  c.motor.decel_ms = 200;
-  c.map = known;
-  c.algorithm = algorithm;
-  c.mapper.mount_x_m = v.params.scanner_x_m;
-  c.mapper.inflation.inscribed_radius_m = 0.45;
-  c.mapper.inflation.inflation_radius_m = 1.2;
-  c.follower.max_speed_m_s = numberOr(veh, "maxSpeed", 0.8, where + ".vehicle");
-  c.follower.wheel_base_m = v.params.wheel_base_m;
-  c.localization.wheel_base_m = v.params.wheel_base_m;
-  c.blocked_timeout_s = numberOr(sc, "blockedTimeoutS", 10.0, where);
-  server::VehicleAgent agent(c);
-  agent.setGoal({goal[0], goal[1], goal[2]});
-
-  const double timeout_s = numberOr(sc, "timeoutS", 180.0, where);
-  const auto t0 = std::chrono::steady_clock::now();
-  std::vector<planner::Point2> trail;
-  std::vector<std::pair<double, double>> tracking;
-  std::size_t collisions = 0;
-  std::size_t struck_while_stopped = 0;
-  bool colliding = false;
-  std::size_t seen_errors = 0;
-  auto last_progress = t0;
-  while (agent.state() != server::AgentState::Arrived && agent.state() != server::AgentState::Failed) {
-    const double t = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    if (t > timeout_s) break;
-    agent.step(std::chrono::milliseconds(100));
-    const auto [pose, hit, moving] = site.withWorld([](sim::World& w) {
-      const sim::SimVehicle& me = w.vehicles()[0];
-      return std::tuple{me.pose, w.collides(0), std::abs(me.left_rpm) + std::abs(me.right_rpm) > 1.0};
-    });
-    // A contact while the vehicle's wheels turn is a collision; a standing vehicle walked into by
-    // a moving obstacle (which does not avoid it) is counted apart.
-    if (hit && !colliding) ++(moving ? collisions : struck_while_stopped);
-    colliding = hit;
-    if (trail.empty() || std::hypot(trail.back().x - pose.x, trail.back().y - pose.y) > 0.05) trail.push_back({pose.x, pose.y});
-    while (seen_errors < agent.trackingErrorM().size()) tracking.emplace_back(t, agent.trackingErrorM()[seen_errors++]);
-    if (std::chrono::steady_clock::now() - last_progress > std::chrono::seconds(2)) {
-      last_progress = std::chrono::steady_clock::now();
-      std::fprintf(stderr, "agv-sim: t=%.0f s state %s at (%.2f, %.2f), %llu re-plans\n", t,
-                   std::string(server::toString(agent.state())).c_str(), pose.x, pose.y,
-                   static_cast<unsigned long long>(agent.replans()));
-    }
-  }
-  const double duration = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  const double path_length = site.withWorld([](sim::World& w) { return w.vehicles()[0].distance_m; });
-  const auto planned = agent.plannedPath();
-  const auto sensed = agent.mapper().obstacles();
-  agent.shutdown();
-  site.stop();
-
-  const auto& errors = agent.trackingErrorM();
-  double max_err = 0, sum2 = 0;
-  for (double e : errors) {
-    max_err = std::max(max_err, e);
-    sum2 += e * e;
-  }
-  const bool reached = agent.state() == server::AgentState::Arrived;
-  std::string reason = agent.failureReason();
-  if (!reached && reason.empty()) reason = "timeout after " + std::to_string(static_cast<int>(timeout_s)) + " s";
   json summary = {{"scenario", scenario_file},
                   {"algo", algo},
                   {"seed", seed},
                   {"reachedGoal", reached},
                   {"failureReason", reached ? json(nullptr) : json(reason)},
                   {"collisions", collisions},
-                  {"struckWhileStopped", struck_while_stopped},
-                  {"replans", agent.replans()},
-                  {"plansFromScratch", agent.plansFromScratch()},
-                  {"emergencyStops", agent.emergencyStops()},
+                  {"struckWhileStopped", struck},
+                  {"stoppedAtEnd", stopped},
+                  {"replans", replans},
+                  {"plansFromScratch", scratch},
+                  {"emergencyStops", estops},
                   {"maxTrackingErrorM", max_err},
-                  {"rmsTrackingErrorM", errors.empty() ? 0.0 : std::sqrt(sum2 / static_cast<double>(errors.size()))},
-                  {"pathLengthM", path_length},
+                  {"rmsTrackingErrorM", rms},
+                  {"pathLengthM", length},
                   {"durationS", duration},
-                  {"replanUs", percentileJson(agent.replanUs())},
-                  {"scanToCommandUs", percentileJson(agent.scanToCommandUs())},
-                  {"realtime", true}};
+                  {"replanUs", percentileJson(replan_us)},
+                  {"scanToCommandUs", percentileJson(s2c_us)},
+                  {"realtime", realtime},
+                  {"wallTimeS", result.wall_time_s},
+                  {"vehicles", vehicles}};
+  if (sc.expect_reachable) summary["expectReachable"] = *sc.expect_reachable;
 
   fs::create_directories(out_dir);
   {
     std::ofstream f(fs::path(out_dir) / "summary.json");
     f << summary.dump(2) << '\n';
   }
-  {
-    // The map: known obstacles hatched, sensed ones hatched red, cost shading from the planner's view.
-    const double scale = 40.0;
-    std::ofstream f(fs::path(out_dir) / "map.svg");
-    f << svgHeader(W, H, scale)
-      << "<defs><pattern id=\"h\" width=\"0.1\" height=\"0.1\" patternUnits=\"userSpaceOnUse\" patternTransform=\"rotate(45)\">"
-         "<rect width=\"0.1\" height=\"0.1\" fill=\"#999\"/><rect width=\"0.04\" height=\"0.1\" fill=\"#222\"/></pattern>"
-         "<pattern id=\"s\" width=\"0.1\" height=\"0.1\" patternUnits=\"userSpaceOnUse\" patternTransform=\"rotate(-45)\">"
-         "<rect width=\"0.1\" height=\"0.1\" fill=\"#e99\"/><rect width=\"0.04\" height=\"0.1\" fill=\"#a00\"/></pattern></defs>\n"
-      << "<rect width=\"100%\" height=\"100%\" fill=\"#fff\"/>\n";
-    for (int y = 0; y < known.height(); ++y) {
-      for (int x = 0; x < known.width(); ++x) {
-        const bool fixed = known.cost({x, y}) == planner::kLethalCost;
-        const bool seen = sensed.cost({x, y}) == planner::kLethalCost;
-        if (!fixed && !seen) continue;
-        f << "<rect x=\"" << x * resolution << "\" y=\"" << y * resolution << "\" width=\"" << resolution << "\" height=\""
-          << resolution << "\" fill=\"url(#" << (fixed ? "h" : "s") << ")\"/>\n";
-      }
-    }
-    for (const auto& b : boxes) {
-      f << "<rect x=\"" << b.min.x << "\" y=\"" << H - b.max.y << "\" width=\"" << b.max.x - b.min.x << "\" height=\""
-        << b.max.y - b.min.y << "\" fill=\"none\" stroke=\"#a00\" stroke-width=\"0.03\" stroke-dasharray=\"0.1 0.05\"/>\n";
-    }
-    auto polyline = [&](const std::vector<planner::Point2>& pts, const char* style) {
-      f << "<polyline fill=\"none\" " << style << " points=\"";
-      for (const auto& p : pts) f << p.x << ',' << H - p.y << ' ';
-      f << "\"/>\n";
-    };
-    polyline(planned, "stroke=\"#1565c0\" stroke-width=\"0.06\" stroke-linecap=\"round\" stroke-dasharray=\"0.01 0.15\"");
-    polyline(trail, "stroke=\"#2e7d32\" stroke-width=\"0.03\"");
-    f << "<circle cx=\"" << start[0] << "\" cy=\"" << H - start[1] << "\" r=\"0.15\" fill=\"#2e7d32\"/>\n";
-    f << "<circle cx=\"" << goal[0] << "\" cy=\"" << H - goal[1] << "\" r=\"0.15\" fill=\"#1565c0\"/>\n</svg>\n";
-  }
-  {
-    // Tracking error over time (cm), with the +-5 cm band of the paper.
-    std::ofstream f(fs::path(out_dir) / "tracking.svg");
-    const double tw = std::max(1.0, duration), th = 10.0;  // 0..10 cm
-    f << "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"800\" height=\"300\" viewBox=\"-2 -1 " << tw + 4 << ' ' << th + 2
-      << "\" preserveAspectRatio=\"none\">\n<rect x=\"0\" y=\"0\" width=\"" << tw << "\" height=\"" << th
-      << "\" fill=\"#fafafa\" stroke=\"#888\" stroke-width=\"0.02\"/>\n<line x1=\"0\" y1=\"" << th - 5 << "\" x2=\"" << tw
-      << "\" y2=\"" << th - 5 << "\" stroke=\"#c62828\" stroke-width=\"0.05\" stroke-dasharray=\"0.3 0.2\"/>\n"
-      << "<polyline fill=\"none\" stroke=\"#1565c0\" stroke-width=\"0.05\" points=\"";
-    for (const auto& [t, e] : tracking) f << t << ',' << th - std::min(th, e * 100.0) << ' ';
-    f << "\"/>\n</svg>\n";
-  }
+  writeMapSvg(fs::path(out_dir) / "map.svg", sc, result);
+  writeTrackingSvg(fs::path(out_dir) / "tracking.svg", result);
   std::cout << summary.dump() << std::endl;
   return reached && collisions == 0 ? 0 : 1;
+}
+
+volatile std::sig_atomic_t g_stop = 0;
+extern "C" void onSignal(int) { g_stop = 1; }
+
+int serve(int argc, char** argv) {
+  const Args args = parseArgs(argc, argv, {"--site", "--bind", "--base-port", "--seed"}, {});
+  const std::string site_file = valueOr(args, "--site", "");
+  if (site_file.empty()) throw std::invalid_argument("serve needs --site FILE");
+  const std::uint32_t seed = unsignedArg(args, "--seed", 1, 0xFFFFFFFFu);
+  const std::uint32_t base = unsignedArg(args, "--base-port", 2111, 65000);
+  const sim::Scenario sc = server::loadScenario(site_file, seed);
+  if (base + 3 * sc.vehicles.size() > 65535) throw std::invalid_argument("--base-port too high for " + std::to_string(sc.vehicles.size()) + " vehicles");
+  sim::SiteOptions so;
+  so.bind_address = valueOr(args, "--bind", "0.0.0.0");
+  so.base_port = static_cast<int>(base);
+  so.nav200.position_noise_m = sc.noise.nav200_position_m;
+  so.nav200.heading_noise_rad = sc.noise.nav200_heading_rad;
+  so.nav200.dropout_probability = sc.noise.nav200_dropout;
+  so.nav200.seed = seed;
+  sim::Site site(sim::buildWorld(sc), so);
+  std::signal(SIGINT, onSignal);
+  std::signal(SIGTERM, onSignal);
+  const auto& endpoints = site.start();
+  for (std::size_t i = 0; i < endpoints.size(); ++i) {
+    std::cout << json{{"vehicle", sc.vehicles[i].name},
+                      {"lms151", endpoints[i].lms151},
+                      {"nav200", endpoints[i].nav200},
+                      {"motor", endpoints[i].motor}}
+                     .dump()
+              << '\n';
+  }
+  std::cout << "ready" << std::endl;
+  while (!g_stop) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  std::cerr << "agv-sim: stopping\n";
+  site.stop();
+  return 0;
 }
 
 }  // namespace
@@ -353,7 +318,10 @@ int main(int argc, char** argv) {
   }
   try {
     if (std::string(argv[1]) == "run") return run(argc, argv);
+    if (std::string(argv[1]) == "serve") return serve(argc, argv);
     std::cerr << "agv-sim: error: unknown subcommand '" << argv[1] << "' (run 'agv-sim --help')\n";
+  } catch (const sim::ScenarioError& e) {
+    std::cerr << "agv-sim: error: " << e.what() << '\n';
   } catch (const std::invalid_argument& e) {
     std::cerr << "agv-sim: error: " << e.what() << " (run 'agv-sim --help')\n";
   } catch (const std::exception& e) {

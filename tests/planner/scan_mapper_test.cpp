@@ -116,3 +116,29 @@ TEST_CASE("the scanner mount offset and beams leaving the map", "[planner][mappe
   // Beams far beyond the map end at its border without harm.
   CHECK_NOTHROW(mapper.integrate({0.05, 0.05, 0.0}, std::vector<float>(181, 100.0f), kMin, kInc));
 }
+
+TEST_CASE("echoes on the face of a known wall do not grow it into the free cells before it", "[planner][mapper]") {
+  // A known wall of 30 cm cells whose face is at x = 3.0 m; the echoes land on the face, a few
+  // millimetres short of it (range noise): they belong to the wall, not to the free cell before.
+  OccupancyGrid map(20, 20, 0.3);
+  for (int y = 0; y < 20; ++y) map.setCost({10, y}, kLethalCost);  // x in [3.0, 3.3)
+  ScanMapperOptions o;
+  o.max_range_m = 8.0;
+  ScanMapper snapped(map, o);
+  o.static_snap_m = 0.0;
+  ScanMapper raw(map, o);
+  const Pose2 pose{1.0, 3.0, 0.0};
+  const auto scan = wallScan(1.995, 0.9);  // 5 mm short of the face
+  for (int i = 0; i < 3; ++i) {
+    snapped.integrate(pose, scan, kMin, kInc);
+    raw.integrate(pose, scan, kMin, kInc);
+  }
+  const auto before = map.worldToCell({2.9, 3.0});
+  REQUIRE(before);
+  CHECK(snapped.obstacles().cost(*before) != kLethalCost);
+  CHECK(raw.obstacles().cost(*before) == kLethalCost);  // what the snap prevents
+  // An obstacle 20 cm before the wall is still an obstacle.
+  snapped.integrate(pose, wallScan(1.8, 0.9), kMin, kInc);
+  snapped.integrate(pose, wallScan(1.8, 0.9), kMin, kInc);
+  CHECK(snapped.obstacles().cost(*map.worldToCell({2.85, 3.0})) == kLethalCost);
+}

@@ -1,3 +1,4 @@
+#include "agv/sim/scenario.hpp"
 #include "agv/sim/world.hpp"
 
 #include <catch2/catch.hpp>

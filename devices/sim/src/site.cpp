@@ -14,9 +14,12 @@ const std::vector<VehicleEndpoints>& Site::start() {
   const std::size_t n = world_.vehicles().size();
   const std::string host = options_.bind_address;
   for (std::size_t i = 0; i < n; ++i) {
+    const int base = options_.base_port > 0 ? options_.base_port + 3 * static_cast<int>(i) : 0;
+    const auto port = [base](int offset) { return base > 0 ? base + offset : 0; };
     Lms151EmulatorConfig lc = options_.lms151;
     lc.bind_address = host;
-    lc.port = 0;
+    lc.port = port(0);
+    lc.triggered = options_.lockstep;
     lc.max_range_m = world_.vehicles()[i].params.scanner_range_m;
     lms_.push_back(std::make_unique<Lms151Emulator>(lc, [this, i](const ScanRequest& r, std::vector<float>& ranges,
                                                                   std::vector<float>&) {
@@ -36,6 +39,7 @@ const std::vector<VehicleEndpoints>& Site::start() {
       return PoseSample{p.x, p.y, p.theta, world_.visibleReflectors({p.x, p.y}, options_.reflector_range_m, i)};
     }));
     MotorEmulatorConfig mc;
+    mc.external_clock = options_.lockstep;
     motor_.push_back(std::make_unique<MotorEmulator>(mc));
     // The motor board's wheels move the vehicle: each emulator step integrates its kinematics.
     motor_.back()->onStep([this, i](double left_rpm, double right_rpm, double dt) {
@@ -44,11 +48,12 @@ const std::vector<VehicleEndpoints>& Site::start() {
     });
     VehicleEndpoints e;
     e.lms151 = "tcp://" + host + ":" + std::to_string(lms_.back()->start());
-    e.nav200 = "tcp://" + host + ":" + std::to_string(nav_.back()->startTcp(host, 0));
-    e.motor = "tcp://" + host + ":" + std::to_string(motor_.back()->startTcp(host, 0));
+    e.nav200 = "tcp://" + host + ":" + std::to_string(nav_.back()->startTcp(host, port(1)));
+    e.motor = "tcp://" + host + ":" + std::to_string(motor_.back()->startTcp(host, port(2)));
     endpoints_.push_back(e);
   }
   stopping_ = false;
+  if (options_.lockstep) return endpoints_;
   stepper_ = std::thread([this] {
     auto last = std::chrono::steady_clock::now();
     while (!stopping_) {
@@ -61,6 +66,30 @@ const std::vector<VehicleEndpoints>& Site::start() {
     }
   });
   return endpoints_;
+}
+
+void Site::advance(double dt_s) {
+  const double step = options_.step_s > 0 ? options_.step_s : dt_s;
+  for (double done = 0.0; done < dt_s - 1e-12; done += step) {
+    const double dt = std::min(step, dt_s - done);
+    for (auto& m : motor_) m->advance(dt);  // drives the vehicles through the world's lock
+    std::lock_guard lock(mutex_);
+    world_.stepObstacles(dt);
+  }
+}
+
+void Site::triggerScans() {
+  const double t = time();
+  for (auto& l : lms_) l->triggerScan(t);
+}
+
+void Site::reseed(std::uint64_t seed) {
+  for (std::size_t i = 0; i < nav_.size(); ++i) nav_[i]->reseed(seed + i);
+}
+
+double Site::time() {
+  std::lock_guard lock(mutex_);
+  return world_.time();
 }
 
 void Site::stop() {

@@ -180,7 +180,7 @@ int World::visibleReflectors(Point2 from, double range_m, std::optional<std::siz
   return n;
 }
 
-bool World::collides(std::size_t i) const {
+World::Contact World::contact(std::size_t i) const {
   const SimVehicle& v = vehicles_[i];
   const auto fp = footprint(v);
   double minx = kInf, miny = kInf, maxx = -kInf, maxy = -kInf;
@@ -194,27 +194,29 @@ bool World::collides(std::size_t i) const {
   for (int y = std::min(a.y, b.y); y <= std::max(a.y, b.y); ++y) {
     for (int x = std::min(a.x, b.x); x <= std::max(a.x, b.x); ++x) {
       if (truth_.cost({x, y}) != planner::kLethalCost) continue;
-      if (insidePolygon(fp, truth_.cellCenter({x, y}))) return true;
+      if (insidePolygon(fp, truth_.cellCenter({x, y}))) return Contact::Static;
     }
   }
   for (const MovingObstacle& m : moving_) {
-    if (insidePolygon(fp, m.position)) return true;
+    if (insidePolygon(fp, m.position)) return Contact::Moving;
     for (std::size_t k = 0; k < fp.size(); ++k) {
-      if (segmentPointDistance(fp[k], fp[(k + 1) % fp.size()], m.position) < m.radius_m) return true;
+      if (segmentPointDistance(fp[k], fp[(k + 1) % fp.size()], m.position) < m.radius_m) return Contact::Moving;
     }
   }
   for (std::size_t j = 0; j < vehicles_.size(); ++j) {
     if (j == i) continue;
     const auto other = footprint(vehicles_[j]);
     for (const Point2 p : other) {
-      if (insidePolygon(fp, p)) return true;
+      if (insidePolygon(fp, p)) return Contact::Vehicle;
     }
     for (const Point2 p : fp) {
-      if (insidePolygon(other, p)) return true;
+      if (insidePolygon(other, p)) return Contact::Vehicle;
     }
   }
-  return false;
+  return Contact::None;
 }
+
+bool World::collides(std::size_t i) const { return contact(i) != Contact::None; }
 
 SimPose World::scannerPose(std::size_t i) const {
   const SimVehicle& v = vehicles_[i];

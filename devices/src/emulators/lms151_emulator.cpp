@@ -240,12 +240,13 @@ void Lms151Emulator::runSession(io::ByteStream& stream) {
     }
     // Stream scans when measuring, logged out (Run) and the event is registered.
     const auto t_now = Clock::now();
-    const bool stream_due = s.streaming && s.measuring && t_now >= s.ready_at && t_now >= s.next_scan;
+    const bool running = s.streaming && s.measuring && t_now >= s.ready_at;
+    const bool stream_due = running && (config_.triggered ? trigger_pending_.exchange(false) : t_now >= s.next_scan);
     if (stream_due || s.poll_pending) {
       const double period_s = 100.0 / s.config.frequency;
       const auto beams = static_cast<std::size_t>((s.config.stop_angle - s.config.start_angle) / s.config.resolution) + 1;
       ScanRequest request;
-      request.time_s = std::chrono::duration<double>(t_now - started_).count();
+      request.time_s = config_.triggered ? trigger_time_s_.load() : std::chrono::duration<double>(t_now - started_).count();
       request.angle_min_rad = (s.config.start_angle / 10000.0 - 90.0) * std::numbers::pi / 180.0;
       request.angle_increment_rad = s.config.resolution / 10000.0 * std::numbers::pi / 180.0;
       request.beams = beams;

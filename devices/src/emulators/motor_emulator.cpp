@@ -34,7 +34,23 @@ std::uint16_t get16(const std::uint8_t* p) { return static_cast<std::uint16_t>((
 
 MotorEmulator::MotorEmulator(MotorEmulatorConfig config) : config_(config) {}
 
-MotorEmulator::~MotorEmulator() { stop(); }
+MotorEmulator::~MotorEmulator() {
+  stop();
+  if (mapping_ != nullptr) modbus_mapping_free(asMap(mapping_));
+}
+
+namespace {
+
+void* newMapping() {
+  modbus_mapping_t* m = modbus_mapping_new_start_address(0, 0, 0, 0, reg::kFirst, reg::kLast - reg::kFirst + 1, 0, 0);
+  if (m == nullptr) throw io::DeviceError("modbus emulator: " + std::string(modbus_strerror(errno)));
+  regAt(m, reg::kMaxRpm) = 3000;
+  regAt(m, reg::kAccelLeft) = regAt(m, reg::kAccelRight) = 500;
+  regAt(m, reg::kDecelLeft) = regAt(m, reg::kDecelRight) = 500;
+  return m;
+}
+
+}  // namespace
 
 void MotorEmulator::onStep(std::function<void(double, double, double)> observer) {
   std::lock_guard lock(mutex_);
@@ -55,6 +71,7 @@ int MotorEmulator::startTcp(const std::string& bind_address, int port) {
   ::getsockname(listen_fd, reinterpret_cast<sockaddr*>(&addr), &len);
   ctx_ = ctx;
   modbus_set_slave(ctx, config_.slave_id);
+  if (mapping_ == nullptr) mapping_ = newMapping();
   stopping_ = false;
   thread_ = std::thread([this, listen_fd] { run(listen_fd, -1); });
   return ntohs(addr.sin_port);
@@ -70,6 +87,7 @@ std::string MotorEmulator::startRtuPty() {
   modbus_set_socket(ctx, pty_master_);
   ctx_ = ctx;
   rtu_ = true;
+  if (mapping_ == nullptr) mapping_ = newMapping();
   stopping_ = false;
   const int fd = pty_master_;
   thread_ = std::thread([this, fd] { run(-1, fd); });
@@ -109,14 +127,14 @@ void MotorEmulator::applyWrite(void* mapping, const std::uint8_t* q, int hl) {
   const std::uint16_t count = function == 0x06 ? 1 : get16(q + hl + 3);
   const auto touches = [&](std::uint16_t r) { return r >= address && r < address + count; };
   if (touches(reg::kTargetRpmLeft) || touches(reg::kTargetRpmRight)) {
-    last_command_ = Clock::now();
+    last_command_s_ = now_s_;
     watchdog_tripped_ = false;
   }
   if (touches(reg::kControl)) {
     switch (static_cast<Control>(regAt(m, reg::kControl))) {
       case Control::Enable:
         if (!estop_) enabled_ = true;
-        last_command_ = Clock::now();
+        last_command_s_ = now_s_;
         break;
       case Control::Stop:
         enabled_ = false;
@@ -139,6 +157,7 @@ void MotorEmulator::applyWrite(void* mapping, const std::uint8_t* q, int hl) {
 
 void MotorEmulator::step(void* mapping, double dt) {
   modbus_mapping_t* m = asMap(mapping);
+  now_s_ += dt;
   {
     std::lock_guard lock(mutex_);
     for (int side = 0; side < 2; ++side) {
@@ -149,7 +168,7 @@ void MotorEmulator::step(void* mapping, double dt) {
   }
   const std::uint16_t watchdog_ms = regAt(m, reg::kWatchdogMs);
   if (enabled_ && watchdog_ms > 0 && !watchdog_tripped_ &&
-      Clock::now() - last_command_ > std::chrono::milliseconds(watchdog_ms)) {
+      now_s_ - last_command_s_ > watchdog_ms / 1000.0) {
     watchdog_tripped_ = true;  // the host went quiet: stop the wheels
     regAt(m, reg::kTargetRpmLeft) = 0;
     regAt(m, reg::kTargetRpmRight) = 0;
@@ -193,13 +212,14 @@ void MotorEmulator::step(void* mapping, double dt) {
   if (observer) observer(rpm_left_, rpm_right_, dt);
 }
 
+void MotorEmulator::advance(double dt_s) {
+  std::lock_guard lock(map_mutex_);
+  if (mapping_ != nullptr) step(mapping_, dt_s);
+}
+
 void MotorEmulator::run(int listen_fd, int serial_fd) {
   modbus_t* ctx = asCtx(ctx_);
-  modbus_mapping_t* mapping =
-      modbus_mapping_new_start_address(0, 0, 0, 0, reg::kFirst, reg::kLast - reg::kFirst + 1, 0, 0);
-  regAt(mapping, reg::kMaxRpm) = 3000;
-  regAt(mapping, reg::kAccelLeft) = regAt(mapping, reg::kAccelRight) = 500;
-  regAt(mapping, reg::kDecelLeft) = regAt(mapping, reg::kDecelRight) = 500;
+  modbus_mapping_t* mapping = asMap(mapping_);
   const int hl = modbus_get_header_length(ctx);
   std::uint8_t query[MODBUS_RTU_MAX_ADU_LENGTH > MODBUS_TCP_MAX_ADU_LENGTH ? MODBUS_RTU_MAX_ADU_LENGTH
                                                                            : MODBUS_TCP_MAX_ADU_LENGTH];
@@ -210,7 +230,10 @@ void MotorEmulator::run(int listen_fd, int serial_fd) {
   std::uint64_t seed = 7;
   while (!stopping_) {
     const auto now = Clock::now();
-    step(mapping, std::chrono::duration<double>(now - last_step).count());
+    if (!config_.external_clock) {
+      std::lock_guard lock(map_mutex_);
+      step(mapping, std::chrono::duration<double>(now - last_step).count());
+    }
     last_step = now;
     std::vector<std::pair<Fault, std::chrono::milliseconds>> faults;
     {
@@ -281,13 +304,14 @@ void MotorEmulator::run(int listen_fd, int serial_fd) {
       continue;
     }
     const std::uint8_t function = query[hl];
-    // Registers outside the map are refused by libmodbus with ILLEGAL_DATA_ADDRESS.
+    // Registers outside the map are refused by libmodbus with ILLEGAL_DATA_ADDRESS. The write
+    // takes effect before a lockstep clock can step the wheels again.
+    std::lock_guard lock(map_mutex_);
     modbus_reply(ctx, query, rc, mapping);
     if (function == 0x06 || function == 0x10) applyWrite(mapping, query, hl);
   }
   if (client >= 0 && client != serial_fd) ::close(client);
   if (listen_fd >= 0) ::close(listen_fd);
-  modbus_mapping_free(mapping);
 }
 
 }  // namespace agv::devices::emulators

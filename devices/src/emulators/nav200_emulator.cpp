@@ -40,10 +40,12 @@ std::int32_t read32(const std::vector<std::uint8_t>& d, std::size_t at) {
 
 Frame echo(const Frame& request) { return request; }
 
+std::uint64_t seedState(std::uint64_t seed) { return seed * 2654435761ULL + 1; }
+
 }  // namespace
 
 Nav200Emulator::Nav200Emulator(Nav200EmulatorConfig config, PoseSource source)
-    : config_(config), source_(std::move(source)), rng_(config.seed * 2654435761ULL + 1) {
+    : config_(config), source_(std::move(source)), rng_(seedState(config.seed)) {
   radii_[0] = 45;
 }
 
@@ -152,6 +154,7 @@ Frame Nav200Emulator::handle(const Frame& q) {
     if (mode_ != 'P') return refuse(kGroupPositioning, kSpecWrongCommand);
     if (q.data.size() >= 2) last_vx_ = static_cast<std::int16_t>(q.data[0] | (q.data[1] << 8));
     const double t = std::chrono::duration<double>(Clock::now() - started_).count();
+    if (reseed_pending_.exchange(false)) rng_ = seedState(reseed_value_);
     const PoseSample truth = source_ ? source_(t) : PoseSample{};
     Pose p;
     p.reflectors = static_cast<std::uint8_t>(std::clamp(truth.visible_reflectors, 0, 255));

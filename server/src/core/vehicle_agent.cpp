@@ -5,7 +5,7 @@
 
 namespace agv::server {
 
-using Clock = std::chrono::steady_clock;
+using WallClock = std::chrono::steady_clock;
 using planner::PlanStatus;
 
 std::string_view toString(AgentState s) {
@@ -28,14 +28,42 @@ VehicleAgent::VehicleAgent(AgentConfig config)
       localization_(config_.localization),
       mapper_(config_.map, config_.mapper),
       follower_(config_.follower) {
+  started_ = WallClock::now();
+  restart();
+}
+
+VehicleAgent::~VehicleAgent() { shutdown(); }
+
+double VehicleAgent::now() const {
+  if (config_.clock) return config_.clock();
+  return std::chrono::duration<double>(WallClock::now() - started_).count();
+}
+
+void VehicleAgent::restart() {
+  localization_ = planner::Localization(config_.localization);
+  mapper_ = planner::ScanMapper(config_.map, config_.mapper);
   planner::PlannerOptions po;
   po.cost.cost_weight = config_.cost_weight;
   po.cost.unknown_is_free = true;
   planner_ = planner::makePlanner(config_.algorithm, mapper_.costs(), po);
-  started_ = last_step_ = Clock::now();
+  follower_ = planner::PathFollower(config_.follower);
+  goal_.reset();
+  state_ = AgentState::Idle;
+  failure_.clear();
+  have_odometry_ = false;
+  last_step_s_ = -1.0;
+  blocked_since_s_ = -1.0;
+  forgot_ = false;
+  replans_ = plans_from_scratch_ = emergency_stops_ = 0;
+  replan_us_.clear();
+  scan_to_command_us_.clear();
+  tracking_error_m_.clear();
 }
 
-VehicleAgent::~VehicleAgent() { shutdown(); }
+bool VehicleAgent::linksUp() const {
+  return lms_.state() == devices::LinkState::Up && nav_.state() == devices::LinkState::Up &&
+         motor_.state() == devices::LinkState::Up && scans_received_ > 0;
+}
 
 void VehicleAgent::setGoal(const planner::Pose2& goal) {
   goal_ = goal;
@@ -48,32 +76,175 @@ void VehicleAgent::setGoal(const planner::Pose2& goal) {
     return;
   }
   planner_->setGoal(*cell);
-  blocked_since_ = {};
-  goal_set_ = Clock::now();
+  follower_ = planner::PathFollower(config_.follower);
+  planned_since_goal_ = false;
+  blocked_episodes_ = 0;
+  backing_ = false;
+  backoffs_ = 0;
+  estop_since_s_ = -1.0;
+  blocked_since_s_ = -1.0;
+  goal_set_s_ = now();
 }
 
-double VehicleAgent::obstacleAhead(const devices::sick::LaserScan& scan) const {
-  // The nearest echo in the corridor the vehicle sweeps when driving straight ahead, measured
-  // from the front of the vehicle (the scanner sits at its front).
+double VehicleAgent::obstacleAhead(const devices::sick::LaserScan& scan, const planner::Pose2& pose) const {
+  // The nearest echo in the corridor the vehicle sweeps, measured from the scanner at its front:
+  // along the planned path (so that a wall beside a bend ahead does not stop the vehicle in an
+  // aisle), and straight ahead within 0.2 m of the scanner, the bumper (whatever the path says).
+  const double half = config_.vehicle_half_width_m + 0.02;
+  const double mount = config_.mapper.mount_x_m;
+  const double c = std::cos(pose.theta), s = std::sin(pose.theta);
+  const auto& path = follower_.path();
+  const planner::PathProjection here = projectOnPath(path, {pose.x, pose.y});
+  const double horizon = config_.follower.slow_distance_m + 1.0;
   double nearest = std::numeric_limits<double>::infinity();
   for (std::size_t i = 0; i < scan.ranges_m.size(); ++i) {
     const double r = scan.ranges_m[i];
-    if (!std::isfinite(r)) continue;
+    if (!std::isfinite(r) || r <= 0.0 || r > horizon) continue;
     const double a = scan.angle_min_rad + static_cast<double>(i) * scan.angle_increment_rad;
-    const double x = r * std::cos(a), y = r * std::sin(a);
-    if (x > 0 && std::abs(y) < config_.vehicle_half_width_m + 0.05) nearest = std::min(nearest, x);
+    const double x = r * std::cos(a), y = r * std::sin(a);  // scanner frame
+    if (x > 0 && std::abs(y) < half && x < 0.2) nearest = std::min(nearest, x);
+    if (path.size() < 2) {
+      if (x > 0 && std::abs(y) < half) nearest = std::min(nearest, x);
+      continue;
+    }
+    const planner::Point2 w{pose.x + c * (x + mount) - s * y, pose.y + s * (x + mount) + c * y};
+    const planner::PathProjection p = projectOnPath(path, w, here.segment, 80);
+    if (p.distance_m < half && p.along_m > here.along_m) nearest = std::min(nearest, std::max(0.0, p.along_m - here.along_m - mount));
   }
   return nearest;
+}
+
+bool VehicleAgent::rearIsClear(const planner::Pose2& p) const {
+  // Nothing in the map within the strip the footprint sweeps when reversing 0.35 m.
+  const auto& g = mapper_.obstacles();
+  const double c = std::cos(p.theta), s = std::sin(p.theta);
+  for (double bx = -config_.vehicle_half_length_m - 0.35; bx <= -config_.vehicle_half_length_m + 1e-9; bx += 0.05) {
+    for (double by = -config_.vehicle_half_width_m - 0.05; by <= config_.vehicle_half_width_m + 0.05 + 1e-9; by += 0.05) {
+      const auto cell = g.worldToCell({p.x + c * bx - s * by, p.y + s * bx + c * by});
+      if (!cell || g.cost(*cell) == planner::kLethalCost) return false;
+    }
+  }
+  return true;
+}
+
+bool VehicleAgent::turnIsClear(const devices::sick::LaserScan& scan) const {
+  // The footprint sweeps a circle of its half diagonal when turning on the spot; the scan (from
+  // the front, 270 degrees) must show nothing inside it, with a margin.
+  const double radius = std::hypot(config_.vehicle_half_length_m, config_.vehicle_half_width_m) + 0.1;
+  const double mount = config_.mapper.mount_x_m;
+  for (std::size_t i = 0; i < scan.ranges_m.size(); ++i) {
+    const double r = scan.ranges_m[i];
+    if (!std::isfinite(r) || r <= 0.0 || r > radius + mount) continue;
+    const double a = scan.angle_min_rad + static_cast<double>(i) * scan.angle_increment_rad;
+    if (std::hypot(mount + r * std::cos(a), r * std::sin(a)) < radius) return false;
+  }
+  // Behind the scanner's field of view: the map (static obstacles and what was sensed before).
+  const auto& g = mapper_.obstacles();
+  const planner::Pose2 p = pose();
+  const int n = static_cast<int>(std::ceil(radius / g.resolution())) + 1;
+  const auto centre = g.worldToCellClamped({p.x, p.y});
+  const double half = g.resolution() / 2;
+  for (int dy = -n; dy <= n; ++dy) {
+    for (int dx = -n; dx <= n; ++dx) {
+      const planner::Cell c{centre.x + dx, centre.y + dy};
+      if (!g.inBounds(c) || g.cost(c) != planner::kLethalCost) continue;
+      const planner::Point2 m = g.cellCenter(c);
+      const double ex = std::max(0.0, std::abs(m.x - p.x) - half), ey = std::max(0.0, std::abs(m.y - p.y) - half);
+      if (std::hypot(ex, ey) < radius) return false;
+    }
+  }
+  return true;
+}
+
+void VehicleAgent::replacePlan(const planner::PlanResult& r, bool first) {
+  blocked_since_s_ = -1.0;
+  forgot_ = false;
+  // A path still clear of what was found since is kept: swapping the path under a moving
+  // vehicle for an equally good one makes it swerve. (D* Lite has re-planned all the same; its
+  // path is taken as soon as the one being driven comes near an obstacle.)
+  const planner::Pose2 p = pose();
+  if (!first && follower_.hasPath()) {
+    const auto& old = follower_.path();
+    const planner::PathProjection here = projectOnPath(old, {p.x, p.y});
+    bool clear = here.distance_m < 0.15;
+    for (std::size_t i = here.segment + 1; clear && i < old.size(); ++i) {
+      const auto cell = mapper_.costs().worldToCell(old[i]);
+      clear = cell && mapper_.costs().cost(*cell) < config_.keep_path_below_cost;
+    }
+    if (clear) {
+      state_ = AgentState::Moving;
+      return;
+    }
+  }
+  // The grid path runs between cell centres; it starts where the vehicle is and ends at the goal
+  // itself. Corners within the vehicle's own cell are dropped (they would make a kink of up to
+  // half a cell right in front of it); a re-planned path leaves along the vehicle's heading when
+  // it heads roughly that way, so that the new path does not start with a sideways step.
+  std::vector<planner::Point2> corners{{p.x, p.y}};
+  const double skip = mapper_.costs().resolution() * 1.2;
+  for (std::size_t i = 1; i + 1 < r.world_path.size(); ++i) {
+    const auto& c = r.world_path[i];
+    if (corners.size() == 1 && std::hypot(c.x - p.x, c.y - p.y) < skip) continue;
+    corners.push_back(c);
+  }
+  corners.push_back({goal_->x, goal_->y});
+  if (!first && corners.size() >= 2) {
+    // A moving vehicle cannot leave sideways: the new path first runs straight ahead for the
+    // braking distance (at least 0.3 m) when that stretch is clear.
+    const double v = follower_.speed();
+    const double lead = std::max(0.3, v * v / (2.0 * config_.follower.max_decel_m_s2) + 0.1);
+    const planner::Point2 ahead{p.x + lead * std::cos(p.theta), p.y + lead * std::sin(p.theta)};
+    const planner::Point2 next = corners[1];
+    bool clear = std::hypot(next.x - p.x, next.y - p.y) > lead;
+    for (double d = 0.1; clear && d <= lead + 1e-9; d += 0.1) {
+      const auto cell = mapper_.costs().worldToCell({p.x + d * std::cos(p.theta), p.y + d * std::sin(p.theta)});
+      clear = cell && mapper_.costs().cost(*cell) < planner::kInscribedCost;
+    }
+    if (clear && v > 0.05) corners.insert(corners.begin() + 1, ahead);
+  }
+  auto path = planner::smoothPath(corners, 0.4, 0.05);
+  if (first) {
+    follower_.setPath(std::move(path), goal_->theta);
+  } else {
+    follower_.replacePath(std::move(path));
+  }
+  state_ = AgentState::Moving;
 }
 
 void VehicleAgent::plan(bool changed) {
   const auto here = mapper_.costs().worldToCellClamped({pose().x, pose().y});
   planner_->setStart(here);
-  const bool first = !follower_.hasPath();
-  if (!changed && !first && state_ == AgentState::Moving) return;
-  const auto t0 = Clock::now();
-  const planner::PlanResult r = planner_->plan();
-  const double us = std::chrono::duration<double, std::micro>(Clock::now() - t0).count();
+  const bool first = !planned_since_goal_;
+  planned_since_goal_ = true;
+  if (!changed && follower_.hasPath() && state_ == AgentState::Moving) return;
+  const auto t0 = WallClock::now();
+  planner::PlanResult r = planner_->plan();
+  last_status_ = r.status;
+  if (r.status == PlanStatus::StartBlocked && blocked_since_s_ >= 0 && now() - blocked_since_s_ > 1.0 &&
+      !rearIsClear(pose())) {
+    // Its own cell inside an obstacle's zone and no room to reverse: leave forwards, by the
+    // cheapest passable cell ahead (within 35 degrees of the heading, so without turning first).
+    const auto& g = mapper_.costs();
+    const planner::Pose2 p = pose();
+    std::optional<planner::Cell> best;
+    int best_cost = planner::kInscribedCost;
+    for (int dy = -2; dy <= 2; ++dy) {
+      for (int dx = -2; dx <= 2; ++dx) {
+        const planner::Cell c{here.x + dx, here.y + dy};
+        if (!g.inBounds(c) || g.cost(c) >= best_cost || g.cost(c) == planner::kUnknownCost) continue;
+        const planner::Point2 m = g.cellCenter(c);
+        if (std::abs(std::remainder(std::atan2(m.y - p.y, m.x - p.x) - p.theta, 2.0 * M_PI)) > 0.6) continue;
+        best = c;
+        best_cost = g.cost(c);
+      }
+    }
+    if (best) {
+      planner_->setStart(*best);
+      r = planner_->plan();
+      last_status_ = r.status;
+    }
+  }
+  const double us = std::chrono::duration<double, std::micro>(WallClock::now() - t0).count();
   if (first) {
     ++plans_from_scratch_;
   } else {
@@ -81,27 +252,27 @@ void VehicleAgent::plan(bool changed) {
     replan_us_.push_back(us);
   }
   if (r.found()) {
-    blocked_since_ = {};
-    forgot_ = false;
-    // The grid path runs between cell centres; it ends at the goal itself.
-    std::vector<planner::Point2> corners = r.world_path;
-    corners.back() = {goal_->x, goal_->y};
-    auto path = planner::smoothPath(corners, 0.4, 0.05);
-    if (!path.empty()) path.front() = {pose().x, pose().y};
-    if (first) {
-      follower_.setPath(std::move(path), goal_->theta);
-    } else {
-      follower_.replacePath(std::move(path));
-    }
-    state_ = AgentState::Moving;
+    replacePlan(r, !follower_.hasPath());
     return;
   }
   // No path now: stop and wait (a moving obstacle may clear), give up after the timeout.
-  const auto now = Clock::now();
-  if (blocked_since_ == Clock::time_point{}) blocked_since_ = now;
+  const double t = now();
+  if (blocked_since_s_ < 0) {
+    blocked_since_s_ = t;
+    ++blocked_episodes_;
+  }
+  // Blocked again and again with paths in between that lead nowhere (obstacles forgotten out of
+  // view and found again, e.g. a goal walled in): the goal is unreachable all the same.
+  if (blocked_episodes_ > config_.max_blocked_episodes) {
+    state_ = AgentState::Failed;
+    follower_.stop();
+    failure_ = "goal unreachable: blocked " + std::to_string(blocked_episodes_) + " times on the way (" +
+               std::string(planner::toString(r.status)) + ")";
+    return;
+  }
   // Obstacles seen earlier but out of view now (a person who crossed) may be gone: after a while
   // forget those not seen for a second and try again.
-  if (now - blocked_since_ > std::chrono::seconds(2) && !forgot_) {
+  if (t - blocked_since_s_ > 2.0 && !forgot_) {
     forgot_ = true;
     const auto changes = mapper_.forgetStale(25);
     if (!changes.empty()) {
@@ -109,19 +280,14 @@ void VehicleAgent::plan(bool changed) {
       const planner::PlanResult retry = planner_->plan();
       ++replans_;
       if (retry.found()) {
-        blocked_since_ = {};
-        forgot_ = false;
-        std::vector<planner::Point2> corners = retry.world_path;
-        corners.back() = {goal_->x, goal_->y};
-        follower_.replacePath(planner::smoothPath(corners, 0.4, 0.05));
-        state_ = AgentState::Moving;
+        replacePlan(retry, !follower_.hasPath());
         return;
       }
     }
   }
   state_ = AgentState::Blocked;
   follower_.stop();
-  if (std::chrono::duration<double>(now - blocked_since_).count() > config_.blocked_timeout_s) {
+  if (t - blocked_since_s_ > config_.blocked_timeout_s) {
     state_ = AgentState::Failed;
     failure_ = "goal unreachable: " + std::string(planner::toString(r.status)) + " for " +
                std::to_string(static_cast<int>(config_.blocked_timeout_s)) + " s";
@@ -132,18 +298,25 @@ void VehicleAgent::step(std::chrono::milliseconds timeout) {
   // Wait for the next scan first, then bring odometry and the fix up to that moment, so that the
   // scan is placed with the pose it was taken from (a turn of 1 rad/s makes 0.04 rad per period).
   const auto scan = lms_.poll(timeout);
-  const double now_s = std::chrono::duration<double>(Clock::now() - started_).count();
+  if (scan) ++scans_received_;
+  const double scan_s = now();
+  const double now_s = now();
   if (const auto m = motor_.poll()) {
     if (have_odometry_) localization_.predict(m->left_distance_m - last_left_, m->right_distance_m - last_right_, now_s);
     last_left_ = m->left_distance_m;
     last_right_ = m->right_distance_m;
     have_odometry_ = true;
   }
-  if (const auto fix = nav_.poll(std::chrono::milliseconds(0)); fix && fix->valid) {
-    localization_.correct({fix->x_m, fix->y_m, fix->heading_rad}, now_s);
+  const bool fix_due = config_.fix_every_n_scans <= 0 ||
+                       (scan && scans_received_ % static_cast<std::uint64_t>(config_.fix_every_n_scans) == 0);
+  if (fix_due) {
+    const auto wait = config_.fix_every_n_scans > 0 ? config_.nav200.reply_timeout : std::chrono::milliseconds(0);
+    if (const auto fix = nav_.poll(wait); fix && fix->valid) {
+      localization_.correct({fix->x_m, fix->y_m, fix->heading_rad}, now_s);
+    }
   }
   if (!localization_.status(now_s).initialised) {
-    if (state_ == AgentState::Localizing && Clock::now() - goal_set_ > std::chrono::seconds(10)) {
+    if (state_ == AgentState::Localizing && now_s - goal_set_s_ > 10.0) {
       state_ = AgentState::Failed;
       failure_ = "no position fix from the NAV200 within 10 s (" +
                  (nav_.lastError().empty() ? std::string("too few reflectors in view?") : nav_.lastError()) + ")";
@@ -152,7 +325,6 @@ void VehicleAgent::step(std::chrono::milliseconds timeout) {
   }
   if (!scan) return;
   const auto scan_received = scan->received;
-  const double scan_s = std::chrono::duration<double>(scan_received - started_).count();
   const planner::Pose2 pose_now = localization_.poseAt(scan_s).value_or(pose());
 
   // Map: the scan into the grid; only cells whose cost changed go to the planner.
@@ -163,21 +335,49 @@ void VehicleAgent::step(std::chrono::milliseconds timeout) {
     motor_.setWheelSpeeds(0.0, 0.0);
     return;
   }
-  // A path blocked by a newly seen obstacle is re-planned; the start is always the vehicle's cell.
-  bool on_path_blocked = false;
-  if (!changes.empty() && follower_.hasPath()) on_path_blocked = true;
-  plan(on_path_blocked || state_ == AgentState::Blocked);
+  // Backing off: the vehicle stood with its own cell inside an obstacle's zone, or an obstacle
+  // right in front held it; it reverses a little along where it came from, then plans again.
+  if (backing_) {
+    const double moved = std::hypot(pose_now.x - backing_from_.x, pose_now.y - backing_from_.y);
+    if (moved >= 0.3 || now_s - backing_since_s_ > 5.0 || !rearIsClear(pose_now)) {
+      backing_ = false;
+      ++backoffs_;
+      motor_.setWheelSpeeds(0.0, 0.0);
+      plan(true);
+      return;
+    }
+    motor_.setWheelSpeeds(-0.1, -0.1);
+    return;
+  }
+  const bool stuck = (state_ == AgentState::Blocked && last_status_ == PlanStatus::StartBlocked && blocked_since_s_ >= 0 &&
+                      now_s - blocked_since_s_ > 1.0) ||
+                     (estop_since_s_ >= 0 && now_s - estop_since_s_ > 2.0);
+  if (stuck && backoffs_ < 6 && rearIsClear(pose_now)) {
+    backing_ = true;
+    backing_from_ = pose_now;
+    backing_since_s_ = now_s;
+    estop_since_s_ = -1.0;
+    follower_.stop();
+    motor_.setWheelSpeeds(-0.1, -0.1);
+    return;
+  }
+  // A path crossed by newly seen obstacles is re-planned; the start is always the vehicle's cell.
+  plan(!changes.empty() || state_ == AgentState::Blocked);
   if (state_ != AgentState::Moving) {
     motor_.setWheelSpeeds(0.0, 0.0);
     return;
   }
-  const auto now = Clock::now();
-  const double dt = std::min(0.2, std::chrono::duration<double>(now - last_step_).count());
-  last_step_ = now;
-  const planner::DriveCommand c = follower_.update(pose_now, dt, obstacleAhead(*scan));
-  if (c.emergency_stop) ++emergency_stops_;
+  const double dt = last_step_s_ < 0 ? 0.04 : std::clamp(now_s - last_step_s_, 0.0, 0.2);
+  last_step_s_ = now_s;
+  const planner::DriveCommand c = follower_.update(pose_now, dt, obstacleAhead(*scan, pose_now), turnIsClear(*scan));
+  if (c.emergency_stop) {
+    ++emergency_stops_;
+    if (estop_since_s_ < 0) estop_since_s_ = now_s;
+  } else {
+    estop_since_s_ = -1.0;
+  }
   motor_.setWheelSpeeds(c.left_m_s, c.right_m_s);
-  scan_to_command_us_.push_back(std::chrono::duration<double, std::micro>(Clock::now() - scan_received).count());
+  scan_to_command_us_.push_back(std::chrono::duration<double, std::micro>(WallClock::now() - scan_received).count());
   tracking_error_m_.push_back(c.cross_track_m);
   if (c.arrived) {
     state_ = AgentState::Arrived;
@@ -185,9 +385,7 @@ void VehicleAgent::step(std::chrono::milliseconds timeout) {
   }
 }
 
-planner::LocalizationStatus VehicleAgent::localizationStatus() const {
-  return localization_.status(std::chrono::duration<double>(Clock::now() - started_).count());
-}
+planner::LocalizationStatus VehicleAgent::localizationStatus() const { return localization_.status(now()); }
 
 void VehicleAgent::shutdown() {
   motor_.shutdown();

@@ -67,9 +67,13 @@ class PathFollower {
   const std::vector<Point2>& path() const { return path_; }
 
   /// One control step: the pose now, the time since the last step, and the free distance ahead
-  /// along the direction of travel (from the scanner; infinity when clear).
-  DriveCommand update(const Pose2& pose, double dt_s, double obstacle_ahead_m);
+  /// along the direction of travel (from the scanner; infinity when clear). `may_turn`: nothing
+  /// is within the circle the footprint sweeps when turning on the spot, so an emergency stop
+  /// may still turn towards the path.
+  DriveCommand update(const Pose2& pose, double dt_s, double obstacle_ahead_m, bool may_turn = false);
   void stop() { speed_ = 0.0; }
+  /// The speed commanded last (m/s, forward).
+  double speed() const { return speed_; }
 
  private:
   DriveCommand finish(double v, double omega, const Pose2& pose, double dt,

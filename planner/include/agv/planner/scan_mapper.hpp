@@ -28,6 +28,8 @@ struct ScanMapperOptions {
   /// noise), and one that moved away is cleared after a few scans.
   int hit_weight = 3;
   int max_evidence = 12;
+  /// An echo this close to an obstacle of the static map is taken for that obstacle (not marked).
+  double static_snap_m = 0.08;
 };
 
 /// Adds what the laser scanner sees to the map the planner searches.
@@ -61,6 +63,7 @@ class ScanMapper {
   const Inflator& inflator() const { return inflator_; }
 
  private:
+  bool nearStatic(Point2 p) const;
   template <typename Visit>
   void trace(double x0, double y0, double x1, double y1, Visit visit) const;
   /// The map cost of `cell` from the static map and its sensing cells.

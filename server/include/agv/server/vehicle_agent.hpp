@@ -2,6 +2,7 @@
 
 #include <chrono>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <optional>
 #include <string>
@@ -28,7 +29,17 @@ struct AgentConfig {
   planner::FollowerOptions follower;
   planner::LocalizationOptions localization;
   double vehicle_half_width_m = 0.3;
+  double vehicle_half_length_m = 0.4;
   double blocked_timeout_s = 10.0;  ///< no path this long: give up with a reason
+  int max_blocked_episodes = 4;     ///< blocked more often than this on the way: give up too
+  /// The loop's clock in seconds. Empty: the wall clock. A lockstep simulation passes its own.
+  std::function<double()> clock;
+  /// 0: take a NAV200 fix whenever the unit's rate allows, without waiting. N > 0: request one
+  /// every N-th scan and wait for its answer (a lockstep simulation does, for determinism).
+  int fix_every_n_scans = 0;
+  /// A re-plan keeps the path being driven while every cell ahead on it costs less than this
+  /// (0 = always take the new path). Inflated costs: 253 inscribed, 252..1 decaying outwards.
+  std::uint8_t keep_path_below_cost = 128;
 };
 
 enum class AgentState { Idle, Localizing, Moving, Blocked, Arrived, Failed };
@@ -49,6 +60,15 @@ class VehicleAgent {
   void step(std::chrono::milliseconds timeout = std::chrono::milliseconds(100));
   /// Stops the wheels and closes the links.
   void shutdown();
+  /// Forgets what the loop learnt (pose, sensed obstacles, plan, statistics) but keeps the links:
+  /// a lockstep simulation calls it once the devices are up, so that its run starts clean.
+  void restart();
+  /// Every device link is up and a scan has arrived.
+  bool linksUp() const;
+  std::uint64_t scansReceived() const { return scans_received_; }
+  devices::LinkState lms151Link() const { return lms_.state(); }
+  devices::LinkState nav200Link() const { return nav_.state(); }
+  devices::LinkState motorLink() const { return motor_.state(); }
 
   AgentState state() const { return state_; }
   const std::string& failureReason() const { return failure_; }
@@ -65,7 +85,11 @@ class VehicleAgent {
 
  private:
   void plan(bool changed);
-  double obstacleAhead(const devices::sick::LaserScan& scan) const;
+  double obstacleAhead(const devices::sick::LaserScan& scan, const planner::Pose2& pose) const;
+  double now() const;
+  bool turnIsClear(const devices::sick::LaserScan& scan) const;
+  bool rearIsClear(const planner::Pose2& pose) const;
+  void replacePlan(const planner::PlanResult& r, bool first);
 
   AgentConfig config_;
   devices::sick::Lms151Driver lms_;
@@ -81,11 +105,19 @@ class VehicleAgent {
   bool have_odometry_ = false;
   double last_left_ = 0.0, last_right_ = 0.0;
   std::chrono::steady_clock::time_point started_;
-  std::chrono::steady_clock::time_point last_step_;
-  std::chrono::steady_clock::time_point blocked_since_{};
-  std::chrono::steady_clock::time_point goal_set_{};
+  double last_step_s_ = -1.0;
+  double blocked_since_s_ = -1.0;  ///< < 0: not blocked
+  double goal_set_s_ = 0.0;
   bool forgot_ = false;
-  std::uint64_t replans_ = 0, plans_from_scratch_ = 0, emergency_stops_ = 0;
+  bool planned_since_goal_ = false;
+  int blocked_episodes_ = 0;
+  planner::PlanStatus last_status_ = planner::PlanStatus::Found;
+  bool backing_ = false;
+  planner::Pose2 backing_from_{};
+  double backing_since_s_ = 0.0;
+  double estop_since_s_ = -1.0;
+  int backoffs_ = 0;
+  std::uint64_t replans_ = 0, plans_from_scratch_ = 0, emergency_stops_ = 0, scans_received_ = 0;
   std::vector<double> replan_us_, scan_to_command_us_, tracking_error_m_;
 };
 

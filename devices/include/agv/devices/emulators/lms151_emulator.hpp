@@ -36,6 +36,9 @@ struct Lms151EmulatorConfig {
   std::uint32_t password = sick::kAuthorizedClientPassword;
   std::chrono::milliseconds ready_delay{100};  ///< LMCstartmeas until STlms reports 7
   double max_range_m = 20.0;                   ///< LMS151: 50 m at 10% reflectivity; 20 m typical here
+  /// false: scans stream at the configured frequency on the wall clock. true: one scan per
+  /// triggerScan() (a lockstep simulation clock decides when the mirror has turned once).
+  bool triggered = false;
 };
 
 /// An LMS151 on TCP: accepts CoLa A and CoLa B on its port and answers each request in its own
@@ -57,6 +60,13 @@ class Lms151Emulator {
     host_.inject(fault, duration);
   }
 
+  /// With `triggered`: the next scan, taken at `time_s` of the simulation, goes out as soon as the
+  /// stream runs (at most one is pending).
+  void triggerScan(double time_s) {
+    trigger_time_s_ = time_s;
+    trigger_pending_ = true;
+  }
+  bool scanPending() const { return trigger_pending_; }
   std::uint64_t scansSent() const { return scans_sent_; }
   std::uint64_t connections() const { return host_.connections(); }
   bool streaming() const { return streaming_; }
@@ -71,6 +81,8 @@ class Lms151Emulator {
   std::atomic<int> port_{0};
   std::atomic<std::uint64_t> scans_sent_{0};
   std::atomic<bool> streaming_{false};
+  std::atomic<bool> trigger_pending_{false};
+  std::atomic<double> trigger_time_s_{0.0};
   std::chrono::steady_clock::time_point started_;
 };
 

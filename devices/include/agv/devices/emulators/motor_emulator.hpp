@@ -19,6 +19,9 @@ struct MotorEmulatorConfig {
   double counts_per_rev = 4096.0;
   /// Acceleration time registers are taken as ms from 0 to 1000 r/min [UNVERIFIED vendor meaning].
   double rpm_per_ramp_unit = 1000.0;
+  /// false: the serving thread steps the wheels on the wall clock. true: only advance() does (a
+  /// lockstep simulation clock); the watchdog then counts that time too.
+  bool external_clock = false;
 };
 
 /// The motor board as a Modbus slave (libmodbus) on TCP or on a pty as RTU, with the register map
@@ -55,6 +58,9 @@ class MotorEmulator {
   /// Called from the emulator thread after each simulation step with the wheel speeds (r/min, as
   /// the motors turn: the right one mirrored) and the step length; the simulated world hooks here.
   void onStep(std::function<void(double left_rpm, double right_rpm, double dt_s)> observer);
+  /// With `external_clock`: moves the wheels by `dt_s` of simulated time (from the caller's
+  /// thread; requests being served finish first, so a command answered is a command applied).
+  void advance(double dt_s);
 
  private:
   void run(int listen_fd, int serial_fd);
@@ -65,6 +71,8 @@ class MotorEmulator {
   std::thread thread_;
   std::atomic<bool> stopping_{false};
   void* ctx_ = nullptr;
+  void* mapping_ = nullptr;  ///< modbus_mapping_t*, guarded by map_mutex_
+  std::mutex map_mutex_;
   int pty_master_ = -1;
   bool rtu_ = false;
   std::mutex mutex_;
@@ -79,7 +87,8 @@ class MotorEmulator {
   std::atomic<bool> enabled_{false}, watchdog_tripped_{false}, estop_{false};
   std::atomic<std::uint64_t> requests_{0};
   double pos_left_ = 0.0, pos_right_ = 0.0;  ///< fractional counts
-  std::chrono::steady_clock::time_point last_command_{};
+  double now_s_ = 0.0;           ///< the emulator's time: the sum of its steps
+  double last_command_s_ = 0.0;  ///< when the wheels were last commanded, on that time
 };
 
 }  // namespace agv::devices::emulators

@@ -56,6 +56,12 @@ class Nav200Emulator {
   void setReflectors(std::uint8_t layer, std::vector<nav200::Reflector> reflectors);
   std::vector<nav200::Reflector> reflectors(std::uint8_t layer) const;
   std::uint8_t reflectorRadius(std::uint8_t layer) const;
+  /// Restarts the noise sequence from `seed` before the next request (a lockstep simulation does
+  /// so when its run begins, so that the noise does not depend on how long connecting took).
+  void reseed(std::uint64_t seed) {
+    reseed_value_ = seed;
+    reseed_pending_ = true;
+  }
   std::uint64_t posesSent() const { return poses_sent_; }
   std::uint64_t connections() const { return host_.connections(); }
   /// The last vehicle speed received with a position request (mm/s; angular 65536/turn/s).
@@ -75,6 +81,8 @@ class Nav200Emulator {
   std::map<std::uint8_t, std::uint8_t> radii_;
   std::atomic<std::uint64_t> poses_sent_{0};
   std::atomic<std::int16_t> last_vx_{0};
+  std::atomic<bool> reseed_pending_{false};
+  std::atomic<std::uint64_t> reseed_value_{0};
   std::chrono::steady_clock::time_point started_;
   // Session state (the serving thread only).
   char mode_ = 'S';

@@ -23,7 +23,14 @@ struct VehicleEndpoints {
 
 struct SiteOptions {
   std::string bind_address = "127.0.0.1";
-  double step_s = 0.01;  ///< world step of the moving obstacles
+  /// Ports of the emulators: vehicle i gets base_port + 3 i (LMS151), + 1 (NAV200), + 2 (motor
+  /// board); 0 = any free ports.
+  int base_port = 0;
+  double step_s = 0.01;  ///< world step of the moving obstacles (and of the wheels in lockstep)
+  /// false: the world runs on the wall clock (a thread steps it; scans stream at 25 Hz).
+  /// true: nothing moves until advance() is called and scans go out on triggerScans(): a fixed-step
+  /// clock that a loop drives as fast as it can, deterministic for a given seed.
+  bool lockstep = false;
   double reflector_range_m = 30.0;
   devices::emulators::Nav200EmulatorConfig nav200;
   devices::emulators::Lms151EmulatorConfig lms151;
@@ -43,6 +50,15 @@ class Site {
   /// Starts the world thread and every emulator; returns the endpoints per vehicle.
   const std::vector<VehicleEndpoints>& start();
   void stop();
+
+  /// Lockstep only: advances the world by `dt_s` in steps of step_s (wheels, then obstacles).
+  void advance(double dt_s);
+  /// Lockstep only: every scanner takes one scan of the world as it is now.
+  void triggerScans();
+  /// Lockstep: restarts the emulators' noise from `seed` (call when the measured run begins).
+  void reseed(std::uint64_t seed);
+  /// The world's time in seconds.
+  double time();
 
   /// Runs `fn(World&)` under the world's lock (to read ground truth or add obstacles live).
   template <typename Fn>

@@ -86,6 +86,9 @@ class World {
                         std::optional<std::size_t> ignore_vehicle = std::nullopt) const;
   /// Whether vehicle `i`'s footprint overlaps an obstacle, a moving disc or another vehicle.
   bool collides(std::size_t i) const;
+  /// What vehicle `i`'s footprint overlaps, if anything (the first found).
+  enum class Contact { None, Static, Moving, Vehicle };
+  Contact contact(std::size_t i) const;
   /// The scanner position of vehicle `i` in the world.
   SimPose scannerPose(std::size_t i) const;
 

@@ -1,0 +1,64 @@
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "agv/planner/occupancy_grid.hpp"
+#include "agv/planner/planner.hpp"
+#include "agv/server/vehicle_agent.hpp"
+#include "agv/sim/scenario.hpp"
+
+namespace agv::server {
+
+struct SimRunOptions {
+  /// false: a fixed-step lockstep clock (the world waits for every loop to answer its scan, so a
+  /// run goes as fast as the machine allows and is the same for the same seed). true: wall clock.
+  bool realtime = false;
+  planner::Algorithm algorithm = planner::Algorithm::DStarLite;
+  std::uint32_t seed = 1;
+  double scan_period_s = 0.04;  ///< the LMS151 at 25 Hz
+  /// Called about every 2 s of wall time with the simulated time and the vehicles' states.
+  std::function<void(double sim_time_s, const std::string& status)> progress;
+};
+
+/// What happened to one vehicle of a run, measured against ground truth.
+struct VehicleRunResult {
+  std::string name;
+  bool reached_goal = false;
+  std::string failure_reason;   ///< empty when reached
+  std::size_t collisions = 0;   ///< contacts of the footprint while the wheels turned
+  std::size_t moving_obstacle_collisions = 0;  ///< those of them with a moving obstacle ahead
+  /// Contacts the vehicle did not drive into: standing, or a moving obstacle (which does not
+  /// avoid vehicles) coming in from the side or from behind.
+  std::size_t struck_while_stopped = 0;
+  bool stopped_at_end = true;   ///< the wheels stood still when the run ended
+  std::uint64_t replans = 0, plans_from_scratch = 0, emergency_stops = 0;
+  double max_tracking_error_m = 0.0, rms_tracking_error_m = 0.0;
+  double path_length_m = 0.0;
+  double duration_s = 0.0;      ///< simulated time until arrival or the end
+  std::vector<double> replan_us, scan_to_command_us;
+  std::vector<planner::Point2> trail;                ///< executed path (true poses)
+  std::vector<planner::Point2> planned;              ///< the last planned path
+  std::vector<std::pair<double, double>> tracking;   ///< (time s, cross-track error m)
+  planner::OccupancyGrid sensed;                     ///< the map with what the scanner found
+};
+
+struct SimRunResult {
+  std::vector<VehicleRunResult> vehicles;
+  double sim_time_s = 0.0;
+  double wall_time_s = 0.0;
+  bool realtime = false;
+};
+
+/// Runs every vehicle of `scenario` from its start to its goal with the real loop (drivers over
+/// loopback to the emulators of a simulated site) and measures the runs against ground truth.
+SimRunResult runScenario(const sim::Scenario& scenario, const SimRunOptions& options);
+
+/// The agent configuration for a simulated vehicle of `scenario` (device endpoints filled in by
+/// the caller): the map, the mapper's inflation, the follower's limits, wheel geometry.
+AgentConfig simAgentConfig(const sim::Scenario& scenario, std::size_t vehicle, planner::Algorithm algorithm);
+
+}  // namespace agv::server
