@@ -26,6 +26,7 @@ include(cmake/AgvOptions.cmake)
 
 add_subdirectory(planner)
 add_subdirectory(devices)
+add_subdirectory(db)
 add_subdirectory(server)
 
 if(AGV_BUILD_TESTS)

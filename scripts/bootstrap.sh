@@ -10,6 +10,10 @@ PACKAGES=(
   nlohmann-json3-dev                                     # JSON in tools and tests (captures)
   zlib1g-dev                                             # PNG output of agv-plan show
   libmodbus-dev                                          # motor board: Modbus RTU/TCP
+  libsqlite3-dev                                         # db/: missions, maps, keys
+  libboost-dev                                           # agvd: Boost.Beast HTTP and WebSocket
+  libssl-dev                                             # agvd: SHA-256 of API keys, random keys
+  python3                                                # API end-to-end tests (a plain HTTP client)
   clang libclang-rt-14-dev                               # libFuzzer targets of the wire decoders
 )
 

@@ -1,4 +1,5 @@
-# server/: agv_server_core (vehicle agents, no Beast); the HTTP/WebSocket layer and agvd follow.
+# server/: agv_server_core (vehicle agents, the simulation runner, scenario files), agv_server
+# (fleet manager, REST API, HTTP server: Beast in http_server.cpp only) and the agvd executable.
 agv_add_library(agv_server_core
   src/core/scenario_file.cpp
   src/core/sim_runner.cpp
@@ -6,6 +7,24 @@ agv_add_library(agv_server_core
 )
 find_package(nlohmann_json 3 REQUIRED)
 target_link_libraries(agv_server_core PUBLIC agv_planner agv_devices agv_sim PRIVATE nlohmann_json::nlohmann_json)
+
+find_package(Boost 1.74 REQUIRED)
+find_package(OpenSSL REQUIRED)
+agv_add_library(agv_server
+  src/api/api.cpp
+  src/api/auth.cpp
+  src/fleet/fleet.cpp
+  src/http/http_server.cpp
+)
+target_link_libraries(agv_server PUBLIC agv_server_core agv_db PRIVATE Boost::headers OpenSSL::Crypto nlohmann_json::nlohmann_json)
+# Asio's scheduler inlined into this file trips GCC 12's -Wnull-dereference (a false positive).
+set_source_files_properties(src/http/http_server.cpp PROPERTIES COMPILE_OPTIONS "-Wno-null-dereference")
+find_package(Threads REQUIRED)
+target_link_libraries(agv_server PUBLIC Threads::Threads)
+
+add_executable(agvd tools/agvd.cpp)
+target_compile_definitions(agvd PRIVATE AGV_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_link_libraries(agvd PRIVATE agv_server agv_warnings agv_options)
 
 if(AGV_BUILD_TOOLS)
   find_package(nlohmann_json 3 REQUIRED)

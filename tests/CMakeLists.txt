@@ -63,6 +63,12 @@ add_executable(sim_tests
 target_link_libraries(sim_tests PRIVATE agv_sim Catch2::Catch2WithMain agv_warnings agv_options)
 catch_discover_tests(sim_tests TEST_PREFIX "sim: " PROPERTIES TIMEOUT 600)
 
+add_executable(db_tests
+  db/database_test.cpp
+)
+target_link_libraries(db_tests PRIVATE agv_db Catch2::Catch2WithMain agv_warnings agv_options)
+catch_discover_tests(db_tests TEST_PREFIX "db: " PROPERTIES TIMEOUT 300)
+
 add_executable(integration_tests
   integration/navigation_test.cpp
   integration/random_scenarios_test.cpp
@@ -77,3 +83,8 @@ if(AGV_BUILD_TOOLS)
   # Real time: run alone, so that a loaded machine does not starve the loop.
   set_tests_properties("tool: agv-sim end to end" PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
 endif()
+
+# agvd's REST API over real sockets against agvd --sim (a plain HTTP client in Python).
+add_test(NAME "api: agvd REST end to end"
+         COMMAND python3 ${CMAKE_CURRENT_SOURCE_DIR}/api/agvd_api_test.py $<TARGET_FILE:agvd>)
+set_tests_properties("api: agvd REST end to end" PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)

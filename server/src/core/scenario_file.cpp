@@ -213,3 +213,35 @@ Scenario loadScenario(const fs::path& file, std::uint32_t seed) {
 
 
 }  // namespace agv::server
+
+namespace agv::server {
+
+SiteConfig loadSiteConfig(const std::filesystem::path& file) {
+  SiteConfig c;
+  c.site = loadScenario(file);
+  std::ifstream in(file);
+  std::stringstream text;
+  text << in.rdbuf();
+  const auto j = nlohmann::json::parse(text.str(), nullptr, false);
+  const std::string where = file.string();
+  const auto& list = j.contains("vehicles") ? j["vehicles"] : nlohmann::json::array({j.value("vehicle", nlohmann::json::object())});
+  for (std::size_t i = 0; i < list.size(); ++i) {
+    const std::string w = where + (j.contains("vehicles") ? ".vehicles[" + std::to_string(i) + "]" : ".vehicle") + ".devices";
+    if (!list[i].contains("devices") || !list[i]["devices"].is_object()) {
+      throw sim::ScenarioError(w + ": missing (agvd --config needs each vehicle's device URIs; --sim simulates them)");
+    }
+    const auto& d = list[i]["devices"];
+    DeviceUris u;
+    for (auto [key, out] : {std::pair{"lms151", &u.lms151}, std::pair{"nav200", &u.nav200}, std::pair{"motor", &u.motor}}) {
+      if (!d.contains(key) || !d[key].is_string()) throw sim::ScenarioError(w + "." + key + ": missing device URI");
+      *out = d[key].get<std::string>();
+      if (out->rfind("tcp://", 0) != 0 && out->rfind("serial://", 0) != 0) {
+        throw sim::ScenarioError(w + "." + key + ": '" + *out + "' is not tcp://HOST:PORT or serial:///dev/...");
+      }
+    }
+    c.devices.push_back(u);
+  }
+  return c;
+}
+
+}  // namespace agv::server

@@ -86,6 +86,15 @@ void VehicleAgent::setGoal(const planner::Pose2& goal) {
   goal_set_s_ = now();
 }
 
+void VehicleAgent::clearGoal() {
+  goal_.reset();
+  follower_ = planner::PathFollower(config_.follower);
+  state_ = AgentState::Idle;
+  failure_.clear();
+  backing_ = false;
+  motor_.setWheelSpeeds(0.0, 0.0);
+}
+
 double VehicleAgent::obstacleAhead(const devices::sick::LaserScan& scan, const planner::Pose2& pose) const {
   // The nearest echo in the corridor the vehicle sweeps, measured from the scanner at its front:
   // along the planned path (so that a wall beside a bend ahead does not stop the vehicle in an

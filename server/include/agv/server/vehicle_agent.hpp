@@ -56,6 +56,11 @@ class VehicleAgent {
   ~VehicleAgent();
 
   void setGoal(const planner::Pose2& goal);
+  /// Drops the goal: the vehicle stops where it is and waits (idle).
+  void clearGoal();
+  const std::optional<planner::Pose2>& goal() const { return goal_; }
+  /// The speed commanded last (m/s).
+  double commandedSpeed() const { return follower_.speed(); }
   /// One cycle: odometry, fix, scan, map, plan, follow, command. Waits up to `timeout` for a scan.
   void step(std::chrono::milliseconds timeout = std::chrono::milliseconds(100));
   /// Stops the wheels and closes the links.

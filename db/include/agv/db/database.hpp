@@ -1,0 +1,97 @@
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <string_view>
+#include <vector>
+
+struct sqlite3;
+struct sqlite3_stmt;
+
+namespace agv::db {
+
+/// A database error; the message names the file and what SQLite said.
+struct DbError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+class Database;
+
+/// A prepared statement: bind by position (1-based), step, read columns (0-based).
+class Statement {
+ public:
+  Statement(Database& db, std::string_view sql);
+  ~Statement();
+  Statement(const Statement&) = delete;
+  Statement& operator=(const Statement&) = delete;
+
+  Statement& bind(int index, std::int64_t value);
+  Statement& bind(int index, double value);
+  Statement& bind(int index, std::string_view value);
+  Statement& bindBlob(int index, const std::vector<std::uint8_t>& value);
+  Statement& bindNull(int index);
+  Statement& bind(int index, const std::optional<std::string>& value);
+  /// true while a row is available; false when done.
+  bool step();
+  /// Runs a statement that returns no rows.
+  void run();
+  void reset();
+
+  std::int64_t integer(int column) const;
+  double real(int column) const;
+  std::string text(int column) const;
+  std::optional<std::string> optionalText(int column) const;
+  std::vector<std::uint8_t> blob(int column) const;
+  bool isNull(int column) const;
+
+ private:
+  Database& db_;
+  sqlite3_stmt* stmt_ = nullptr;
+};
+
+/// One SQLite file: WAL journal, foreign keys on, synchronous=FULL (a committed transaction is on
+/// disk before commit returns, so what was acknowledged survives kill -9 and power loss), and the
+/// schema migrations applied in order at open (PRAGMA user_version counts them). Not thread-safe:
+/// one owner thread, or a mutex around it.
+class Database {
+ public:
+  /// Opens or creates `file` and migrates it to the newest schema.
+  explicit Database(const std::filesystem::path& file);
+  ~Database();
+  Database(const Database&) = delete;
+  Database& operator=(const Database&) = delete;
+
+  void exec(std::string_view sql);
+  int schemaVersion();
+  static int latestSchemaVersion();
+  std::int64_t lastInsertId() const;
+  int changes() const;
+  const std::filesystem::path& file() const { return file_; }
+  sqlite3* handle() const { return db_; }
+  [[noreturn]] void fail(std::string_view what) const;
+
+  /// A transaction: BEGIN IMMEDIATE now, COMMIT by commit(), ROLLBACK if destroyed before.
+  class Transaction {
+   public:
+    explicit Transaction(Database& db);
+    ~Transaction();
+    Transaction(const Transaction&) = delete;
+    Transaction& operator=(const Transaction&) = delete;
+    void commit();
+
+   private:
+    Database& db_;
+    bool done_ = false;
+  };
+
+ private:
+  void migrate();
+
+  std::filesystem::path file_;
+  sqlite3* db_ = nullptr;
+};
+
+}  // namespace agv::db

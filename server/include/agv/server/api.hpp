@@ -1,0 +1,81 @@
+#pragma once
+
+#include <atomic>
+#include <chrono>
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "agv/db/database.hpp"
+#include "agv/db/key_store.hpp"
+#include "agv/db/mission_store.hpp"
+#include "agv/server/fleet.hpp"
+#include "agv/sim/scenario.hpp"
+
+namespace agv::server {
+
+/// An HTTP request as the API sees it (the transport is elsewhere): header names lowercase.
+struct HttpRequest {
+  std::string method;
+  std::string target;  ///< path and query
+  std::map<std::string, std::string> headers;
+  std::string body;
+};
+
+struct HttpResponse {
+  int status = 200;
+  std::string content_type = "application/json";
+  std::string body;
+  std::vector<std::pair<std::string, std::string>> headers;
+};
+
+/// What the API serves from.
+struct ApiContext {
+  db::Database* db = nullptr;
+  std::mutex* db_mutex = nullptr;
+  db::MissionStore* missions = nullptr;
+  db::KeyStore* keys = nullptr;
+  FleetManager* fleet = nullptr;
+  std::int64_t map_id = 0;          ///< the site's map in the database
+  bool simulation = false;
+  std::string version = "0.1.0";
+  /// Simulation only: drops a hidden box into the world (not the map). Empty without --sim.
+  std::function<void(double x, double y, double size)> drop_box;
+};
+
+/// REST API v1 (JSON, camelCase), /healthz, /readyz, /metrics. Every route but /healthz needs a
+/// key (Authorization: Bearer KEY); writes need operator, keys admin. Errors are
+/// application/problem+json naming the field that was wrong; none of them changes any state.
+/// Thread-safe.
+class Api {
+ public:
+  explicit Api(ApiContext context);
+  HttpResponse handle(const HttpRequest& request);
+  /// Counts a WebSocket client and frames it dropped (for /metrics).
+  void streamClients(int delta) { stream_clients_ += delta; }
+  void droppedFrames(std::uint64_t n) { dropped_frames_ += n; }
+  /// Every route the API answers, "METHOD /path/{param}" (the OpenAPI test checks them).
+  static std::vector<std::string> routes();
+  /// The key of the caller, checked: empty role when missing or wrong.
+  struct Caller {
+    std::string name;
+    std::string role;
+  };
+  Caller authenticate(const HttpRequest& request);
+
+ private:
+  HttpResponse dispatch(const HttpRequest& request, std::string& route);
+  ApiContext ctx_;
+  std::mutex metrics_mutex_;
+  std::map<std::string, std::uint64_t> requests_;  ///< "route status" -> count
+  std::map<std::string, std::pair<double, std::uint64_t>> latency_;  ///< route -> (sum s, count)
+  std::atomic<int> stream_clients_{0};
+  std::atomic<std::uint64_t> dropped_frames_{0};
+};
+
+}  // namespace agv::server

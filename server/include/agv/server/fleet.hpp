@@ -1,0 +1,158 @@
+#pragma once
+
+#include <atomic>
+#include <chrono>
+#include <condition_variable>
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "agv/db/mission_store.hpp"
+#include "agv/planner/occupancy_grid.hpp"
+#include "agv/server/vehicle_agent.hpp"
+
+namespace agv::server {
+
+/// One step of a mission: a goal pose (metres, radians) and the station it came from, if any.
+struct MissionStep {
+  double x = 0.0, y = 0.0, theta = 0.0;
+  std::optional<std::string> station;
+};
+
+/// What the API shows of a vehicle, copied out of its loop after every cycle.
+struct VehicleSnapshot {
+  std::string id;
+  std::string state = "offline";  ///< idle, moving, paused, blocked, error, offline
+  planner::Pose2 pose;
+  double speed_m_s = 0.0;
+  std::optional<std::int64_t> mission_id;
+  std::string lms151 = "down", nav200 = "down", motor = "down";
+  bool localized = false;
+  bool dead_reckoning = false;
+  double position_sigma_m = 0.0;
+  std::string error;
+  std::vector<planner::Point2> path;
+  std::uint64_t replans = 0;
+  double last_replan_us = 0.0;
+};
+
+/// A vehicle's navigation loop in its own thread. Thread-safe: the fleet and the API talk to it
+/// through goTo/halt/pause and read snapshot(); only the thread touches the agent.
+class VehicleRuntime {
+ public:
+  VehicleRuntime(std::string id, AgentConfig config);
+  ~VehicleRuntime();
+  VehicleRuntime(const VehicleRuntime&) = delete;
+  VehicleRuntime& operator=(const VehicleRuntime&) = delete;
+
+  void start();
+  void stop();
+
+  /// Drives to `goal`; returns the goal's number, which goalResult() reports on.
+  std::uint64_t goTo(const planner::Pose2& goal);
+  /// Stops and forgets the goal.
+  void halt();
+  void setPaused(bool paused);
+  void resetError();
+  bool paused() const;
+
+  struct GoalResult {
+    std::uint64_t goal = 0;
+    bool arrived = false;
+    bool failed = false;
+    std::string reason;
+  };
+  GoalResult goalResult() const;
+  VehicleSnapshot snapshot() const;
+  const std::string& id() const { return id_; }
+  bool online() const;
+  /// Cost of the path from the vehicle's pose to `goal` on its known map (metres); nullopt if
+  /// there is none. Runs A* on a copy of the map: callable from any thread.
+  std::optional<double> pathCostTo(const planner::Pose2& from, const planner::Pose2& goal) const;
+  /// Whether `p` is inside the map and not inside (or touching) a known obstacle.
+  bool freeOnMap(const planner::Pose2& p, std::string& why) const;
+  const planner::OccupancyGrid& knownCosts() const { return known_costs_; }
+
+ private:
+  void run();
+
+  std::string id_;
+  AgentConfig config_;
+  planner::OccupancyGrid known_costs_;  ///< the known map inflated as the loop inflates it
+  std::unique_ptr<VehicleAgent> agent_;
+  std::thread thread_;
+  std::atomic<bool> stopping_{false};
+  mutable std::mutex mutex_;
+  // Commands (under mutex_), taken by the thread:
+  std::optional<planner::Pose2> pending_goal_;
+  bool pending_halt_ = false;
+  bool paused_ = false;
+  bool pause_changed_ = false;
+  std::uint64_t goal_seq_ = 0;
+  std::optional<planner::Pose2> current_goal_;
+  GoalResult result_;
+  VehicleSnapshot snapshot_;
+};
+
+/// Missions from the database driven by the vehicles: a queue by priority, then deadline, then
+/// age; assignment to the idle vehicle with the cheapest planned path to the first step (or the
+/// vehicle named); each step through the vehicle's loop; completion, failure with the reason,
+/// pause while the vehicle is offline or paused; on start, interrupted missions are resumed.
+class FleetManager {
+ public:
+  using Clock = std::function<std::int64_t()>;  ///< Unix time in ms
+  using EventSink = std::function<void(const db::MissionEvent&, const db::Mission&)>;
+
+  FleetManager(db::MissionStore& store, std::mutex& db_mutex, std::vector<VehicleRuntime*> vehicles, Clock now);
+  ~FleetManager();
+
+  /// Resumes what the database holds unfinished, then ticks in a thread every 100 ms.
+  void start();
+  void stop();
+  /// One round: results of the active missions, then assignments. Public for tests.
+  void tick();
+
+  /// Cancels a mission; false if it is final already.
+  bool cancel(std::int64_t id, const std::string& reason);
+  /// Operator actions on a vehicle: pause, resume, stop, resetError. Returns an error or "".
+  std::string vehicleAction(const std::string& vehicle_id, const std::string& action, const std::string& who);
+  void onEvent(EventSink sink);
+  VehicleRuntime* vehicle(const std::string& id) const;
+  const std::vector<VehicleRuntime*>& vehicles() const { return vehicles_; }
+  /// The mission a vehicle is driving, if any.
+  std::optional<std::int64_t> missionOf(const std::string& vehicle_id) const;
+
+  static std::string encodeSteps(const std::vector<MissionStep>& steps);
+  static std::vector<MissionStep> decodeSteps(const std::string& text);
+
+ private:
+  struct Active {
+    std::int64_t mission = 0;
+    std::size_t step = 0;
+    std::uint64_t goal = 0;
+    bool paused_offline = false;
+    bool paused_operator = false;
+  };
+  void transition(std::int64_t id, const std::string& state, const std::string& reason,
+                  const std::optional<std::string>& vehicle = std::nullopt,
+                  std::optional<std::int64_t> step = std::nullopt);
+  void sendStep(VehicleRuntime& v, Active& a, const std::vector<MissionStep>& steps);
+
+  db::MissionStore& store_;
+  std::mutex& db_mutex_;
+  std::vector<VehicleRuntime*> vehicles_;
+  Clock now_;
+  mutable std::mutex mutex_;  // guards active_ and sinks_
+  std::map<std::string, Active> active_;  ///< by vehicle
+  std::vector<EventSink> sinks_;
+  std::thread thread_;
+  std::atomic<bool> stopping_{false};
+};
+
+}  // namespace agv::server

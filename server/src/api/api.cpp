@@ -1,0 +1,710 @@
+#include "agv/server/api.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <ctime>
+#include <iomanip>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "agv/server/auth.hpp"
+
+namespace agv::server {
+
+using json = nlohmann::ordered_json;
+
+namespace {
+
+using WallClock = std::chrono::system_clock;
+
+std::int64_t nowMs() {
+  return std::chrono::duration_cast<std::chrono::milliseconds>(WallClock::now().time_since_epoch()).count();
+}
+
+std::string iso(std::int64_t ms) {
+  const std::time_t t = static_cast<std::time_t>(ms / 1000);
+  std::tm tm{};
+  gmtime_r(&t, &tm);
+  char buf[40];
+  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%S", &tm);
+  char out[48];
+  std::snprintf(out, sizeof out, "%s.%03dZ", buf, static_cast<int>(ms % 1000));
+  return out;
+}
+
+std::optional<std::int64_t> parseIso(const std::string& s) {
+  std::tm tm{};
+  std::istringstream in(s);
+  in >> std::get_time(&tm, "%Y-%m-%dT%H:%M:%S");
+  if (in.fail()) return std::nullopt;
+  return static_cast<std::int64_t>(timegm(&tm)) * 1000;
+}
+
+/// A client error: becomes application/problem+json.
+struct Problem {
+  int status;
+  std::string title;
+  std::string detail;
+  std::string field;
+};
+
+HttpResponse problem(const Problem& p) {
+  json j = {{"type", "about:blank"}, {"title", p.title}, {"status", p.status}, {"detail", p.detail}};
+  if (!p.field.empty()) j["field"] = p.field;
+  HttpResponse r;
+  r.status = p.status;
+  r.content_type = "application/problem+json";
+  r.body = j.dump();
+  return r;
+}
+
+Problem badRequest(const std::string& detail, const std::string& field = {}) { return {400, "Bad Request", detail, field}; }
+Problem invalid(const std::string& detail, const std::string& field) { return {422, "Unprocessable Entity", detail, field}; }
+Problem notFound(const std::string& detail) { return {404, "Not Found", detail, {}}; }
+
+HttpResponse ok(const json& j, int status = 200) {
+  HttpResponse r;
+  r.status = status;
+  r.body = j.dump();
+  return r;
+}
+
+json parseBody(const HttpRequest& req) {
+  if (req.body.empty()) throw badRequest("the request has no body; expected a JSON object");
+  json j = json::parse(req.body, nullptr, false);
+  if (j.is_discarded()) throw badRequest("the body is not valid JSON");
+  if (!j.is_object()) throw badRequest("the body must be a JSON object");
+  return j;
+}
+
+double number(const json& j, const std::string& key, const std::string& where) {
+  if (!j.contains(key)) throw invalid("missing field '" + key + "'", where + key);
+  if (!j[key].is_number()) throw invalid("'" + key + "' must be a number", where + key);
+  const double v = j[key].get<double>();
+  if (!std::isfinite(v)) throw invalid("'" + key + "' must be finite", where + key);
+  return v;
+}
+
+std::vector<std::string> split(const std::string& path) {
+  std::vector<std::string> out;
+  std::string part;
+  for (char c : path) {
+    if (c == '/') {
+      if (!part.empty()) out.push_back(part);
+      part.clear();
+    } else {
+      part += c;
+    }
+  }
+  if (!part.empty()) out.push_back(part);
+  return out;
+}
+
+std::string urlDecode(const std::string& s) {
+  std::string out;
+  for (std::size_t i = 0; i < s.size(); ++i) {
+    if (s[i] == '%' && i + 2 < s.size() && std::isxdigit(static_cast<unsigned char>(s[i + 1])) &&
+        std::isxdigit(static_cast<unsigned char>(s[i + 2]))) {
+      out += static_cast<char>(std::stoi(s.substr(i + 1, 2), nullptr, 16));
+      i += 2;
+    } else if (s[i] == '+') {
+      out += ' ';
+    } else {
+      out += s[i];
+    }
+  }
+  return out;
+}
+
+std::map<std::string, std::string> query(const std::string& target) {
+  std::map<std::string, std::string> q;
+  const auto pos = target.find('?');
+  if (pos == std::string::npos) return q;
+  std::string rest = target.substr(pos + 1);
+  std::stringstream ss(rest);
+  std::string item;
+  while (std::getline(ss, item, '&')) {
+    const auto eq = item.find('=');
+    if (eq == std::string::npos) {
+      q[urlDecode(item)] = "";
+    } else {
+      q[urlDecode(item.substr(0, eq))] = urlDecode(item.substr(eq + 1));
+    }
+  }
+  return q;
+}
+
+std::optional<std::int64_t> parseId(const std::string& s) {
+  if (s.empty() || s.size() > 18 || !std::all_of(s.begin(), s.end(), [](char c) { return c >= '0' && c <= '9'; })) {
+    return std::nullopt;
+  }
+  return std::stoll(s);
+}
+
+json missionJson(const db::Mission& m, const std::vector<db::MissionEvent>* events) {
+  json steps = json::array();
+  for (const auto& s : FleetManager::decodeSteps(m.steps)) {
+    json j = {{"x", s.x}, {"y", s.y}, {"theta", s.theta}};
+    if (s.station) j["station"] = *s.station;
+    steps.push_back(j);
+  }
+  json j = {{"id", m.id},
+            {"state", m.state},
+            {"vehicleId", m.vehicle_id ? json(*m.vehicle_id) : json(nullptr)},
+            {"requestedVehicleId", m.requested_vehicle ? json(*m.requested_vehicle) : json(nullptr)},
+            {"priority", m.priority},
+            {"deadline", m.deadline_ms ? json(iso(*m.deadline_ms)) : json(nullptr)},
+            {"steps", steps},
+            {"currentStep", m.current_step},
+            {"failureReason", m.failure_reason ? json(*m.failure_reason) : json(nullptr)},
+            {"createdAt", iso(m.created_ms)},
+            {"updatedAt", iso(m.updated_ms)}};
+  if (events) {
+    json ev = json::array();
+    for (const auto& e : *events) ev.push_back({{"time", iso(e.time_ms)}, {"state", e.state}, {"reason", e.reason}});
+    j["events"] = ev;
+  }
+  return j;
+}
+
+json vehicleJson(const VehicleSnapshot& s, const std::optional<std::int64_t>& mission, bool detail) {
+  json j = {{"id", s.id},
+            {"state", s.state},
+            {"pose", {{"x", s.pose.x}, {"y", s.pose.y}, {"theta", s.pose.theta}}},
+            {"speed", s.speed_m_s},
+            {"missionId", mission ? json(*mission) : json(nullptr)},
+            {"links", {{"lms151", s.lms151}, {"nav200", s.nav200}, {"motor", s.motor}}},
+            {"localization",
+             {{"localized", s.localized}, {"deadReckoning", s.dead_reckoning}, {"positionSigmaM", s.position_sigma_m}}},
+            {"replans", s.replans}};
+  if (!s.error.empty()) j["error"] = s.error;
+  if (detail) {
+    json path = json::array();
+    for (const auto& p : s.path) path.push_back({p.x, p.y});
+    j["path"] = path;
+  }
+  return j;
+}
+
+struct RouteSpec {
+  const char* method;
+  const char* path;
+  const char* summary;
+};
+
+constexpr RouteSpec kRoutes[] = {
+    {"GET", "/healthz", "liveness: the process answers (no key)"},
+    {"GET", "/readyz", "readiness: database open, vehicles' links"},
+    {"GET", "/metrics", "Prometheus text format"},
+    {"GET", "/api/v1/openapi.json", "this document"},
+    {"GET", "/api/v1/vehicles", "every vehicle: pose, speed, state, mission, links, localization"},
+    {"GET", "/api/v1/vehicles/{id}", "one vehicle, with its planned path"},
+    {"POST", "/api/v1/vehicles/{id}/actions", "pause, resume, stop, resetError"},
+    {"POST", "/api/v1/missions", "a new mission: goal, station or steps; Idempotency-Key"},
+    {"GET", "/api/v1/missions", "missions newest first: state, vehicleId, limit, cursor"},
+    {"GET", "/api/v1/missions/{id}", "one mission with its event history"},
+    {"POST", "/api/v1/missions/{id}/cancel", "cancel a mission"},
+    {"GET", "/api/v1/maps", "maps (metadata)"},
+    {"GET", "/api/v1/maps/{id}", "one map's metadata"},
+    {"GET", "/api/v1/maps/{id}/grid", "the grid: one cost byte per cell, rows from the top"},
+    {"GET", "/api/v1/stations", "named poses on the map"},
+    {"POST", "/api/v1/stations", "add a station"},
+    {"DELETE", "/api/v1/stations/{name}", "remove a station"},
+    {"GET", "/api/v1/keys", "API keys (admin; never the secrets)"},
+    {"POST", "/api/v1/keys", "a new API key (admin; the secret is shown once)"},
+    {"DELETE", "/api/v1/keys/{id}", "revoke an API key (admin)"},
+    {"POST", "/api/v1/sim/obstacles", "simulation only: drop a hidden box into the world"},
+};
+
+json openApi(const std::string& version) {
+  json paths = json::object();
+  for (const auto& r : kRoutes) {
+    std::string method = r.method;
+    std::transform(method.begin(), method.end(), method.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+    json op = {{"summary", r.summary}, {"responses", {{"200", {{"description", "OK"}}}, {"default", {{"description", "application/problem+json"}}}}}};
+    if (std::string(r.path) != "/healthz") op["security"] = json::array({{{"bearer", json::array()}}});
+    paths[r.path][method] = op;
+  }
+  return {{"openapi", "3.0.3"},
+          {"info", {{"title", "agvd"}, {"version", version}}},
+          {"components", {{"securitySchemes", {{"bearer", {{"type", "http"}, {"scheme", "bearer"}}}}}}},
+          {"paths", paths}};
+}
+
+}  // namespace
+
+std::vector<std::string> Api::routes() {
+  std::vector<std::string> out;
+  for (const auto& r : kRoutes) out.push_back(std::string(r.method) + " " + r.path);
+  return out;
+}
+
+Api::Api(ApiContext context) : ctx_(std::move(context)) {}
+
+Api::Caller Api::authenticate(const HttpRequest& req) {
+  const auto it = req.headers.find("authorization");
+  if (it == req.headers.end()) return {};
+  const std::string& h = it->second;
+  if (h.size() < 8 || h.compare(0, 7, "Bearer ") != 0) return {};
+  const std::string key = h.substr(7);
+  std::lock_guard lock(*ctx_.db_mutex);
+  const auto k = ctx_.keys->findActive(sha256Hex(key));
+  if (!k) return {};
+  return {k->name, k->role};
+}
+
+HttpResponse Api::handle(const HttpRequest& req) {
+  const auto t0 = std::chrono::steady_clock::now();
+  std::string route = "unmatched";
+  HttpResponse r;
+  try {
+    r = dispatch(req, route);
+  } catch (const Problem& p) {
+    r = problem(p);
+  } catch (const db::DbError& e) {
+    r = problem({503, "Service Unavailable", std::string("database: ") + e.what(), {}});
+  } catch (const std::exception& e) {
+    r = problem({500, "Internal Server Error", e.what(), {}});
+  }
+  const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  std::lock_guard lock(metrics_mutex_);
+  ++requests_[route + " " + std::to_string(r.status)];
+  auto& l = latency_[route];
+  l.first += s;
+  ++l.second;
+  return r;
+}
+
+HttpResponse Api::dispatch(const HttpRequest& req, std::string& route) {
+  const std::string path = req.target.substr(0, req.target.find('?'));
+  const auto parts = split(path);
+  const auto q = query(req.target);
+  const std::string& m = req.method;
+
+  if (path == "/healthz") {
+    route = "GET /healthz";
+    if (m != "GET") throw Problem{405, "Method Not Allowed", "use GET", {}};
+    return ok({{"status", "ok"}});
+  }
+
+  // Everything else needs a key.
+  const Caller caller = authenticate(req);
+  if (caller.role.empty()) {
+    route = "auth";
+    HttpResponse r = problem({401, "Unauthorized",
+                              req.headers.count("authorization") ? "the API key is not valid (or was revoked)"
+                                                                  : "send an API key: Authorization: Bearer KEY",
+                              "Authorization"});
+    r.headers.emplace_back("WWW-Authenticate", "Bearer");
+    return r;
+  }
+  const auto need = [&](const std::string& role) {
+    if (roleRank(caller.role) < roleRank(role)) {
+      throw Problem{403, "Forbidden", "this needs the " + role + " role; the key '" + caller.name + "' is " + caller.role, {}};
+    }
+  };
+
+  if (path == "/readyz") {
+    route = "GET /readyz";
+    json links = json::object();
+    bool ready = true;
+    for (auto* v : ctx_.fleet->vehicles()) {
+      const auto s = v->snapshot();
+      links[v->id()] = s.state == "offline" ? "offline" : "up";
+      ready = ready && s.state != "offline";
+    }
+    {
+      std::lock_guard lock(*ctx_.db_mutex);
+      ctx_.db->schemaVersion();  // throws when the database is gone
+    }
+    return ok({{"ready", ready}, {"database", "ok"}, {"vehicles", links}}, ready ? 200 : 503);
+  }
+  if (path == "/metrics") {
+    route = "GET /metrics";
+    std::ostringstream out;
+    out << "# HELP agvd_http_requests_total HTTP requests by route and status.\n# TYPE agvd_http_requests_total counter\n";
+    {
+      std::lock_guard lock(metrics_mutex_);
+      for (const auto& [k, n] : requests_) {
+        const auto sp = k.rfind(' ');
+        out << "agvd_http_requests_total{route=\"" << k.substr(0, sp) << "\",status=\"" << k.substr(sp + 1) << "\"} " << n << '\n';
+      }
+      out << "# HELP agvd_http_request_seconds Time to answer, by route.\n# TYPE agvd_http_request_seconds summary\n";
+      for (const auto& [k, l] : latency_) {
+        out << "agvd_http_request_seconds_sum{route=\"" << k << "\"} " << l.first << '\n';
+        out << "agvd_http_request_seconds_count{route=\"" << k << "\"} " << l.second << '\n';
+      }
+    }
+    out << "# HELP agvd_missions Missions by state.\n# TYPE agvd_missions gauge\n";
+    for (const char* s : {"queued", "assigned", "active", "paused", "completed", "failed", "cancelled"}) {
+      std::lock_guard lock(*ctx_.db_mutex);
+      out << "agvd_missions{state=\"" << s << "\"} " << ctx_.missions->countByState(s) << '\n';
+    }
+    out << "# HELP agvd_replans_total Re-plans by vehicle.\n# TYPE agvd_replans_total counter\n";
+    out << "# HELP agvd_last_replan_seconds The last re-plan's time by vehicle.\n# TYPE agvd_last_replan_seconds gauge\n";
+    for (auto* v : ctx_.fleet->vehicles()) {
+      const auto s = v->snapshot();
+      out << "agvd_replans_total{vehicle=\"" << v->id() << "\"} " << s.replans << '\n';
+      out << "agvd_last_replan_seconds{vehicle=\"" << v->id() << "\"} " << s.last_replan_us / 1e6 << '\n';
+    }
+    out << "# HELP agvd_stream_clients WebSocket clients.\n# TYPE agvd_stream_clients gauge\nagvd_stream_clients "
+        << stream_clients_.load() << '\n';
+    out << "# HELP agvd_stream_dropped_frames_total Frames dropped for slow clients.\n"
+           "# TYPE agvd_stream_dropped_frames_total counter\nagvd_stream_dropped_frames_total "
+        << dropped_frames_.load() << '\n';
+    HttpResponse r;
+    r.content_type = "text/plain; version=0.0.4";
+    r.body = out.str();
+    return r;
+  }
+  if (parts.size() < 2 || parts[0] != "api" || parts[1] != "v1") throw notFound("no such route: " + path);
+  const std::vector<std::string> p(parts.begin() + 2, parts.end());
+  const auto method = [&](const char* want) {
+    if (m != want) throw Problem{405, "Method Not Allowed", "use " + std::string(want) + " on " + path, {}};
+  };
+
+  if (p.size() == 1 && p[0] == "openapi.json") {
+    route = "GET /api/v1/openapi.json";
+    method("GET");
+    return ok(openApi(ctx_.version));
+  }
+
+  // --- vehicles
+  if (!p.empty() && p[0] == "vehicles") {
+    if (p.size() == 1) {
+      route = "GET /api/v1/vehicles";
+      method("GET");
+      json items = json::array();
+      for (auto* v : ctx_.fleet->vehicles()) items.push_back(vehicleJson(v->snapshot(), ctx_.fleet->missionOf(v->id()), false));
+      return ok({{"items", items}});
+    }
+    VehicleRuntime* v = ctx_.fleet->vehicle(p[1]);
+    if (p.size() == 2) {
+      route = "GET /api/v1/vehicles/{id}";
+      method("GET");
+      if (!v) throw notFound("no vehicle '" + p[1] + "'");
+      return ok(vehicleJson(v->snapshot(), ctx_.fleet->missionOf(v->id()), true));
+    }
+    if (p.size() == 3 && p[2] == "actions") {
+      route = "POST /api/v1/vehicles/{id}/actions";
+      method("POST");
+      need("operator");
+      if (!v) throw notFound("no vehicle '" + p[1] + "'");
+      const json b = parseBody(req);
+      if (!b.contains("action") || !b["action"].is_string()) throw invalid("missing field 'action' (pause, resume, stop, resetError)", "action");
+      const std::string action = b["action"].get<std::string>();
+      const std::string err = ctx_.fleet->vehicleAction(v->id(), action, caller.name);
+      if (!err.empty()) throw invalid(err, "action");
+      return ok({{"vehicleId", v->id()}, {"action", action}, {"accepted", true}}, 202);
+    }
+    throw notFound("no such route: " + path);
+  }
+
+  // --- missions
+  if (!p.empty() && p[0] == "missions") {
+    if (p.size() == 1 && m == "POST") {
+      route = "POST /api/v1/missions";
+      need("operator");
+      const json b = parseBody(req);
+      // Steps: "goal" {x, y, theta}, or "station", or "steps" [ {x, y, theta} | {station} ].
+      std::vector<json> raw;
+      std::string where;
+      if (b.contains("steps")) {
+        if (!b["steps"].is_array() || b["steps"].empty()) throw invalid("'steps' must be a non-empty array", "steps");
+        if (b["steps"].size() > 100) throw invalid("at most 100 steps", "steps");
+        for (const auto& s : b["steps"]) raw.push_back(s);
+        where = "steps";
+      } else if (b.contains("goal")) {
+        raw.push_back(b["goal"]);
+        where = "goal";
+      } else if (b.contains("station")) {
+        raw.push_back(json{{"station", b["station"]}});
+        where = "station";
+      } else {
+        throw invalid("give a 'goal' {x, y, theta}, a 'station' name or 'steps'", "goal");
+      }
+      std::vector<MissionStep> steps;
+      for (std::size_t i = 0; i < raw.size(); ++i) {
+        const json& s = raw[i];
+        const std::string f = where == "steps" ? "steps[" + std::to_string(i) + "]." : (where == "goal" ? "goal." : "");
+        if (!s.is_object()) throw invalid("a step must be an object", where == "steps" ? "steps[" + std::to_string(i) + "]" : where);
+        MissionStep st;
+        if (s.contains("station")) {
+          if (!s["station"].is_string()) throw invalid("'station' must be a name", f + "station");
+          const std::string name = s["station"].get<std::string>();
+          std::lock_guard lock(*ctx_.db_mutex);
+          db::Statement find(*ctx_.db, "SELECT x, y, theta FROM stations WHERE name = ?");
+          find.bind(1, std::string_view(name));
+          if (!find.step()) throw invalid("no station named '" + name + "'", f + "station");
+          st = {find.real(0), find.real(1), find.real(2), name};
+        } else {
+          st.x = number(s, "x", f);
+          st.y = number(s, "y", f);
+          st.theta = s.contains("theta") ? number(s, "theta", f) : 0.0;
+          std::string why;
+          if (!ctx_.fleet->vehicles().empty() && !ctx_.fleet->vehicles().front()->freeOnMap({st.x, st.y, st.theta}, why)) {
+            throw invalid("the goal (" + std::to_string(st.x) + ", " + std::to_string(st.y) + ") is " + why, f + "x");
+          }
+        }
+        steps.push_back(st);
+      }
+      db::Mission mission;
+      mission.steps = FleetManager::encodeSteps(steps);
+      if (b.contains("vehicleId") && !b["vehicleId"].is_null()) {
+        if (!b["vehicleId"].is_string() || !ctx_.fleet->vehicle(b["vehicleId"].get<std::string>())) {
+          throw invalid("no vehicle '" + (b["vehicleId"].is_string() ? b["vehicleId"].get<std::string>() : b["vehicleId"].dump()) + "'", "vehicleId");
+        }
+        mission.requested_vehicle = b["vehicleId"].get<std::string>();
+      }
+      if (b.contains("priority")) {
+        if (!b["priority"].is_number_integer()) throw invalid("'priority' must be an integer", "priority");
+        mission.priority = b["priority"].get<std::int64_t>();
+        if (mission.priority < -1000 || mission.priority > 1000) throw invalid("'priority' must be -1000..1000", "priority");
+      }
+      if (b.contains("deadline") && !b["deadline"].is_null()) {
+        if (!b["deadline"].is_string()) throw invalid("'deadline' must be an RFC 3339 time, e.g. 2026-12-14T18:00:00Z", "deadline");
+        const auto d = parseIso(b["deadline"].get<std::string>());
+        if (!d) throw invalid("'deadline' must be an RFC 3339 time, e.g. 2026-12-14T18:00:00Z", "deadline");
+        mission.deadline_ms = *d;
+      }
+      std::optional<std::string> key;
+      if (const auto it = req.headers.find("idempotency-key"); it != req.headers.end()) {
+        if (it->second.empty() || it->second.size() > 200) throw badRequest("Idempotency-Key must be 1..200 characters", "Idempotency-Key");
+        key = caller.name + ":" + it->second;
+      }
+      std::pair<db::Mission, db::CreateOutcome> created;
+      std::vector<db::MissionEvent> events;
+      {
+        std::lock_guard lock(*ctx_.db_mutex);
+        created = ctx_.missions->create(mission, nowMs(), key, sha256Hex(req.body));
+        events = ctx_.missions->events(created.first.id);
+      }
+      if (created.second == db::CreateOutcome::KeyConflict) {
+        throw Problem{422, "Unprocessable Entity", "this Idempotency-Key was used for another request (mission " +
+                                                        std::to_string(created.first.id) + ")", "Idempotency-Key"};
+      }
+      HttpResponse r = ok(missionJson(created.first, &events), created.second == db::CreateOutcome::Created ? 201 : 200);
+      r.headers.emplace_back("Location", "/api/v1/missions/" + std::to_string(created.first.id));
+      if (created.second == db::CreateOutcome::Replayed) r.headers.emplace_back("Idempotent-Replayed", "true");
+      return r;
+    }
+    if (p.size() == 1) {
+      route = "GET /api/v1/missions";
+      method("GET");
+      db::MissionFilter f;
+      if (q.count("state") && !q.at("state").empty()) {
+        if (!db::isMissionState(q.at("state"))) throw badRequest("unknown state '" + q.at("state") + "'", "state");
+        f.state = q.at("state");
+      }
+      if (q.count("vehicleId") && !q.at("vehicleId").empty()) f.vehicle_id = q.at("vehicleId");
+      if (q.count("limit")) {
+        const auto n = parseId(q.at("limit"));
+        if (!n || *n < 1 || *n > 500) throw badRequest("'limit' must be 1..500", "limit");
+        f.limit = static_cast<int>(*n);
+      }
+      if (q.count("cursor") && !q.at("cursor").empty()) {
+        const auto c = parseId(q.at("cursor"));
+        if (!c) throw badRequest("'cursor' is not one this API gave out", "cursor");
+        f.before_id = *c;
+      }
+      std::vector<db::Mission> list;
+      {
+        std::lock_guard lock(*ctx_.db_mutex);
+        list = ctx_.missions->list({f.state, f.vehicle_id, f.limit + 1, f.before_id});
+      }
+      const bool more = static_cast<int>(list.size()) > f.limit;
+      if (more) list.pop_back();
+      json items = json::array();
+      for (const auto& mm : list) items.push_back(missionJson(mm, nullptr));
+      return ok({{"items", items}, {"nextCursor", more ? json(std::to_string(list.back().id)) : json(nullptr)}});
+    }
+    const auto id = parseId(p[1]);
+    if (p.size() == 2) {
+      route = "GET /api/v1/missions/{id}";
+      method("GET");
+      if (!id) throw notFound("no mission '" + p[1] + "'");
+      std::optional<db::Mission> mm;
+      std::vector<db::MissionEvent> events;
+      {
+        std::lock_guard lock(*ctx_.db_mutex);
+        mm = ctx_.missions->get(*id);
+        if (mm) events = ctx_.missions->events(*id);
+      }
+      if (!mm) throw notFound("no mission " + p[1]);
+      return ok(missionJson(*mm, &events));
+    }
+    if (p.size() == 3 && p[2] == "cancel") {
+      route = "POST /api/v1/missions/{id}/cancel";
+      method("POST");
+      need("operator");
+      std::optional<db::Mission> mm;
+      if (id) {
+        std::lock_guard lock(*ctx_.db_mutex);
+        mm = ctx_.missions->get(*id);
+      }
+      if (!mm) throw notFound("no mission " + p[1]);
+      if (db::isFinalState(mm->state)) {
+        throw Problem{409, "Conflict", "mission " + p[1] + " is " + mm->state + " already", {}};
+      }
+      ctx_.fleet->cancel(*id, "cancelled by " + caller.name);
+      std::vector<db::MissionEvent> events;
+      {
+        std::lock_guard lock(*ctx_.db_mutex);
+        mm = ctx_.missions->get(*id);
+        events = ctx_.missions->events(*id);
+      }
+      return ok(missionJson(*mm, &events));
+    }
+    throw notFound("no such route: " + path);
+  }
+
+  // --- maps and stations
+  if (!p.empty() && p[0] == "maps") {
+    std::lock_guard lock(*ctx_.db_mutex);
+    const auto meta = [&](db::Statement& s) {
+      return json{{"id", s.integer(0)},        {"name", s.text(1)},          {"version", s.integer(2)},
+                  {"width", s.integer(3)},     {"height", s.integer(4)},     {"resolution", s.real(5)},
+                  {"origin", {s.real(6), s.real(7)}}, {"createdAt", iso(s.integer(8))}};
+    };
+    const char* cols = "SELECT id, name, version, width, height, resolution, origin_x, origin_y, created_at FROM maps";
+    if (p.size() == 1) {
+      route = "GET /api/v1/maps";
+      method("GET");
+      db::Statement s(*ctx_.db, std::string(cols) + " ORDER BY id");
+      json items = json::array();
+      while (s.step()) items.push_back(meta(s));
+      return ok({{"items", items}});
+    }
+    const auto id = parseId(p[1]);
+    if (p.size() == 2) {
+      route = "GET /api/v1/maps/{id}";
+      method("GET");
+      if (!id) throw notFound("no map '" + p[1] + "'");
+      db::Statement s(*ctx_.db, std::string(cols) + " WHERE id = ?");
+      s.bind(1, *id);
+      if (!s.step()) throw notFound("no map " + p[1]);
+      return ok(meta(s));
+    }
+    if (p.size() == 3 && p[2] == "grid") {
+      route = "GET /api/v1/maps/{id}/grid";
+      method("GET");
+      if (!id) throw notFound("no map '" + p[1] + "'");
+      db::Statement s(*ctx_.db, "SELECT width, height, resolution, grid FROM maps WHERE id = ?");
+      s.bind(1, *id);
+      if (!s.step()) throw notFound("no map " + p[1]);
+      const auto grid = s.blob(3);
+      HttpResponse r;
+      r.content_type = "application/octet-stream";
+      r.body.assign(grid.begin(), grid.end());
+      r.headers.emplace_back("X-Grid-Width", std::to_string(s.integer(0)));
+      r.headers.emplace_back("X-Grid-Height", std::to_string(s.integer(1)));
+      r.headers.emplace_back("X-Grid-Resolution", std::to_string(s.real(2)));
+      return r;
+    }
+    throw notFound("no such route: " + path);
+  }
+  if (!p.empty() && p[0] == "stations") {
+    if (p.size() == 1 && m == "GET") {
+      route = "GET /api/v1/stations";
+      std::lock_guard lock(*ctx_.db_mutex);
+      db::Statement s(*ctx_.db, "SELECT name, x, y, theta, map_id FROM stations ORDER BY name");
+      json items = json::array();
+      while (s.step()) items.push_back({{"name", s.text(0)}, {"pose", {{"x", s.real(1)}, {"y", s.real(2)}, {"theta", s.real(3)}}}, {"mapId", s.integer(4)}});
+      return ok({{"items", items}});
+    }
+    if (p.size() == 1 && m == "POST") {
+      route = "POST /api/v1/stations";
+      need("operator");
+      const json b = parseBody(req);
+      if (!b.contains("name") || !b["name"].is_string() || b["name"].get<std::string>().empty() ||
+          b["name"].get<std::string>().size() > 100) {
+        throw invalid("'name' must be a name of 1..100 characters", "name");
+      }
+      if (!b.contains("pose") || !b["pose"].is_object()) throw invalid("missing field 'pose' {x, y, theta}", "pose");
+      const double x = number(b["pose"], "x", "pose."), y = number(b["pose"], "y", "pose.");
+      const double theta = b["pose"].contains("theta") ? number(b["pose"], "theta", "pose.") : 0.0;
+      std::string why;
+      if (!ctx_.fleet->vehicles().empty() && !ctx_.fleet->vehicles().front()->freeOnMap({x, y, theta}, why)) {
+        throw invalid("the pose is " + why, "pose.x");
+      }
+      const std::string name = b["name"].get<std::string>();
+      std::lock_guard lock(*ctx_.db_mutex);
+      db::Statement dup(*ctx_.db, "SELECT 1 FROM stations WHERE name = ?");
+      dup.bind(1, std::string_view(name));
+      if (dup.step()) throw Problem{409, "Conflict", "a station named '" + name + "' exists", "name"};
+      db::Statement s(*ctx_.db, "INSERT INTO stations (map_id, name, x, y, theta) VALUES (?, ?, ?, ?, ?)");
+      s.bind(1, ctx_.map_id).bind(2, std::string_view(name)).bind(3, x).bind(4, y).bind(5, theta).run();
+      return ok({{"name", name}, {"pose", {{"x", x}, {"y", y}, {"theta", theta}}}, {"mapId", ctx_.map_id}}, 201);
+    }
+    if (p.size() == 2 && m == "DELETE") {
+      route = "DELETE /api/v1/stations/{name}";
+      need("operator");
+      std::lock_guard lock(*ctx_.db_mutex);
+      db::Statement s(*ctx_.db, "DELETE FROM stations WHERE name = ?");
+      s.bind(1, std::string_view(urlDecode(p[1]))).run();
+      if (ctx_.db->changes() == 0) throw notFound("no station '" + urlDecode(p[1]) + "'");
+      HttpResponse r;
+      r.status = 204;
+      return r;
+    }
+    throw Problem{405, "Method Not Allowed", "use GET or POST on /api/v1/stations, DELETE on /api/v1/stations/{name}", {}};
+  }
+
+  // --- keys
+  if (!p.empty() && p[0] == "keys") {
+    need("admin");
+    if (p.size() == 1 && m == "GET") {
+      route = "GET /api/v1/keys";
+      json items = json::array();
+      std::lock_guard lock(*ctx_.db_mutex);
+      for (const auto& k : ctx_.keys->list()) {
+        items.push_back({{"id", k.id}, {"name", k.name}, {"role", k.role}, {"createdAt", iso(k.created_ms)},
+                         {"revokedAt", k.revoked_ms ? json(iso(*k.revoked_ms)) : json(nullptr)}});
+      }
+      return ok({{"items", items}});
+    }
+    if (p.size() == 1 && m == "POST") {
+      route = "POST /api/v1/keys";
+      const json b = parseBody(req);
+      if (!b.contains("name") || !b["name"].is_string() || b["name"].get<std::string>().empty()) throw invalid("missing field 'name'", "name");
+      if (!b.contains("role") || !b["role"].is_string() || roleRank(b["role"].get<std::string>()) == 0) {
+        throw invalid("'role' must be viewer, operator or admin", "role");
+      }
+      const std::string secret = newApiKey();
+      std::lock_guard lock(*ctx_.db_mutex);
+      const auto k = ctx_.keys->add(b["name"].get<std::string>(), b["role"].get<std::string>(), sha256Hex(secret), nowMs());
+      return ok({{"id", k.id}, {"name", k.name}, {"role", k.role}, {"key", secret}, {"createdAt", iso(k.created_ms)}}, 201);
+    }
+    if (p.size() == 2 && m == "DELETE") {
+      route = "DELETE /api/v1/keys/{id}";
+      const auto id = parseId(p[1]);
+      std::lock_guard lock(*ctx_.db_mutex);
+      if (!id || !ctx_.keys->revoke(*id, nowMs())) throw notFound("no active key " + p[1]);
+      HttpResponse r;
+      r.status = 204;
+      return r;
+    }
+    throw Problem{405, "Method Not Allowed", "use GET or POST on /api/v1/keys, DELETE on /api/v1/keys/{id}", {}};
+  }
+
+  // --- simulation
+  if (p.size() == 2 && p[0] == "sim" && p[1] == "obstacles") {
+    route = "POST /api/v1/sim/obstacles";
+    method("POST");
+    need("operator");
+    if (!ctx_.drop_box) throw Problem{409, "Conflict", "agvd runs real devices, not a simulation: there is no world to drop obstacles into", {}};
+    const json b = parseBody(req);
+    const double x = number(b, "x", ""), y = number(b, "y", "");
+    const double size = b.contains("size") ? number(b, "size", "") : 0.6;
+    if (size <= 0.05 || size > 5.0) throw invalid("'size' must be 0.05..5 m", "size");
+    std::string why;
+    if (!ctx_.fleet->vehicles().empty() && !ctx_.fleet->vehicles().front()->freeOnMap({x, y, 0}, why) && why == "outside the map") {
+      throw invalid("(" + std::to_string(x) + ", " + std::to_string(y) + ") is outside the map", "x");
+    }
+    ctx_.drop_box(x, y, size);
+    return ok({{"type", "box"}, {"x", x}, {"y", y}, {"size", size}}, 201);
+  }
+  throw notFound("no such route: " + path);
+}
+
+}  // namespace agv::server

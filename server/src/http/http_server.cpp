@@ -1,0 +1,194 @@
+// The one translation unit with Boost.Beast (builds run on two cores).
+#include "agv/server/http_server.hpp"
+
+#include <boost/asio.hpp>
+#include <boost/beast.hpp>
+
+#include <fstream>
+#include <sstream>
+#include <thread>
+#include <vector>
+
+namespace agv::server {
+
+namespace asio = boost::asio;
+namespace beast = boost::beast;
+namespace http = beast::http;
+using tcp = asio::ip::tcp;
+
+namespace {
+
+std::string mimeType(const std::filesystem::path& p) {
+  const std::string ext = p.extension().string();
+  if (ext == ".html") return "text/html; charset=utf-8";
+  if (ext == ".js" || ext == ".mjs") return "text/javascript; charset=utf-8";
+  if (ext == ".css") return "text/css; charset=utf-8";
+  if (ext == ".json") return "application/json";
+  if (ext == ".svg") return "image/svg+xml";
+  if (ext == ".png") return "image/png";
+  if (ext == ".ico") return "image/x-icon";
+  return "application/octet-stream";
+}
+
+bool isApiPath(const std::string& target) {
+  const std::string path = target.substr(0, target.find('?'));
+  return path.rfind("/api/", 0) == 0 || path == "/healthz" || path == "/readyz" || path == "/metrics";
+}
+
+HttpResponse problemResponse(int status, const std::string& title, const std::string& detail) {
+  HttpResponse r;
+  r.status = status;
+  r.content_type = "application/problem+json";
+  std::string escaped;
+  for (char c : detail) {
+    if (c == '"' || c == '\\') escaped += '\\';
+    if (static_cast<unsigned char>(c) >= 0x20) escaped += c;
+  }
+  r.body = "{\"type\":\"about:blank\",\"title\":\"" + title + "\",\"status\":" + std::to_string(status) + ",\"detail\":\"" +
+           escaped + "\"}";
+  return r;
+}
+
+}  // namespace
+
+struct HttpServer::Impl {
+  HttpServerOptions options;
+  Handler handler;
+  asio::io_context io;
+  tcp::acceptor acceptor{io};
+  std::vector<std::thread> threads;
+
+  HttpResponse staticFile(const std::string& target) {
+    std::string path = target.substr(0, target.find('?'));
+    if (path.empty() || path == "/") path = "/index.html";
+    if (path.find("..") != std::string::npos || path.find('\0') != std::string::npos) {
+      return problemResponse(400, "Bad Request", "bad path");
+    }
+    if (options.web_root.empty()) return problemResponse(404, "Not Found", "no web root configured");
+    const std::filesystem::path file = options.web_root / path.substr(1);
+    std::ifstream in(file, std::ios::binary);
+    if (!in || std::filesystem::is_directory(file)) return problemResponse(404, "Not Found", "no file " + path);
+    std::ostringstream s;
+    s << in.rdbuf();
+    HttpResponse r;
+    r.content_type = mimeType(file);
+    r.body = s.str();
+    r.headers.emplace_back("Cache-Control", "no-cache");
+    return r;
+  }
+
+  void session(tcp::socket socket) {
+    beast::flat_buffer buffer;
+    beast::error_code ec;
+    while (true) {
+      http::request_parser<http::string_body> parser;
+      parser.body_limit(options.body_limit);
+      parser.header_limit(16 * 1024);
+      socket.set_option(tcp::no_delay(true), ec);
+      http::read(socket, buffer, parser, ec);
+      HttpResponse out;
+      bool close = false;
+      if (ec == http::error::end_of_stream || ec == asio::error::eof || ec == asio::error::connection_reset) return;
+      if (ec == http::error::body_limit) {
+        out = problemResponse(413, "Payload Too Large",
+                              "the body is larger than " + std::to_string(options.body_limit) + " bytes");
+        close = true;
+      } else if (ec) {
+        out = problemResponse(400, "Bad Request", "malformed HTTP request: " + ec.message());
+        close = true;
+      }
+      const auto& req = parser.get();
+      if (!ec) {
+        HttpRequest r;
+        r.method = std::string(req.method_string());
+        r.target = std::string(req.target());
+        for (const auto& f : req) {
+          std::string name(f.name_string());
+          for (auto& c : name) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+          r.headers[name] = std::string(f.value());
+        }
+        r.body = req.body();
+        if (isApiPath(r.target)) {
+          out = handler(r);
+        } else if (r.method == "GET" || r.method == "HEAD") {
+          out = staticFile(r.target);
+        } else {
+          out = problemResponse(405, "Method Not Allowed", "static files are read with GET");
+        }
+        close = !req.keep_alive();
+      }
+      http::response<http::string_body> res{static_cast<http::status>(out.status), ec ? 11 : req.version()};
+      res.set(http::field::server, "agvd");
+      res.set(http::field::content_type, out.content_type);
+      for (const auto& [k, v] : out.headers) res.set(k, v);
+      res.body() = std::move(out.body);
+      res.keep_alive(!close);
+      res.prepare_payload();
+      beast::error_code wec;
+      http::write(socket, res, wec);
+      if (wec || close) {
+        socket.shutdown(tcp::socket::shutdown_send, wec);
+        return;
+      }
+    }
+  }
+
+  void accept() {
+    acceptor.async_accept([this](beast::error_code ec, tcp::socket socket) {
+      if (ec) {
+        if (ec != asio::error::operation_aborted) accept();
+        return;
+      }
+      // One thread per connection: requests are short, handlers block on the database briefly.
+      std::thread([this, s = std::move(socket)]() mutable {
+        try {
+          session(std::move(s));
+        } catch (const std::exception&) {
+          // the connection pays for it, not the process
+        }
+      }).detach();
+      accept();
+    });
+  }
+};
+
+HttpServer::HttpServer(HttpServerOptions options, Handler handler) : impl_(std::make_unique<Impl>()) {
+  impl_->options = std::move(options);
+  impl_->handler = std::move(handler);
+}
+
+HttpServer::~HttpServer() { stop(); }
+
+int HttpServer::start() {
+  beast::error_code ec;
+  const auto address = asio::ip::make_address(impl_->options.bind_address, ec);
+  if (ec) throw std::runtime_error("--bind " + impl_->options.bind_address + ": not an IP address");
+  const tcp::endpoint ep(address, static_cast<unsigned short>(impl_->options.port));
+  impl_->acceptor.open(ep.protocol(), ec);
+  if (!ec) impl_->acceptor.set_option(asio::socket_base::reuse_address(true), ec);
+  if (!ec) impl_->acceptor.bind(ep, ec);
+  if (!ec) impl_->acceptor.listen(asio::socket_base::max_listen_connections, ec);
+  if (ec) {
+    throw std::runtime_error("cannot listen on " + impl_->options.bind_address + ":" + std::to_string(impl_->options.port) +
+                             ": " + ec.message());
+  }
+  const int port = impl_->acceptor.local_endpoint().port();
+  impl_->accept();
+  for (int i = 0; i < std::max(1, impl_->options.threads); ++i) impl_->threads.emplace_back([this] { impl_->io.run(); });
+  return port;
+}
+
+void HttpServer::stop() {
+  if (!impl_) return;
+  asio::post(impl_->io, [this] {
+    beast::error_code ec;
+    impl_->acceptor.close(ec);
+  });
+  impl_->io.stop();
+  for (auto& t : impl_->threads) {
+    if (t.joinable()) t.join();
+  }
+  impl_->threads.clear();
+}
+
+}  // namespace agv::server

@@ -1,0 +1,309 @@
+#!/usr/bin/env python3
+"""The REST API of agvd over real sockets, the way a WMS drives it: agvd --sim on a free port with a
+temporary data directory; keys and roles, missions (create, list, page, cancel, idempotent retry,
+completion), every error case, the OpenAPI document, and kill -9 while missions are being created.
+
+Usage: agvd_api_test.py PATH/TO/agvd
+"""
+import json
+import os
+import re
+import shutil
+import signal
+import stat
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+import urllib.error
+import urllib.request
+
+AGVD = sys.argv[1]
+failures = []
+passes = 0
+
+
+def check(name, ok, detail=""):
+    global passes
+    if ok:
+        passes += 1
+    else:
+        failures.append(name)
+        print(f"FAIL: {name} {detail}", flush=True)
+
+
+class Agvd:
+    def __init__(self, data_dir, env=None):
+        self.proc = subprocess.Popen([AGVD, "--sim", "--port", "0", "--data-dir", data_dir],
+                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                     env={**os.environ, **(env or {})})
+        self.lines = []
+        self.url = None
+        deadline = time.time() + 30
+        while time.time() < deadline:
+            line = self.proc.stdout.readline()
+            if not line:
+                break
+            self.lines.append(line)
+            m = re.search(r"serving (http://[0-9.]+:\d+)/", line)
+            if m:
+                self.url = m.group(1)
+                break
+        if not self.url:
+            raise RuntimeError("agvd did not start: " + "".join(self.lines) + self.proc.stderr.read())
+        threading.Thread(target=self._drain, daemon=True).start()
+
+    def _drain(self):
+        for line in self.proc.stderr:
+            pass
+
+    def stop(self, sig=signal.SIGTERM):
+        self.proc.send_signal(sig)
+        self.proc.wait(timeout=20)
+
+
+def call(base, method, path, key=None, body=None, headers=None, raw=None):
+    data = raw if raw is not None else (json.dumps(body).encode() if body is not None else None)
+    req = urllib.request.Request(base + path, data=data, method=method)
+    if key:
+        req.add_header("Authorization", "Bearer " + key)
+    if data is not None:
+        req.add_header("Content-Type", "application/json")
+    for k, v in (headers or {}).items():
+        req.add_header(k, v)
+    try:
+        with urllib.request.urlopen(req, timeout=20) as r:
+            text = r.read()
+            ctype = r.headers.get("Content-Type", "")
+            return r.status, (json.loads(text) if "json" in ctype and text else text), r.headers
+    except urllib.error.HTTPError as e:
+        text = e.read()
+        ctype = e.headers.get("Content-Type", "")
+        return e.code, (json.loads(text) if "json" in ctype and text else text), e.headers
+
+
+def wait_for(fn, timeout, step=0.5):
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        v = fn()
+        if v:
+            return v
+        time.sleep(step)
+    return None
+
+
+def main():
+    tmp = tempfile.mkdtemp(prefix="agvd-api-")
+    try:
+        run(tmp)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    print(f"{passes} passed, {len(failures)} failed")
+    sys.exit(1 if failures else 0)
+
+
+def run(tmp):
+    data = os.path.join(tmp, "data")
+    env = {k: v for k, v in os.environ.items() if k != "AGV_ADMIN_KEY"}
+    os.environ.pop("AGV_ADMIN_KEY", None)
+    a = Agvd(data)
+    base = a.url
+    key_file = os.path.join(data, "admin.key")
+    check("admin key written on first start", os.path.exists(key_file))
+    check("admin.key is mode 0600", stat.S_IMODE(os.stat(key_file).st_mode) == 0o600)
+    admin = open(key_file).read().strip()
+    check("admin key printed once", any(admin in line for line in a.lines))
+
+    # --- auth and roles
+    s, b, _ = call(base, "GET", "/healthz")
+    check("healthz without a key", s == 200 and b["status"] == "ok")
+    s, b, h = call(base, "GET", "/api/v1/vehicles")
+    check("no key: 401 problem+json", s == 401 and b["status"] == 401 and "Authorization" in b["detail"], str(b))
+    s, b, _ = call(base, "GET", "/api/v1/vehicles", key="wrong")
+    check("wrong key: 401", s == 401 and "not valid" in b["detail"])
+    s, viewer, _ = call(base, "POST", "/api/v1/keys", key=admin, body={"name": "wall screen", "role": "viewer"})
+    check("admin creates a viewer key", s == 201 and viewer["key"].startswith("agv_"))
+    s, operator, _ = call(base, "POST", "/api/v1/keys", key=admin, body={"name": "wms", "role": "operator"})
+    check("admin creates an operator key", s == 201)
+    vkey, okey = viewer["key"], operator["key"]
+    s, b, _ = call(base, "GET", "/api/v1/keys", key=admin)
+    check("keys listed without secrets", s == 200 and all("key" not in k for k in b["items"]) and len(b["items"]) == 3)
+    s, b, _ = call(base, "GET", "/api/v1/keys", key=okey)
+    check("keys need admin: 403", s == 403 and "admin" in b["detail"])
+    s, b, _ = call(base, "POST", "/api/v1/keys", key=admin, body={"name": "x", "role": "god"})
+    check("a bad role: 422 with the field", s == 422 and b["field"] == "role")
+
+    # --- vehicles
+    s, b, _ = call(base, "GET", "/api/v1/vehicles", key=vkey)
+    check("viewer lists vehicles", s == 200 and len(b["items"]) >= 3)
+    ids = [v["id"] for v in b["items"]]
+    online = wait_for(lambda: all(v["state"] == "idle" and v["localization"]["localized"]
+                                  for v in call(base, "GET", "/api/v1/vehicles", key=vkey)[1]["items"]), 30)
+    check("vehicles come up idle and localized", bool(online))
+    s, b, _ = call(base, "GET", "/api/v1/vehicles/" + ids[0], key=vkey)
+    check("one vehicle: pose, links, path", s == 200 and set(b["links"]) == {"lms151", "nav200", "motor"} and "path" in b)
+    s, b, _ = call(base, "GET", "/api/v1/vehicles/nope", key=vkey)
+    check("unknown vehicle: 404", s == 404)
+    s, b, _ = call(base, "POST", "/api/v1/vehicles/" + ids[0] + "/actions", key=okey, body={"action": "fly"})
+    check("unknown action: 422", s == 422 and b["field"] == "action")
+    s, b, _ = call(base, "POST", "/api/v1/vehicles/" + ids[0] + "/actions", key=vkey, body={"action": "pause"})
+    check("actions need operator: 403", s == 403)
+
+    # --- missions: errors first, none of them stores anything
+    def count():
+        return len(call(base, "GET", "/api/v1/missions?limit=500", key=vkey)[1]["items"])
+    before = count()
+    cases = [
+        ("bad JSON", dict(raw=b'{"goal":'), 400, None),
+        ("no goal", dict(body={"priority": 1}), 422, "goal"),
+        ("goal outside the map", dict(body={"goal": {"x": 500, "y": 1}}), 422, "goal.x"),
+        ("goal inside an obstacle", dict(body={"goal": {"x": 3.0, "y": 3.0}}), 422, "goal.x"),
+        ("x not a number", dict(body={"goal": {"x": "a", "y": 1}}), 422, "goal.x"),
+        ("unknown station", dict(body={"station": "moon"}), 422, "station"),
+        ("unknown vehicle", dict(body={"station": "A-east", "vehicleId": "agv-99"}), 422, "vehicleId"),
+        ("bad priority", dict(body={"station": "A-east", "priority": "high"}), 422, "priority"),
+        ("bad deadline", dict(body={"station": "A-east", "deadline": "tomorrow"}), 422, "deadline"),
+        ("a bad step", dict(body={"steps": [{"station": "A-east"}, {"x": 1}]}), 422, "steps[1].y"),
+        ("huge body", dict(raw=b"{" + b" " * (2 << 20) + b"}"), 413, None),
+    ]
+    for name, kw, status, field in cases:
+        s, b, _ = call(base, "POST", "/api/v1/missions", key=okey, **kw)
+        ok = s == status and isinstance(b, dict) and b.get("status") == status and b.get("detail")
+        if field:
+            ok = ok and b.get("field") == field
+        check(f"mission error: {name} -> {status}", ok, f"{s} {b}")
+    s, b, _ = call(base, "POST", "/api/v1/missions", key=vkey, body={"station": "A-east"})
+    check("missions need operator: 403", s == 403)
+    check("no error stored a mission", count() == before)
+    s, b, _ = call(base, "GET", "/api/v1/missions/999999", key=vkey)
+    check("unknown mission: 404", s == 404)
+    s, b, _ = call(base, "GET", "/api/v1/missions?state=flying", key=vkey)
+    check("unknown state filter: 400", s == 400 and b["field"] == "state")
+
+    # --- a mission driven to completion, with an idempotent retry
+    body = {"station": "B-east", "priority": 5}
+    s, m1, h = call(base, "POST", "/api/v1/missions", key=okey, body=body, headers={"Idempotency-Key": "order-4711"})
+    check("mission created: 201 with Location", s == 201 and m1["state"] == "queued" and h["Location"].endswith(str(m1["id"])))
+    s, m1b, h = call(base, "POST", "/api/v1/missions", key=okey, body=body, headers={"Idempotency-Key": "order-4711"})
+    check("retried POST: the first answer, no second mission", s == 200 and m1b["id"] == m1["id"])
+    s, b, _ = call(base, "POST", "/api/v1/missions", key=okey, body={"station": "A-east"}, headers={"Idempotency-Key": "order-4711"})
+    check("the key reused for another request: 422", s == 422 and b["field"] == "Idempotency-Key")
+    done = wait_for(lambda: call(base, "GET", f"/api/v1/missions/{m1['id']}", key=vkey)[1]["state"] in
+                    ("completed", "failed"), 120)
+    s, m, _ = call(base, "GET", f"/api/v1/missions/{m1['id']}", key=vkey)
+    check("the mission reaches completed", m["state"] == "completed", str(m))
+    reasons = [e["reason"] for e in m["events"]]
+    check("its history: accepted, assigned, active, goal reached",
+          reasons[0] == "accepted" and any(r.startswith("assigned to") for r in reasons) and reasons[-1] == "goal reached", str(reasons))
+    s, v, _ = call(base, "GET", "/api/v1/vehicles/" + m["vehicleId"], key=vkey)
+    check("the vehicle stands at the station", abs(v["pose"]["x"] - 16.5) < 0.15 and abs(v["pose"]["y"] - 8.4) < 0.15, str(v["pose"]))
+
+    # --- paging, filters, cancel
+    created = []
+    for i in range(5):
+        s, b, _ = call(base, "POST", "/api/v1/missions", key=okey,
+                       body={"steps": [{"station": "A-west"}, {"x": 7.2, "y": 6.6, "theta": 1.57}], "vehicleId": "agv-1"})
+        created.append(b["id"])
+    s, p1, _ = call(base, "GET", "/api/v1/missions?limit=2", key=vkey)
+    check("page 1: newest first, a cursor", s == 200 and [x["id"] for x in p1["items"]] == created[::-1][:2] and p1["nextCursor"])
+    s, p2, _ = call(base, "GET", "/api/v1/missions?limit=2&cursor=" + p1["nextCursor"], key=vkey)
+    check("page 2 continues", [x["id"] for x in p2["items"]] == created[::-1][2:4])
+    s, b, _ = call(base, "GET", "/api/v1/missions?vehicleId=agv-1&limit=100", key=vkey)
+    check("filter by vehicle", all(x["vehicleId"] == "agv-1" for x in b["items"]))
+    s, b, _ = call(base, "GET", "/api/v1/missions?cursor=abc", key=vkey)
+    check("a bad cursor: 400", s == 400 and b["field"] == "cursor")
+    s, b, _ = call(base, "POST", f"/api/v1/missions/{created[-1]}/cancel", key=okey)
+    check("cancel: cancelled with the reason", s == 200 and b["state"] == "cancelled" and "wms" in b["failureReason"])
+    s, b, _ = call(base, "POST", f"/api/v1/missions/{created[-1]}/cancel", key=okey)
+    check("cancel again: 409", s == 409)
+    s, b, _ = call(base, "GET", "/api/v1/missions?state=cancelled", key=vkey)
+    check("filter by state", any(x["id"] == created[-1] for x in b["items"]))
+
+    # --- stations and maps
+    s, b, _ = call(base, "GET", "/api/v1/stations", key=vkey)
+    check("stations of the site", s == 200 and any(x["name"] == "A-east" for x in b["items"]))
+    s, b, _ = call(base, "POST", "/api/v1/stations", key=okey, body={"name": "charger", "pose": {"x": 12.0, "y": 4.8, "theta": 0}})
+    check("a station added", s == 201)
+    s, b, _ = call(base, "POST", "/api/v1/stations", key=okey, body={"name": "charger", "pose": {"x": 12.0, "y": 4.8}})
+    check("a duplicate station: 409", s == 409)
+    s, b, _ = call(base, "DELETE", "/api/v1/stations/charger", key=okey)
+    check("a station removed", s == 204)
+    s, maps, _ = call(base, "GET", "/api/v1/maps", key=vkey)
+    check("the site's map", s == 200 and maps["items"] and maps["items"][0]["width"] > 0)
+    mid = maps["items"][0]["id"]
+    s, grid, h = call(base, "GET", f"/api/v1/maps/{mid}/grid", key=vkey)
+    check("the grid: width x height bytes", s == 200 and len(grid) == int(h["X-Grid-Width"]) * int(h["X-Grid-Height"]))
+
+    # --- the OpenAPI document: every route in it answers, every route answered is in it
+    s, doc, _ = call(base, "GET", "/api/v1/openapi.json", key=vkey)
+    check("openapi 3", s == 200 and doc["openapi"].startswith("3."))
+    subst = {"{id}": str(created[0]), "{name}": "A-east"}
+    for path, ops in doc["paths"].items():
+        for method in ops:
+            concrete = path
+            if path.startswith("/api/v1/vehicles/"):
+                concrete = concrete.replace("{id}", ids[0])
+            elif path.startswith("/api/v1/maps/"):
+                concrete = concrete.replace("{id}", str(mid))
+            elif path.startswith("/api/v1/keys/"):
+                concrete = concrete.replace("{id}", "999999")
+            for k, v in subst.items():
+                concrete = concrete.replace(k, v)
+            if method.upper() == "DELETE" and "stations" in path:
+                concrete = "/api/v1/stations/none-such"
+            s, b, _ = call(base, method.upper(), concrete, key=admin, body={} if method.upper() == "POST" else None)
+            routed = not (isinstance(b, dict) and "no such route" in str(b.get("detail", ""))) and s != 405
+            check(f"openapi route answers: {method.upper()} {path}", routed, f"{s} {b}")
+    s, metrics, _ = call(base, "GET", "/metrics", key=vkey)
+    metrics = metrics.decode() if isinstance(metrics, bytes) else metrics
+    seen = set(re.findall(r'route="([A-Z]+ [^"]+)"', metrics))
+    documented = {f"{m.upper()} {p}" for p, ops in doc["paths"].items() for m in ops}
+    check("every route answered is documented", seen <= documented, str(seen - documented))
+    check("metrics: missions by state", 'agvd_missions{state="completed"}' in metrics)
+
+    # --- kill -9 while missions are being created; restart; every 201 is there
+    acknowledged = []
+    stop = threading.Event()
+
+    def writer():
+        i = 0
+        while not stop.is_set():
+            try:
+                s, b, _ = call(base, "POST", "/api/v1/missions", key=okey, body={"station": "A-west", "priority": -1},
+                               headers={"Idempotency-Key": f"bulk-{i}"})
+                if s == 201:
+                    acknowledged.append(b["id"])
+            except Exception:
+                pass
+            i += 1
+    threads = [threading.Thread(target=writer) for _ in range(3)]
+    for t in threads:
+        t.start()
+    wait_for(lambda: len(acknowledged) >= 30, 30, 0.05)
+    a.stop(signal.SIGKILL)
+    stop.set()
+    for t in threads:
+        t.join()
+    check("some missions acknowledged before the kill", len(acknowledged) >= 30, str(len(acknowledged)))
+    a = Agvd(data)
+    base = a.url
+    missing = [i for i in acknowledged if call(base, "GET", f"/api/v1/missions/{i}", key=okey)[0] != 200]
+    check("after kill -9 every acknowledged mission is there", not missing, str(missing[:10]))
+    s, b, _ = call(base, "GET", f"/api/v1/missions/{acknowledged[-1]}", key=okey)
+    check("queued missions note the restart", any("restarted" in e["reason"] for e in b["events"]), str(b["events"]))
+    s, b, _ = call(base, "GET", "/api/v1/vehicles", key=okey)
+    check("the old keys still work after the restart", s == 200)
+    check("no new admin key on restart", not any("admin key (shown once" in line for line in a.lines))
+    a.stop()
+
+    # AGV_ADMIN_KEY is taken as the admin key
+    b2 = Agvd(os.path.join(tmp, "data2"), env={"AGV_ADMIN_KEY": "let-me-in"})
+    s, _, _ = call(b2.url, "GET", "/api/v1/keys", key="let-me-in")
+    check("AGV_ADMIN_KEY is the admin key", s == 200)
+    check("no admin.key file written with AGV_ADMIN_KEY", not os.path.exists(os.path.join(tmp, "data2", "admin.key")))
+    b2.stop()
+
+
+if __name__ == "__main__":
+    main()
