@@ -25,6 +25,7 @@
 #include "agv/server/http_server.hpp"
 #include "agv/server/scenario_file.hpp"
 #include "agv/server/sim_runner.hpp"
+#include "agv/server/stream.hpp"
 #include "agv/sim/site.hpp"
 
 #ifndef AGV_SOURCE_DIR
@@ -257,7 +258,12 @@ int run(const Args& args) {
   });
   fleet.start();
 
+  server::StreamHub hub(fleet, missions, db_mutex, map_id);
+  fleet.onEvent([&hub](const db::MissionEvent& e, const db::Mission& m) { hub.missionEvent(e, m); });
+  hub.start();
+
   server::ApiContext ctx;
+  ctx.stream = &hub;
   ctx.db = &database;
   ctx.db_mutex = &db_mutex;
   ctx.missions = &missions;
@@ -276,6 +282,60 @@ int run(const Args& args) {
   ho.port = args.port;
   ho.web_root = args.web_root;
   server::HttpServer http(ho, [&api](const server::HttpRequest& r) { return api.handle(r); });
+  server::HttpServer::StreamEndpoint endpoint;
+  endpoint.open = [&api, &hub](const server::HttpRequest& r, server::HttpResponse& refusal) -> std::shared_ptr<server::StreamSubscriber> {
+    // Browsers cannot set headers on a WebSocket: the key may come as ?key=KEY too.
+    server::HttpRequest auth = r;
+    std::string topics;
+    const auto q = r.target.find('?');
+    if (q != std::string::npos) {
+      std::string rest = r.target.substr(q + 1);
+      std::size_t start = 0;
+      while (start <= rest.size()) {
+        const auto amp = rest.find('&', start);
+        const std::string item = rest.substr(start, amp == std::string::npos ? std::string::npos : amp - start);
+        if (item.rfind("key=", 0) == 0 && !auth.headers.count("authorization")) auth.headers["authorization"] = "Bearer " + item.substr(4);
+        if (item.rfind("topics=", 0) == 0) topics = item.substr(7);
+        if (amp == std::string::npos) break;
+        start = amp + 1;
+      }
+    }
+    if (api.authenticate(auth).role.empty()) {
+      refusal.status = 401;
+      refusal.content_type = "application/problem+json";
+      refusal.body = R"({"type":"about:blank","title":"Unauthorized","status":401,"detail":"send an API key: Authorization: Bearer KEY or ?key=KEY"})";
+      return nullptr;
+    }
+    auto sub = hub.subscribe();
+    if (!topics.empty()) {
+      std::string list = "[";
+      std::size_t start = 0;
+      while (start <= topics.size()) {
+        const auto comma = topics.find(',', start);
+        if (list.size() > 1) list += ',';
+        list += '"';
+        list += topics.substr(start, comma == std::string::npos ? std::string::npos : comma - start);
+        list += '"';
+        if (comma == std::string::npos) break;
+        start = comma + 1;
+      }
+      list += "]";
+      std::string message = "{\"subscribe\":";
+      message += list;
+      message += '}';
+      if (!hub.onClientMessage(*sub, message).empty()) {
+        hub.unsubscribe(sub);
+        refusal.status = 400;
+        refusal.content_type = "application/problem+json";
+        refusal.body = R"x({"type":"about:blank","title":"Bad Request","status":400,"detail":"unknown topic in ?topics= (vehicles, paths, grid, scans, missions, events)","field":"topics"})x";
+        return nullptr;
+      }
+    }
+    return sub;
+  };
+  endpoint.message = [&hub](server::StreamSubscriber& s, const std::string& text) { return hub.onClientMessage(s, text); };
+  endpoint.close = [&hub](const std::shared_ptr<server::StreamSubscriber>& s) { hub.unsubscribe(s); };
+  http.setStream(endpoint);
   const int port = http.start();
   std::cout << "agvd: serving http://" << (args.bind == "0.0.0.0" ? std::string("localhost") : args.bind) << ":" << port
             << "/ (UI and API, data in " << args.data_dir << ")" << std::endl;
@@ -283,6 +343,7 @@ int run(const Args& args) {
 
   while (!g_stop) std::this_thread::sleep_for(std::chrono::milliseconds(100));
   log.log("info", "stopping");
+  hub.stop();
   http.stop();
   fleet.stop();
   for (auto& v : vehicles) v->stop();

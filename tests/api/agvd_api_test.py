@@ -6,6 +6,7 @@ completion), every error case, the OpenAPI document, and kill -9 while missions 
 Usage: agvd_api_test.py PATH/TO/agvd
 """
 import json
+import math
 import os
 import re
 import shutil
@@ -93,6 +94,88 @@ def wait_for(fn, timeout, step=0.5):
     return None
 
 
+class WebSocket:
+    """A minimal WebSocket client (RFC 6455) for the test: handshake, masked text frames out,
+    text and binary frames in."""
+
+    def __init__(self, url, path):
+        import base64
+        import socket
+        host, port = url.replace("http://", "").split(":")
+        self.sock = socket.create_connection((host, int(port)), timeout=10)
+        key = base64.b64encode(os.urandom(16)).decode()
+        self.sock.sendall((f"GET {path} HTTP/1.1\r\nHost: {host}:{port}\r\nUpgrade: websocket\r\n"
+                           f"Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n\r\n").encode())
+        head = b""
+        while b"\r\n\r\n" not in head:
+            chunk = self.sock.recv(1)
+            if not chunk:
+                break
+            head += chunk
+        self.status = int(head.split(b" ")[1]) if head else 0
+        self.buf = b""
+
+    def _read(self, n):
+        while len(self.buf) < n:
+            chunk = self.sock.recv(65536)
+            if not chunk:
+                raise EOFError("closed")
+            self.buf += chunk
+        out, self.buf = self.buf[:n], self.buf[n:]
+        return out
+
+    def recv(self):
+        """(opcode, payload) of the next data message (fragments joined); answers pings."""
+        op0, parts = None, []
+        while True:
+            b0, b1 = self._read(2)
+            n = b1 & 0x7F
+            if n == 126:
+                n = int.from_bytes(self._read(2), "big")
+            elif n == 127:
+                n = int.from_bytes(self._read(8), "big")
+            payload = self._read(n)
+            op = b0 & 0x0F
+            if op == 9:
+                self._send(10, payload)
+                continue
+            if op == 8:
+                raise EOFError("close frame")
+            if op != 0:
+                op0 = op
+            parts.append(payload)
+            if b0 & 0x80:
+                return op0, b"".join(parts)
+
+    def _send(self, op, payload):
+        mask = os.urandom(4)
+        n = len(payload)
+        head = bytes([0x80 | op])
+        if n < 126:
+            head += bytes([0x80 | n])
+        elif n < 65536:
+            head += bytes([0x80 | 126]) + n.to_bytes(2, "big")
+        else:
+            head += bytes([0x80 | 127]) + n.to_bytes(8, "big")
+        self.sock.sendall(head + mask + bytes(b ^ mask[i % 4] for i, b in enumerate(payload)))
+
+    def send_text(self, text):
+        self._send(1, text.encode())
+
+    def close(self):
+        try:
+            self._send(8, b"")
+        except OSError:
+            pass
+        self.sock.close()
+
+
+def seq_of(op, payload):
+    if op == 2:
+        return int.from_bytes(payload[4:8], "little")
+    return json.loads(payload)["seq"]
+
+
 def main():
     tmp = tempfile.mkdtemp(prefix="agvd-api-")
     try:
@@ -165,7 +248,6 @@ def run(tmp):
         ("bad priority", dict(body={"station": "A-east", "priority": "high"}), 422, "priority"),
         ("bad deadline", dict(body={"station": "A-east", "deadline": "tomorrow"}), 422, "deadline"),
         ("a bad step", dict(body={"steps": [{"station": "A-east"}, {"x": 1}]}), 422, "steps[1].y"),
-        ("huge body", dict(raw=b"{" + b" " * (2 << 20) + b"}"), 413, None),
     ]
     for name, kw, status, field in cases:
         s, b, _ = call(base, "POST", "/api/v1/missions", key=okey, **kw)
@@ -173,6 +255,22 @@ def run(tmp):
         if field:
             ok = ok and b.get("field") == field
         check(f"mission error: {name} -> {status}", ok, f"{s} {b}")
+    # A body over the limit: refused from its Content-Length, before it is read.
+    import http.client
+    conn = http.client.HTTPConnection(base.replace("http://", ""), timeout=10)
+    conn.putrequest("POST", "/api/v1/missions")
+    conn.putheader("Authorization", "Bearer " + okey)
+    conn.putheader("Content-Type", "application/json")
+    conn.putheader("Content-Length", str(2 << 20))
+    conn.endheaders()
+    try:
+        conn.send(b"{" + b" " * 1000)
+    except OSError:
+        pass
+    r = conn.getresponse()
+    b = json.loads(r.read())
+    check("mission error: huge body -> 413", r.status == 413 and b["status"] == 413 and "larger than" in b["detail"], str(b))
+    conn.close()
     s, b, _ = call(base, "POST", "/api/v1/missions", key=vkey, body={"station": "A-east"})
     check("missions need operator: 403", s == 403)
     check("no error stored a mission", count() == before)
@@ -261,6 +359,63 @@ def run(tmp):
     documented = {f"{m.upper()} {p}" for p, ops in doc["paths"].items() for m in ops}
     check("every route answered is documented", seen <= documented, str(seen - documented))
     check("metrics: missions by state", 'agvd_missions{state="completed"}' in metrics)
+
+    # --- the WebSocket stream
+    w = WebSocket(base, "/api/v1/stream")
+    check("stream without a key: 401", w.status == 401)
+    w.close()
+    w = WebSocket(base, f"/api/v1/stream?key={vkey}&topics=vehicles,paths,grid,missions,events")
+    check("stream: upgraded", w.status == 101)
+    frames = []
+    deadline = time.time() + 5
+    while time.time() < deadline and len(frames) < 8:
+        frames.append(w.recv())
+    texts = [json.loads(p) for op, p in frames if op == 1]
+    snaps = {t["topic"] for t in texts if t["type"] == "snapshot"}
+    check("stream: a snapshot of each topic first", {"vehicles", "paths", "grid", "missions", "events"} <= snaps, str(snaps))
+    grid_meta = next(t for t in texts if t["topic"] == "grid")
+    full = [p for op, p in frames if op == 2]
+    check("stream: the grid snapshot as one binary frame", full and full[0][:4] == b"AGVG" and full[0][20] == 0 and
+          len(full[0]) == 24 + grid_meta["data"]["width"] * grid_meta["data"]["height"])
+    s, m2, _ = call(base, "POST", "/api/v1/missions", key=okey, body={"station": "A-east", "vehicleId": "agv-1"})
+    seen_states, seqs, grid_updates, vehicle_updates = [], [seq_of(*f) for f in frames], [], 0
+    dropped = False
+    deadline = time.time() + 120
+    while time.time() < deadline and "completed" not in seen_states and "failed" not in seen_states:
+        op, p = w.recv()
+        seqs.append(seq_of(op, p))
+        if op == 2:
+            grid_updates.append(p)
+            continue
+        t = json.loads(p)
+        if t["topic"] == "missions" and t["type"] == "event" and t["data"]["mission"]["id"] == m2["id"]:
+            seen_states.append(t["data"]["event"]["state"])
+        if t["topic"] == "vehicles":
+            vehicle_updates += 1
+            if vehicle_updates == 20 and not dropped:
+                # The operator drops a box in front of the moving vehicle (into the world, not the map).
+                v = next(x for x in t["data"] if x["id"] == "agv-1")
+                th = v["pose"]["theta"]
+                x, y = v["pose"]["x"] + 2.0 * math.cos(th), v["pose"]["y"] + 2.0 * math.sin(th)
+                dropped = call(base, "POST", "/api/v1/sim/obstacles", key=okey, body={"x": x, "y": y, "size": 0.5})[0] == 201
+    check("stream: the mission's events as they happen", seen_states[:3] == ["assigned", "active", "completed"][:len(seen_states[:3])]
+          and "completed" in seen_states, str(seen_states))
+    check("stream: sequence numbers without gaps", seqs == list(range(seqs[0], seqs[0] + len(seqs))), str(seqs[:20]))
+    check("stream: poses at up to 10 Hz", vehicle_updates > 20)
+    check("a box dropped into the simulated world", dropped)
+    check("stream: grid changes as small rectangles, not the map",
+          grid_updates and all(g[20] == 1 and int.from_bytes(g[16:18], "little") * int.from_bytes(g[18:20], "little") <
+                                grid_meta["data"]["width"] * grid_meta["data"]["height"] for g in grid_updates), str(len(grid_updates)))
+    w.send_text('{"subscribe": ["bogus"]}')
+    err = None
+    for _ in range(50):
+        op, p = w.recv()
+        if op == 1 and "error" in json.loads(p):
+            err = json.loads(p)["error"]
+            break
+    check("stream: an unknown topic is refused in words", err and "bogus" in err, str(err))
+    w.close()
+    s, metrics, _ = call(base, "GET", "/metrics", key=vkey)
 
     # --- kill -9 while missions are being created; restart; every 201 is there
     acknowledged = []

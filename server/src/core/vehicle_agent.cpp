@@ -307,6 +307,7 @@ void VehicleAgent::step(std::chrono::milliseconds timeout) {
   // Wait for the next scan first, then bring odometry and the fix up to that moment, so that the
   // scan is placed with the pose it was taken from (a turn of 1 rad/s makes 0.04 rad per period).
   const auto scan = lms_.poll(timeout);
+  last_changes_.clear();
   if (scan) ++scans_received_;
   const double scan_s = now();
   const double now_s = now();
@@ -339,6 +340,9 @@ void VehicleAgent::step(std::chrono::milliseconds timeout) {
   // Map: the scan into the grid; only cells whose cost changed go to the planner.
   const auto changes = mapper_.integrate(pose_now, scan->ranges_m, scan->angle_min_rad, scan->angle_increment_rad);
   if (!changes.empty()) planner_->updateCells(changes);
+  last_changes_ = changes;
+  last_scan_ = *scan;
+  last_scan_pose_ = pose_now;
 
   if (!goal_ || state_ == AgentState::Idle || state_ == AgentState::Arrived || state_ == AgentState::Failed) {
     motor_.setWheelSpeeds(0.0, 0.0);

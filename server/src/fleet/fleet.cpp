@@ -68,6 +68,13 @@ void VehicleRuntime::resetError() {
   if (result_.failed) result_ = GoalResult{result_.goal, false, false, {}};
 }
 
+std::vector<planner::CellChange> VehicleRuntime::takeChanges() {
+  std::lock_guard lock(mutex_);
+  std::vector<planner::CellChange> out;
+  out.swap(changes_);
+  return out;
+}
+
 VehicleRuntime::GoalResult VehicleRuntime::goalResult() const {
   std::lock_guard lock(mutex_);
   return result_;
@@ -160,6 +167,19 @@ void VehicleRuntime::run() {
     s.dead_reckoning = loc.dead_reckoning;
     s.position_sigma_m = loc.position_sigma_m;
     s.path = agent.plannedPath();
+    const auto& ch = agent.lastChanges();
+    if (changes_.size() < 200000) changes_.insert(changes_.end(), ch.begin(), ch.end());
+    if (const auto& scan = agent.lastScan()) {
+      s.scan.clear();
+      const planner::Pose2 sp = agent.lastScanPose();
+      const double mx = config_.mapper.mount_x_m;
+      for (std::size_t i = 0; i < scan->ranges_m.size(); i += 4) {
+        const double r = scan->ranges_m[i];
+        if (!std::isfinite(r) || r <= 0.05) continue;
+        const double a = sp.theta + scan->angle_min_rad + static_cast<double>(i) * scan->angle_increment_rad;
+        s.scan.push_back({sp.x + mx * std::cos(sp.theta) + r * std::cos(a), sp.y + mx * std::sin(sp.theta) + r * std::sin(a)});
+      }
+    }
     s.replans = agent.replans();
     s.last_replan_us = agent.replanUs().empty() ? 0.0 : agent.replanUs().back();
     const bool links = agent.lms151Link() == devices::LinkState::Up && agent.nav200Link() == devices::LinkState::Up &&

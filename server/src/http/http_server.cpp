@@ -57,6 +57,52 @@ struct HttpServer::Impl {
   asio::io_context io;
   tcp::acceptor acceptor{io};
   std::vector<std::thread> threads;
+  HttpServer::StreamEndpoint stream;
+
+  /// The WebSocket session of one stream client, in its connection's thread: frames out as the
+  /// hub queues them, the client's subscriptions in; pings keep idle connections honest.
+  void webSocket(tcp::socket socket, http::request<http::string_body> req, std::shared_ptr<StreamSubscriber> sub) {
+    beast::websocket::stream<tcp::socket> ws(std::move(socket));
+    ws.set_option(beast::websocket::stream_base::timeout::suggested(beast::role_type::server));
+    ws.read_message_max(64 * 1024);
+    ws.auto_fragment(false);
+    beast::error_code ec;
+    ws.accept(req, ec);
+    if (ec) {
+      stream.close(sub);
+      return;
+    }
+    beast::flat_buffer in;
+    while (!ec && !sub->closed()) {
+      // A client's message, if one has arrived (reads only when bytes are there: one thread).
+      if (ws.next_layer().available(ec) > 0 && !ec) {
+        ws.read(in, ec);
+        if (ec) break;
+        if (ws.got_text()) {
+          const std::string error = stream.message(*sub, beast::buffers_to_string(in.data()));
+          if (!error.empty()) {
+            ws.text(true);
+            std::string problem = "{\"error\":\"";
+            for (char c : error) {
+              if (c == '"' || c == '\\') problem += '\\';
+              problem += c;
+            }
+            problem += "\"}";
+            ws.write(asio::buffer(problem), ec);
+          }
+        }
+        in.consume(in.size());
+        continue;
+      }
+      for (auto& f : sub->take(std::chrono::milliseconds(20))) {
+        ws.binary(f.binary);
+        ws.write(asio::buffer(f.data), ec);
+        if (ec) break;
+      }
+    }
+    if (sub->closed() && !ec) ws.close(beast::websocket::close_reason(beast::websocket::close_code::policy_error, "too slow"), ec);
+    stream.close(sub);
+  }
 
   HttpResponse staticFile(const std::string& target) {
     std::string path = target.substr(0, target.find('?'));
@@ -108,14 +154,23 @@ struct HttpServer::Impl {
           r.headers[name] = std::string(f.value());
         }
         r.body = req.body();
-        if (isApiPath(r.target)) {
+        if (beast::websocket::is_upgrade(req) && r.target.substr(0, r.target.find('?')) == "/api/v1/stream" && stream.open) {
+          HttpResponse refusal;
+          auto sub = stream.open(r, refusal);
+          if (sub) {
+            webSocket(std::move(socket), parser.release(), std::move(sub));
+            return;
+          }
+          out = refusal;
+          close = true;
+        } else if (isApiPath(r.target)) {
           out = handler(r);
         } else if (r.method == "GET" || r.method == "HEAD") {
           out = staticFile(r.target);
         } else {
           out = problemResponse(405, "Method Not Allowed", "static files are read with GET");
         }
-        close = !req.keep_alive();
+        close = close || !req.keep_alive();
       }
       http::response<http::string_body> res{static_cast<http::status>(out.status), ec ? 11 : req.version()};
       res.set(http::field::server, "agvd");
@@ -158,6 +213,8 @@ HttpServer::HttpServer(HttpServerOptions options, Handler handler) : impl_(std::
 }
 
 HttpServer::~HttpServer() { stop(); }
+
+void HttpServer::setStream(StreamEndpoint endpoint) { impl_->stream = std::move(endpoint); }
 
 int HttpServer::start() {
   beast::error_code ec;

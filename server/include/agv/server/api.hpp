@@ -15,6 +15,7 @@
 #include "agv/db/key_store.hpp"
 #include "agv/db/mission_store.hpp"
 #include "agv/server/fleet.hpp"
+#include "agv/server/stream.hpp"
 #include "agv/sim/scenario.hpp"
 
 namespace agv::server {
@@ -46,6 +47,7 @@ struct ApiContext {
   std::string version = "0.1.0";
   /// Simulation only: drops a hidden box into the world (not the map). Empty without --sim.
   std::function<void(double x, double y, double size)> drop_box;
+  StreamHub* stream = nullptr;
 };
 
 /// REST API v1 (JSON, camelCase), /healthz, /readyz, /metrics. Every route but /healthz needs a

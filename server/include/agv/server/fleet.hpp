@@ -38,6 +38,7 @@ struct VehicleSnapshot {
   double position_sigma_m = 0.0;
   std::string error;
   std::vector<planner::Point2> path;
+  std::vector<planner::Point2> scan;  ///< the last scan's echoes in the map frame (every 4th beam)
   std::uint64_t replans = 0;
   double last_replan_us = 0.0;
 };
@@ -78,6 +79,8 @@ class VehicleRuntime {
   /// Whether `p` is inside the map and not inside (or touching) a known obstacle.
   bool freeOnMap(const planner::Pose2& p, std::string& why) const;
   const planner::OccupancyGrid& knownCosts() const { return known_costs_; }
+  /// Cost cells changed since the last call (the loop's view of what its scanner found).
+  std::vector<planner::CellChange> takeChanges();
 
  private:
   void run();
@@ -98,6 +101,7 @@ class VehicleRuntime {
   std::optional<planner::Pose2> current_goal_;
   GoalResult result_;
   VehicleSnapshot snapshot_;
+  std::vector<planner::CellChange> changes_;
 };
 
 /// Missions from the database driven by the vehicles: a queue by priority, then deadline, then

@@ -7,6 +7,7 @@
 #include <string>
 
 #include "agv/server/api.hpp"
+#include "agv/server/stream.hpp"
 
 namespace agv::server {
 
@@ -28,6 +29,16 @@ class HttpServer {
   ~HttpServer();
   HttpServer(const HttpServer&) = delete;
   HttpServer& operator=(const HttpServer&) = delete;
+
+  /// The WebSocket endpoint (/api/v1/stream): `open` authenticates the upgrade request (a
+  /// refusal fills the response and returns null), `message` handles a client's text frame
+  /// (returns an error to send back, or ""), `close` is called when the client goes.
+  struct StreamEndpoint {
+    std::function<std::shared_ptr<StreamSubscriber>(const HttpRequest&, HttpResponse& refusal)> open;
+    std::function<std::string(StreamSubscriber&, const std::string&)> message;
+    std::function<void(const std::shared_ptr<StreamSubscriber>&)> close;
+  };
+  void setStream(StreamEndpoint endpoint);
 
   /// Binds and starts serving; returns the port. Throws with the address on failure.
   int start();

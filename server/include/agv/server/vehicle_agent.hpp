@@ -71,6 +71,11 @@ class VehicleAgent {
   /// Every device link is up and a scan has arrived.
   bool linksUp() const;
   std::uint64_t scansReceived() const { return scans_received_; }
+  /// Cells of the cost grid the last step changed (what goes to the planner; for the UI too).
+  const std::vector<planner::CellChange>& lastChanges() const { return last_changes_; }
+  /// The last scan and the pose it was placed with.
+  const std::optional<devices::sick::LaserScan>& lastScan() const { return last_scan_; }
+  const planner::Pose2& lastScanPose() const { return last_scan_pose_; }
   devices::LinkState lms151Link() const { return lms_.state(); }
   devices::LinkState nav200Link() const { return nav_.state(); }
   devices::LinkState motorLink() const { return motor_.state(); }
@@ -124,6 +129,9 @@ class VehicleAgent {
   int backoffs_ = 0;
   std::uint64_t replans_ = 0, plans_from_scratch_ = 0, emergency_stops_ = 0, scans_received_ = 0;
   std::vector<double> replan_us_, scan_to_command_us_, tracking_error_m_;
+  std::vector<planner::CellChange> last_changes_;
+  std::optional<devices::sick::LaserScan> last_scan_;
+  planner::Pose2 last_scan_pose_{};
 };
 
 }  // namespace agv::server

@@ -1,0 +1,96 @@
+#pragma once
+
+#include <atomic>
+#include <chrono>
+#include <condition_variable>
+#include <cstdint>
+#include <deque>
+#include <memory>
+#include <mutex>
+#include <set>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "agv/db/mission_store.hpp"
+#include "agv/planner/occupancy_grid.hpp"
+#include "agv/server/fleet.hpp"
+
+namespace agv::server {
+
+/// One frame for a client: JSON text, or a binary grid frame (see docs/api.md).
+struct StreamFrame {
+  bool binary = false;
+  std::string data;
+  std::string topic;
+  bool supersedable = false;  ///< a newer frame of the topic replaces it (vehicles, scans)
+};
+
+/// One WebSocket client's side of the hub: its topics and a bounded queue. When the queue is full
+/// the superseded frames go first; a client still behind is closed (it never slows the others).
+class StreamSubscriber {
+ public:
+  explicit StreamSubscriber(std::size_t capacity) : capacity_(capacity) {}
+  /// Adds a frame (numbering it); false when the client is too far behind and must be closed.
+  bool push(StreamFrame frame, std::uint64_t& dropped);
+  /// The frames waiting, after waiting up to `wait` for one.
+  std::vector<StreamFrame> take(std::chrono::milliseconds wait);
+  bool wants(const std::string& topic) const;
+  void setTopics(std::set<std::string> topics);
+  void close();
+  bool closed() const;
+
+ private:
+  std::size_t capacity_;
+  mutable std::mutex mutex_;
+  std::condition_variable cv_;
+  std::deque<StreamFrame> queue_;
+  std::set<std::string> topics_;
+  std::uint64_t seq_ = 0;
+  bool closed_ = false;
+};
+
+/// The stream of /api/v1/stream: snapshots on subscription, then vehicles (poses and states, up
+/// to 10 Hz), paths when they change, scans (5 Hz), grid changes as dirty rectangles in binary
+/// frames, mission events as they happen, alarms. Thread-safe.
+class StreamHub {
+ public:
+  static constexpr const char* kTopics[] = {"vehicles", "paths", "grid", "scans", "missions", "events"};
+
+  StreamHub(FleetManager& fleet, db::MissionStore& missions, std::mutex& db_mutex, std::int64_t map_id,
+            std::size_t queue_capacity = 512);
+  ~StreamHub();
+  void start();
+  void stop();
+
+  std::shared_ptr<StreamSubscriber> subscribe();
+  void unsubscribe(const std::shared_ptr<StreamSubscriber>& s);
+  /// A client's message: {"subscribe": [topics]} (answered with a snapshot of each) or
+  /// {"snapshot": [topics]}. Returns an error for the client, or "".
+  std::string onClientMessage(StreamSubscriber& s, const std::string& text);
+  int clients() const;
+  std::uint64_t droppedFrames() const { return dropped_; }
+  /// Called by the fleet for each mission event.
+  void missionEvent(const db::MissionEvent& e, const db::Mission& m);
+
+ private:
+  void tick(std::uint64_t n);
+  void publish(const StreamFrame& f);
+  void sendSnapshot(StreamSubscriber& s, const std::string& topic);
+  std::string gridFrame(int x0, int y0, int w, int h, bool snapshot) const;
+
+  FleetManager& fleet_;
+  db::MissionStore& missions_;
+  std::mutex& db_mutex_;
+  std::int64_t map_id_;
+  std::size_t capacity_;
+  mutable std::mutex mutex_;  // subscribers_, grid_, last_*
+  std::vector<std::shared_ptr<StreamSubscriber>> subscribers_;
+  planner::OccupancyGrid grid_;  ///< the fleet's cost grid: the known map plus what was sensed
+  std::vector<std::string> last_paths_, last_states_;
+  std::atomic<std::uint64_t> dropped_{0};
+  std::thread thread_;
+  std::atomic<bool> stopping_{false};
+};
+
+}  // namespace agv::server
