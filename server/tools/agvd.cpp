@@ -276,6 +276,33 @@ int run(const Args& args) {
       world->withWorld([&](sim::World& w) { w.addBox({{x - size / 2, y - size / 2}, {x + size / 2, y + size / 2}}); });
     };
   }
+  if (world) {
+    ctx.inject_fault = [&world, &config](const std::string& vid, const std::string& device, const std::string& fault,
+                                         double seconds) -> std::string {
+      std::size_t i = 0;
+      while (i < config.site.vehicles.size() && config.site.vehicles[i].name != vid) ++i;
+      if (i == config.site.vehicles.size()) return "no vehicle '" + vid + "'";
+      devices::emulators::Fault f{};
+      if (fault == "stall") {
+        f = devices::emulators::Fault::Stall;
+      } else if (fault == "disconnect") {
+        f = devices::emulators::Fault::CloseConnection;
+      } else {
+        return "unknown fault '" + fault + "' (stall, disconnect)";
+      }
+      const auto ms = std::chrono::milliseconds(static_cast<long>(seconds * 1000));
+      if (device == "lms151") {
+        world->lms151(i).injectFault(f, ms);
+      } else if (device == "nav200") {
+        world->nav200(i).injectFault(f, ms);
+      } else if (device == "motor") {
+        world->motor(i).injectFault(f, ms);
+      } else {
+        return "unknown device '" + device + "' (lms151, nav200, motor)";
+      }
+      return "";
+    };
+  }
   server::Api api(ctx);
   server::HttpServerOptions ho;
   ho.bind_address = args.bind;

@@ -417,6 +417,24 @@ def run(tmp):
     w.close()
     s, metrics, _ = call(base, "GET", "/metrics", key=vkey)
 
+    # --- a device link lost during a mission: the vehicle goes offline, the mission pauses, and
+    # resumes when the link is back
+    s, m3, _ = call(base, "POST", "/api/v1/missions", key=okey, body={"station": "B-west", "vehicleId": "agv-2"})
+    wait_for(lambda: call(base, "GET", f"/api/v1/missions/{m3['id']}", key=vkey)[1]["state"] == "active", 20)
+    time.sleep(2)
+    s, b, _ = call(base, "POST", "/api/v1/sim/faults", key=okey, body={"vehicleId": "agv-2", "device": "nav200", "fault": "stall", "seconds": 3})
+    check("a NAV200 stall injected", s == 202, str(b))
+    paused = wait_for(lambda: call(base, "GET", f"/api/v1/missions/{m3['id']}", key=vkey)[1]["state"] == "paused", 10, 0.1)
+    check("link lost: the mission pauses", bool(paused))
+    offline = call(base, "GET", "/api/v1/vehicles/agv-2", key=vkey)[1]
+    check("link lost: the vehicle is offline, the link named", offline["state"] == "offline" and offline["links"]["nav200"] != "up", str(offline["links"]))
+    done = wait_for(lambda: call(base, "GET", f"/api/v1/missions/{m3['id']}", key=vkey)[1]["state"] in ("completed", "failed"), 120)
+    s, b, _ = call(base, "GET", f"/api/v1/missions/{m3['id']}", key=vkey)
+    reasons = [e["reason"] for e in b["events"]]
+    check("link back: the mission resumes and completes", b["state"] == "completed" and any("back; resuming" in r for r in reasons), str(reasons))
+    s, b, _ = call(base, "POST", "/api/v1/sim/faults", key=okey, body={"vehicleId": "agv-2", "device": "laser", "fault": "stall"})
+    check("an unknown device: 422", s == 422 and b["field"] == "device")
+
     # --- kill -9 while missions are being created; restart; every 201 is there
     acknowledged = []
     stop = threading.Event()
@@ -451,6 +469,25 @@ def run(tmp):
     check("the old keys still work after the restart", s == 200)
     check("no new admin key on restart", not any("admin key (shown once" in line for line in a.lines))
     a.stop()
+
+    # Bad start-up input is refused with the key and the reason
+    site = os.path.join(tmp, "site.json")
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    with open(site, "w") as f:
+        json.dump({"map": os.path.join(root, "docker", "scenarios", "warehouse.map"),
+                   "vehicles": [{"name": "real-1", "start": [2, 4.8, 0]}]}, f)
+    r = subprocess.run([AGVD, "--config", site, "--data-dir", os.path.join(tmp, "d3")], capture_output=True, text=True, timeout=30)
+    check("--config without device URIs: refused with the key", r.returncode == 2 and "vehicles[0].devices: missing" in r.stderr, r.stderr)
+    with open(site, "w") as f:
+        json.dump({"map": os.path.join(root, "docker", "scenarios", "warehouse.map"),
+                   "vehicles": [{"name": "real-1", "start": [2, 4.8, 0],
+                                 "devices": {"lms151": "tcp://10.0.0.5:2111", "nav200": "ftp://x", "motor": "tcp://10.0.0.6:502"}}]}, f)
+    r = subprocess.run([AGVD, "--config", site, "--data-dir", os.path.join(tmp, "d3")], capture_output=True, text=True, timeout=30)
+    check("--config with a bad URI: refused with the key", r.returncode == 2 and "devices.nav200" in r.stderr, r.stderr)
+    r = subprocess.run([AGVD, "--port", "http"], capture_output=True, text=True, timeout=30)
+    check("a bad flag value: status 2 and why", r.returncode == 2 and "--port must be" in r.stderr, r.stderr)
+    r = subprocess.run([AGVD, "--help"], capture_output=True, text=True, timeout=30)
+    check("--help", r.returncode == 0 and "--data-dir" in r.stdout)
 
     # AGV_ADMIN_KEY is taken as the admin key
     b2 = Agvd(os.path.join(tmp, "data2"), env={"AGV_ADMIN_KEY": "let-me-in"})

@@ -215,6 +215,7 @@ constexpr RouteSpec kRoutes[] = {
     {"POST", "/api/v1/keys", "a new API key (admin; the secret is shown once)"},
     {"DELETE", "/api/v1/keys/{id}", "revoke an API key (admin)"},
     {"POST", "/api/v1/sim/obstacles", "simulation only: drop a hidden box into the world"},
+    {"POST", "/api/v1/sim/faults", "simulation only: stall or disconnect a vehicle's emulated device"},
 };
 
 json openApi(const std::string& version) {
@@ -704,6 +705,23 @@ HttpResponse Api::dispatch(const HttpRequest& req, std::string& route) {
     }
     ctx_.drop_box(x, y, size);
     return ok({{"type", "box"}, {"x", x}, {"y", y}, {"size", size}}, 201);
+  }
+  if (p.size() == 2 && p[0] == "sim" && p[1] == "faults") {
+    route = "POST /api/v1/sim/faults";
+    method("POST");
+    need("operator");
+    if (!ctx_.inject_fault) throw Problem{409, "Conflict", "agvd runs real devices, not a simulation", {}};
+    const json b = parseBody(req);
+    for (const char* k : {"vehicleId", "device", "fault"}) {
+      if (!b.contains(k) || !b[k].is_string()) throw invalid(std::string("missing field '") + k + "'", k);
+    }
+    const double seconds = b.contains("seconds") ? number(b, "seconds", "") : 3.0;
+    if (seconds <= 0 || seconds > 600) throw invalid("'seconds' must be in (0, 600]", "seconds");
+    const std::string vid = b["vehicleId"].get<std::string>();
+    if (!ctx_.fleet->vehicle(vid)) throw invalid("no vehicle '" + vid + "'", "vehicleId");
+    const std::string err = ctx_.inject_fault(vid, b["device"].get<std::string>(), b["fault"].get<std::string>(), seconds);
+    if (!err.empty()) throw invalid(err, err.find("device") != std::string::npos ? "device" : "fault");
+    return ok({{"vehicleId", vid}, {"device", b["device"]}, {"fault", b["fault"]}, {"seconds", seconds}}, 202);
   }
   throw notFound("no such route: " + path);
 }

@@ -48,6 +48,10 @@ struct ApiContext {
   /// Simulation only: drops a hidden box into the world (not the map). Empty without --sim.
   std::function<void(double x, double y, double size)> drop_box;
   StreamHub* stream = nullptr;
+  /// Simulation only: a link fault on one vehicle's emulated device ("stall" answers nothing for
+  /// `seconds`, "disconnect" drops the connection). Returns an error or "".
+  std::function<std::string(const std::string& vehicle, const std::string& device, const std::string& fault, double seconds)>
+      inject_fault;
 };
 
 /// REST API v1 (JSON, camelCase), /healthz, /readyz, /metrics. Every route but /healthz needs a
