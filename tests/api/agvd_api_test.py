@@ -333,6 +333,27 @@ def run(tmp):
     s, grid, h = call(base, "GET", f"/api/v1/maps/{mid}/grid", key=vkey)
     check("the grid: width x height bytes", s == 200 and len(grid) == int(h["X-Grid-Width"]) * int(h["X-Grid-Height"]))
 
+    # --- map import: Moving AI text and a ROS map_server PGM + YAML
+    text = "type octile\nheight 3\nwidth 4\nmap\n....\n.@@.\n....\n"
+    s, b, h = call(base, "POST", "/api/v1/maps?name=hall&resolution=0.5", key=admin, raw=text.encode(),
+                   headers={"Content-Type": "text/plain"})
+    check("a Moving AI map imported", s == 201 and b["width"] == 4 and b["height"] == 3 and b["resolution"] == 0.5, str(b))
+    s, g, _ = call(base, "GET", f"/api/v1/maps/{b['id']}/grid", key=vkey)
+    check("its grid: the obstacles where the text has them", s == 200 and list(g[4:8]) == [0, 254, 254, 0], str(list(g)))
+    s, b2, _ = call(base, "POST", "/api/v1/maps?name=hall", key=admin, raw=text.encode(), headers={"Content-Type": "text/plain"})
+    check("the same name again: version 2", s == 201 and b2["version"] == 2)
+    import base64
+    pgm = b"P5\n3 2\n255\n" + bytes([254, 0, 254, 205, 254, 254])
+    yaml = "image: some/dir/hall.pgm\nresolution: 0.1\norigin: [1.0, 2.0, 0.0]\noccupied_thresh: 0.65\nfree_thresh: 0.196\nnegate: 0\n"
+    s, b3, _ = call(base, "POST", "/api/v1/maps", key=admin, body={"name": "ros-hall", "yaml": yaml, "pgm": base64.b64encode(pgm).decode()})
+    check("a ROS map imported", s == 201 and b3["width"] == 3 and b3["origin"] == [1.0, 2.0], str(b3))
+    s, g, _ = call(base, "GET", f"/api/v1/maps/{b3['id']}/grid", key=vkey)
+    check("its grid: free, lethal, unknown", s == 200 and list(g) == [0, 254, 0, 255, 0, 0], str(list(g)))
+    s, b, _ = call(base, "POST", "/api/v1/maps?name=bad", key=admin, raw=b"type octile\nheight x\n", headers={"Content-Type": "text/plain"})
+    check("a broken map: 422 and why", s == 422 and "not a map" in b["detail"], str(b))
+    s, b, _ = call(base, "POST", "/api/v1/maps?name=hall", key=okey, raw=text.encode(), headers={"Content-Type": "text/plain"})
+    check("map import needs admin", s == 403)
+
     # --- the OpenAPI document: every route in it answers, every route answered is in it
     s, doc, _ = call(base, "GET", "/api/v1/openapi.json", key=vkey)
     check("openapi 3", s == 200 and doc["openapi"].startswith("3."))
@@ -380,7 +401,7 @@ def run(tmp):
     s, m2, _ = call(base, "POST", "/api/v1/missions", key=okey, body={"station": "A-east", "vehicleId": "agv-1"})
     seen_states, seqs, grid_updates, vehicle_updates = [], [seq_of(*f) for f in frames], [], 0
     dropped = False
-    deadline = time.time() + 120
+    deadline = time.time() + 180
     while time.time() < deadline and "completed" not in seen_states and "failed" not in seen_states:
         op, p = w.recv()
         seqs.append(seq_of(op, p))
@@ -392,12 +413,20 @@ def run(tmp):
             seen_states.append(t["data"]["event"]["state"])
         if t["topic"] == "vehicles":
             vehicle_updates += 1
-            if vehicle_updates == 20 and not dropped:
-                # The operator drops a box in front of the moving vehicle (into the world, not the map).
-                v = next(x for x in t["data"] if x["id"] == "agv-1")
-                th = v["pose"]["theta"]
-                x, y = v["pose"]["x"] + 2.0 * math.cos(th), v["pose"]["y"] + 2.0 * math.sin(th)
-                dropped = call(base, "POST", "/api/v1/sim/obstacles", key=okey, body={"x": x, "y": y, "size": 0.5})[0] == 201
+            v = next(x for x in t["data"] if x["id"] == "agv-1")
+            if not dropped and v["state"] == "moving" and v["pose"]["x"] > 3.0:
+                # The operator drops a box on the vehicle's planned path, 2.5 m ahead (into the
+                # world, not the map): the paper's experiment, live.
+                path = call(base, "GET", "/api/v1/vehicles/agv-1", key=vkey)[1]["path"]
+                along, target = 0.0, None
+                for (ax, ay), (bx, by) in zip(path, path[1:]):
+                    along += math.hypot(bx - ax, by - ay)
+                    if along >= 2.5:
+                        target = (bx, by)
+                        break
+                if target:
+                    dropped = call(base, "POST", "/api/v1/sim/obstacles", key=okey,
+                                   body={"x": target[0], "y": target[1], "size": 0.4})[0] == 201
     check("stream: the mission's events as they happen", seen_states[:3] == ["assigned", "active", "completed"][:len(seen_states[:3])]
           and "completed" in seen_states, str(seen_states))
     check("stream: sequence numbers without gaps", seqs == list(range(seqs[0], seqs[0] + len(seqs))), str(seqs[:20]))

@@ -6,8 +6,11 @@
 #include <ctime>
 #include <iomanip>
 #include <nlohmann/json.hpp>
+#include <fstream>
+#include <regex>
 #include <sstream>
 
+#include "agv/planner/map_io.hpp"
 #include "agv/server/auth.hpp"
 
 namespace agv::server {
@@ -142,6 +145,36 @@ std::optional<std::int64_t> parseId(const std::string& s) {
   return std::stoll(s);
 }
 
+std::optional<std::string> base64Decode(const std::string& in) {
+  std::string out;
+  int value = 0, bits = -8;
+  for (unsigned char c : in) {
+    int d;
+    if (c >= 'A' && c <= 'Z') {
+      d = c - 'A';
+    } else if (c >= 'a' && c <= 'z') {
+      d = c - 'a' + 26;
+    } else if (c >= '0' && c <= '9') {
+      d = c - '0' + 52;
+    } else if (c == '+') {
+      d = 62;
+    } else if (c == '/') {
+      d = 63;
+    } else if (c == '=' || c == '\n' || c == '\r') {
+      continue;
+    } else {
+      return std::nullopt;
+    }
+    value = (value << 6) | d;
+    bits += 6;
+    if (bits >= 0) {
+      out.push_back(static_cast<char>((value >> bits) & 0xFF));
+      bits -= 8;
+    }
+  }
+  return out;
+}
+
 json missionJson(const db::Mission& m, const std::vector<db::MissionEvent>* events) {
   json steps = json::array();
   for (const auto& s : FleetManager::decodeSteps(m.steps)) {
@@ -206,6 +239,7 @@ constexpr RouteSpec kRoutes[] = {
     {"GET", "/api/v1/missions/{id}", "one mission with its event history"},
     {"POST", "/api/v1/missions/{id}/cancel", "cancel a mission"},
     {"GET", "/api/v1/maps", "maps (metadata)"},
+    {"POST", "/api/v1/maps", "import a map: Moving AI .map text, or JSON {name, yaml, pgm (base64)} of a ROS map"},
     {"GET", "/api/v1/maps/{id}", "one map's metadata"},
     {"GET", "/api/v1/maps/{id}/grid", "the grid: one cost byte per cell, rows from the top"},
     {"GET", "/api/v1/stations", "named poses on the map"},
@@ -569,6 +603,79 @@ HttpResponse Api::dispatch(const HttpRequest& req, std::string& route) {
                   {"origin", {s.real(6), s.real(7)}}, {"createdAt", iso(s.integer(8))}};
     };
     const char* cols = "SELECT id, name, version, width, height, resolution, origin_x, origin_y, created_at FROM maps";
+    if (p.size() == 1 && m == "POST") {
+      route = "POST /api/v1/maps";
+      need("admin");
+      planner::OccupancyGrid grid;
+      std::string name = q.count("name") ? q.at("name") : "";
+      std::string source;
+      const auto ctype = req.headers.count("content-type") ? req.headers.at("content-type") : "";
+      try {
+        if (ctype.rfind("application/json", 0) == 0) {
+          const json b = parseBody(req);
+          if (!b.contains("yaml") || !b["yaml"].is_string()) throw invalid("missing field 'yaml' (the map_server YAML text)", "yaml");
+          if (!b.contains("pgm") || !b["pgm"].is_string()) throw invalid("missing field 'pgm' (the PGM image, base64)", "pgm");
+          if (b.contains("name") && b["name"].is_string()) name = b["name"].get<std::string>();
+          std::istringstream yin(b["yaml"].get<std::string>());
+          const auto ros = planner::readRosYaml(yin, "yaml");
+          const auto image = base64Decode(b["pgm"].get<std::string>());
+          if (!image) throw invalid("'pgm' is not base64", "pgm");
+          const auto dir = std::filesystem::temp_directory_path() / ("agvd-map-" + newApiKey());
+          std::filesystem::create_directories(dir);
+          const auto cleanup = [&] { std::filesystem::remove_all(dir); };
+          try {
+            const std::string image_name = std::filesystem::path(ros.image).filename().string();
+            std::ofstream(dir / image_name, std::ios::binary) << *image;
+            // The YAML may name the image with a path: it is read from beside the YAML here.
+            std::string yaml_text = b["yaml"].get<std::string>();
+            std::ofstream(dir / "map.yaml") << std::regex_replace(yaml_text, std::regex("image:[^\\n]*"), "image: " + image_name);
+            grid = planner::loadRosMap(dir / "map.yaml");
+          } catch (...) {
+            cleanup();
+            throw;
+          }
+          cleanup();
+          source = "ROS map_server";
+        } else {
+          std::istringstream in(req.body);
+          double resolution = 0.30;
+          if (q.count("resolution")) {
+            try {
+              resolution = std::stod(q.at("resolution"));
+            } catch (const std::exception&) {
+              resolution = 0;
+            }
+            if (!(resolution > 0.005 && resolution <= 5.0)) throw badRequest("'resolution' must be 0.005..5 m", "resolution");
+          }
+          grid = planner::readMovingAiMap(in, "body", resolution);
+          source = "Moving AI";
+        }
+      } catch (const Problem&) {
+        throw;
+      } catch (const std::exception& e) {
+        throw Problem{422, "Unprocessable Entity", std::string("not a map: ") + e.what(), "body"};
+      }
+      if (name.empty() || name.size() > 100) throw invalid("give the map a 'name' (query ?name= or the JSON field), 1..100 characters", "name");
+      std::int64_t version = 1;
+      {
+        db::Statement v(*ctx_.db, "SELECT COALESCE(MAX(version), 0) + 1 FROM maps WHERE name = ?");
+        v.bind(1, std::string_view(name));
+        if (v.step()) version = v.integer(0);
+      }
+      db::Statement ins(*ctx_.db,
+                        "INSERT INTO maps (name, version, width, height, resolution, origin_x, origin_y, grid, source, created_at) "
+                        "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)");
+      ins.bind(1, std::string_view(name)).bind(2, version).bind(3, static_cast<std::int64_t>(grid.width()))
+          .bind(4, static_cast<std::int64_t>(grid.height())).bind(5, grid.resolution()).bind(6, grid.origin().x)
+          .bind(7, grid.origin().y).bindBlob(8, grid.costs()).bind(9, std::string_view(source)).bind(10, nowMs()).run();
+      const auto id = ctx_.db->lastInsertId();
+      db::Statement s2(*ctx_.db, std::string(cols) + " WHERE id = ?");
+      s2.bind(1, id);
+      s2.step();
+      HttpResponse r = ok(meta(s2), 201);
+      r.headers.emplace_back("Location", "/api/v1/maps/" + std::to_string(id));
+      return r;
+    }
     if (p.size() == 1) {
       route = "GET /api/v1/maps";
       method("GET");
