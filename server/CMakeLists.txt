@@ -17,8 +17,9 @@ agv_add_library(agv_server
   src/http/http_server.cpp
 )
 target_link_libraries(agv_server PUBLIC agv_server_core agv_db PRIVATE Boost::headers OpenSSL::Crypto nlohmann_json::nlohmann_json)
-# Asio's scheduler inlined into this file trips GCC 12's -Wnull-dereference (a false positive).
-set_source_files_properties(src/http/http_server.cpp PROPERTIES COMPILE_OPTIONS "-Wno-null-dereference")
+# Asio and Beast inlined into this file trip GCC 12 (-Wnull-dereference in the scheduler,
+# -Wmaybe-uninitialized in the parser under -O2 and sanitizers): false positives in their headers.
+set_source_files_properties(src/http/http_server.cpp PROPERTIES COMPILE_OPTIONS "-Wno-null-dereference;-Wno-maybe-uninitialized")
 find_package(Threads REQUIRED)
 target_link_libraries(agv_server PUBLIC Threads::Threads)
 

@@ -7,7 +7,6 @@
 #include <iomanip>
 #include <nlohmann/json.hpp>
 #include <fstream>
-#include <regex>
 #include <sstream>
 
 #include "agv/planner/map_io.hpp"
@@ -628,7 +627,13 @@ HttpResponse Api::dispatch(const HttpRequest& req, std::string& route) {
             std::ofstream(dir / image_name, std::ios::binary) << *image;
             // The YAML may name the image with a path: it is read from beside the YAML here.
             std::string yaml_text = b["yaml"].get<std::string>();
-            std::ofstream(dir / "map.yaml") << std::regex_replace(yaml_text, std::regex("image:[^\\n]*"), "image: " + image_name);
+            std::istringstream lines(yaml_text);
+            std::ofstream yaml_out(dir / "map.yaml");
+            for (std::string line; std::getline(lines, line);) {
+              const auto first = line.find_first_not_of(" \t");
+              yaml_out << (first != std::string::npos && line.compare(first, 6, "image:") == 0 ? "image: " + image_name : line) << '\n';
+            }
+            yaml_out.close();
             grid = planner::loadRosMap(dir / "map.yaml");
           } catch (...) {
             cleanup();
