@@ -69,6 +69,12 @@ add_executable(db_tests
 target_link_libraries(db_tests PRIVATE agv_db Catch2::Catch2WithMain agv_warnings agv_options)
 catch_discover_tests(db_tests TEST_PREFIX "db: " PROPERTIES TIMEOUT 300)
 
+add_executable(server_tests
+  server/stream_test.cpp
+)
+target_link_libraries(server_tests PRIVATE agv_server Catch2::Catch2WithMain agv_warnings agv_options)
+catch_discover_tests(server_tests TEST_PREFIX "server: " PROPERTIES TIMEOUT 120)
+
 add_executable(integration_tests
   integration/navigation_test.cpp
   integration/random_scenarios_test.cpp
