@@ -383,10 +383,10 @@ HttpResponse Api::dispatch(const HttpRequest& req, std::string& route) {
       out << "agvd_last_replan_seconds{vehicle=\"" << v->id() << "\"} " << s.last_replan_us / 1e6 << '\n';
     }
     out << "# HELP agvd_stream_clients WebSocket clients.\n# TYPE agvd_stream_clients gauge\nagvd_stream_clients "
-        << (ctx_.stream ? ctx_.stream->clients() : stream_clients_.load()) << '\n';
+        << (ctx_.stream ? ctx_.stream->clients() : 0) << '\n';
     out << "# HELP agvd_stream_dropped_frames_total Frames dropped for slow clients.\n"
            "# TYPE agvd_stream_dropped_frames_total counter\nagvd_stream_dropped_frames_total "
-        << (ctx_.stream ? ctx_.stream->droppedFrames() : dropped_frames_.load()) << '\n';
+        << (ctx_.stream ? ctx_.stream->droppedFrames() : std::uint64_t{0}) << '\n';
     HttpResponse r;
     r.content_type = "text/plain; version=0.0.4";
     r.body = out.str();

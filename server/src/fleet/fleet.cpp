@@ -39,7 +39,6 @@ std::uint64_t VehicleRuntime::goTo(const planner::Pose2& goal) {
   pending_goal_ = goal;
   pending_halt_ = false;
   result_ = GoalResult{++goal_seq_, false, false, {}};
-  current_goal_ = goal;
   return goal_seq_;
 }
 
@@ -47,7 +46,6 @@ void VehicleRuntime::halt() {
   std::lock_guard lock(mutex_);
   pending_goal_.reset();
   pending_halt_ = true;
-  current_goal_.reset();
   result_ = GoalResult{++goal_seq_, false, false, {}};
 }
 

@@ -62,9 +62,6 @@ class Api {
  public:
   explicit Api(ApiContext context);
   HttpResponse handle(const HttpRequest& request);
-  /// Counts a WebSocket client and frames it dropped (for /metrics).
-  void streamClients(int delta) { stream_clients_ += delta; }
-  void droppedFrames(std::uint64_t n) { dropped_frames_ += n; }
   /// Every route the API answers, "METHOD /path/{param}" (the OpenAPI test checks them).
   static std::vector<std::string> routes();
   /// The key of the caller, checked: empty role when missing or wrong.
@@ -80,8 +77,6 @@ class Api {
   std::mutex metrics_mutex_;
   std::map<std::string, std::uint64_t> requests_;  ///< "route status" -> count
   std::map<std::string, std::pair<double, std::uint64_t>> latency_;  ///< route -> (sum s, count)
-  std::atomic<int> stream_clients_{0};
-  std::atomic<std::uint64_t> dropped_frames_{0};
 };
 
 }  // namespace agv::server

@@ -98,7 +98,6 @@ class VehicleRuntime {
   bool paused_ = false;
   bool pause_changed_ = false;
   std::uint64_t goal_seq_ = 0;
-  std::optional<planner::Pose2> current_goal_;
   GoalResult result_;
   VehicleSnapshot snapshot_;
   std::vector<planner::CellChange> changes_;
