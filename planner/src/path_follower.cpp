@@ -26,6 +26,7 @@ std::vector<Point2> simplify(const std::vector<Point2>& in) {
 
 void sampleLine(Point2 a, Point2 b, double spacing, std::vector<Point2>& out) {
   const double len = dist(a, b);
+  if (len < 1e-9) return;  // no zero-length segments: they have no direction
   const int n = std::max(1, static_cast<int>(std::ceil(len / spacing)));
   for (int k = 1; k <= n; ++k) {
     const double t = static_cast<double>(k) / n;
@@ -33,7 +34,64 @@ void sampleLine(Point2 a, Point2 b, double spacing, std::vector<Point2>& out) {
   }
 }
 
+/// Signed curvature at each point of a sampled path (heading change over the mean neighbouring
+/// segment length; 0 at the ends).
+std::vector<double> pointCurvatures(const std::vector<Point2>& path) {
+  std::vector<double> k(path.size(), 0.0);
+  for (std::size_t i = 1; i + 1 < path.size(); ++i) {
+    const Point2 a = path[i - 1], b = path[i], n = path[i + 1];
+    const double ds = 0.5 * (dist(a, b) + dist(b, n));
+    if (ds < 1e-9) continue;
+    k[i] = wrapAngle(std::atan2(n.y - b.y, n.x - b.x) - std::atan2(b.y - a.y, b.x - a.x)) / ds;
+  }
+  return k;
+}
+
 }  // namespace
+
+double maxCurvature(const std::vector<Point2>& path, double within_m) {
+  const std::vector<double> k = pointCurvatures(path);
+  double along = 0.0, worst = 0.0;
+  for (std::size_t i = 1; i < path.size() && along <= within_m; ++i) {
+    worst = std::max(worst, std::abs(k[i - 1]));
+    along += dist(path[i - 1], path[i]);
+  }
+  return worst;
+}
+
+std::vector<Point2> blendInto(const Pose2& from, const std::vector<Point2>& path, double merge_m, double spacing) {
+  // The joining point and the path's direction there.
+  double along = 0.0;
+  std::size_t j = 1;
+  for (; j < path.size(); ++j) {
+    const double seg = dist(path[j - 1], path[j]);
+    if (along + seg >= merge_m) break;
+    along += seg;
+  }
+  if (j >= path.size()) return {};
+  const Point2 a = path[j - 1], b = path[j];
+  const double seg = dist(a, b);
+  const double t = seg > 0 ? (merge_m - along) / seg : 0.0;
+  const Point2 p1{a.x + t * (b.x - a.x), a.y + t * (b.y - a.y)};
+  const Point2 p0{from.x, from.y};
+  const double chord = dist(p0, p1);
+  if (chord < 1e-6) return {};
+  // Tangent lengths of about the chord give a curve without loops for moderate turns.
+  const Point2 m0{std::cos(from.theta) * chord, std::sin(from.theta) * chord};
+  const Point2 m1{(b.x - a.x) / seg * chord, (b.y - a.y) / seg * chord};
+  std::vector<Point2> out{p0};
+  const int n = std::max(2, static_cast<int>(std::ceil(chord * 1.3 / spacing)));
+  for (int i = 1; i < n; ++i) {
+    const double u = static_cast<double>(i) / n, u2 = u * u, u3 = u2 * u;
+    const double h00 = 2 * u3 - 3 * u2 + 1, h10 = u3 - 2 * u2 + u, h01 = -2 * u3 + 3 * u2, h11 = u3 - u2;
+    out.push_back({h00 * p0.x + h10 * m0.x + h01 * p1.x + h11 * m1.x, h00 * p0.y + h10 * m0.y + h01 * p1.y + h11 * m1.y});
+  }
+  out.push_back(p1);
+  for (std::size_t i = j; i < path.size(); ++i) {
+    if (dist(path[i], out.back()) > 1e-6) out.push_back(path[i]);
+  }
+  return out;
+}
 
 std::vector<Point2> smoothPath(const std::vector<Point2>& cell_path, double radius, double spacing) {
   const std::vector<Point2> pts = simplify(cell_path);
@@ -100,11 +158,18 @@ void PathFollower::setPath(std::vector<Point2> path, std::optional<double> goal_
 }
 
 void PathFollower::replacePath(std::vector<Point2> path) {
-  path_ = std::move(path);
+  // Repeated points make zero-length segments, which have no direction: dropped.
+  path_.clear();
+  for (const Point2& p : path) {
+    if (path_.empty() || dist(path_.back(), p) > 1e-9) path_.push_back(p);
+  }
   along_.assign(path_.size(), 0.0);
   for (std::size_t i = 1; i < path_.size(); ++i) along_[i] = along_[i - 1] + dist(path_[i - 1], path_[i]);
+  curvature_ = pointCurvatures(path_);
   progress_ = 0;
   final_turn_ = false;
+  // (A turn on the spot under way goes on, towards the new path.)
+  braking_ = false;
 }
 
 DriveCommand PathFollower::finish(double v, double omega, const Pose2& pose, double dt,
@@ -151,7 +216,7 @@ DriveCommand PathFollower::update(const Pose2& pose, double dt, double obstacle_
     return finish(0.0, std::clamp(2.0 * err, -options_.max_yaw_rate_rad_s, options_.max_yaw_rate_rad_s), pose, dt);
   }
 
-  // Lookahead point along the path.
+  // Lookahead point along the path (for the heading towards it).
   const double lookahead = std::max(options_.lookahead_min_m, options_.lookahead_time_s * std::abs(speed_));
   const double target_along = std::min(along_.back(), proj.along_m + lookahead);
   std::size_t k = proj.segment;
@@ -164,16 +229,53 @@ DriveCommand PathFollower::update(const Pose2& pose, double dt, double obstacle_
   }
   const double dx = target.x - pose.x, dy = target.y - pose.y;
   const double c = std::cos(pose.theta), s = std::sin(pose.theta);
-  const double lx = c * dx + s * dy, ly = -s * dx + c * dy;  // target in the vehicle frame
-  const double heading_err = std::atan2(ly, lx);
+  const double heading_err = std::atan2(-s * dx + c * dy, c * dx + s * dy);  // to the lookahead point
 
-  // Far off heading (a new path behind us): turn on the spot first.
-  if (std::abs(heading_err) > options_.rotate_in_place_rad && speed_ < 0.1) {
-    return finish(0.0, std::clamp(2.0 * heading_err, -options_.max_yaw_rate_rad_s, options_.max_yaw_rate_rad_s),
-                  pose, dt);
+  // The path at the vehicle: its direction, the signed offset (left of the path positive) and
+  // the heading error.
+  const std::size_t i0 = std::min(proj.segment, path_.size() - 2);
+  const Point2 s0 = path_[i0], s1 = path_[i0 + 1];
+  // The direction changes at the points of a sampled curve: interpolated between the mean
+  // directions at the segment's two ends, so that it turns smoothly along an arc.
+  const double h = std::atan2(s1.y - s0.y, s1.x - s0.x);
+  const double seg_len = dist(s0, s1);
+  const double u = seg_len > 0 ? std::clamp((proj.along_m - along_[i0]) / seg_len, 0.0, 1.0) : 0.0;
+  const double psi = h + 0.5 * seg_len * (u * curvature_[i0 + 1] - (1.0 - u) * curvature_[i0]);
+  const double offset = -std::sin(psi) * (pose.x - s0.x) + std::cos(psi) * (pose.y - s0.y);
+  const double theta_err = wrapAngle(pose.theta - psi);
+
+  // Standing and far off the path's direction (a new path, one behind us): turn on the spot
+  // first, until nearly aligned.
+  // Something inside the circle the footprint sweeps (`may_turn` false): it waits for it to go,
+  // for a while, then turns all the same (a wall close by does not go away).
+  // From a standstill even a small error is turned away first: driving it off makes an offset.
+  const double turn_above = speed_ < 0.02 ? std::min(0.1, options_.rotate_in_place_rad) : options_.rotate_in_place_rad;
+  if (speed_ < 0.1 && (turning_ || std::abs(theta_err) > turn_above) && remaining > 0.3) {
+    turning_ = std::abs(theta_err) > 0.04;
+    if (turning_) {
+      speed_ = 0.0;
+      if (!may_turn && turn_wait_s_ < options_.turn_wait_s) {
+        turn_wait_s_ += dt;
+        omega_ = 0.0;
+        return finish(0.0, 0.0, pose, dt);
+      }
+      return finish(0.0, std::clamp(-2.5 * theta_err, -options_.max_yaw_rate_rad_s, options_.max_yaw_rate_rad_s), pose,
+                    dt);
+    }
   }
-  const double l2 = lx * lx + ly * ly;
-  const double curvature = l2 > 1e-9 ? 2.0 * ly / l2 : 0.0;
+  turning_ = false;
+  turn_wait_s_ = 0.0;
+
+  // The tracking law: the curvature of the path a little ahead (the command takes effect one
+  // step later) fed forward, corrected for the offset and the heading error.
+  const double preview = proj.along_m + std::abs(speed_) * dt;
+  std::size_t kp = proj.segment;
+  while (kp + 2 < path_.size() && along_[kp + 1] < preview) ++kp;
+  const double kseg = along_[kp + 1] - along_[kp];
+  const double ku = kseg > 0 ? std::clamp((preview - along_[kp]) / kseg, 0.0, 1.0) : 0.0;
+  const double k_ref = (1.0 - ku) * curvature_[kp] + ku * curvature_[kp + 1];
+  const double curvature = k_ref * std::cos(theta_err) / std::max(0.5, 1.0 - k_ref * offset) -
+                           options_.k_lateral * offset - options_.k_heading * std::sin(theta_err);
 
   // Speed profile: the limit, curves ahead, the stop at the goal, obstacles ahead.
   double v = options_.max_speed_m_s;
@@ -183,14 +285,19 @@ DriveCommand PathFollower::update(const Pose2& pose, double dt, double obstacle_
     const double ds = 0.5 * (dist(a, b) + dist(b, n));
     if (ds > 1e-6) {
       const double k_here = std::abs(wrapAngle(h2 - h1)) / ds;
-      // Brake in time for the curvature at that distance.
-      const double d_ahead = std::max(0.0, along_[i] - proj.along_m);
-      const double v_curve = std::sqrt(options_.max_lateral_accel_m_s2 / std::max(k_here, 1e-6));
+      // Brake in time for the curvature at that distance (a point's curvature holds from the
+      // point before it).
+      const double d_ahead = std::max(0.0, along_[i - 1] - proj.along_m);
+      // Slow enough for the lateral acceleration and the yaw rate there (with a margin for the
+      // feedback on top of the path's own curvature).
+      const double v_curve = std::min(std::sqrt(options_.max_lateral_accel_m_s2 / std::max(k_here, 1e-6)),
+                                      0.85 * options_.max_yaw_rate_rad_s / std::max(k_here, 1e-6));
       v = std::min(v, std::sqrt(v_curve * v_curve + 2.0 * options_.max_decel_m_s2 * d_ahead));
     }
   }
   v = std::min(v, std::sqrt(options_.max_lateral_accel_m_s2 / std::max(std::abs(curvature), 1e-6)));
   v = std::min(v, std::sqrt(2.0 * options_.max_decel_m_s2 * std::max(0.0, remaining)) + 0.02);
+  if (braking_) v = 0.0;
   if (obstacle_ahead_m < options_.stop_distance_m) {
     speed_ = 0.0;  // emergency stop: at once
     omega_ = 0.0;

@@ -65,7 +65,12 @@ std::string svgHeader(double w, double h, double scale) {
 }
 
 json vehicleJson(const server::VehicleRunResult& r) {
+  json contacts = json::array();
+  for (const auto& c : r.contacts) {
+    contacts.push_back({{"t", c.t_s}, {"x", c.pose.x}, {"y", c.pose.y}, {"theta", c.pose.theta}, {"with", c.with}, {"collision", c.counted}});
+  }
   return {{"name", r.name},
+          {"contacts", contacts},
           {"reachedGoal", r.reached_goal},
           {"failureReason", r.reached_goal ? json(nullptr) : json(r.failure_reason)},
           {"collisions", r.collisions},

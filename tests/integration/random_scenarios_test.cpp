@@ -25,9 +25,12 @@ server::SimRunResult runSeed(const sim::Scenario& sc, std::uint32_t seed) {
 TEST_CASE("50 seeded random scenarios with a path: every goal reached, no collision") {
   int runs = 0, skipped = 0;
   std::size_t moving_collisions = 0;
-  double worst_max_error = 0.0;
+  double worst_max_error = 0.0, worst_rms_error = 0.0;
+  std::uint32_t worst_seed = 0;
+  sim::RandomScenarioOptions options;
+  options.max_speed_m_s = 1.0;  // the issue's tracking target is at 1 m/s
   for (std::uint32_t seed = 1; runs < 50; ++seed) {
-    const sim::Scenario sc = sim::randomScenario(seed);
+    const sim::Scenario sc = sim::randomScenario(seed, options);
     REQUIRE(sc.expect_reachable.has_value());
     if (!*sc.expect_reachable) {  // the generator could not keep a way around its boxes
       ++skipped;
@@ -45,14 +48,21 @@ TEST_CASE("50 seeded random scenarios with a path: every goal reached, no collis
     if (v.moving_obstacle_collisions > 0) WARN("seed " << seed << ": touched a person who walked into its way");
     CHECK(v.stopped_at_end);
     CHECK(v.plans_from_scratch == 1);
+    // The executed path within +-5 cm of the planned one (estimated pose against the path being
+    // followed, as in the paper's Fig. 9), RMS at most 2 cm, with the default noise.
+    CHECK(v.max_tracking_error_m <= 0.05);
+    CHECK(v.rms_tracking_error_m <= 0.02);
+    if (v.max_tracking_error_m > worst_max_error) worst_seed = seed;
     worst_max_error = std::max(worst_max_error, v.max_tracking_error_m);
+    worst_rms_error = std::max(worst_rms_error, v.rms_tracking_error_m);
     ++runs;
   }
   // People here walk their loops without regard for vehicles, and the loop does not predict their
   // motion yet: a person stepping in front of a moving vehicle inside its braking distance is the
   // one contact the loop cannot always avoid. Measured: 1 run in 50; this bounds it.
   CHECK(moving_collisions <= 2);
-  WARN("worst max tracking error over 50 runs: " << worst_max_error << " m; moving-obstacle contacts: " << moving_collisions);
+  WARN("worst tracking error over 50 runs: max " << worst_max_error << " m (seed " << worst_seed << "), RMS " << worst_rms_error
+                                                  << " m; moving-obstacle contacts: " << moving_collisions);
 }
 
 TEST_CASE("random scenarios without a path: a clear reason, stopped, no collision") {

@@ -24,7 +24,7 @@ Run drive(PathFollower& f, Pose2 pose, double max_s, double obstacle_ahead = 1e9
   double sum = 0;
   int n = 0;
   for (double t = 0; t < max_s; t += dt) {
-    const DriveCommand c = f.update(pose, dt, obstacle_ahead);
+    const DriveCommand c = f.update(pose, dt, obstacle_ahead, /*may_turn=*/true);
     if (c.arrived) {
       run.arrived = true;
       run.duration = t;
@@ -97,10 +97,84 @@ TEST_CASE("an offset start converges onto the path", "[planner][follower]") {
 TEST_CASE("a path behind the vehicle: it turns on the spot first", "[planner][follower]") {
   PathFollower f;
   f.setPath(smoothPath({{0, 0}, {-3, 0}}));
-  const DriveCommand c = f.update({0, 0, 0}, 0.02, 1e9);
+  const DriveCommand c = f.update({0, 0, 0}, 0.02, 1e9, true);
   CHECK(c.v_m_s == 0.0);
   CHECK(std::abs(c.omega_rad_s) > 0.0);
   CHECK(drive(f, {0, 0, 0}, 30.0).arrived);
+}
+
+TEST_CASE("something inside the sweep circle: the turn on the spot waits, then goes ahead", "[planner][follower]") {
+  FollowerOptions o;
+  o.turn_wait_s = 1.0;
+  PathFollower f(o);
+  f.setPath(smoothPath({{0, 0}, {0, 3}}));  // 90 degrees to the left
+  for (int i = 0; i < 45; ++i) {            // 0.9 s: still waiting
+    const DriveCommand c = f.update({0, 0, 0}, 0.02, 1e9, /*may_turn=*/false);
+    REQUIRE(c.v_m_s == 0.0);
+    REQUIRE(c.omega_rad_s == 0.0);
+  }
+  const DriveCommand clear = f.update({0, 0, 0}, 0.02, 1e9, true);  // cleared: turns at once
+  CHECK(clear.omega_rad_s > 0.0);
+  CHECK(clear.v_m_s == 0.0);
+  PathFollower g(o);
+  g.setPath(smoothPath({{0, 0}, {0, 3}}));
+  DriveCommand c;
+  for (int i = 0; i < 60; ++i) c = g.update({0, 0, 0}, 0.02, 1e9, false);  // 1.2 s: turns all the same
+  CHECK(c.omega_rad_s > 0.0);
+}
+
+TEST_CASE("the tracking law holds a curve of 0.4 m radius within 1 cm at the speed the curve allows", "[planner][follower]") {
+  // A U-turn of 0.4 m radius between two straights: pure pursuit cut it by ~3 cm; with the
+  // path's curvature fed forward (interpolated, one step ahead) it stays within millimetres.
+  FollowerOptions o;
+  o.max_speed_m_s = 1.0;
+  PathFollower f(o);
+  f.setPath(smoothPath({{0, 0}, {3, 0}, {3, 0.8}, {0, 0.8}}, 0.4, 0.05));
+  const Run run = drive(f, {0, 0, 0}, 40.0);
+  REQUIRE(run.arrived);
+  CHECK(run.max_cross_track < 0.01);
+  CHECK(run.rms_cross_track < 0.005);
+}
+
+TEST_CASE("braking: the vehicle stops along its path, and a new path ends the braking", "[planner][follower]") {
+  PathFollower f;
+  f.setPath(smoothPath({{0, 0}, {20, 0}}));
+  Pose2 pose{0, 0, 0};
+  for (int i = 0; i < 200; ++i) f.update(pose, 0.02, 1e9, true);
+  REQUIRE(f.speed() > 0.9);
+  f.brake();
+  CHECK(f.braking());
+  double last = f.speed();
+  for (int i = 0; i < 100; ++i) {
+    const DriveCommand c = f.update(pose, 0.02, 1e9, true);
+    CHECK(c.v_m_s <= last + 1e-12);  // never faster again
+    CHECK(last - c.v_m_s <= 0.8 * 0.02 + 1e-9);  // within the deceleration limit
+    last = c.v_m_s;
+  }
+  CHECK(f.speed() == 0.0);
+  f.replacePath(smoothPath({{0, 0}, {0, 5}}));
+  CHECK_FALSE(f.braking());
+}
+
+TEST_CASE("blending into a new path: leaves along the heading, joins tangentially, drivable", "[planner][follower]") {
+  const auto path = smoothPath({{0, 0}, {0, 5}});   // heading north
+  const Pose2 from{0.05, -0.02, 1.3};                  // a little off, heading 0.27 rad right of it
+  const auto blended = blendInto(from, path, 1.0);
+  REQUIRE(blended.size() > 10);
+  CHECK(blended.front().x == from.x);
+  CHECK(blended.front().y == from.y);
+  // The first step goes along the heading.
+  const double first = std::atan2(blended[1].y - blended[0].y, blended[1].x - blended[0].x);
+  CHECK(std::abs(wrapAngle(first - from.theta)) < 0.1);
+  // From 1 m on it is the path itself.
+  CHECK(blended.back().x == path.back().x);
+  CHECK(blended.back().y == path.back().y);
+  CHECK(maxCurvature(blended) < 1.5);
+  for (std::size_t i = 1; i < blended.size(); ++i) {
+    CHECK(std::hypot(blended[i].x - blended[i - 1].x, blended[i].y - blended[i - 1].y) < 0.06);
+  }
+  CHECK(blendInto(from, path, 10.0).empty());  // the path is shorter than that
+  CHECK(maxCurvature(smoothPath({{0, 0}, {3, 0}, {3, 3}}, 0.5, 0.05)) == Approx(2.0).margin(0.2));
 }
 
 TEST_CASE("obstacles ahead slow the vehicle down and stop it inside the safety distance", "[planner][follower]") {

@@ -97,6 +97,10 @@ Scenario parseScenario(const std::string& text, const std::string& where, const 
     o.hidden_boxes = static_cast<int>(numberOr(r, "hiddenBoxes", o.hidden_boxes, w));
     o.moving = static_cast<int>(numberOr(r, "movingObstacles", o.moving, w));
     o.max_speed_m_s = numberOr(r, "maxSpeed", o.max_speed_m_s, w);
+    if (r.contains("unreachable")) {
+      if (!r["unreachable"].is_boolean()) throw ScenarioError(w + ".unreachable: expected true or false");
+      o.unreachable = r["unreachable"].get<bool>();
+    }
     if (o.width_m < 6 || o.height_m < 6 || o.width_m > 200 || o.height_m > 200) {
       throw ScenarioError(w + ": width and height must be 6..200 m");
     }

@@ -46,6 +46,8 @@ void observe(sim::Site& site, std::size_t i, const VehicleAgent& agent, double t
   });
   const bool touching = hit != sim::World::Contact::None;
   if (touching && !w.colliding) {
+    const char* with = hit == sim::World::Contact::Static ? "static" : hit == sim::World::Contact::Moving ? "moving" : "vehicle";
+    r.contacts.push_back({t, {pose.x, pose.y, pose.theta}, with, moving && !struck});
     if (moving && !struck) {
       ++r.collisions;
       if (hit == sim::World::Contact::Moving) ++r.moving_obstacle_collisions;

@@ -172,7 +172,7 @@ void VehicleAgent::replacePlan(const planner::PlanResult& r, bool first) {
   // vehicle for an equally good one makes it swerve. (D* Lite has re-planned all the same; its
   // path is taken as soon as the one being driven comes near an obstacle.)
   const planner::Pose2 p = pose();
-  if (!first && follower_.hasPath()) {
+  if (!first && follower_.hasPath() && !follower_.braking()) {
     const auto& old = follower_.path();
     const planner::PathProjection here = projectOnPath(old, {p.x, p.y});
     bool clear = here.distance_m < 0.15;
@@ -197,21 +197,40 @@ void VehicleAgent::replacePlan(const planner::PlanResult& r, bool first) {
     corners.push_back(c);
   }
   corners.push_back({goal_->x, goal_->y});
-  if (!first && corners.size() >= 2) {
-    // A moving vehicle cannot leave sideways: the new path first runs straight ahead for the
-    // braking distance (at least 0.3 m) when that stretch is clear.
-    const double v = follower_.speed();
-    const double lead = std::max(0.3, v * v / (2.0 * config_.follower.max_decel_m_s2) + 0.1);
-    const planner::Point2 ahead{p.x + lead * std::cos(p.theta), p.y + lead * std::sin(p.theta)};
-    const planner::Point2 next = corners[1];
-    bool clear = std::hypot(next.x - p.x, next.y - p.y) > lead;
-    for (double d = 0.1; clear && d <= lead + 1e-9; d += 0.1) {
-      const auto cell = mapper_.costs().worldToCell({p.x + d * std::cos(p.theta), p.y + d * std::sin(p.theta)});
-      clear = cell && mapper_.costs().cost(*cell) < planner::kInscribedCost;
-    }
-    if (clear && v > 0.05) corners.insert(corners.begin() + 1, ahead);
-  }
   auto path = planner::smoothPath(corners, 0.4, 0.05);
+  const double v = follower_.speed();
+  if (!first && v > 0.1 && path.size() >= 2) {
+    // A moving vehicle cannot leave sideways: it joins the new path along a curve from its
+    // heading that it can drive at its speed and that keeps clear of obstacles, or, if there is
+    // none (the new path turns back or sharply), it brakes along the path it is on and takes the
+    // new one from where it stops.
+    const double dir = std::atan2(path[std::min<std::size_t>(path.size() - 1, 6)].y - p.y,
+                                  path[std::min<std::size_t>(path.size() - 1, 6)].x - p.x);
+    if (std::abs(planner::wrapAngle(dir - p.theta)) > 0.08) {
+      const double k_max = std::min(config_.follower.max_yaw_rate_rad_s / v,
+                                    2.0 * config_.follower.max_lateral_accel_m_s2 / (v * v));
+      std::vector<planner::Point2> joined;
+      for (double merge : {0.5, 0.8, 1.2, 1.7}) {
+        auto candidate = planner::blendInto(p, path, merge, 0.05);
+        if (candidate.empty() || planner::maxCurvature(candidate, merge) > k_max) continue;
+        bool clear = true;
+        for (std::size_t i = 0; clear && i < candidate.size(); i += 2) {
+          const auto cell = mapper_.costs().worldToCell(candidate[i]);
+          clear = cell && mapper_.costs().cost(*cell) < planner::kInscribedCost;
+        }
+        if (clear) {
+          joined = std::move(candidate);
+          break;
+        }
+      }
+      if (joined.empty()) {
+        follower_.brake();
+        state_ = AgentState::Moving;
+        return;
+      }
+      path = std::move(joined);
+    }
+  }
   if (first) {
     follower_.setPath(std::move(path), goal_->theta);
   } else {
@@ -375,7 +394,8 @@ void VehicleAgent::step(std::chrono::milliseconds timeout) {
     return;
   }
   // A path crossed by newly seen obstacles is re-planned; the start is always the vehicle's cell.
-  plan(!changes.empty() || state_ == AgentState::Blocked);
+  // (and when the vehicle has braked to take a new path that it could not join at speed).
+  plan(!changes.empty() || state_ == AgentState::Blocked || (follower_.braking() && follower_.speed() < 0.05));
   if (state_ != AgentState::Moving) {
     motor_.setWheelSpeeds(0.0, 0.0);
     return;
@@ -386,6 +406,17 @@ void VehicleAgent::step(std::chrono::milliseconds timeout) {
   if (c.emergency_stop) {
     ++emergency_stops_;
     if (estop_since_s_ < 0) estop_since_s_ = now_s;
+    // Held by something in the way that the map does not block (so no re-plan goes round it)
+    // and with no room left to back off: as unreachable as a goal without a path.
+    if (now_s - estop_since_s_ > config_.blocked_timeout_s) {
+      state_ = AgentState::Failed;
+      follower_.stop();
+      motor_.setWheelSpeeds(0.0, 0.0);
+      failure_ = "goal unreachable: an obstacle in the way held the vehicle for " +
+                 std::to_string(static_cast<int>(config_.blocked_timeout_s)) + " s (backed off " +
+                 std::to_string(backoffs_) + " times)";
+      return;
+    }
   } else {
     estop_since_s_ = -1.0;
   }

@@ -24,6 +24,16 @@ struct PathProjection {
 PathProjection projectOnPath(const std::vector<Point2>& path, Point2 p, std::size_t hint = 0,
                              std::size_t window = 0);
 
+/// A path that leaves `from` along its heading and joins `path` (smooth, starting near `from`)
+/// tangentially `merge_m` along it: a cubic Hermite curve to the joining point, then the rest of
+/// `path`. Empty when `path` is shorter than `merge_m`.
+std::vector<Point2> blendInto(const Pose2& from, const std::vector<Point2>& path, double merge_m,
+                              double spacing_m = 0.05);
+
+/// The largest curvature (1/m) of a sampled path from heading changes between its segments,
+/// over the first `within_m` of it.
+double maxCurvature(const std::vector<Point2>& path, double within_m = 1e9);
+
 struct FollowerOptions {
   double max_speed_m_s = 1.0;
   double max_accel_m_s2 = 0.5;
@@ -31,10 +41,15 @@ struct FollowerOptions {
   double max_yaw_rate_rad_s = 1.2;
   double max_lateral_accel_m_s2 = 0.6;  ///< slows down in curves: v <= sqrt(a / curvature)
   double lookahead_min_m = 0.3;
-  double lookahead_time_s = 0.4;  ///< lookahead = max(min, v * time)
+  double lookahead_time_s = 0.4;  ///< lookahead = max(min, v * time): used for the speed limit
+  /// Feedback gains of the tracking law (curvature command = path curvature - k_lateral * offset
+  /// - k_heading * sin(heading error)); in distance, not time, so they hold at every speed.
+  double k_lateral = 4.0;   ///< 1/m^2
+  double k_heading = 3.5;   ///< 1/m
   double goal_tolerance_m = 0.03;
   double heading_tolerance_rad = 0.05;
-  double rotate_in_place_rad = 0.7;  ///< a heading error above this: turn on the spot first
+  double rotate_in_place_rad = 0.25;  ///< slow with a heading error above this (standing: 0.1): turn on the spot first
+  double turn_wait_s = 3.0;  ///< the longest wait for the sweep circle to clear before turning on the spot
   double slow_distance_m = 1.5;      ///< obstacles nearer than this ahead slow the vehicle
   double stop_distance_m = 0.4;      ///< ... and nearer than this stop it (emergency stop)
   double wheel_base_m = 0.5;
@@ -51,10 +66,12 @@ struct DriveCommand {
   double cross_track_m = 0.0;   ///< distance from the path now
 };
 
-/// A pure-pursuit path follower with a speed profile: it accelerates and brakes within limits,
-/// slows before curves and near obstacles, stops at the goal within tolerance and turns to the
-/// goal heading there, and stops at once when an obstacle is inside the safety distance ahead.
-/// Not thread-safe.
+/// A path follower with a speed profile: the path's own curvature fed forward plus feedback on
+/// the offset and the heading error (a kinematic tracking law, in arc length), accelerating and
+/// braking within limits, slowing before curves and near obstacles. Standing with the path far
+/// off its heading, it turns on the spot first. It stops at the goal within tolerance and turns
+/// to the goal heading there, and stops at once when an obstacle is inside the safety distance
+/// ahead. Not thread-safe.
 class PathFollower {
  public:
   explicit PathFollower(const FollowerOptions& options = {});
@@ -72,6 +89,10 @@ class PathFollower {
   /// may still turn towards the path.
   DriveCommand update(const Pose2& pose, double dt_s, double obstacle_ahead_m, bool may_turn = false);
   void stop() { speed_ = 0.0; }
+  /// Brakes to a standstill along the current path (within the deceleration limit); a new path
+  /// ends it.
+  void brake() { braking_ = true; }
+  bool braking() const { return braking_; }
   /// The speed commanded last (m/s, forward).
   double speed() const { return speed_; }
 
@@ -82,11 +103,15 @@ class PathFollower {
   FollowerOptions options_;
   std::vector<Point2> path_;
   std::vector<double> along_;  ///< arc length at each point
+  std::vector<double> curvature_;  ///< signed curvature at each point (1/m)
   std::optional<double> goal_heading_;
   std::size_t progress_ = 0;  ///< segment index of the last projection
   double speed_ = 0.0;
   double omega_ = 0.0;
   bool final_turn_ = false;
+  bool turning_ = false;  ///< turning on the spot towards the path
+  double turn_wait_s_ = 0.0;  ///< waited so far for the sweep circle to clear
+  bool braking_ = false;
 };
 
 }  // namespace agv::planner

@@ -24,6 +24,14 @@ struct SimRunOptions {
   std::function<void(double sim_time_s, const std::string& status)> progress;
 };
 
+/// A contact of a vehicle's footprint with something in the world.
+struct ContactEvent {
+  double t_s = 0.0;
+  planner::Pose2 pose;      ///< the vehicle's true pose then
+  std::string with;         ///< "static", "moving" or "vehicle"
+  bool counted = false;     ///< a collision (driven into), else struck while standing or from the side
+};
+
 /// What happened to one vehicle of a run, measured against ground truth.
 struct VehicleRunResult {
   std::string name;
@@ -34,6 +42,7 @@ struct VehicleRunResult {
   /// Contacts the vehicle did not drive into: standing, or a moving obstacle (which does not
   /// avoid vehicles) coming in from the side or from behind.
   std::size_t struck_while_stopped = 0;
+  std::vector<ContactEvent> contacts;  ///< every contact, when and where
   bool stopped_at_end = true;   ///< the wheels stood still when the run ended
   std::uint64_t replans = 0, plans_from_scratch = 0, emergency_stops = 0;
   double max_tracking_error_m = 0.0, rms_tracking_error_m = 0.0;
