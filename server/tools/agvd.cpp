@@ -275,6 +275,13 @@ int run(const Args& args) {
     ctx.drop_box = [&world](double x, double y, double size) {
       world->withWorld([&](sim::World& w) { w.addBox({{x - size / 2, y - size / 2}, {x + size / 2, y + size / 2}}); });
     };
+    ctx.add_walker = [&world](const std::vector<std::pair<double, double>>& waypoints, double radius, double speed) {
+      sim::MovingObstacle o;
+      o.radius_m = radius;
+      o.speed_m_s = speed;
+      for (const auto& [x, y] : waypoints) o.waypoints.push_back({x, y});
+      world->withWorld([&](sim::World& w) { w.addMovingObstacle(std::move(o)); });
+    };
   }
   if (world) {
     ctx.inject_fault = [&world, &config](const std::string& vid, const std::string& device, const std::string& fault,

@@ -209,7 +209,9 @@ json vehicleJson(const VehicleSnapshot& s, const std::optional<std::int64_t>& mi
             {"links", {{"lms151", s.lms151}, {"nav200", s.nav200}, {"motor", s.motor}}},
             {"localization",
              {{"localized", s.localized}, {"deadReckoning", s.dead_reckoning}, {"positionSigmaM", s.position_sigma_m}}},
-            {"replans", s.replans}};
+            {"replans", s.replans},
+            {"lastReplanUs", s.last_replan_us},
+            {"tracking", {{"errorM", s.tracking_error_m}, {"maxM", s.tracking_max_m}, {"rmsM", s.tracking_rms_m}}}};
   if (!s.error.empty()) j["error"] = s.error;
   if (detail) {
     json path = json::array();
@@ -230,6 +232,7 @@ constexpr RouteSpec kRoutes[] = {
     {"GET", "/readyz", "readiness: database open, vehicles' links"},
     {"GET", "/metrics", "Prometheus text format"},
     {"GET", "/api/v1/openapi.json", "this document"},
+    {"GET", "/api/v1/session", "the caller: key name, role; whether the site is simulated"},
     {"GET", "/api/v1/vehicles", "every vehicle: pose, speed, state, mission, links, localization"},
     {"GET", "/api/v1/vehicles/{id}", "one vehicle, with its planned path"},
     {"POST", "/api/v1/vehicles/{id}/actions", "pause, resume, stop, resetError"},
@@ -247,7 +250,7 @@ constexpr RouteSpec kRoutes[] = {
     {"GET", "/api/v1/keys", "API keys (admin; never the secrets)"},
     {"POST", "/api/v1/keys", "a new API key (admin; the secret is shown once)"},
     {"DELETE", "/api/v1/keys/{id}", "revoke an API key (admin)"},
-    {"POST", "/api/v1/sim/obstacles", "simulation only: drop a hidden box into the world"},
+    {"POST", "/api/v1/sim/obstacles", "simulation only: drop a hidden box, or a person walking waypoints, into the world"},
     {"POST", "/api/v1/sim/faults", "simulation only: stall or disconnect a vehicle's emulated device"},
 };
 
@@ -398,6 +401,13 @@ HttpResponse Api::dispatch(const HttpRequest& req, std::string& route) {
     if (m != want) throw Problem{405, "Method Not Allowed", "use " + std::string(want) + " on " + path, {}};
   };
 
+  if (p.size() == 1 && p[0] == "session") {
+    // Who the key is: what a client (the browser UI) shows and which controls it offers.
+    route = "GET /api/v1/session";
+    method("GET");
+    return ok({{"name", caller.name}, {"role", caller.role}, {"simulation", ctx_.simulation}, {"version", ctx_.version},
+               {"mapId", ctx_.map_id}});
+  }
   if (p.size() == 1 && p[0] == "openapi.json") {
     route = "GET /api/v1/openapi.json";
     method("GET");
@@ -806,15 +816,40 @@ HttpResponse Api::dispatch(const HttpRequest& req, std::string& route) {
     route = "POST /api/v1/sim/obstacles";
     method("POST");
     need("operator");
-    if (!ctx_.drop_box) throw Problem{409, "Conflict", "agvd runs real devices, not a simulation: there is no world to drop obstacles into", {}};
+    if (!ctx_.drop_box || !ctx_.add_walker) throw Problem{409, "Conflict", "agvd runs real devices, not a simulation: there is no world to drop obstacles into", {}};
     const json b = parseBody(req);
+    const auto onMap = [&](double x, double y, const std::string& field) {
+      std::string why;
+      if (!ctx_.fleet->vehicles().empty() && !ctx_.fleet->vehicles().front()->freeOnMap({x, y, 0}, why) && why == "outside the map") {
+        throw invalid("(" + std::to_string(x) + ", " + std::to_string(y) + ") is outside the map", field);
+      }
+    };
+    const std::string type = b.contains("type") && b["type"].is_string() ? b["type"].get<std::string>() : "box";
+    if (type == "moving") {
+      // A person walking a closed loop of waypoints, at `speed`, with `radius`.
+      if (!b.contains("waypoints") || !b["waypoints"].is_array() || b["waypoints"].size() < 2 || b["waypoints"].size() > 64) {
+        throw invalid("'waypoints' must be 2..64 points [x, y]", "waypoints");
+      }
+      std::vector<std::pair<double, double>> pts;
+      for (const auto& w : b["waypoints"]) {
+        if (!w.is_array() || w.size() != 2 || !w[0].is_number() || !w[1].is_number()) {
+          throw invalid("each waypoint must be [x, y] in metres", "waypoints");
+        }
+        pts.emplace_back(w[0].get<double>(), w[1].get<double>());
+        onMap(pts.back().first, pts.back().second, "waypoints");
+      }
+      const double radius = b.contains("radius") ? number(b, "radius", "") : 0.25;
+      const double speed = b.contains("speed") ? number(b, "speed", "") : 0.6;
+      if (radius < 0.05 || radius > 2.0) throw invalid("'radius' must be 0.05..2 m", "radius");
+      if (speed <= 0.0 || speed > 3.0) throw invalid("'speed' must be in (0, 3] m/s", "speed");
+      ctx_.add_walker(pts, radius, speed);
+      return ok({{"type", "moving"}, {"waypoints", b["waypoints"]}, {"radius", radius}, {"speed", speed}}, 201);
+    }
+    if (type != "box") throw invalid("'type' must be box or moving", "type");
     const double x = number(b, "x", ""), y = number(b, "y", "");
     const double size = b.contains("size") ? number(b, "size", "") : 0.6;
     if (size <= 0.05 || size > 5.0) throw invalid("'size' must be 0.05..5 m", "size");
-    std::string why;
-    if (!ctx_.fleet->vehicles().empty() && !ctx_.fleet->vehicles().front()->freeOnMap({x, y, 0}, why) && why == "outside the map") {
-      throw invalid("(" + std::to_string(x) + ", " + std::to_string(y) + ") is outside the map", "x");
-    }
+    onMap(x, y, "x");
     ctx_.drop_box(x, y, size);
     return ok({{"type", "box"}, {"x", x}, {"y", y}, {"size", size}}, 201);
   }

@@ -81,6 +81,7 @@ void VehicleAgent::setGoal(const planner::Pose2& goal) {
   blocked_episodes_ = 0;
   backing_ = false;
   backoffs_ = 0;
+  last_turn_back_s_ = -1.0;
   estop_since_s_ = -1.0;
   blocked_since_s_ = -1.0;
   goal_set_s_ = now();
@@ -172,14 +173,18 @@ void VehicleAgent::replacePlan(const planner::PlanResult& r, bool first) {
   // vehicle for an equally good one makes it swerve. (D* Lite has re-planned all the same; its
   // path is taken as soon as the one being driven comes near an obstacle.)
   const planner::Pose2 p = pose();
+  double blocked_ahead_m = 0.0;  // how far along the driven path its first blocked cell lies
   if (!first && follower_.hasPath() && !follower_.braking()) {
     const auto& old = follower_.path();
     const planner::PathProjection here = projectOnPath(old, {p.x, p.y});
     bool clear = here.distance_m < 0.15;
+    double along = 0.0;
     for (std::size_t i = here.segment + 1; clear && i < old.size(); ++i) {
+      along += std::hypot(old[i].x - old[i - 1].x, old[i].y - old[i - 1].y);
       const auto cell = mapper_.costs().worldToCell(old[i]);
       clear = cell && mapper_.costs().cost(*cell) < config_.keep_path_below_cost;
     }
+    if (here.distance_m < 0.15) blocked_ahead_m = along;
     if (clear) {
       state_ = AgentState::Moving;
       return;
@@ -224,6 +229,17 @@ void VehicleAgent::replacePlan(const planner::PlanResult& r, bool first) {
         }
       }
       if (joined.empty()) {
+        // Having just turned back, turning back again for a blockage far ahead (a person
+        // crossing there, who will have walked on) makes a vehicle swing between two ways
+        // round: for a while the path is kept until the blockage comes within
+        // `turn_back_horizon_m`.
+        const double t = now();
+        if (blocked_ahead_m > config_.turn_back_horizon_m && last_turn_back_s_ >= 0 &&
+            t - last_turn_back_s_ < config_.turn_back_hold_s) {
+          state_ = AgentState::Moving;
+          return;
+        }
+        last_turn_back_s_ = t;
         follower_.brake();
         state_ = AgentState::Moving;
         return;

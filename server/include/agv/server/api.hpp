@@ -47,6 +47,8 @@ struct ApiContext {
   std::string version = "0.1.0";
   /// Simulation only: drops a hidden box into the world (not the map). Empty without --sim.
   std::function<void(double x, double y, double size)> drop_box;
+  /// Simulation only: a moving obstacle (a person) walking the closed loop `waypoints` (x, y).
+  std::function<void(const std::vector<std::pair<double, double>>& waypoints, double radius, double speed)> add_walker;
   StreamHub* stream = nullptr;
   /// Simulation only: a link fault on one vehicle's emulated device ("stall" answers nothing for
   /// `seconds`, "disconnect" drops the connection). Returns an error or "".

@@ -41,6 +41,8 @@ struct VehicleSnapshot {
   std::vector<planner::Point2> scan;  ///< the last scan's echoes in the map frame (every 4th beam)
   std::uint64_t replans = 0;
   double last_replan_us = 0.0;
+  /// Distance from the path being driven: now, and the largest and RMS since the goal was set.
+  double tracking_error_m = 0.0, tracking_max_m = 0.0, tracking_rms_m = 0.0;
 };
 
 /// A vehicle's navigation loop in its own thread. Thread-safe: the fleet and the API talk to it
@@ -101,6 +103,8 @@ class VehicleRuntime {
   GoalResult result_;
   VehicleSnapshot snapshot_;
   std::vector<planner::CellChange> changes_;
+  std::size_t tracking_seen_ = 0;  ///< tracking samples of the current goal summed so far (the thread's)
+  double tracking_sum2_ = 0.0;
 };
 
 /// Missions from the database driven by the vehicles: a queue by priority, then deadline, then

@@ -32,6 +32,11 @@ struct AgentConfig {
   double vehicle_half_length_m = 0.4;
   double blocked_timeout_s = 10.0;  ///< no path this long: give up with a reason
   int max_blocked_episodes = 4;     ///< blocked more often than this on the way: give up too
+  /// Within `turn_back_hold_s` of braking for a new path, another new path that a moving vehicle
+  /// cannot join without stopping is taken only once the blockage on the path it drives is
+  /// nearer than `turn_back_horizon_m`.
+  double turn_back_horizon_m = 2.5;
+  double turn_back_hold_s = 8.0;
   /// The loop's clock in seconds. Empty: the wall clock. A lockstep simulation passes its own.
   std::function<double()> clock;
   /// 0: take a NAV200 fix whenever the unit's rate allows, without waiting. N > 0: request one
@@ -127,6 +132,7 @@ class VehicleAgent {
   double backing_since_s_ = 0.0;
   double estop_since_s_ = -1.0;
   int backoffs_ = 0;
+  double last_turn_back_s_ = -1.0;  ///< when the vehicle last braked to take a new path
   std::uint64_t replans_ = 0, plans_from_scratch_ = 0, emergency_stops_ = 0, scans_received_ = 0;
   std::vector<double> replan_us_, scan_to_command_us_, tracking_error_m_;
   std::vector<planner::CellChange> last_changes_;
