@@ -15,12 +15,15 @@ PACKAGES=(
   libssl-dev                                             # agvd: SHA-256 of API keys, random keys
   python3                                                # API end-to-end tests (a plain HTTP client)
   clang libclang-rt-14-dev                               # libFuzzer targets of the wire decoders
+  nodejs chromium                                        # browser UI tests (node's test runner, playwright-core)
 )
 
 missing=()
 for p in "${PACKAGES[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
 done
+# npm comes with some builds of nodejs (NodeSource) and apart in Debian's.
+command -v npm >/dev/null || missing+=(npm)
 
 if ((${#missing[@]} == 0)); then
   echo "bootstrap: all ${#PACKAGES[@]} packages present"

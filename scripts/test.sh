@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Sets up and runs every test: bootstrap, a Release build with warnings as errors and its ctest
-# suite, the same tests built with AddressSanitizer and UndefinedBehaviorSanitizer, then a bounded
-# libFuzzer run of every wire decoder, seeded with the real recordings.
+# suite, the browser UI's tests (node unit tests, playwright-core in Debian's chromium), the same
+# C++ tests built with AddressSanitizer and UndefinedBehaviorSanitizer, then a bounded libFuzzer
+# run of every wire decoder, seeded with the real recordings.
 # Usage: scripts/test.sh [--no-sanitizers] [--no-fuzz]   (AGV_FUZZ_SECONDS=N per target, default 20)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -12,7 +13,7 @@ for arg in "$@"; do
   case "$arg" in
     --no-sanitizers) sanitizers=0 ;;
     --no-fuzz) fuzz=0 ;;
-    -h|--help) sed -n '2,5p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,6p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "test.sh: unknown argument '$arg'" >&2; exit 2 ;;
   esac
 done
@@ -24,6 +25,8 @@ echo "== Release build and tests (build/)"
 cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release -DAGV_WARNINGS_AS_ERRORS=ON >/dev/null
 cmake --build build -j "$jobs"
 ctest --test-dir build -j "$jobs" --output-on-failure --no-tests=error
+echo "== browser UI tests (tests/web/)"
+scripts/test-web.sh
 
 if ((sanitizers)); then
   echo "== AddressSanitizer + UBSan build and tests (build-asan/)"

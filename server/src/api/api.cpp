@@ -211,6 +211,7 @@ json vehicleJson(const VehicleSnapshot& s, const std::optional<std::int64_t>& mi
              {{"localized", s.localized}, {"deadReckoning", s.dead_reckoning}, {"positionSigmaM", s.position_sigma_m}}},
             {"replans", s.replans},
             {"lastReplanUs", s.last_replan_us},
+            {"size", {{"lengthM", s.length_m}, {"widthM", s.width_m}}},
             {"tracking", {{"errorM", s.tracking_error_m}, {"maxM", s.tracking_max_m}, {"rmsM", s.tracking_rms_m}}}};
   if (!s.error.empty()) j["error"] = s.error;
   if (detail) {

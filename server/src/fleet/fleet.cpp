@@ -18,6 +18,8 @@ using json = nlohmann::json;
 VehicleRuntime::VehicleRuntime(std::string id, AgentConfig config) : id_(std::move(id)), config_(std::move(config)) {
   known_costs_ = planner::Inflator(config_.mapper.inflation, config_.map.resolution()).inflate(config_.map);
   snapshot_.id = id_;
+  snapshot_.length_m = 2.0 * config_.vehicle_half_length_m;
+  snapshot_.width_m = 2.0 * config_.vehicle_half_width_m;
 }
 
 VehicleRuntime::~VehicleRuntime() { stop(); }

@@ -43,6 +43,7 @@ struct VehicleSnapshot {
   double last_replan_us = 0.0;
   /// Distance from the path being driven: now, and the largest and RMS since the goal was set.
   double tracking_error_m = 0.0, tracking_max_m = 0.0, tracking_rms_m = 0.0;
+  double length_m = 0.8, width_m = 0.6;  ///< the footprint
 };
 
 /// A vehicle's navigation loop in its own thread. Thread-safe: the fleet and the API talk to it
