@@ -216,6 +216,11 @@ def run(tmp):
     check("keys need admin: 403", s == 403 and "admin" in b["detail"])
     s, b, _ = call(base, "POST", "/api/v1/keys", key=admin, body={"name": "x", "role": "god"})
     check("a bad role: 422 with the field", s == 422 and b["field"] == "role")
+    s, b, _ = call(base, "GET", "/api/v1/session", key=vkey)
+    check("session: the key's name and role, simulation", s == 200 and b["name"] == "wall screen" and b["role"] == "viewer"
+          and b["simulation"] is True, str(b))
+    s, b, _ = call(base, "GET", "/api/v1/session", key="wrong")
+    check("session with a wrong key: 401", s == 401)
 
     # --- vehicles
     s, b, _ = call(base, "GET", "/api/v1/vehicles", key=vkey)
@@ -226,6 +231,9 @@ def run(tmp):
     check("vehicles come up idle and localized", bool(online))
     s, b, _ = call(base, "GET", "/api/v1/vehicles/" + ids[0], key=vkey)
     check("one vehicle: pose, links, path", s == 200 and set(b["links"]) == {"lms151", "nav200", "motor"} and "path" in b)
+    check("a vehicle: footprint, tracking error, last re-plan time",
+          b["size"]["lengthM"] > 0 and b["size"]["widthM"] > 0 and set(b["tracking"]) == {"errorM", "maxM", "rmsM"}
+          and "lastReplanUs" in b, str(b))
     s, b, _ = call(base, "GET", "/api/v1/vehicles/nope", key=vkey)
     check("unknown vehicle: 404", s == 404)
     s, b, _ = call(base, "POST", "/api/v1/vehicles/" + ids[0] + "/actions", key=okey, body={"action": "fly"})
@@ -463,6 +471,20 @@ def run(tmp):
     check("link back: the mission resumes and completes", b["state"] == "completed" and any("back; resuming" in r for r in reasons), str(reasons))
     s, b, _ = call(base, "POST", "/api/v1/sim/faults", key=okey, body={"vehicleId": "agv-2", "device": "laser", "fault": "stall"})
     check("an unknown device: 422", s == 422 and b["field"] == "device")
+    # A person walking a loop, for the UI's simulation tools; and what is wrong with bad ones.
+    s, b, _ = call(base, "POST", "/api/v1/sim/obstacles", key=okey,
+                   body={"type": "moving", "waypoints": [[8.0, 2.0], [8.0, 3.0]], "speed": 0.5, "radius": 0.2})
+    check("a person added to the world: 201", s == 201 and b["type"] == "moving" and b["speed"] == 0.5, str(b))
+    for name, body, field in [
+            ("one waypoint", {"type": "moving", "waypoints": [[8.0, 2.0]]}, "waypoints"),
+            ("a waypoint not [x, y]", {"type": "moving", "waypoints": [[8.0, 2.0], {"x": 1}]}, "waypoints"),
+            ("a waypoint off the map", {"type": "moving", "waypoints": [[8.0, 2.0], [900.0, 2.0]]}, "waypoints"),
+            ("too fast", {"type": "moving", "waypoints": [[8.0, 2.0], [8.0, 3.0]], "speed": 40}, "speed"),
+            ("an unknown type", {"type": "ufo", "x": 1, "y": 1}, "type")]:
+        s, b, _ = call(base, "POST", "/api/v1/sim/obstacles", key=okey, body=body)
+        check("sim obstacle refused: " + name, s == 422 and b.get("field") == field, str(b))
+    s, b, _ = call(base, "POST", "/api/v1/sim/obstacles", key=vkey, body={"x": 8.0, "y": 2.0})
+    check("sim obstacles need operator: 403", s == 403)
 
     # --- kill -9 while missions are being created; restart; every 201 is there
     acknowledged = []

@@ -46,21 +46,24 @@ export function costColor(cost) {
   return [g, g, Math.min(255, g + 6)];
 }
 
-/// Paints a rectangle of cells into `rgba` (an image of gridWidth*cellPx pixels per row).
-/// Lethal cells are hatched with diagonal stripes across cells (known obstacles).
-export function paintCells(rgba, gridWidth, cellPx, frame) {
-  const rowPx = gridWidth * cellPx;
+/// Paints a rectangle of cells into `rgba`, an image `rowCells` cells (of cellPx pixels) wide,
+/// with the frame's first cell at cell (`at.x`, `at.y`) of that image: the whole grid's image by
+/// default, or an image of just the rectangle with at = {x: 0, y: 0}. Lethal cells are hatched
+/// with diagonal stripes in the grid's own pixel coordinates, so that patches line up.
+export function paintCells(rgba, rowCells, cellPx, frame, at = { x: frame.x0, y: frame.y0 }) {
+  const rowPx = rowCells * cellPx;
   const lethalLight = [150, 150, 150];
   for (let r = 0; r < frame.h; ++r) {
     for (let c = 0; c < frame.w; ++c) {
       const cost = frame.costs[r * frame.w + c];
       const base = costColor(cost);
-      const px0 = (frame.x0 + c) * cellPx, py0 = (frame.y0 + r) * cellPx;
+      const px0 = (at.x + c) * cellPx, py0 = (at.y + r) * cellPx;
+      const gx = (frame.x0 + c) * cellPx, gy = (frame.y0 + r) * cellPx;
       for (let dy = 0; dy < cellPx; ++dy) {
         let i = ((py0 + dy) * rowPx + px0) * 4;
         for (let dx = 0; dx < cellPx; ++dx, i += 4) {
           let col = base;
-          if (cost === LETHAL && cellPx >= 3 && ((px0 + dx + py0 + dy) % 4) >= 2) col = lethalLight;
+          if (cost === LETHAL && cellPx >= 3 && ((gx + dx + gy + dy) % 4) >= 2) col = lethalLight;
           rgba[i] = col[0];
           rgba[i + 1] = col[1];
           rgba[i + 2] = col[2];

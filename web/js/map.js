@@ -1,9 +1,11 @@
-// The live map on a canvas: the grid drawn once into an offscreen canvas and patched with the
+// The live map on a canvas: the grid drawn once into offscreen tiles and patched with the
 // stream's dirty rectangles; stations, vehicles, paths, trails, scans and recent changes drawn
 // over it each animation frame, only when something changed.
 
 import { cellPixels, paintCells } from './grid.js';
 import { GridGeometry, View, footprint } from './view.js';
+
+const TILE_PX = 256;
 
 export const STATE_COLORS = {
   idle: '#546e7a',
@@ -69,22 +71,42 @@ export class MapView {
     const fresh = !this.geometry || this.geometry.width !== meta.width || this.geometry.height !== meta.height;
     this.geometry = new GridGeometry(meta);
     if (fresh) {
+      // The grid's image in tiles of TILE_PX: a canvas drawn from and then changed is copied
+      // whole by the browser (about 50 ms for a 2000 px square here), so each change should
+      // touch a small canvas.
       this.cellPx = cellPixels(meta.width, meta.height);
-      this.offscreen = document.createElement('canvas');
-      this.offscreen.width = meta.width * this.cellPx;
-      this.offscreen.height = meta.height * this.cellPx;
-      this.offCtx = this.offscreen.getContext('2d');
-      this.image = this.offCtx.createImageData(this.offscreen.width, this.offscreen.height);
+      const wPx = meta.width * this.cellPx, hPx = meta.height * this.cellPx;
+      this.tiles = [];
+      for (let ty = 0; ty * TILE_PX < hPx; ++ty) {
+        for (let tx = 0; tx * TILE_PX < wPx; ++tx) {
+          const canvas = document.createElement('canvas');
+          canvas.width = Math.min(TILE_PX, wPx - tx * TILE_PX);
+          canvas.height = Math.min(TILE_PX, hPx - ty * TILE_PX);
+          this.tiles.push({ x: tx * TILE_PX, y: ty * TILE_PX, canvas, ctx: canvas.getContext('2d') });
+        }
+      }
+      this.offscreen = { width: wPx, height: hPx };
     }
     if (!this.fitted) this.fit();
   }
 
-  /// Patches the cells of a grid frame into the offscreen image: only that rectangle is redrawn.
+  /// Patches the cells of a grid frame into the offscreen image: an image of just that rectangle
+  /// is painted and put there (a dirty rectangle of a whole-map image would copy the whole map).
   applyGrid(frame) {
-    if (!this.geometry || !this.image) return;
-    paintCells(this.image.data, this.geometry.width, this.cellPx, frame);
+    if (!this.geometry || !this.offscreen) return;
+    const g = this.geometry;
+    if (frame.x0 + frame.w > g.width || frame.y0 + frame.h > g.height) return;  // another map's frame
     const p = this.cellPx;
-    this.offCtx.putImageData(this.image, 0, 0, frame.x0 * p, frame.y0 * p, frame.w * p, frame.h * p);
+    const patch = new ImageData(frame.w * p, frame.h * p);
+    paintCells(patch.data, frame.w, p, frame, { x: 0, y: 0 });
+    const x0 = frame.x0 * p, y0 = frame.y0 * p, x1 = x0 + frame.w * p, y1 = y0 + frame.h * p;
+    for (const t of this.tiles) {
+      const ix0 = Math.max(x0, t.x), iy0 = Math.max(y0, t.y);
+      const ix1 = Math.min(x1, t.x + t.canvas.width), iy1 = Math.min(y1, t.y + t.canvas.height);
+      if (ix0 >= ix1 || iy0 >= iy1) continue;
+      // The patch placed relative to the tile, only its overlap with the tile put.
+      t.ctx.putImageData(patch, x0 - t.x, y0 - t.y, ix0 - x0, iy0 - y0, ix1 - ix0, iy1 - iy0);
+    }
     if (frame.kind === 'update') this.flashes.push({ ...frame, costs: null, until: performance.now() + 1500 });
     this.gridUpdates = (this.gridUpdates || 0) + 1;
     this.dirty = true;
@@ -158,10 +180,15 @@ export class MapView {
     c.fillStyle = '#eceff1';
     c.fillRect(0, 0, v.width, v.height);
     const g = this.geometry;
-    if (g && this.offscreen && this.layers.grid) {
+    if (g && this.tiles && this.layers.grid) {
       const tl = v.worldToScreen(g.originX, g.originY + g.heightM());
+      const k = (g.resolution * v.scale) / this.cellPx;  // screen pixels per image pixel
       c.imageSmoothingEnabled = false;
-      c.drawImage(this.offscreen, tl.x, tl.y, g.widthM() * v.scale, g.heightM() * v.scale);
+      for (const t of this.tiles) {
+        const sx = tl.x + t.x * k, sy = tl.y + t.y * k, sw = t.canvas.width * k, sh = t.canvas.height * k;
+        if (sx > v.width || sy > v.height || sx + sw < 0 || sy + sh < 0) continue;  // off screen
+        c.drawImage(t.canvas, sx, sy, sw, sh);
+      }
     }
     const now = performance.now();
     this.flashes = this.flashes.filter((f) => f.until > now);

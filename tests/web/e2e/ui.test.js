@@ -75,11 +75,13 @@ test('signed in: the map with its cost grid, stations and the vehicles appear', 
     const info = await page.evaluate(() => {
       const m = window.agvUi.map;
       // The offscreen grid holds the cost shading: some pixels white (free), some dark (walls).
-      const d = m.offCtx.getImageData(0, 0, m.offscreen.width, m.offscreen.height).data;
       let white = 0, dark = 0;
-      for (let i = 0; i < d.length; i += 16) {
-        if (d[i] === 255 && d[i + 1] === 255) white++;
-        else if (d[i] < 120) dark++;
+      for (const t of m.tiles) {
+        const d = t.ctx.getImageData(0, 0, t.canvas.width, t.canvas.height).data;
+        for (let i = 0; i < d.length; i += 16) {
+          if (d[i] === 255 && d[i + 1] === 255) white++;
+          else if (d[i] < 120) dark++;
+        }
       }
       // And the visible canvas shows the grid (not just the background).
       const c = document.getElementById('map');
@@ -181,6 +183,38 @@ test('a box dropped in front of a moving vehicle makes its drawn path change', a
     await page.click(`#missions tr[data-id="${id}"] button.cancel`).catch(() => {});
   } finally {
     await shot(page, 'obstacle-end');
+    await page.close();
+  }
+});
+
+test('a moving vehicle paused and resumed from its panel; a person added in simulation', async () => {
+  const page = await openUi('pause');
+  try {
+    const before = await page.evaluate(() => Number(document.querySelector('#missions tr')?.dataset.id || 0));
+    await page.selectOption('#d-station', 'dock-east');
+    await page.selectOption('#d-vehicle', 'agv-3');
+    await page.click('#d-send');
+    const id = await newestMissionId(page, before);
+    const card = '#vehicles .vehicle[data-id="agv-3"]';
+    await page.waitForSelector(`${card}[data-state="moving"]`, { timeout: 20000 });
+    await page.click(`${card} button[data-action="pause"]`);
+    await page.waitForSelector(`${card}[data-state="paused"]`, { timeout: 10000 });
+    await waitMissionState(page, id, ['paused'], 10000);
+    const stopped = await waitInPage(page, () => {
+      const v = window.agvUi.vehicles.find((x) => x.id === 'agv-3');
+      return v && Math.abs(v.speed) < 0.01 ? v : null;
+    }, null, { what: 'agv-3 standing' });
+    assert.equal(stopped.state, 'paused');
+    await page.click(`${card} button[data-action="resume"]`);
+    await page.waitForSelector(`${card}[data-state="moving"]`, { timeout: 10000 });
+    await page.click(`#missions tr[data-id="${id}"] button.cancel`);
+    await waitMissionState(page, id, ['cancelled'], 10000);
+    // A person walking from here to there and back, into the world (not the map).
+    await page.click('[data-mode="walker"]');
+    await clickWorld(page, 10.0, 6.6, [13.0, 6.6]);
+    await page.waitForFunction(() => /person added at \(10\.00, 6\.60\)/.test(document.getElementById('events').textContent), null, { timeout: 10000 });
+  } finally {
+    await shot(page, 'pause');
     await page.close();
   }
 });

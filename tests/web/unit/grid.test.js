@@ -65,6 +65,21 @@ test('paints only the frame rectangle, at cellPx pixels per cell, lethal cells h
   assert.deepEqual(at(12, 4), [0, 0, 0, 0], 'cell (3, 1) untouched');
 });
 
+test('a patch painted into its own image matches the same cells painted into the whole grid', () => {
+  const gridW = 6, gridH = 4, px = 4;
+  const f = decodeGridFrame(frame({ x0: 3, y0: 1, w: 2, h: 2, costs: [LETHAL, 10, UNKNOWN, LETHAL] }));
+  const whole = new Uint8ClampedArray(gridW * px * gridH * px * 4);
+  paintCells(whole, gridW, px, f);
+  const patch = new Uint8ClampedArray(2 * px * 2 * px * 4);
+  paintCells(patch, 2, px, f, { x: 0, y: 0 });
+  for (let y = 0; y < 2 * px; ++y) {
+    for (let x = 0; x < 2 * px; ++x) {
+      const a = ((y + px) * gridW * px + x + 3 * px) * 4, b = (y * 2 * px + x) * 4;
+      assert.deepEqual([...whole.subarray(a, a + 4)], [...patch.subarray(b, b + 4)], `pixel ${x},${y}`);
+    }
+  }
+});
+
 test('the offscreen image stays bounded for big maps', () => {
   assert.equal(cellPixels(200, 134), 6);
   assert.equal(cellPixels(1000, 1000), 2);
