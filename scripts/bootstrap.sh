@@ -1,9 +1,11 @@
 #!/usr/bin/env bash
-# Installs every Debian package agvd needs to build and test. Idempotent: packages already
-# installed are skipped, and apt-get update runs once, only when something is missing.
+# Installs every Debian package agvd needs to build and test (--build-only: to build). Idempotent:
+# packages already installed are skipped, and apt-get update runs once, only when something is
+# missing.
 set -euo pipefail
 
-PACKAGES=(
+# What building agvd and its tools needs (the Dockerfile installs these with --build-only).
+BUILD_PACKAGES=(
   build-essential cmake ninja-build ccache pkgconf      # toolchain
   catch2                                                 # unit tests (Catch2 2.x)
   libeigen3-dev                                          # planner geometry, localization
@@ -13,17 +15,23 @@ PACKAGES=(
   libsqlite3-dev                                         # db/: missions, maps, keys
   libboost-dev                                           # agvd: Boost.Beast HTTP and WebSocket
   libssl-dev                                             # agvd: SHA-256 of API keys, random keys
-  python3                                                # API end-to-end tests (a plain HTTP client)
+)
+# What the tests need on top.
+TEST_PACKAGES=(
+  python3 python3-yaml                                   # API and compose-topology tests, scripts/agv-wms.py
   clang libclang-rt-14-dev                               # libFuzzer targets of the wire decoders
   nodejs chromium                                        # browser UI tests (node's test runner, playwright-core)
+  docker-compose                                         # `docker-compose config` checks docker/compose.yaml (no engine needed)
 )
+PACKAGES=("${BUILD_PACKAGES[@]}")
+[[ ${1:-} == --build-only ]] || PACKAGES+=("${TEST_PACKAGES[@]}")
 
 missing=()
 for p in "${PACKAGES[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
 done
 # npm comes with some builds of nodejs (NodeSource) and apart in Debian's.
-command -v npm >/dev/null || missing+=(npm)
+[[ ${1:-} == --build-only ]] || command -v npm >/dev/null || missing+=(npm)
 
 if ((${#missing[@]} == 0)); then
   echo "bootstrap: all ${#PACKAGES[@]} packages present"

@@ -69,11 +69,22 @@ bool Localization::correct(const Pose2& fix, double time_s) {
   const double mahalanobis2 = innovation.dot(S_inv * innovation);
   if (!std::isfinite(mahalanobis2) || mahalanobis2 > options_.outlier_gate) {
     ++rejected_;
-    // A long outage with the filter far off: accept again once fixes agree among themselves
-    // would need a second hypothesis; here a fix is only re-admitted when the covariance has
-    // grown to include it, which dead reckoning does by itself.
+    // One outlier is dropped; a run of them that agree with each other is the truth and the
+    // filter the one that is off: it starts again from the latest fix.
+    const bool agrees = rejected_in_row_ > 0 &&
+                        std::hypot(fix.x - last_rejected_.x, fix.y - last_rejected_.y) < options_.relocalize_agree_m;
+    rejected_in_row_ = agrees ? rejected_in_row_ + 1 : 1;
+    last_rejected_ = fix;
+    if (options_.relocalize_after > 0 && rejected_in_row_ >= options_.relocalize_after) {
+      reset(fix, time_s, options_.fix_sigma_m, options_.fix_sigma_rad);
+      rejected_in_row_ = 0;
+      ++relocalized_;
+      ++accepted_;
+      return true;
+    }
     return false;
   }
+  rejected_in_row_ = 0;
   const Eigen::Matrix3d K = cov_ * S_inv;
   const Eigen::Vector3d dx = K * innovation;
   pose_.x += dx(0);
@@ -95,6 +106,7 @@ LocalizationStatus Localization::status(double now_s) const {
   s.dead_reckoning = initialised_ && s.time_since_fix_s > options_.fix_timeout_s;
   s.fixes_accepted = accepted_;
   s.fixes_rejected = rejected_;
+  s.relocalized = relocalized_;
   s.position_sigma_m = std::sqrt(std::max(cov_(0, 0), cov_(1, 1)));
   return s;
 }

@@ -103,3 +103,30 @@ TEST_CASE("poses in the past are interpolated from the history", "[planner][loca
   CHECK_FALSE(loc.poseAt(5.0).has_value());
   CHECK(loc.poseAt(99.0)->x == Approx(1.0));
 }
+
+TEST_CASE("moved while its devices were off: agreeing rejected fixes relocalize the filter", "[planner][localization]") {
+  LocalizationOptions o;
+  o.fix_sigma_m = 0.01;
+  o.fix_sigma_rad = 0.005;
+  o.relocalize_after = 5;
+  Localization loc(o);
+  loc.reset({2.0, 1.0, 0.0}, 0.0);
+  for (int i = 1; i <= 10; ++i) loc.predict(0.0, 0.0, i * 0.1);
+  // The vehicle now stands 6 m away (a restarted simulation, a vehicle pushed by hand): every fix
+  // says so, and they agree with each other.
+  int rejected = 0;
+  for (int i = 0; i < 4; ++i) rejected += loc.correct({8.0 + 0.005 * i, 3.0, 1.0}, 1.1 + 0.125 * i) ? 0 : 1;
+  CHECK(rejected == 4);  // a few are outliers, as they would be for a reflector mix-up
+  CHECK(loc.pose().x == Approx(2.0).margin(0.01));
+  CHECK(loc.correct({8.02, 3.0, 1.0}, 1.6));  // the fifth in a row: the filter is the one that is off
+  CHECK(loc.pose().x == Approx(8.02).margin(1e-9));
+  CHECK(loc.pose().theta == Approx(1.0).margin(1e-9));
+  CHECK(loc.status(1.6).relocalized == 1);
+  CHECK(loc.correct({8.021, 3.001, 1.0}, 1.7));  // and it tracks from there
+
+  // Outliers that disagree with each other (reflector mix-ups) never relocalize it.
+  Localization b(o);
+  b.reset({2.0, 1.0, 0.0}, 0.0);
+  for (int i = 0; i < 20; ++i) CHECK_FALSE(b.correct({2.0 + (i % 2 ? 3.0 : -3.0), 1.0, 0.0}, 0.1 * (i + 1)));
+  CHECK(b.status(2.0).relocalized == 0);
+}

@@ -347,7 +347,14 @@ void VehicleAgent::step(std::chrono::milliseconds timeout) {
   const double scan_s = now();
   const double now_s = now();
   if (const auto m = motor_.poll()) {
-    if (have_odometry_) localization_.predict(m->left_distance_m - last_left_, m->right_distance_m - last_right_, now_s);
+    // A wheel that moved further than it can since the last reading: the board's encoder
+    // counts were reset (a power cycle, a restarted emulator) or wrapped; that reading starts
+    // the odometry again instead of moving the estimate.
+    const double dl = m->left_distance_m - last_left_, dr = m->right_distance_m - last_right_;
+    const double plausible = 2.0 * config_.follower.max_speed_m_s * std::max(0.1, now_s - last_odometry_s_) + 0.05;
+    if (have_odometry_ && (std::abs(dl) > plausible || std::abs(dr) > plausible)) have_odometry_ = false;
+    last_odometry_s_ = now_s;
+    if (have_odometry_) localization_.predict(dl, dr, now_s);
     last_left_ = m->left_distance_m;
     last_right_ = m->right_distance_m;
     have_odometry_ = true;

@@ -26,6 +26,11 @@ struct LocalizationOptions {
   double fix_sigma_rad = 0.005;
   /// Fixes whose squared Mahalanobis distance exceeds this are rejected (chi-square, 3 dof, 99.9%).
   double outlier_gate = 16.27;
+  /// This many fixes in a row rejected but agreeing among themselves (within
+  /// `relocalize_agree_m` of each other) mean the filter is lost, not the fixes (the vehicle was
+  /// moved while its devices were off, a restarted simulation): it starts again from the fix.
+  int relocalize_after = 5;
+  double relocalize_agree_m = 0.3;
   /// Without an accepted fix for this long the filter says it is dead reckoning.
   double fix_timeout_s = 0.5;
   /// Pose history kept for poseAt() (seconds).
@@ -39,6 +44,7 @@ struct LocalizationStatus {
   double time_since_fix_s = 0.0;
   std::uint64_t fixes_accepted = 0;
   std::uint64_t fixes_rejected = 0;  ///< outliers
+  std::uint64_t relocalized = 0;     ///< times the filter started again from agreeing fixes it had rejected
   double position_sigma_m = 0.0;     ///< sqrt of the larger position variance
 };
 
@@ -74,7 +80,9 @@ class Localization {
   Eigen::Matrix3d cov_ = Eigen::Matrix3d::Identity();
   double last_fix_s_ = 0.0;
   double last_time_s_ = 0.0;
-  std::uint64_t accepted_ = 0, rejected_ = 0;
+  std::uint64_t accepted_ = 0, rejected_ = 0, relocalized_ = 0;
+  int rejected_in_row_ = 0;
+  Pose2 last_rejected_{};
   std::deque<std::pair<double, Pose2>> history_;
 };
 

@@ -132,7 +132,8 @@ class VehicleAgent {
   double backing_since_s_ = 0.0;
   double estop_since_s_ = -1.0;
   int backoffs_ = 0;
-  double last_turn_back_s_ = -1.0;  ///< when the vehicle last braked to take a new path
+  double last_turn_back_s_ = -1.0;
+  double last_odometry_s_ = 0.0;  ///< when the wheels were last read  ///< when the vehicle last braked to take a new path
   std::uint64_t replans_ = 0, plans_from_scratch_ = 0, emergency_stops_ = 0, scans_received_ = 0;
   std::vector<double> replan_us_, scan_to_command_us_, tracking_error_m_;
   std::vector<planner::CellChange> last_changes_;

@@ -1,0 +1,289 @@
+#!/usr/bin/env python3
+"""docker/compose.yaml without Docker: the file is valid and names only what exists, and the same
+topology runs as separate processes on loopback with the same commands, arguments and site file
+as the compose services. Mapped, and only these: the image's /opt/agvd/bin/ to build/bin/ and
+/opt/agvd/ to the repository, the host name `world` to 127.0.0.1, the ports to free ones (the
+world's base port and agvd's port, shifted alike in the site file), the data volume to a
+temporary directory. Then: missions from the load generator complete across the process
+boundaries; stopping the world takes the vehicles offline and pauses the mission under way;
+starting it again brings them back and the mission resumes and completes.
+
+Usage: compose_topology_test.py BUILD_BIN_DIR
+"""
+import json
+import os
+import re
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+import urllib.error
+import urllib.request
+
+import yaml
+
+REPO = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", ".."))
+BIN = os.path.abspath(sys.argv[1]) if len(sys.argv) > 1 else os.path.join(REPO, "build", "bin")
+COMPOSE = os.path.join(REPO, "docker", "compose.yaml")
+failures, passes = [], 0
+
+
+def check(name, ok, detail=""):
+    global passes
+    if ok:
+        passes += 1
+    else:
+        failures.append(name)
+        print(f"FAIL: {name} {detail}", flush=True)
+
+
+def to_repo(path):
+    """The image's paths in the repository: /opt/agvd/bin/X is the build, /opt/agvd/Y the sources."""
+    if path.startswith("/opt/agvd/bin/"):
+        return os.path.join(BIN, path[len("/opt/agvd/bin/"):])
+    if path.startswith("/opt/agvd/"):
+        return os.path.join(REPO, path[len("/opt/agvd/"):])
+    return path
+
+
+def arg(cmd, flag):
+    return cmd[cmd.index(flag) + 1]
+
+
+def with_arg(cmd, flag, value):
+    out = list(cmd)
+    out[out.index(flag) + 1] = value
+    return out
+
+
+def free_ports(n):
+    """A base port with n free consecutive ports after it."""
+    for _ in range(200):
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            base = s.getsockname()[1]
+        if base + n >= 65000:
+            continue
+        try:
+            socks = []
+            for p in range(base, base + n):
+                s = socket.socket()
+                s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+                s.bind(("127.0.0.1", p))
+                socks.append(s)
+            for s in socks:
+                s.close()
+            return base
+        except OSError:
+            for s in socks:
+                s.close()
+    raise RuntimeError("no free ports")
+
+
+def call(base, method, path, key, body=None):
+    data = json.dumps(body).encode() if body is not None else None
+    req = urllib.request.Request(base + path, data=data, method=method)
+    req.add_header("Authorization", "Bearer " + key)
+    if data is not None:
+        req.add_header("Content-Type", "application/json")
+    try:
+        with urllib.request.urlopen(req, timeout=10) as r:
+            return r.status, json.loads(r.read() or b"null")
+    except urllib.error.HTTPError as e:
+        return e.code, json.loads(e.read())
+
+
+def wait_for(fn, timeout, step=0.5):
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        try:
+            v = fn()
+            if v:
+                return v
+        except (urllib.error.URLError, OSError, ValueError, KeyError):
+            pass
+        time.sleep(step)
+    return None
+
+
+class Proc:
+    """A service as a process; its output kept for the failure report."""
+
+    def __init__(self, name, cmd, env=None):
+        self.name, self.lines = name, []
+        self.p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                  env={**os.environ, **(env or {})})
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self):
+        for line in self.p.stdout:
+            self.lines.append(line.rstrip())
+
+    def wait_line(self, pattern, timeout):
+        deadline = time.time() + timeout
+        while time.time() < deadline:
+            for line in self.lines:
+                m = re.search(pattern, line)
+                if m:
+                    return m
+            if self.p.poll() is not None:
+                break
+            time.sleep(0.1)
+        raise RuntimeError(f"{self.name}: no line matching {pattern!r}:\n" + "\n".join(self.lines[-30:]))
+
+    def stop(self):
+        if self.p.poll() is None:
+            self.p.send_signal(signal.SIGTERM)
+            try:
+                self.p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                self.p.kill()
+                self.p.wait()
+
+
+def static_checks(compose):
+    r = subprocess.run(["docker-compose", "-f", COMPOSE, "config", "-q"], capture_output=True, text=True)
+    check("docker-compose config parses docker/compose.yaml", r.returncode == 0, r.stderr)
+    services = compose["services"]
+    check("services world, agvd and wms", {"world", "agvd", "wms"} <= set(services), str(list(services)))
+    build = services["world"]["build"]
+    dockerfile = os.path.join(os.path.dirname(COMPOSE), build["context"], build["dockerfile"])
+    check("the Dockerfile it names exists", os.path.isfile(dockerfile), dockerfile)
+    text = open(dockerfile).read()
+    check("Dockerfile: multi-stage on bookworm", text.count("FROM debian:bookworm") == 2 and " AS build" in text)
+    check("Dockerfile: builds with the bootstrap's packages", "bootstrap.sh --build-only" in text)
+    check("Dockerfile: non-root, a data volume, a health check on /healthz",
+          "USER agv" in text and "VOLUME /var/lib/agvd" in text and "HEALTHCHECK" in text and "/healthz" in text)
+    for src in re.findall(r"^COPY (?!--from)(\S+) ", text, re.M):
+        check(f"Dockerfile COPY source exists: {src}", os.path.exists(os.path.join(REPO, src)))
+    images = {s.get("image") for s in services.values()}
+    check("one image for every service", len(images) == 1, str(images))
+    for name, s in services.items():
+        cmd = s["command"]
+        exe = to_repo(cmd[0]) if cmd[0].startswith("/") else shutil.which(cmd[0])
+        check(f"{name}: its program exists ({cmd[0]})", exe and os.path.exists(exe), str(exe))
+        for a in cmd[1:]:
+            if a.startswith("/opt/agvd/"):
+                check(f"{name}: the file it names exists ({a})", os.path.exists(to_repo(a)))
+        check(f"{name}: a restart policy", s.get("restart") in ("always", "unless-stopped", "on-failure"))
+    agvd = services["agvd"]
+    check("agvd publishes the port it listens on", agvd["ports"] == [f"{arg(agvd['command'], '--port')}:{arg(agvd['command'], '--port')}"],
+          str(agvd["ports"]))
+    check("the database on a named volume", any(v.startswith("agvd-data:/var/lib/agvd") for v in agvd["volumes"]) and
+          "agvd-data" in compose.get("volumes", {}) and arg(agvd["command"], "--data-dir") == "/var/lib/agvd")
+    world_site = to_repo(arg(services["world"]["command"], "--site"))
+    agvd_site = to_repo(arg(agvd["command"], "--config"))
+    check("world and agvd read the same site file", world_site == agvd_site)
+    site = json.load(open(agvd_site))
+    base = int(arg(services["world"]["command"], "--base-port"))
+    check("two or more vehicles", len(site["vehicles"]) >= 2)
+    for i, v in enumerate(site["vehicles"]):
+        want = {"lms151": base + 3 * i, "nav200": base + 3 * i + 1, "motor": base + 3 * i + 2}
+        for dev, port in want.items():
+            check(f"{v['name']}: {dev} at world:{port}", v["devices"][dev] == f"tcp://world:{port}", v["devices"][dev])
+    check("the site's map exists", os.path.isfile(os.path.join(os.path.dirname(agvd_site), site["map"])))
+    wms = services["wms"]
+    check("wms: a rate flag, the agvd service by name", "--rate" in wms["command"] and
+          arg(wms["command"], "--url") == f"http://agvd:{arg(agvd['command'], '--port')}")
+    return site, base
+
+
+def main():
+    compose = yaml.safe_load(open(COMPOSE))
+    site, base = static_checks(compose)
+    services = compose["services"]
+    tmp = tempfile.mkdtemp(prefix="agvd-compose-")
+    procs = []
+    try:
+        # The site file with `world` as 127.0.0.1 and the ports shifted to free ones; the map by
+        # its absolute path (the copy lives elsewhere).
+        new_base = free_ports(3 * len(site["vehicles"]))
+        shift = new_base - base
+        site_dir = os.path.dirname(to_repo(arg(services["agvd"]["command"], "--config")))
+        local = json.loads(json.dumps(site))
+        local["map"] = os.path.join(site_dir, site["map"])
+        for v in local["vehicles"]:
+            for dev, uri in v["devices"].items():
+                host, port = uri[len("tcp://"):].split(":")
+                v["devices"][dev] = f"tcp://{'127.0.0.1' if host == 'world' else host}:{int(port) + shift}"
+        site_file = os.path.join(tmp, "site.json")
+        json.dump(local, open(site_file, "w"))
+        agvd_port = free_ports(1)
+
+        world_cmd = [to_repo(a) for a in services["world"]["command"]]
+        world_cmd = with_arg(with_arg(with_arg(world_cmd, "--site", site_file), "--base-port", str(new_base)), "--bind", "127.0.0.1")
+        agvd_cmd = [to_repo(a) for a in services["agvd"]["command"]]
+        agvd_cmd = with_arg(agvd_cmd, "--config", site_file)
+        agvd_cmd = with_arg(with_arg(with_arg(agvd_cmd, "--port", str(agvd_port)), "--bind", "127.0.0.1"),
+                            "--data-dir", os.path.join(tmp, "data"))
+
+        world = Proc("world", world_cmd)
+        procs.append(world)
+        world.wait_line(r"^ready$", 30)
+        agvd = Proc("agvd", agvd_cmd)
+        procs.append(agvd)
+        url = agvd.wait_line(r"serving (http://[0-9.]+:\d+)/", 30).group(1)
+        key_file = os.path.join(tmp, "data", "admin.key")
+        key = wait_for(lambda: open(key_file).read().strip(), 10)
+        check("agvd wrote its admin key", bool(key))
+        up = wait_for(lambda: all(v["state"] == "idle" and v["localization"]["localized"]
+                                  for v in call(url, "GET", "/api/v1/vehicles", key)[1]["items"]), 40)
+        check("agvd connected to the world's devices over TCP: vehicles idle and localized", bool(up),
+              str(call(url, "GET", "/api/v1/vehicles", key)[1]))
+
+        # The load generator, as the wms service runs it (a faster rate, a count, the URL mapped).
+        wms_cmd = [to_repo(a) if a.startswith("/opt/") else a for a in services["wms"]["command"]]
+        wms_cmd = with_arg(with_arg(wms_cmd, "--url", url), "--key-file", key_file)
+        wms_cmd = with_arg(wms_cmd, "--rate", "20") + ["--count", "3", "--stations", "A-west,B-west,B-east"]
+        wms = Proc("wms", wms_cmd)
+        procs.append(wms)
+        line = wms.wait_line(r'^\{.*"event": "summary".*\}$', 240).group(0)
+        s = json.loads(line)
+        check("the load generator's missions complete across the process boundaries",
+              s["created"] == 3 and s["completed"] == 3 and s["errors"] == 0, line)
+        check("every event of the load generator is one JSON line", all(json.loads(l) for l in wms.lines))
+
+        # A mission under way when the world goes away.
+        status, m = call(url, "POST", "/api/v1/missions", key, {"station": "A-east", "vehicleId": "agv-2"})
+        check("a mission for the world restart", status == 201, str(m))
+        moving = wait_for(lambda: call(url, "GET", f"/api/v1/missions/{m['id']}", key)[1]["state"] == "active" and
+                          call(url, "GET", "/api/v1/vehicles/agv-2", key)[1]["speed"] > 0.2, 60)
+        check("the mission is active, the vehicle moving", bool(moving))
+        world.stop()
+        offline = wait_for(lambda: all(v["state"] == "offline" for v in call(url, "GET", "/api/v1/vehicles", key)[1]["items"]), 20)
+        check("world stopped: every vehicle offline", bool(offline), str(call(url, "GET", "/api/v1/vehicles", key)[1]))
+        paused = wait_for(lambda: call(url, "GET", f"/api/v1/missions/{m['id']}", key)[1]["state"] == "paused", 10)
+        check("world stopped: the mission paused", bool(paused))
+        status, _ = call(url, "GET", "/healthz", key)
+        check("agvd itself keeps running", status == 200 and agvd.p.poll() is None)
+
+        world = Proc("world", world_cmd)
+        procs.append(world)
+        world.wait_line(r"^ready$", 30)
+        back = wait_for(lambda: all(v["state"] != "offline" and v["localization"]["localized"]
+                                    for v in call(url, "GET", "/api/v1/vehicles", key)[1]["items"]), 40)
+        check("world started again: the vehicles come back", bool(back), str(call(url, "GET", "/api/v1/vehicles", key)[1]))
+        done = wait_for(lambda: call(url, "GET", f"/api/v1/missions/{m['id']}", key)[1]["state"] in ("completed", "failed"), 120)
+        _, final = call(url, "GET", f"/api/v1/missions/{m['id']}", key)
+        reasons = [e["reason"] for e in final.get("events", [])]
+        check("the mission resumed and completed", done and final["state"] == "completed" and
+              any("back; resuming" in r for r in reasons), json.dumps({"state": final["state"], "reasons": reasons}))
+        _, v = call(url, "GET", "/api/v1/vehicles/agv-2", key)
+        check("the vehicle at the station", abs(v["pose"]["x"] - 16.5) < 0.2 and abs(v["pose"]["y"] - 4.8) < 0.2, str(v["pose"]))
+    finally:
+        for p in reversed(procs):
+            p.stop()
+        if failures:
+            for p in procs:
+                print(f"--- {p.name} (last lines)\n" + "\n".join(p.lines[-15:]))
+        shutil.rmtree(tmp, ignore_errors=True)
+    print(f"{passes} passed, {len(failures)} failed")
+    return 1 if failures else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
