@@ -102,14 +102,7 @@ std::optional<Nav200Pose> Nav200Driver::poll(milliseconds timeout) {
   const auto deadline = Clock::now() + timeout;
   while (true) {
     if (!stream_) {
-      const auto now = Clock::now();
-      if (now < next_attempt_) {
-        if (next_attempt_ >= deadline) {
-          std::this_thread::sleep_until(deadline);
-          return std::nullopt;
-        }
-        std::this_thread::sleep_until(next_attempt_);
-      }
+      if (!waitUntilBefore(next_attempt_, deadline)) return std::nullopt;
       try {
         connectAndStart();
       } catch (const io::DeviceError& e) {
@@ -119,13 +112,7 @@ std::optional<Nav200Pose> Nav200Driver::poll(milliseconds timeout) {
       continue;
     }
     // Rate limit: at most rate_hz requests per second.
-    if (Clock::now() < next_request_) {
-      if (next_request_ >= deadline) {
-        std::this_thread::sleep_until(deadline);
-        return std::nullopt;
-      }
-      std::this_thread::sleep_until(next_request_);
-    }
+    if (!waitUntilBefore(next_request_, deadline)) return std::nullopt;
     next_request_ = Clock::now() + std::chrono::duration_cast<Clock::duration>(
                                        std::chrono::duration<double>(1.0 / std::max(0.1, config_.rate_hz)));
     try {

@@ -153,15 +153,8 @@ void Lms151Driver::connectAndStart() {
 std::optional<LaserScan> Lms151Driver::poll(milliseconds timeout) {
   const auto deadline = Clock::now() + timeout;
   while (true) {
-    const auto now = Clock::now();
     if (!stream_) {
-      if (now < next_attempt_) {
-        if (next_attempt_ >= deadline) {
-          std::this_thread::sleep_until(deadline);
-          return std::nullopt;
-        }
-        std::this_thread::sleep_until(next_attempt_);
-      }
+      if (!waitUntilBefore(next_attempt_, deadline)) return std::nullopt;
       try {
         connectAndStart();
       } catch (const io::DeviceError& e) {

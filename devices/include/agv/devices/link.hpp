@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <span>
 #include <string_view>
+#include <thread>
 
 #include "agv/devices/io/byte_stream.hpp"
 
@@ -40,6 +41,19 @@ class Backoff {
  private:
   std::chrono::milliseconds min_, max_, next_;
 };
+
+/// Waits for `until` (the next reconnect attempt, the next request a rate limit allows) unless
+/// `deadline` comes first: then it waits for the deadline and says false. Shared by the drivers'
+/// poll loops, which must never block past the caller's deadline.
+inline bool waitUntilBefore(std::chrono::steady_clock::time_point until, std::chrono::steady_clock::time_point deadline) {
+  if (std::chrono::steady_clock::now() >= until) return true;
+  if (until >= deadline) {
+    std::this_thread::sleep_until(deadline);
+    return false;
+  }
+  std::this_thread::sleep_until(until);
+  return true;
+}
 
 /// Reads from `stream` into `framer` until it yields a message or `deadline` passes (nothing
 /// then). Shared by the stream drivers; `Framer` has feed(span) and next() -> optional. Throws
