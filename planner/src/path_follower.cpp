@@ -154,6 +154,7 @@ PathFollower::PathFollower(const FollowerOptions& options) : options_(options) {
 void PathFollower::setPath(std::vector<Point2> path, std::optional<double> goal_heading) {
   goal_heading_ = goal_heading;
   final_turn_ = false;
+  approaches_ = 0;
   replacePath(std::move(path));
 }
 
@@ -201,6 +202,27 @@ DriveCommand PathFollower::update(const Pose2& pose, double dt, double obstacle_
   const double remaining = along_.back() - proj.along_m;
   const double to_goal = dist(here, path_.back());
 
+  // At the end of the path but beside the goal (an offset the path's end did not take out): it
+  // would creep on past the end for good. It stops and approaches the goal straight from here,
+  // a few times; then it says so.
+  if (!final_turn_ && remaining < options_.goal_tolerance_m && to_goal >= options_.goal_tolerance_m * 2) {
+    speed_ = 0.0;
+    omega_ = 0.0;
+    if (approaches_ >= 3) {
+      DriveCommand c = finish(0.0, 0.0, pose, dt);
+      c.goal_missed = true;
+      return c;
+    }
+    ++approaches_;
+    std::vector<Point2> approach{here};
+    sampleLine(here, path_.back(), 0.05, approach);
+    const auto heading = goal_heading_;
+    const int approaches = approaches_;
+    replacePath(std::move(approach));
+    goal_heading_ = heading;
+    approaches_ = approaches;
+    return finish(0.0, 0.0, pose, dt);
+  }
   // At the goal: turn to the goal heading, then report arrival.
   if (final_turn_ || (remaining < options_.goal_tolerance_m && to_goal < options_.goal_tolerance_m * 2)) {
     final_turn_ = true;

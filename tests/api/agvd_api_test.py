@@ -406,6 +406,12 @@ def run(tmp):
     full = [p for op, p in frames if op == 2]
     check("stream: the grid snapshot as one binary frame", full and full[0][:4] == b"AGVG" and full[0][20] == 0 and
           len(full[0]) == 24 + grid_meta["data"]["width"] * grid_meta["data"]["height"])
+    # The missions of the paging checks are not this section's business: cancelled, so that the
+    # stream's mission runs at once (and its 180 s measure only it).
+    for mm in call(base, "GET", "/api/v1/missions?limit=100", key=vkey)[1]["items"]:
+        if mm["state"] not in ("completed", "failed", "cancelled"):
+            call(base, "POST", f"/api/v1/missions/{mm['id']}/cancel", key=okey)
+    wait_for(lambda: all(v["state"] == "idle" for v in call(base, "GET", "/api/v1/vehicles", key=vkey)[1]["items"]), 20)
     s, m2, _ = call(base, "POST", "/api/v1/missions", key=okey, body={"station": "A-east", "vehicleId": "agv-1"})
     seen_states, seqs, grid_updates, vehicle_updates = [], [seq_of(*f) for f in frames], [], 0
     dropped = False

@@ -57,10 +57,11 @@ TEST_CASE("50 seeded random scenarios with a path: every goal reached, no collis
     worst_rms_error = std::max(worst_rms_error, v.rms_tracking_error_m);
     ++runs;
   }
-  // People here walk their loops without regard for vehicles, and the loop does not predict their
-  // motion yet: a person stepping in front of a moving vehicle inside its braking distance is the
-  // one contact the loop cannot always avoid. Measured: 1 run in 50; this bounds it.
-  CHECK(moving_collisions <= 2);
+  // People here walk their loops without regard for vehicles; the loop slows for what is in the
+  // corridor ahead and waits before turning on the spot with anything in its sweep circle, and
+  // touches none of them (a person walking into a vehicle from the side or behind, or into one
+  // that stands, is counted apart, as struck while stopped).
+  CHECK(moving_collisions == 0);
   WARN("worst tracking error over 50 runs: max " << worst_max_error << " m (seed " << worst_seed << "), RMS " << worst_rms_error
                                                   << " m; moving-obstacle contacts: " << moving_collisions);
 }

@@ -205,3 +205,16 @@ TEST_CASE("projection onto a polyline", "[planner][follower]") {
   CHECK(q.along_m == Approx(3.0));
   CHECK(q.segment == 1);
 }
+
+TEST_CASE("beside the goal at the end of the path: it approaches straight instead of creeping on", "[planner][follower]") {
+  // The vehicle stands 20 cm beside the path 5 cm before its end (the goal): there is no room to
+  // take the offset out on the way, and at the end it must turn to the goal and drive there, not
+  // creep on past the end of the path for good.
+  PathFollower f;
+  f.setPath(smoothPath({{0, 0}, {3, 0}}), 0.0);
+  const Run run = drive(f, {2.95, 0.2, 0.0}, 40.0);
+  REQUIRE(run.arrived);
+  CHECK(std::hypot(run.end.x - 3.0, run.end.y) < 0.06);
+  CHECK(std::abs(wrapAngle(run.end.theta)) < 0.06);
+  CHECK(f.path().front().x > 2.9);  // the path followed last: the straight approach from beside the goal
+}

@@ -452,6 +452,7 @@ function setUpMap() {
       showError(e);
     }
   });
+  canvas.addEventListener('contextmenu', (ev) => ev.preventDefault());  // the right button pans too
   canvas.addEventListener('wheel', (ev) => {
     ev.preventDefault();
     const { sx, sy } = local(ev);

@@ -449,6 +449,11 @@ void VehicleAgent::step(std::chrono::milliseconds timeout) {
   if (c.arrived) {
     state_ = AgentState::Arrived;
     motor_.setWheelSpeeds(0.0, 0.0);
+  } else if (c.goal_missed) {
+    state_ = AgentState::Failed;
+    motor_.setWheelSpeeds(0.0, 0.0);
+    failure_ = "could not stop within " + std::to_string(static_cast<int>(config_.follower.goal_tolerance_m * 200)) +
+               " cm of the goal (" + std::to_string(std::hypot(pose_now.x - goal_->x, pose_now.y - goal_->y)) + " m off)";
   }
 }
 

@@ -63,6 +63,7 @@ struct DriveCommand {
   double right_m_s = 0.0;
   bool arrived = false;         ///< at the goal within position and heading tolerance
   bool emergency_stop = false;  ///< an obstacle inside the stop distance ahead
+  bool goal_missed = false;     ///< at the end of the path, beside the goal, after straight approaches
   double cross_track_m = 0.0;   ///< distance from the path now
 };
 
@@ -112,6 +113,7 @@ class PathFollower {
   bool turning_ = false;  ///< turning on the spot towards the path
   double turn_wait_s_ = 0.0;  ///< waited so far for the sweep circle to clear
   bool braking_ = false;
+  int approaches_ = 0;  ///< straight approaches made to a goal the path's end missed
 };
 
 }  // namespace agv::planner
