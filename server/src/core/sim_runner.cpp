@@ -86,13 +86,8 @@ void finish(sim::Site& site, std::size_t i, const VehicleAgent& agent, double t,
   r.scan_to_command_us = agent.scanToCommandUs();
   r.planned = agent.plannedPath();
   r.sensed = agent.mapper().obstacles();
-  double sum2 = 0;
-  for (double e : agent.trackingErrorM()) {
-    r.max_tracking_error_m = std::max(r.max_tracking_error_m, e);
-    sum2 += e * e;
-  }
-  const auto n = agent.trackingErrorM().size();
-  r.rms_tracking_error_m = n == 0 ? 0.0 : std::sqrt(sum2 / static_cast<double>(n));
+  r.max_tracking_error_m = agent.trackingMaxM();
+  r.rms_tracking_error_m = agent.trackingRmsM();
 }
 
 std::string status(const std::vector<std::unique_ptr<VehicleAgent>>& agents) {

@@ -57,7 +57,16 @@ void VehicleAgent::restart() {
   replans_ = plans_from_scratch_ = emergency_stops_ = 0;
   replan_us_.clear();
   scan_to_command_us_.clear();
+  clearTracking();
+}
+
+void VehicleAgent::clearTracking() {
   tracking_error_m_.clear();
+  tracking_max_m_ = tracking_sum2_ = 0.0;
+}
+
+double VehicleAgent::trackingRmsM() const {
+  return tracking_error_m_.empty() ? 0.0 : std::sqrt(tracking_sum2_ / static_cast<double>(tracking_error_m_.size()));
 }
 
 bool VehicleAgent::linksUp() const {
@@ -67,6 +76,7 @@ bool VehicleAgent::linksUp() const {
 
 void VehicleAgent::setGoal(const planner::Pose2& goal) {
   goal_ = goal;
+  clearTracking();
   failure_.clear();
   state_ = AgentState::Localizing;
   const auto cell = mapper_.costs().worldToCell({goal.x, goal.y});
@@ -209,8 +219,8 @@ void VehicleAgent::replacePlan(const planner::PlanResult& r, bool first) {
     // heading that it can drive at its speed and that keeps clear of obstacles, or, if there is
     // none (the new path turns back or sharply), it brakes along the path it is on and takes the
     // new one from where it stops.
-    const double dir = std::atan2(path[std::min<std::size_t>(path.size() - 1, 6)].y - p.y,
-                                  path[std::min<std::size_t>(path.size() - 1, 6)].x - p.x);
+    const planner::Point2 toward = path[std::min<std::size_t>(path.size() - 1, 6)];  // 0.3 m along
+    const double dir = std::atan2(toward.y - p.y, toward.x - p.x);
     if (std::abs(planner::wrapAngle(dir - p.theta)) > 0.08) {
       const double k_max = std::min(config_.follower.max_yaw_rate_rad_s / v,
                                     2.0 * config_.follower.max_lateral_accel_m_s2 / (v * v));
@@ -446,6 +456,8 @@ void VehicleAgent::step(std::chrono::milliseconds timeout) {
   motor_.setWheelSpeeds(c.left_m_s, c.right_m_s);
   scan_to_command_us_.push_back(std::chrono::duration<double, std::micro>(WallClock::now() - scan_received).count());
   tracking_error_m_.push_back(c.cross_track_m);
+  tracking_max_m_ = std::max(tracking_max_m_, c.cross_track_m);
+  tracking_sum2_ += c.cross_track_m * c.cross_track_m;
   if (c.arrived) {
     state_ = AgentState::Arrived;
     motor_.setWheelSpeeds(0.0, 0.0);

@@ -182,22 +182,9 @@ void VehicleRuntime::run() {
     }
     s.replans = agent.replans();
     s.last_replan_us = agent.replanUs().empty() ? 0.0 : agent.replanUs().back();
-    {
-      // Since the goal was set (the agent starts the series afresh): new samples only.
-      const auto& errors = agent.trackingErrorM();
-      if (errors.size() < tracking_seen_) {
-        tracking_seen_ = 0;
-        tracking_sum2_ = 0.0;
-        s.tracking_max_m = 0.0;
-      }
-      for (; tracking_seen_ < errors.size(); ++tracking_seen_) {
-        const double e = errors[tracking_seen_];
-        tracking_sum2_ += e * e;
-        s.tracking_max_m = std::max(s.tracking_max_m, e);
-      }
-      s.tracking_error_m = errors.empty() ? 0.0 : errors.back();
-      s.tracking_rms_m = errors.empty() ? 0.0 : std::sqrt(tracking_sum2_ / static_cast<double>(errors.size()));
-    }
+    s.tracking_error_m = agent.trackingErrorM().empty() ? 0.0 : agent.trackingErrorM().back();
+    s.tracking_max_m = agent.trackingMaxM();
+    s.tracking_rms_m = agent.trackingRmsM();
     const bool links = agent.lms151Link() == devices::LinkState::Up && agent.nav200Link() == devices::LinkState::Up &&
                        agent.motorLink() == devices::LinkState::Up;
     if (!links) {

@@ -104,8 +104,6 @@ class VehicleRuntime {
   GoalResult result_;
   VehicleSnapshot snapshot_;
   std::vector<planner::CellChange> changes_;
-  std::size_t tracking_seen_ = 0;  ///< tracking samples of the current goal summed so far (the thread's)
-  double tracking_sum2_ = 0.0;
 };
 
 /// Missions from the database driven by the vehicles: a queue by priority, then deadline, then

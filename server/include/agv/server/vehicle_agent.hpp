@@ -94,7 +94,11 @@ class VehicleAgent {
   std::uint64_t plansFromScratch() const { return plans_from_scratch_; }
   const std::vector<double>& replanUs() const { return replan_us_; }
   const std::vector<double>& scanToCommandUs() const { return scan_to_command_us_; }
+  /// Distance from the path being driven at each control step since the goal was set, and the
+  /// largest and RMS of them (kept as the samples come).
   const std::vector<double>& trackingErrorM() const { return tracking_error_m_; }
+  double trackingMaxM() const { return tracking_max_m_; }
+  double trackingRmsM() const;
   const planner::ScanMapper& mapper() const { return mapper_; }
   std::uint64_t emergencyStops() const { return emergency_stops_; }
 
@@ -136,6 +140,8 @@ class VehicleAgent {
   double last_odometry_s_ = 0.0;  ///< when the wheels were last read  ///< when the vehicle last braked to take a new path
   std::uint64_t replans_ = 0, plans_from_scratch_ = 0, emergency_stops_ = 0, scans_received_ = 0;
   std::vector<double> replan_us_, scan_to_command_us_, tracking_error_m_;
+  double tracking_max_m_ = 0.0, tracking_sum2_ = 0.0;
+  void clearTracking();
   std::vector<planner::CellChange> last_changes_;
   std::optional<devices::sick::LaserScan> last_scan_;
   planner::Pose2 last_scan_pose_{};
