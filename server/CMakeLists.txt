@@ -15,6 +15,7 @@ agv_add_library(agv_server
   src/api/auth.cpp
   src/fleet/fleet.cpp
   src/http/http_server.cpp
+  src/net/static_files.cpp
 )
 target_link_libraries(agv_server PUBLIC agv_server_core agv_db PRIVATE Boost::headers OpenSSL::Crypto nlohmann_json::nlohmann_json)
 # Asio and Beast inlined into this file trip GCC 12 (-Wnull-dereference in the scheduler,

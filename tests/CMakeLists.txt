@@ -70,6 +70,7 @@ target_link_libraries(db_tests PRIVATE agv_db Catch2::Catch2WithMain agv_warning
 catch_discover_tests(db_tests TEST_PREFIX "db: " PROPERTIES TIMEOUT 300)
 
 add_executable(server_tests
+  server/static_files_test.cpp
   server/stream_test.cpp
 )
 target_link_libraries(server_tests PRIVATE agv_server Catch2::Catch2WithMain agv_warnings agv_options)
@@ -94,6 +95,10 @@ endif()
 add_test(NAME "api: agvd REST end to end"
          COMMAND python3 ${CMAKE_CURRENT_SOURCE_DIR}/api/agvd_api_test.py $<TARGET_FILE:agvd>)
 set_tests_properties("api: agvd REST end to end" PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
+# agvd's network layer as a client and an attacker would drive it (real sockets on loopback).
+add_test(NAME "net: agvd network layer end to end"
+         COMMAND python3 ${CMAKE_CURRENT_SOURCE_DIR}/net/agvd_net_test.py $<TARGET_FILE:agvd>)
+set_tests_properties("net: agvd network layer end to end" PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
 # docker/compose.yaml checked with docker-compose (no engine) and its topology run as processes.
 add_test(NAME "compose: the docker-compose topology on loopback"
          COMMAND python3 ${CMAKE_CURRENT_SOURCE_DIR}/compose/compose_topology_test.py $<TARGET_FILE_DIR:agvd>)

@@ -25,6 +25,7 @@
 #include "agv/server/http_server.hpp"
 #include "agv/server/scenario_file.hpp"
 #include "agv/server/sim_runner.hpp"
+#include "agv/server/static_files.hpp"
 #include "agv/server/stream.hpp"
 #include "agv/sim/site.hpp"
 
@@ -221,6 +222,16 @@ int run(const Args& args) {
   if (config.site.vehicles.empty()) throw sim::ScenarioError(site_file + ": no vehicles");
 
   fs::create_directories(args.data_dir);
+  {
+    // The database and admin.key must never be reachable as static files.
+    std::error_code ec;
+    const fs::path data = fs::canonical(args.data_dir, ec);
+    const fs::path web = fs::canonical(args.web_root, ec);
+    if (!ec && server::pathInside(data, web)) {
+      throw std::invalid_argument("--data-dir " + args.data_dir + " lies inside the web root " + args.web_root +
+                                  ": its database and keys would be served; choose a directory outside it");
+    }
+  }
   db::Database database(fs::path(args.data_dir) / "agvd.db");
   std::mutex db_mutex;
   db::MissionStore missions(database);

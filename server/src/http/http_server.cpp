@@ -1,5 +1,6 @@
 // The one translation unit with Boost.Beast (builds run on two cores).
 #include "agv/server/http_server.hpp"
+#include "agv/server/static_files.hpp"
 
 #include <boost/asio.hpp>
 #include <boost/beast.hpp>
@@ -17,18 +18,6 @@ namespace http = beast::http;
 using tcp = asio::ip::tcp;
 
 namespace {
-
-std::string mimeType(const std::filesystem::path& p) {
-  const std::string ext = p.extension().string();
-  if (ext == ".html") return "text/html; charset=utf-8";
-  if (ext == ".js" || ext == ".mjs") return "text/javascript; charset=utf-8";
-  if (ext == ".css") return "text/css; charset=utf-8";
-  if (ext == ".json") return "application/json";
-  if (ext == ".svg") return "image/svg+xml";
-  if (ext == ".png") return "image/png";
-  if (ext == ".ico") return "image/x-icon";
-  return "application/octet-stream";
-}
 
 bool isApiPath(const std::string& target) {
   const std::string path = target.substr(0, target.find('?'));
@@ -58,6 +47,7 @@ struct HttpServer::Impl {
   tcp::acceptor acceptor{io};
   std::vector<std::thread> threads;
   HttpServer::StreamEndpoint stream;
+  std::filesystem::path canonical_root;  ///< the web root, symlinks resolved (empty: none)
 
   /// The WebSocket session of one stream client, in its connection's thread: frames out as the
   /// hub queues them, the client's subscriptions in; pings keep idle connections honest.
@@ -105,21 +95,19 @@ struct HttpServer::Impl {
   }
 
   HttpResponse staticFile(const std::string& target) {
-    std::string path = target.substr(0, target.find('?'));
-    if (path.empty() || path == "/") path = "/index.html";
-    if (path.find("..") != std::string::npos || path.find('\0') != std::string::npos) {
-      return problemResponse(400, "Bad Request", "bad path");
-    }
-    if (options.web_root.empty()) return problemResponse(404, "Not Found", "no web root configured");
-    const std::filesystem::path file = options.web_root / path.substr(1);
-    std::ifstream in(file, std::ios::binary);
-    if (!in || std::filesystem::is_directory(file)) return problemResponse(404, "Not Found", "no file " + path);
+    // Only regular files inside the canonical web root, whatever the target says (see
+    // resolveStaticFile); anything else is 404 and never file content.
+    const auto file = resolveStaticFile(canonical_root, target);
+    if (!file) return problemResponse(404, "Not Found", "no such file");
+    std::ifstream in(*file, std::ios::binary);
+    if (!in) return problemResponse(404, "Not Found", "no such file");
     std::ostringstream s;
     s << in.rdbuf();
     HttpResponse r;
-    r.content_type = mimeType(file);
+    r.content_type = staticMimeType(*file);
     r.body = s.str();
     r.headers.emplace_back("Cache-Control", "no-cache");
+    r.headers.emplace_back("Content-Security-Policy", kContentSecurityPolicy);
     return r;
   }
 
@@ -175,6 +163,7 @@ struct HttpServer::Impl {
       http::response<http::string_body> res{static_cast<http::status>(out.status), ec ? 11 : req.version()};
       res.set(http::field::server, "agvd");
       res.set(http::field::content_type, out.content_type);
+      res.set("X-Content-Type-Options", "nosniff");
       for (const auto& [k, v] : out.headers) res.set(k, v);
       res.body() = std::move(out.body);
       res.keep_alive(!close);
@@ -210,6 +199,13 @@ struct HttpServer::Impl {
 HttpServer::HttpServer(HttpServerOptions options, Handler handler) : impl_(std::make_unique<Impl>()) {
   impl_->options = std::move(options);
   impl_->handler = std::move(handler);
+  std::error_code ec;
+  if (!impl_->options.web_root.empty()) {
+    impl_->canonical_root = std::filesystem::canonical(impl_->options.web_root, ec);
+    if (ec || !std::filesystem::is_directory(impl_->canonical_root)) {
+      throw std::runtime_error("--web-root " + impl_->options.web_root.string() + ": not a directory");
+    }
+  }
 }
 
 HttpServer::~HttpServer() { stop(); }
