@@ -2,6 +2,7 @@
 // the missions (SQLite), and serves the REST API and the browser UI on one port.
 #include <sys/stat.h>
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <csignal>
@@ -52,6 +53,14 @@ Options:
   --site FILE        the simulated site (default docker/scenarios/warehouse.json)
   --seed N           noise seed of the simulated devices (default 1)
   --log-format F     text (default) or json, on stderr
+  --tls-cert FILE    serve https and wss with this PEM certificate (chain) ...
+  --tls-key FILE     ... and this PEM private key (both or neither; without them plain HTTP)
+  --http-threads N   I/O threads of the network layer (default: the number of cores)
+  --api-workers N    threads for API requests that use the database (default 2)
+  --max-connections N  connections open at once; the next gets 503 (default 10000)
+  --header-timeout S   a request header must arrive within S seconds (default 10)
+  --idle-timeout S     keep-alive connections idle longer are closed (default 60)
+  --write-timeout S    writes that do not finish within S seconds close the connection (default 30)
   --help             this text
 
 On first start the admin key is AGV_ADMIN_KEY when that is set; otherwise one is generated,
@@ -96,7 +105,26 @@ struct Args {
   std::string web_root = std::string(AGV_SOURCE_DIR) + "/web";
   std::string log_format = "text";
   std::uint32_t seed = 1;
+  std::string tls_cert, tls_key;
+  int http_threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  int api_workers = 2;
+  int max_connections = 10000;
+  double header_timeout_s = 10, idle_timeout_s = 60, write_timeout_s = 30;
 };
+
+double parseSeconds(const std::string& flag, const std::string& v) {
+  std::size_t used = 0;
+  double x = 0;
+  try {
+    x = std::stod(v, &used);
+  } catch (const std::exception&) {
+    used = 0;
+  }
+  if (used != v.size() || !(x >= 0.05 && x <= 3600)) {
+    throw std::invalid_argument(flag + " must be a number of seconds 0.05..3600, got '" + v + "'");
+  }
+  return x;
+}
 
 int parseInt(const std::string& flag, const std::string& v, int lo, int hi) {
   std::size_t used = 0;
@@ -137,6 +165,22 @@ Args parse(int argc, char** argv) {
       a.web_root = value();
     } else if (k == "--seed") {
       a.seed = static_cast<std::uint32_t>(parseInt(k, value(), 0, 2147483647));
+    } else if (k == "--tls-cert") {
+      a.tls_cert = value();
+    } else if (k == "--tls-key") {
+      a.tls_key = value();
+    } else if (k == "--http-threads") {
+      a.http_threads = parseInt(k, value(), 1, 256);
+    } else if (k == "--api-workers") {
+      a.api_workers = parseInt(k, value(), 1, 64);
+    } else if (k == "--max-connections") {
+      a.max_connections = parseInt(k, value(), 1, 1000000);
+    } else if (k == "--header-timeout") {
+      a.header_timeout_s = parseSeconds(k, value());
+    } else if (k == "--idle-timeout") {
+      a.idle_timeout_s = parseSeconds(k, value());
+    } else if (k == "--write-timeout") {
+      a.write_timeout_s = parseSeconds(k, value());
     } else if (k == "--log-format") {
       a.log_format = value();
       if (a.log_format != "text" && a.log_format != "json") throw std::invalid_argument("--log-format must be text or json");
@@ -144,8 +188,11 @@ Args parse(int argc, char** argv) {
       throw std::invalid_argument("unknown option " + k);
     }
   }
+  if (a.tls_cert.empty() != a.tls_key.empty()) throw std::invalid_argument("--tls-cert and --tls-key go together");
   return a;
 }
+
+std::chrono::milliseconds millis(double seconds) { return std::chrono::milliseconds(static_cast<long>(seconds * 1000)); }
 
 /// The admin key on first start (or AGV_ADMIN_KEY, whenever set).
 void ensureAdminKey(db::KeyStore& keys, const fs::path& data_dir, Logger& log) {
@@ -326,7 +373,21 @@ int run(const Args& args) {
   ho.bind_address = args.bind;
   ho.port = args.port;
   ho.web_root = args.web_root;
-  server::HttpServer http(ho, [&api](const server::HttpRequest& r) { return api.handle(r); });
+  ho.threads = args.http_threads;
+  ho.workers = args.api_workers;
+  ho.max_connections = static_cast<std::size_t>(args.max_connections);
+  ho.header_timeout = millis(args.header_timeout_s);
+  ho.idle_timeout = millis(args.idle_timeout_s);
+  ho.write_timeout = millis(args.write_timeout_s);
+  ho.tls_cert = args.tls_cert;
+  ho.tls_key = args.tls_key;
+  ho.log = [&log](const std::string& level, const std::string& message) { log.log(level, message); };
+  // Each connection is a descriptor; the devices, the database and the emulators need some too.
+  const std::string limit = server::raiseOpenFileLimit(ho.max_connections + 256);
+  if (!limit.empty()) log.log("warning", limit);
+  server::HttpServer http(
+      ho, [&api](const server::HttpRequest& r) { return api.handle(r); },
+      [](const server::HttpRequest& r) { return server::Api::touchesDatabase(r); });
   server::HttpServer::StreamEndpoint endpoint;
   endpoint.open = [&api, &hub](const server::HttpRequest& r, server::HttpResponse& refusal) -> std::shared_ptr<server::StreamSubscriber> {
     // Browsers cannot set headers on a WebSocket: the key may come as ?key=KEY too.
@@ -345,7 +406,13 @@ int run(const Args& args) {
         start = amp + 1;
       }
     }
-    if (api.authenticate(auth).role.empty()) {
+    const auto caller = api.authenticate(auth);
+    if (caller.retry_after.count() > 0) {
+      refusal = server::problemJson(429, "Too Many Requests", "too many failed authentications; try again later", "Authorization");
+      refusal.headers.emplace_back("Retry-After", std::to_string((caller.retry_after.count() + 999) / 1000));
+      return nullptr;
+    }
+    if (caller.role.empty()) {
       refusal.status = 401;
       refusal.content_type = "application/problem+json";
       refusal.body = R"({"type":"about:blank","title":"Unauthorized","status":401,"detail":"send an API key: Authorization: Bearer KEY or ?key=KEY"})";
@@ -382,14 +449,14 @@ int run(const Args& args) {
   endpoint.close = [&hub](const std::shared_ptr<server::StreamSubscriber>& s) { hub.unsubscribe(s); };
   http.setStream(endpoint);
   const int port = http.start();
-  std::cout << "agvd: serving http://" << (args.bind == "0.0.0.0" ? std::string("localhost") : args.bind) << ":" << port
+  std::cout << "agvd: serving " << (http.tls() ? "https" : "http") << "://" << (args.bind == "0.0.0.0" ? std::string("localhost") : args.bind) << ":" << port
             << "/ (UI and API, data in " << args.data_dir << ")" << std::endl;
   log.log("info", "listening on " + args.bind + ":" + std::to_string(port));
 
   while (!g_stop) std::this_thread::sleep_for(std::chrono::milliseconds(100));
-  log.log("info", "stopping");
+  log.log("info", "stopping: no new connections; WebSockets closed (1001); requests in flight get 5 s");
+  http.stop(std::chrono::milliseconds(5000));
   hub.stop();
-  http.stop();
   fleet.stop();
   for (auto& v : vehicles) v->stop();
   if (world) world->stop();

@@ -51,15 +51,7 @@ struct Problem {
   std::string field;
 };
 
-HttpResponse problem(const Problem& p) {
-  json j = {{"type", "about:blank"}, {"title", p.title}, {"status", p.status}, {"detail", p.detail}};
-  if (!p.field.empty()) j["field"] = p.field;
-  HttpResponse r;
-  r.status = p.status;
-  r.content_type = "application/problem+json";
-  r.body = j.dump();
-  return r;
-}
+HttpResponse problem(const Problem& p) { return problemJson(p.status, p.title, p.detail, p.field); }
 
 Problem badRequest(const std::string& detail, const std::string& field = {}) { return {400, "Bad Request", detail, field}; }
 Problem invalid(const std::string& detail, const std::string& field) { return {422, "Unprocessable Entity", detail, field}; }
@@ -272,24 +264,59 @@ json openApi(const std::string& version) {
 
 }  // namespace
 
+HttpResponse problemJson(int status, const std::string& title, const std::string& detail, const std::string& field) {
+  json j = {{"type", "about:blank"}, {"title", title}, {"status", status}, {"detail", detail}};
+  if (!field.empty()) j["field"] = field;
+  HttpResponse r;
+  r.status = status;
+  r.content_type = "application/problem+json";
+  r.body = j.dump(-1, ' ', false, json::error_handler_t::replace);
+  return r;
+}
+
 std::vector<std::string> Api::routes() {
   std::vector<std::string> out;
   for (const auto& r : kRoutes) out.push_back(std::string(r.method) + " " + r.path);
   return out;
 }
 
-Api::Api(ApiContext context) : ctx_(std::move(context)) {}
+Api::Api(ApiContext context) : ctx_(std::move(context)) {
+  if (ctx_.keys) {
+    std::lock_guard lock(*ctx_.db_mutex);
+    for (const auto& k : ctx_.keys->list()) {
+      if (!k.revoked_ms) keys_.add(k.id, k.name, k.role, k.key_hash);
+    }
+  }
+}
+
+bool Api::touchesDatabase(const HttpRequest& req) {
+  if (req.method != "GET") return true;
+  const std::string path = req.target.substr(0, req.target.find('?'));
+  const auto p = split(path);
+  if (path == "/healthz") return false;
+  if (p.size() < 3 || p[0] != "api" || p[1] != "v1") return true;
+  // Answered from memory (the fleet's snapshots, the key ring): on the I/O threads.
+  if (p.size() == 3) return !(p[2] == "vehicles" || p[2] == "session" || p[2] == "openapi.json");
+  return !(p.size() == 4 && p[2] == "vehicles");
+}
 
 Api::Caller Api::authenticate(const HttpRequest& req) {
+  Caller c;
+  if (const auto wait = throttle_.refusedFor(req.remote_address); wait.count() > 0) {
+    c.retry_after = wait;
+    return c;
+  }
   const auto it = req.headers.find("authorization");
-  if (it == req.headers.end()) return {};
+  if (it == req.headers.end()) return c;
   const std::string& h = it->second;
-  if (h.size() < 8 || h.compare(0, 7, "Bearer ") != 0) return {};
-  const std::string key = h.substr(7);
-  std::lock_guard lock(*ctx_.db_mutex);
-  const auto k = ctx_.keys->findActive(sha256Hex(key));
-  if (!k) return {};
-  return {k->name, k->role};
+  const auto k = h.size() > 7 && h.compare(0, 7, "Bearer ") == 0 ? keys_.find(h.substr(7)) : std::nullopt;
+  if (!k) {
+    throttle_.failed(req.remote_address);
+    return c;
+  }
+  c.name = k->name;
+  c.role = k->role;
+  return c;
 }
 
 HttpResponse Api::handle(const HttpRequest& req) {
@@ -328,6 +355,15 @@ HttpResponse Api::dispatch(const HttpRequest& req, std::string& route) {
 
   // Everything else needs a key.
   const Caller caller = authenticate(req);
+  if (caller.retry_after.count() > 0) {
+    route = "auth";
+    HttpResponse r = problem({429, "Too Many Requests",
+                              "too many failed authentications from " + req.remote_address + "; try again in " +
+                                  std::to_string((caller.retry_after.count() + 999) / 1000) + " s",
+                              "Authorization"});
+    r.headers.emplace_back("Retry-After", std::to_string((caller.retry_after.count() + 999) / 1000));
+    return r;
+  }
   if (caller.role.empty()) {
     route = "auth";
     HttpResponse r = problem({401, "Unauthorized",
@@ -797,7 +833,9 @@ HttpResponse Api::dispatch(const HttpRequest& req, std::string& route) {
       }
       const std::string secret = newApiKey();
       std::lock_guard lock(*ctx_.db_mutex);
-      const auto k = ctx_.keys->add(b["name"].get<std::string>(), b["role"].get<std::string>(), sha256Hex(secret), nowMs());
+      const std::string hash = sha256Hex(secret);
+      const auto k = ctx_.keys->add(b["name"].get<std::string>(), b["role"].get<std::string>(), hash, nowMs());
+      keys_.add(k.id, k.name, k.role, hash);  // under the database's lock, right after its commit
       return ok({{"id", k.id}, {"name", k.name}, {"role", k.role}, {"key", secret}, {"createdAt", iso(k.created_ms)}}, 201);
     }
     if (p.size() == 2 && m == "DELETE") {
@@ -805,6 +843,7 @@ HttpResponse Api::dispatch(const HttpRequest& req, std::string& route) {
       const auto id = parseId(p[1]);
       std::lock_guard lock(*ctx_.db_mutex);
       if (!id || !ctx_.keys->revoke(*id, nowMs())) throw notFound("no active key " + p[1]);
+      keys_.remove(*id);  // refused from the next request on
       HttpResponse r;
       r.status = 204;
       return r;
@@ -881,34 +920,40 @@ HttpResponse Api::dispatch(const HttpRequest& req, std::string& route) {
 namespace agv::server {
 
 bool StreamSubscriber::push(StreamFrame f, std::uint64_t& dropped) {
-  std::lock_guard lock(mutex_);
-  if (closed_) return false;
-  // Number the frame: text frames start with {"seq":N, binary ones carry it at bytes 4..7.
-  ++seq_;
-  if (f.binary) {
-    for (int i = 0; i < 4; ++i) f.data[static_cast<std::size_t>(4 + i)] = static_cast<char>((seq_ >> (8 * i)) & 0xFF);
-  } else {
-    f.data = "{\"seq\":" + std::to_string(seq_) + "," + f.data.substr(1);
-  }
-  if (queue_.size() >= capacity_) {
-    // Superseded frames first: an older frame of a topic whose newer frame is queued.
-    for (auto it = queue_.begin(); it != queue_.end() && queue_.size() >= capacity_;) {
-      if (it->supersedable) {
-        it = queue_.erase(it);
-        ++dropped;
-      } else {
-        ++it;
-      }
+  std::function<void()> ready;
+  bool accepted = true;
+  {
+    std::lock_guard lock(mutex_);
+    if (closed_) return false;
+    // Number the frame: text frames start with {"seq":N, binary ones carry it at bytes 4..7.
+    ++seq_;
+    if (f.binary) {
+      for (int i = 0; i < 4; ++i) f.data[static_cast<std::size_t>(4 + i)] = static_cast<char>((seq_ >> (8 * i)) & 0xFF);
+    } else {
+      f.data = "{\"seq\":" + std::to_string(seq_) + "," + f.data.substr(1);
     }
     if (queue_.size() >= capacity_) {
-      closed_ = true;  // still behind: closed, it reconnects and gets snapshots
-      cv_.notify_all();
-      return false;
+      // Superseded frames first: an older frame of a topic whose newer frame is queued.
+      for (auto it = queue_.begin(); it != queue_.end() && queue_.size() >= capacity_;) {
+        if (it->supersedable) {
+          it = queue_.erase(it);
+          ++dropped;
+        } else {
+          ++it;
+        }
+      }
+      if (queue_.size() >= capacity_) closed_ = true;  // still behind: closed, it reconnects and gets snapshots
     }
+    if (closed_) {
+      accepted = false;
+    } else {
+      queue_.push_back(std::move(f));
+    }
+    ready = ready_;
   }
-  queue_.push_back(std::move(f));
   cv_.notify_all();
-  return true;
+  if (ready) ready();
+  return accepted;
 }
 
 std::vector<StreamFrame> StreamSubscriber::take(std::chrono::milliseconds wait) {
@@ -917,6 +962,19 @@ std::vector<StreamFrame> StreamSubscriber::take(std::chrono::milliseconds wait) 
   std::vector<StreamFrame> out(std::make_move_iterator(queue_.begin()), std::make_move_iterator(queue_.end()));
   queue_.clear();
   return out;
+}
+
+std::optional<StreamFrame> StreamSubscriber::pop() {
+  std::lock_guard lock(mutex_);
+  if (queue_.empty()) return std::nullopt;
+  StreamFrame f = std::move(queue_.front());
+  queue_.pop_front();
+  return f;
+}
+
+void StreamSubscriber::onReady(std::function<void()> ready) {
+  std::lock_guard lock(mutex_);
+  ready_ = std::move(ready);
 }
 
 bool StreamSubscriber::wants(const std::string& topic) const {
@@ -930,9 +988,15 @@ void StreamSubscriber::setTopics(std::set<std::string> topics) {
 }
 
 void StreamSubscriber::close() {
-  std::lock_guard lock(mutex_);
-  closed_ = true;
+  std::function<void()> ready;
+  {
+    std::lock_guard lock(mutex_);
+    if (closed_) return;
+    closed_ = true;
+    ready = ready_;
+  }
   cv_.notify_all();
+  if (ready) ready();
 }
 
 bool StreamSubscriber::closed() const {
@@ -983,6 +1047,10 @@ void StreamHub::unsubscribe(const std::shared_ptr<StreamSubscriber>& s) {
   s->close();
   std::lock_guard lock(mutex_);
   subscribers_.erase(std::remove(subscribers_.begin(), subscribers_.end(), s), subscribers_.end());
+}
+
+std::string StreamHub::errorMessage(const std::string& error) {
+  return json{{"error", error}}.dump(-1, ' ', false, json::error_handler_t::replace);
 }
 
 int StreamHub::clients() const {

@@ -14,6 +14,7 @@
 #include "agv/db/database.hpp"
 #include "agv/db/key_store.hpp"
 #include "agv/db/mission_store.hpp"
+#include "agv/server/auth.hpp"
 #include "agv/server/fleet.hpp"
 #include "agv/server/stream.hpp"
 #include "agv/sim/scenario.hpp"
@@ -26,6 +27,7 @@ struct HttpRequest {
   std::string target;  ///< path and query
   std::map<std::string, std::string> headers;
   std::string body;
+  std::string remote_address;  ///< the peer's IP address (rate limits), empty when unknown
 };
 
 struct HttpResponse {
@@ -34,6 +36,10 @@ struct HttpResponse {
   std::string body;
   std::vector<std::pair<std::string, std::string>> headers;
 };
+
+/// An application/problem+json answer (RFC 9457): type, title, status, detail and, when given,
+/// the request field that was wrong.
+HttpResponse problemJson(int status, const std::string& title, const std::string& detail, const std::string& field = {});
 
 /// What the API serves from.
 struct ApiContext {
@@ -66,16 +72,23 @@ class Api {
   HttpResponse handle(const HttpRequest& request);
   /// Every route the API answers, "METHOD /path/{param}" (the OpenAPI test checks them).
   static std::vector<std::string> routes();
-  /// The key of the caller, checked: empty role when missing or wrong.
+  /// The key of the caller, checked in memory (no SQL): empty role when missing or wrong, and
+  /// `retry_after` set when the caller's address is refused for too many failures (429).
   struct Caller {
     std::string name;
     std::string role;
+    std::chrono::milliseconds retry_after{0};
   };
   Caller authenticate(const HttpRequest& request);
+  /// False for the requests answered from memory alone (health, vehicles, session, OpenAPI):
+  /// the network layer runs those on its I/O threads and the rest on its workers.
+  static bool touchesDatabase(const HttpRequest& request);
 
  private:
   HttpResponse dispatch(const HttpRequest& request, std::string& route);
   ApiContext ctx_;
+  KeyRing keys_;
+  AuthThrottle throttle_;
   std::mutex metrics_mutex_;
   std::map<std::string, std::uint64_t> requests_;  ///< "route status" -> count
   std::map<std::string, std::pair<double, std::uint64_t>> latency_;  ///< route -> (sum s, count)

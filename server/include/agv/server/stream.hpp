@@ -5,8 +5,10 @@
 #include <condition_variable>
 #include <cstdint>
 #include <deque>
+#include <functional>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <set>
 #include <string>
 #include <thread>
@@ -35,6 +37,12 @@ class StreamSubscriber {
   bool push(StreamFrame frame, std::uint64_t& dropped);
   /// The frames waiting, after waiting up to `wait` for one.
   std::vector<StreamFrame> take(std::chrono::milliseconds wait);
+  /// The oldest frame waiting, if any (the WebSocket session takes one per write, so that the
+  /// queue's dropping policy still applies to everything not yet on the wire).
+  std::optional<StreamFrame> pop();
+  /// Called (outside the queue's lock, from the pushing thread) after every push and on close:
+  /// the WebSocket session posts a flush to its strand. Set before the first push.
+  void onReady(std::function<void()> ready);
   bool wants(const std::string& topic) const;
   void setTopics(std::set<std::string> topics);
   void close();
@@ -48,6 +56,7 @@ class StreamSubscriber {
   std::set<std::string> topics_;
   std::uint64_t seq_ = 0;
   bool closed_ = false;
+  std::function<void()> ready_;
 };
 
 /// The stream of /api/v1/stream: snapshots on subscription, then vehicles (poses and states, up
@@ -69,6 +78,8 @@ class StreamHub {
   /// {"snapshot": [topics]}. Returns an error for the client, or "".
   std::string onClientMessage(StreamSubscriber& s, const std::string& text);
   int clients() const;
+  /// The answer to a client message that was wrong: {"error": "..."} (docs/api.md).
+  static std::string errorMessage(const std::string& error);
   std::uint64_t droppedFrames() const { return dropped_; }
   /// Called by the fleet for each mission event.
   void missionEvent(const db::MissionEvent& e, const db::Mission& m);

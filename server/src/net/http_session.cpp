@@ -1,0 +1,334 @@
+// The HTTP session of one connection (plain or TLS), on the connection's strand: read a request
+// with a deadline, answer it (static file, API inline, or API on the worker pool), write with a
+// deadline, repeat while keep-alive; hand a WebSocket upgrade to the WebSocket session.
+// Shaped after Boost.Beast's advanced server example (written anew, not copied).
+#include <boost/asio/dispatch.hpp>
+#include <boost/asio/post.hpp>
+#include <boost/asio/ssl.hpp>
+#include <boost/asio/steady_timer.hpp>
+#include <boost/beast/core.hpp>
+#include <boost/beast/http.hpp>
+#include <boost/beast/ssl.hpp>
+#include <boost/beast/websocket/rfc6455.hpp>
+
+#include <cctype>
+#include <fstream>
+#include <sstream>
+
+#include "agv/server/static_files.hpp"
+#include "sessions.hpp"
+
+namespace agv::server::net {
+
+namespace {
+
+bool isApiPath(std::string_view target) {
+  const std::string_view path = target.substr(0, target.find('?'));
+  return path.rfind("/api/", 0) == 0 || path == "/healthz" || path == "/readyz" || path == "/metrics";
+}
+
+bool isStreamPath(std::string_view target) { return target.substr(0, target.find('?')) == "/api/v1/stream"; }
+
+/// At most this many API requests wait for or run on the workers; more are answered 503 at once.
+constexpr int kMaxPendingJobs = 1024;
+
+template <class Stream>
+class HttpSession : public Session, public std::enable_shared_from_this<HttpSession<Stream>> {
+ public:
+  HttpSession(ServerState& state, Stream stream, std::unique_ptr<ConnectionSlot> slot)
+      : state_(state), stream_(std::move(stream)), slot_(std::move(slot)), timer_(stream_.get_executor()) {}
+  ~HttpSession() override { state_.untrack(this); }
+
+  void run() {
+    state_.track(this->shared_from_this());
+    asio::dispatch(stream_.get_executor(), [self = this->shared_from_this()] { self->begin(); });
+  }
+
+  void shutdown() override {
+    asio::post(stream_.get_executor(), [self = this->shared_from_this()] {
+      self->stopping_ = true;
+      // Waiting for a request: nothing is lost by closing now. Otherwise the answer in progress
+      // is written first, then the connection closes (stopping_).
+      if (self->reading_ && !self->got_bytes_ && !(self->parser_ && self->parser_->got_some())) self->cancelRead();
+    });
+  }
+
+ private:
+  void begin() {
+    beast::error_code ec;
+    beast::get_lowest_layer(stream_).socket().set_option(tcp::no_delay(true), ec);
+    if constexpr (std::is_same_v<Stream, TlsStream>) {
+      beast::get_lowest_layer(stream_).expires_after(state_.options.header_timeout);
+      stream_.async_handshake(asio::ssl::stream_base::server, [self = this->shared_from_this()](beast::error_code hec) {
+        if (hec) return;  // not TLS, or too slow: nothing to answer on
+        beast::get_lowest_layer(self->stream_).expires_never();
+        self->readHeader();
+      });
+    } else {
+      readHeader();
+    }
+  }
+
+  /// Arms the read deadline: on expiry the read is cancelled (not the socket closed), so that
+  /// a 408 can still be written.
+  void armTimer(std::chrono::milliseconds after) {
+    timed_out_ = false;
+    const unsigned gen = ++timer_gen_;
+    timer_.expires_after(after);
+    timer_.async_wait([self = this->shared_from_this(), gen](beast::error_code ec) {
+      // A expiry that raced with the read's completion belongs to a read that is over.
+      if (ec || gen != self->timer_gen_ || !self->reading_) return;
+      self->timed_out_ = true;
+      self->cancelRead();
+    });
+  }
+
+  /// The read is over (done or failed): its deadline no longer applies.
+  void disarm() {
+    reading_ = false;
+    ++timer_gen_;
+    timer_.cancel();
+  }
+
+  void cancelRead() { beast::get_lowest_layer(stream_).cancel(); }
+
+  /// After an answer on a keep-alive connection: wait up to the idle timeout for the first byte
+  /// of the next request (unless it is already buffered), then read its header.
+  void awaitNext() {
+    if (stopping_ || state_.stopping) return close();
+    if (buffer_.size() > 0) return readHeader();
+    reading_ = true;
+    got_bytes_ = false;
+    armTimer(state_.options.idle_timeout);
+    stream_.async_read_some(buffer_.prepare(4096), [self = this->shared_from_this()](beast::error_code ec, std::size_t n) {
+      self->disarm();
+      if (ec || n == 0) return self->close();  // idle too long, closed by the peer, or stopping
+      self->buffer_.commit(n);
+      self->readHeader();
+    });
+  }
+
+  void readHeader() {
+    if (state_.stopping && buffer_.size() == 0) return close();
+    parser_.emplace();
+    parser_->header_limit(static_cast<std::uint32_t>(state_.options.header_limit));
+    parser_->body_limit(state_.options.body_limit);
+    reading_ = true;
+    got_bytes_ = buffer_.size() > 0;
+    armTimer(state_.options.header_timeout);
+    http::async_read_header(stream_, buffer_, *parser_, [self = this->shared_from_this()](beast::error_code ec, std::size_t) {
+      self->onHeader(ec);
+    });
+  }
+
+  void onHeader(beast::error_code ec) {
+    got_bytes_ = got_bytes_ || parser_->got_some();
+    disarm();
+    if (ec) return readFailed(ec);
+    auto& req = parser_->get();
+    if (beast::websocket::is_upgrade(req) && isStreamPath(std::string_view(req.target().data(), req.target().size())) && state_.stream.open) return upgrade();
+    if (const auto n = parser_->content_length(); n && *n > state_.options.body_limit) {
+      // Refused before one byte of the body is read.
+      return respond(problemResponse(413, "Payload Too Large",
+                                     "the body (" + std::to_string(*n) + " bytes) is larger than the limit of " +
+                                         std::to_string(state_.options.body_limit) + " bytes"),
+                     true);
+    }
+    if (parser_->is_done()) return handle();
+    readBody();
+  }
+
+  /// The body in chunks, the deadline renewed with each: a slow but steady body is read, a
+  /// stalled one is answered 408.
+  void readBody() {
+    reading_ = true;
+    got_bytes_ = true;
+    armTimer(state_.options.header_timeout);
+    http::async_read_some(stream_, buffer_, *parser_, [self = this->shared_from_this()](beast::error_code ec, std::size_t) {
+      self->disarm();
+      if (ec) return self->readFailed(ec);
+      if (self->parser_->is_done()) return self->handle();
+      self->readBody();
+    });
+  }
+
+  void readFailed(beast::error_code ec) {
+    if (timed_out_) {
+      if (got_bytes_ || buffer_.size() > 0) {
+        return respond(problemResponse(408, "Request Timeout",
+                                       "the request did not arrive within " +
+                                           std::to_string(state_.options.header_timeout.count()) + " ms"),
+                       true);
+      }
+      return close();
+    }
+    if (ec == http::error::end_of_stream || ec == asio::error::eof || ec == asio::error::connection_reset ||
+        ec == asio::error::operation_aborted || ec == asio::ssl::error::stream_truncated) {
+      return close();
+    }
+    if (ec == http::error::header_limit) {
+      return respond(problemResponse(431, "Request Header Fields Too Large",
+                                     "the request header is larger than " + std::to_string(state_.options.header_limit) +
+                                         " bytes"),
+                     true);
+    }
+    if (ec == http::error::body_limit) {
+      return respond(problemResponse(413, "Payload Too Large",
+                                     "the body is larger than the limit of " + std::to_string(state_.options.body_limit) +
+                                         " bytes"),
+                     true);
+    }
+    respond(problemResponse(400, "Bad Request", "malformed HTTP request: " + ec.message()), true);
+  }
+
+  HttpRequest toRequest(const Request& req) const {
+    HttpRequest r;
+    r.method = std::string(req.method_string());
+    r.target = std::string(req.target());
+    for (const auto& f : req) {
+      std::string name(f.name_string());
+      for (auto& c : name) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+      r.headers[name] = std::string(f.value());
+    }
+    r.body = req.body();
+    beast::error_code ec;
+    const auto remote = beast::get_lowest_layer(stream_).socket().remote_endpoint(ec);
+    if (!ec) r.remote_address = remote.address().to_string();
+    return r;
+  }
+
+  void upgrade() {
+    Request req = parser_->release();
+    HttpRequest r = toRequest(req);
+    HttpResponse refusal;
+    std::shared_ptr<StreamSubscriber> sub;
+    try {
+      sub = state_.stream.open(r, refusal);
+    } catch (const std::exception& e) {
+      refusal = problemResponse(500, "Internal Server Error", e.what());
+    }
+    if (!sub) {
+      version_ = req.version();
+      return respond(std::move(refusal), true);
+    }
+    disarm();
+    startWebSocketSession(state_, std::move(stream_), std::move(req), std::move(sub), std::move(slot_));
+  }
+
+  void handle() {
+    const Request& req = parser_->get();
+    version_ = req.version();
+    keep_alive_ = req.keep_alive();
+    HttpRequest r = toRequest(req);
+    if (isApiPath(r.target)) {
+      if (state_.blocking && state_.blocking(r)) {
+        // Off the I/O threads: the database may take its time (a large map import) while
+        // /healthz and the stream go on.
+        if (state_.pending_jobs.fetch_add(1) >= kMaxPendingJobs) {
+          --state_.pending_jobs;
+          return respond(problemResponse(503, "Service Unavailable", "too many requests in progress; try again"), false);
+        }
+        asio::post(*state_.workers, [self = this->shared_from_this(), r = std::move(r)] {
+          HttpResponse out = self->callHandler(r);
+          --self->state_.pending_jobs;
+          asio::post(self->stream_.get_executor(),
+                     [self, out = std::move(out)]() mutable { self->respond(std::move(out), false); });
+        });
+        return;
+      }
+      return respond(callHandler(r), false);
+    }
+    if (r.method == "GET" || r.method == "HEAD") return respond(staticFile(r.target), false);
+    respond(problemResponse(405, "Method Not Allowed", "static files are read with GET"), false);
+  }
+
+  HttpResponse callHandler(const HttpRequest& r) const {
+    try {
+      return state_.handler(r);
+    } catch (const std::exception& e) {
+      return problemResponse(500, "Internal Server Error", e.what());
+    }
+  }
+
+  HttpResponse staticFile(const std::string& target) const {
+    // Only regular files inside the canonical web root, whatever the target says (see
+    // resolveStaticFile); anything else is 404 and never file content.
+    const auto file = resolveStaticFile(state_.canonical_root, target);
+    if (!file) return problemResponse(404, "Not Found", "no such file");
+    std::ifstream in(*file, std::ios::binary);
+    if (!in) return problemResponse(404, "Not Found", "no such file");
+    std::ostringstream s;
+    s << in.rdbuf();
+    HttpResponse r;
+    r.content_type = staticMimeType(*file);
+    r.body = s.str();
+    r.headers.emplace_back("Cache-Control", "no-cache");
+    r.headers.emplace_back("Content-Security-Policy", kContentSecurityPolicy);
+    return r;
+  }
+
+  void respond(HttpResponse out, bool close) {
+    close = close || !keep_alive_ || stopping_ || state_.stopping;
+    res_.emplace(static_cast<http::status>(out.status), version_);
+    auto& res = *res_;
+    res.set(http::field::server, "agvd");
+    res.set(http::field::content_type, out.content_type);
+    res.set("X-Content-Type-Options", "nosniff");
+    for (const auto& [k, v] : out.headers) res.set(k, v);
+    res.body() = std::move(out.body);
+    res.keep_alive(!close);
+    res.prepare_payload();
+    close_after_ = close;
+    // A write that does not finish in time closes the connection (tcp_stream's deadline).
+    beast::get_lowest_layer(stream_).expires_after(state_.options.write_timeout);
+    http::async_write(stream_, res, [self = this->shared_from_this()](beast::error_code ec, std::size_t) {
+      beast::get_lowest_layer(self->stream_).expires_never();
+      self->res_.reset();
+      if (ec || self->close_after_) return self->close();
+      self->parser_.reset();
+      self->keep_alive_ = true;
+      self->awaitNext();
+    });
+  }
+
+  void close() {
+    disarm();
+    beast::error_code ec;
+    if constexpr (std::is_same_v<Stream, TlsStream>) {
+      // No TLS close_notify round trip: the peer may be gone, and nothing waits for it.
+      beast::get_lowest_layer(stream_).socket().shutdown(tcp::socket::shutdown_both, ec);
+    } else {
+      stream_.socket().shutdown(tcp::socket::shutdown_send, ec);
+    }
+    beast::get_lowest_layer(stream_).close();
+  }
+
+  ServerState& state_;
+  Stream stream_;
+  std::unique_ptr<ConnectionSlot> slot_;
+  asio::steady_timer timer_;
+  beast::flat_buffer buffer_;
+  std::optional<http::request_parser<http::string_body>> parser_;
+  std::optional<http::response<http::string_body>> res_;
+  unsigned version_ = 11;
+  bool keep_alive_ = true;
+  bool close_after_ = false;
+  bool reading_ = false;
+  bool got_bytes_ = false;
+  bool timed_out_ = false;
+  bool stopping_ = false;
+  unsigned timer_gen_ = 0;
+};
+
+}  // namespace
+
+void startHttpSession(ServerState& state, tcp::socket socket, std::unique_ptr<ConnectionSlot> slot) {
+  if (state.tls) {
+    std::make_shared<HttpSession<TlsStream>>(state, TlsStream(beast::tcp_stream(std::move(socket)), *state.tls), std::move(slot))
+        ->run();
+  } else {
+    std::make_shared<HttpSession<PlainStream>>(state, PlainStream(std::move(socket)), std::move(slot))->run();
+  }
+}
+
+}  // namespace agv::server::net
