@@ -23,6 +23,8 @@ namespace {
 
 namespace websocket = beast::websocket;
 
+constexpr int kSendBuffer = 64 * 1024;  ///< SO_SNDBUF of a stream client's socket (Linux doubles it)
+
 template <class Stream>
 class WsSession : public Session, public std::enable_shared_from_this<WsSession<Stream>> {
  public:
@@ -39,6 +41,11 @@ class WsSession : public Session, public std::enable_shared_from_this<WsSession<
     state_.track(this->shared_from_this());
     // The websocket stream keeps its own deadlines: none on the TCP layer beneath it.
     beast::get_lowest_layer(ws_).expires_never();
+    // A small kernel send buffer: a client that falls behind backs up into the subscriber's
+    // queue (where superseded frames are dropped and the client is closed when still behind)
+    // within a second, instead of into megabytes of stale frames in the kernel.
+    beast::error_code ignored;
+    beast::get_lowest_layer(ws_).socket().set_option(asio::socket_base::send_buffer_size(kSendBuffer), ignored);
     websocket::stream_base::timeout t{};
     t.handshake_timeout = state_.options.header_timeout;
     t.idle_timeout = 2 * state_.options.ws_ping_interval;  // a ping at half of it; silence past it: closed
