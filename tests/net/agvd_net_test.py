@@ -49,6 +49,14 @@ def static_files(tmp):
         check("static files carry a Content-Security-Policy", "default-src 'self'" in h.get("content-security-policy", ""), str(h))
         s, h, b = request(agvd, "GET", "/js/app.js")
         check("a module is served as JavaScript", s == 200 and h.get("content-type", "").startswith("text/javascript"), f"{s} {h}")
+        # HEAD: the length GET would send, no body: the next response on the connection is intact.
+        c = agvd.connect()
+        c.sendall(b"HEAD / HTTP/1.1\r\nHost: x\r\n\r\nGET /js/app.js HTTP/1.1\r\nHost: x\r\n\r\n")
+        st1, h1, b1 = read_response(c, head_only=True)
+        st2, h2, b2 = read_response(c)
+        c.close()
+        check("HEAD: the length without the body", st1 == 200 and h1.get("content-length") == "34", f"{st1} {h1}")
+        check("HEAD then GET on one connection", st2 == 200 and b2 == b"export const ok = 1;", f"{st2} {b2[:40]}")
         s, h, _ = request(agvd, "GET", "/healthz")
         check("API answers say nosniff too", s == 200 and h.get("x-content-type-options") == "nosniff", f"{s} {h}")
 

@@ -76,10 +76,13 @@ class Agvd:
         return s
 
 
-def read_response(sock, limit=8 << 20):
+_leftover = {}  # id(socket) -> bytes read past the last response (pipelined answers)
+
+
+def read_response(sock, head_only=False):
     """(status, headers dict lowercase, body bytes) of one HTTP/1.1 response; status 0 when the
-    connection closed before a status line."""
-    data = b""
+    connection closed before a status line. head_only: the answer to HEAD (no body follows)."""
+    data = _leftover.pop(id(sock), b"")
     while b"\r\n\r\n" not in data:
         chunk = sock.recv(65536)
         if not chunk:
@@ -92,12 +95,14 @@ def read_response(sock, limit=8 << 20):
     for line in lines[1:]:
         k, _, v = line.partition(":")
         headers[k.strip().lower()] = v.strip()
-    n = int(headers.get("content-length", "0"))
-    while len(body) < n and len(body) < limit:
+    n = 0 if head_only else int(headers.get("content-length", "0"))
+    while len(body) < n:
         chunk = sock.recv(65536)
         if not chunk:
             break
         body += chunk
+    if len(body) > n:
+        _leftover[id(sock)] = body[n:]
     return status, headers, body[:n]
 
 

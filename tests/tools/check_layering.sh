@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Fails if a lower layer includes an upper one (shared/DESIGN.md: arrows point one way).
-# planner/ may use std and Eigen only; devices/ and db/ may not include the server or JSON.
+# planner/ may use std and Eigen only; devices/ and db/ may not include the server or JSON;
+# Beast and Asio live in server/src/net alone.
 set -euo pipefail
 root=${1:?usage: check_layering.sh REPO_ROOT}
 status=0
@@ -19,5 +20,11 @@ check devices/include 'agv/server|agv/db|agv/planner|nlohmann|sqlite|SQLiteCpp|b
 check devices/src 'agv/server|agv/db|agv/planner|nlohmann|sqlite|SQLiteCpp|boost/beast' "knows nothing of the server or the database"
 check devices/sim 'agv/server|agv/db|nlohmann|sqlite|SQLiteCpp|boost/beast' "the world knows nothing of the server"
 check db 'agv/server|agv/devices|agv/planner|boost/' "knows nothing of the rest"
+# Boost.Beast and Asio only in the network layer (server/src/net), nowhere else in the server.
+if hits=$(grep -rnE '#include *[<"]boost/(beast|asio)' "$root/server" --include='*.hpp' --include='*.cpp' | grep -v "^$root/server/src/net/"); then
+  echo "layering violation in server/ (Beast and Asio only in server/src/net):"
+  echo "$hits"
+  status=1
+fi
 ((status == 0)) && echo "layering: ok"
 exit $status

@@ -456,6 +456,13 @@ HttpResponse Api::dispatch(const HttpRequest& req, std::string& route) {
     if (p.size() == 1) {
       route = "GET /api/v1/vehicles";
       method("GET");
+      // The bytes the stream hub serialized this tick (at most 100 ms old), else fresh ones.
+      if (const auto items = ctx_.stream ? ctx_.stream->vehiclesItems() : nullptr) {
+        HttpResponse r;
+        r.body.reserve(items->size() + 10);
+        r.body.append("{\"items\":").append(*items).append("}");
+        return r;
+      }
       json items = json::array();
       for (auto* v : ctx_.fleet->vehicles()) items.push_back(vehicleJson(v->snapshot(), ctx_.fleet->missionOf(v->id()), false));
       return ok({{"items", items}});
@@ -1049,6 +1056,11 @@ void StreamHub::unsubscribe(const std::shared_ptr<StreamSubscriber>& s) {
   subscribers_.erase(std::remove(subscribers_.begin(), subscribers_.end(), s), subscribers_.end());
 }
 
+std::shared_ptr<const std::string> StreamHub::vehiclesItems() const {
+  std::lock_guard lock(mutex_);
+  return vehicles_items_;
+}
+
 std::string StreamHub::errorMessage(const std::string& error) {
   return json{{"error", error}}.dump(-1, ' ', false, json::error_handler_t::replace);
 }
@@ -1196,8 +1208,14 @@ void StreamHub::missionEvent(const db::MissionEvent& e, const db::Mission& m) {
 
 void StreamHub::tick(std::uint64_t n) {
   const auto& vehicles = fleet_.vehicles();
-  // Poses and states, 10 Hz; each frame has every vehicle, so a dropped one is superseded.
-  publish({false, textFrame("vehicles", "update", vehiclesJson(fleet_)), "vehicles", true});
+  // Poses and states, 10 Hz; each frame has every vehicle, so a dropped one is superseded. The
+  // vehicles are serialized once per tick: the same bytes serve the stream and GET /vehicles.
+  auto items = std::make_shared<const std::string>(vehiclesJson(fleet_).dump());
+  {
+    std::lock_guard lock(mutex_);
+    vehicles_items_ = items;
+  }
+  publish({false, "{\"topic\":\"vehicles\",\"type\":\"update\",\"data\":" + *items + "}", "vehicles", true});
   json paths = json::array();
   json alarms = json::array();
   for (std::size_t i = 0; i < vehicles.size(); ++i) {

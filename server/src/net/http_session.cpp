@@ -36,20 +36,33 @@ template <class Stream>
 class HttpSession : public Session, public std::enable_shared_from_this<HttpSession<Stream>> {
  public:
   HttpSession(ServerState& state, Stream stream, std::unique_ptr<ConnectionSlot> slot)
-      : state_(state), stream_(std::move(stream)), slot_(std::move(slot)), timer_(stream_.get_executor()) {}
+      : state_(state),
+        stream_(std::move(stream)),
+        executor_(stream_.get_executor()),
+        slot_(std::move(slot)),
+        timer_(executor_) {}
   ~HttpSession() override { state_.untrack(this); }
 
   void run() {
     state_.track(this->shared_from_this());
-    asio::dispatch(stream_.get_executor(), [self = this->shared_from_this()] { self->begin(); });
+    asio::dispatch(executor_, [self = this->shared_from_this()] { self->begin(); });
   }
 
   void shutdown() override {
-    asio::post(stream_.get_executor(), [self = this->shared_from_this()] {
+    asio::post(executor_, [self = this->shared_from_this()] {
+      if (self->upgraded_) return;
       self->stopping_ = true;
       // Waiting for a request: nothing is lost by closing now. Otherwise the answer in progress
       // is written first, then the connection closes (stopping_).
       if (self->reading_ && !self->got_bytes_ && !(self->parser_ && self->parser_->got_some())) self->cancelRead();
+    });
+  }
+
+  void abort() override {
+    asio::post(executor_, [self = this->shared_from_this()] {
+      if (self->upgraded_) return;
+      self->disarm();
+      beast::get_lowest_layer(self->stream_).close();
     });
   }
 
@@ -197,22 +210,33 @@ class HttpSession : public Session, public std::enable_shared_from_this<HttpSess
     return r;
   }
 
+  /// The upgrade's authentication and first snapshots use the database: on the workers, then
+  /// back on the strand to hand the connection over (or answer the refusal).
   void upgrade() {
-    Request req = parser_->release();
-    HttpRequest r = toRequest(req);
-    HttpResponse refusal;
-    std::shared_ptr<StreamSubscriber> sub;
-    try {
-      sub = state_.stream.open(r, refusal);
-    } catch (const std::exception& e) {
-      refusal = problemResponse(500, "Internal Server Error", e.what());
-    }
-    if (!sub) {
-      version_ = req.version();
-      return respond(std::move(refusal), true);
-    }
-    disarm();
-    startWebSocketSession(state_, std::move(stream_), std::move(req), std::move(sub), std::move(slot_));
+    if (state_.stopping) return respond(problemResponse(503, "Service Unavailable", "the server is stopping"), true);
+    auto req = std::make_shared<Request>(parser_->release());
+    version_ = req->version();
+    asio::post(*state_.workers, [self = this->shared_from_this(), req] {
+      auto r = std::make_shared<HttpRequest>(self->toRequest(*req));
+      auto refusal = std::make_shared<HttpResponse>();
+      std::shared_ptr<StreamSubscriber> sub;
+      try {
+        sub = self->state_.stream.open(*r, *refusal);
+      } catch (const std::exception& e) {
+        *refusal = problemResponse(500, "Internal Server Error", e.what());
+      }
+      asio::post(self->executor_, [self, req, refusal, sub]() mutable {
+        if (!sub) return self->respond(std::move(*refusal), true);
+        if (self->state_.stopping) {
+          if (self->state_.stream.close) self->state_.stream.close(sub);
+          return self->respond(problemResponse(503, "Service Unavailable", "the server is stopping"), true);
+        }
+        self->disarm();
+        self->upgraded_ = true;
+        self->state_.untrack(self.get());  // the WebSocket session is tracked from here on
+        startWebSocketSession(self->state_, std::move(self->stream_), std::move(*req), std::move(sub), std::move(self->slot_));
+      });
+    });
   }
 
   void handle() {
@@ -231,14 +255,15 @@ class HttpSession : public Session, public std::enable_shared_from_this<HttpSess
         asio::post(*state_.workers, [self = this->shared_from_this(), r = std::move(r)] {
           HttpResponse out = self->callHandler(r);
           --self->state_.pending_jobs;
-          asio::post(self->stream_.get_executor(),
+          asio::post(self->executor_,
                      [self, out = std::move(out)]() mutable { self->respond(std::move(out), false); });
         });
         return;
       }
       return respond(callHandler(r), false);
     }
-    if (r.method == "GET" || r.method == "HEAD") return respond(staticFile(r.target), false);
+    head_ = r.method == "HEAD";
+    if (r.method == "GET" || head_) return respond(staticFile(r.target), false);
     respond(problemResponse(405, "Method Not Allowed", "static files are read with GET"), false);
   }
 
@@ -275,9 +300,14 @@ class HttpSession : public Session, public std::enable_shared_from_this<HttpSess
     res.set(http::field::content_type, out.content_type);
     res.set("X-Content-Type-Options", "nosniff");
     for (const auto& [k, v] : out.headers) res.set(k, v);
-    res.body() = std::move(out.body);
     res.keep_alive(!close);
-    res.prepare_payload();
+    if (head_) {
+      res.content_length(out.body.size());  // what GET would send, without the bytes
+    } else {
+      res.body() = std::move(out.body);
+      res.prepare_payload();
+    }
+    head_ = false;
     close_after_ = close;
     // A write that does not finish in time closes the connection (tcp_stream's deadline).
     beast::get_lowest_layer(stream_).expires_after(state_.options.write_timeout);
@@ -291,20 +321,37 @@ class HttpSession : public Session, public std::enable_shared_from_this<HttpSess
     });
   }
 
+  /// Closes after the answer: the send side first, then what the client still sends is read
+  /// and dropped for a moment (up to 1 s, 1 MiB), so that an early answer (413, 408, 431) is
+  /// not lost to a reset for unread bytes.
   void close() {
     disarm();
     beast::error_code ec;
     if constexpr (std::is_same_v<Stream, TlsStream>) {
       // No TLS close_notify round trip: the peer may be gone, and nothing waits for it.
       beast::get_lowest_layer(stream_).socket().shutdown(tcp::socket::shutdown_both, ec);
+      beast::get_lowest_layer(stream_).close();
     } else {
       stream_.socket().shutdown(tcp::socket::shutdown_send, ec);
+      if (ec) return stream_.close();
+      stream_.expires_after(std::chrono::seconds(1));
+      drain(0);
     }
-    beast::get_lowest_layer(stream_).close();
+  }
+
+  void drain(std::size_t total) {
+    if constexpr (std::is_same_v<Stream, PlainStream>) {
+      buffer_.clear();
+      stream_.async_read_some(buffer_.prepare(16384), [self = this->shared_from_this(), total](beast::error_code ec, std::size_t n) {
+        if (ec || total + n > (1u << 20)) return self->stream_.close();
+        self->drain(total + n);
+      });
+    }
   }
 
   ServerState& state_;
   Stream stream_;
+  asio::any_io_executor executor_;  ///< the connection's strand (still there after the stream moved on)
   std::unique_ptr<ConnectionSlot> slot_;
   asio::steady_timer timer_;
   beast::flat_buffer buffer_;
@@ -317,6 +364,8 @@ class HttpSession : public Session, public std::enable_shared_from_this<HttpSess
   bool got_bytes_ = false;
   bool timed_out_ = false;
   bool stopping_ = false;
+  bool upgraded_ = false;
+  bool head_ = false;
   unsigned timer_gen_ = 0;
 };
 

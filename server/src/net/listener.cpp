@@ -10,6 +10,7 @@
 #include <boost/beast/http.hpp>
 #include <boost/beast/ssl.hpp>
 
+#include <array>
 #include <thread>
 #include <vector>
 
@@ -93,10 +94,12 @@ class Listener : public std::enable_shared_from_this<Listener> {
       return;
     }
     struct Refusal {
+      explicit Refusal(tcp::socket s) : stream(std::move(s)) {}
       beast::tcp_stream stream;
       http::response<http::string_body> res;
+      std::array<char, 4096> scratch{};
     };
-    auto r = std::make_shared<Refusal>(Refusal{beast::tcp_stream(std::move(socket)), {}});
+    auto r = std::make_shared<Refusal>(std::move(socket));
     const HttpResponse p = problemResponse(503, "Service Unavailable",
                                            "too many connections open (" + std::to_string(state_.options.max_connections) +
                                                "); try again later");
@@ -109,10 +112,21 @@ class Listener : public std::enable_shared_from_this<Listener> {
     r->res.keep_alive(false);
     r->res.prepare_payload();
     r->stream.expires_after(std::chrono::seconds(5));
-    http::async_write(r->stream, r->res, [r](beast::error_code, std::size_t) {
-      beast::error_code ignored;
-      r->stream.socket().shutdown(tcp::socket::shutdown_both, ignored);
-      r->stream.close();
+    http::async_write(r->stream, r->res, [r](beast::error_code ec, std::size_t) {
+      if (ec) return r->stream.close();
+      // The send side closed, the request (if any) read and dropped for a moment: the client
+      // reads the 503 instead of a reset for unread bytes.
+      r->stream.socket().shutdown(tcp::socket::shutdown_send, ec);
+      r->stream.expires_after(std::chrono::seconds(1));
+      drain(r);
+    });
+  }
+
+  template <class Refusal>
+  static void drain(std::shared_ptr<Refusal> r) {
+    r->stream.async_read_some(asio::buffer(r->scratch), [r](beast::error_code ec, std::size_t) {
+      if (ec) return r->stream.close();
+      drain(r);
     });
   }
 
@@ -173,7 +187,7 @@ int HttpServer::start() {
   const auto address = net::asio::ip::make_address(s.options.bind_address, ec);
   if (ec) throw std::runtime_error("--bind " + s.options.bind_address + ": not an IP address");
   const net::tcp::endpoint ep(address, static_cast<unsigned short>(s.options.port));
-  net::tcp::acceptor acceptor(s.io);
+  net::tcp::acceptor acceptor(net::asio::make_strand(s.io));  // accept and close never run at once
   acceptor.open(ep.protocol(), ec);
   if (!ec) acceptor.set_option(net::asio::socket_base::reuse_address(true), ec);
   if (!ec) acceptor.bind(ep, ec);
@@ -209,25 +223,35 @@ void HttpServer::stop(std::chrono::milliseconds grace) {
   auto& s = impl_->state;
   s.stopping = true;
   impl_->listener->close();
-  std::vector<std::shared_ptr<net::Session>> open;
-  {
+  const auto open = [&s] {
+    std::vector<std::shared_ptr<net::Session>> out;
     std::lock_guard lock(s.sessions_mutex);
     for (auto& [p, w] : s.sessions) {
-      if (auto sp = w.lock()) open.push_back(std::move(sp));
+      if (auto sp = w.lock()) out.push_back(std::move(sp));
     }
-  }
-  for (auto& session : open) session->shutdown();
-  open.clear();
-  // Requests in flight finish and are answered; WebSocket close handshakes complete.
+    return out;
+  };
+  const auto waitForConnections = [&s](std::chrono::steady_clock::time_point until) {
+    while (s.connections.load() > 0 && std::chrono::steady_clock::now() < until) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+  };
+  // Requests in flight finish and are answered; WebSocket close handshakes complete. A session
+  // that appears meanwhile (an upgrade completing) is asked too.
   const auto deadline = std::chrono::steady_clock::now() + grace;
-  while (s.connections.load() > 0 && std::chrono::steady_clock::now() < deadline) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(10));
-  }
-  s.workers->stop();
-  s.workers->join();
+  for (auto& session : open()) session->shutdown();
+  waitForConnections(std::min(deadline, std::chrono::steady_clock::now() + std::chrono::milliseconds(200)));
+  for (auto& session : open()) session->shutdown();
+  waitForConnections(deadline);
+  // Past the grace: every socket closed, and the sessions end while the io_context still runs.
+  for (auto& session : open()) session->abort();
+  waitForConnections(std::chrono::steady_clock::now() + std::chrono::seconds(1));
   s.io.stop();
   for (auto& t : impl_->threads) t.join();
   impl_->threads.clear();
+  s.workers->stop();
+  s.workers->join();
+  s.workers.reset();  // queued jobs (and the sessions they hold) go while the io_context exists
 }
 
 std::string raiseOpenFileLimit(std::size_t needed) {

@@ -38,7 +38,10 @@ using Request = http::request<http::string_body>;
 class Session {
  public:
   virtual ~Session() = default;
+  /// Stop: close now if idle (a WebSocket with 1001), else after what is in flight.
   virtual void shutdown() = 0;
+  /// The grace period is over: close the socket, whatever is in flight.
+  virtual void abort() = 0;
 };
 
 struct ServerState;
@@ -73,8 +76,10 @@ struct ServerState {
   void track(const std::shared_ptr<Session>& s);
   void untrack(Session* s);
 
-  std::unique_ptr<asio::thread_pool> workers;  ///< API handlers that touch the database
   asio::io_context io;
+  /// API handlers that touch the database. After `io`: its queued jobs hold sessions, which must
+  /// die while the io_context still exists.
+  std::unique_ptr<asio::thread_pool> workers;
 
   void log(const std::string& level, const std::string& message) const {
     if (options.log) options.log(level, message);

@@ -33,6 +33,7 @@ class WsSession : public Session, public std::enable_shared_from_this<WsSession<
 
   ~WsSession() override {
     state_.untrack(this);
+    sub_->onReady({});
     if (state_.stream.close) state_.stream.close(sub_);
   }
 
@@ -57,7 +58,7 @@ class WsSession : public Session, public std::enable_shared_from_this<WsSession<
     ws_.auto_fragment(false);
     auto self = this->shared_from_this();
     ws_.async_accept(req_, [self](beast::error_code ec) {
-      if (ec) return;
+      if (ec) return self->sub_->close();
       std::weak_ptr<WsSession> weak = self;
       self->sub_->onReady([weak] {
         if (auto s = weak.lock()) s->wake();
@@ -65,6 +66,9 @@ class WsSession : public Session, public std::enable_shared_from_this<WsSession<
       self->accepted_ = true;
       self->read();
       self->watch();
+      if (self->state_.stopping) {
+        return self->closeWith(websocket::close_reason(websocket::close_code::going_away, "server stopping"));
+      }
       self->flush();
     });
   }
@@ -73,6 +77,10 @@ class WsSession : public Session, public std::enable_shared_from_this<WsSession<
     asio::post(ws_.get_executor(), [self = this->shared_from_this()] {
       self->closeWith(websocket::close_reason(websocket::close_code::going_away, "server stopping"));
     });
+  }
+
+  void abort() override {
+    asio::post(ws_.get_executor(), [self = this->shared_from_this()] { self->fail(); });
   }
 
  private:
@@ -94,20 +102,38 @@ class WsSession : public Session, public std::enable_shared_from_this<WsSession<
         return;
       }
       if (self->ws_.got_text() && self->state_.stream.message) {
-        std::string error;
-        try {
-          error = self->state_.stream.message(*self->sub_, beast::buffers_to_string(self->in_.data()));
-        } catch (const std::exception& e) {
-          error = e.what();
-        }
-        if (!error.empty()) {
-          self->replies_.push_back(StreamHub::errorMessage(error));
-          self->flush();
-        }
+        // A subscription answers with snapshots, and the missions snapshot reads the database:
+        // on the workers. The next message is read once this one is handled, in order.
+        auto text = std::make_shared<std::string>(beast::buffers_to_string(self->in_.data()));
+        self->in_.consume(self->in_.size());
+        asio::post(*self->state_.workers, [self, text] {
+          std::string error;
+          try {
+            error = self->state_.stream.message(*self->sub_, *text);
+          } catch (const std::exception& e) {
+            error = e.what();
+          }
+          asio::post(self->ws_.get_executor(), [self, error = std::move(error)]() mutable {
+            if (!error.empty()) {
+              self->replies_.push_back(StreamHub::errorMessage(error));
+              self->flush();
+            }
+            self->read();
+          });
+        });
+        return;
       }
       self->in_.consume(self->in_.size());
       self->read();
     });
+  }
+
+  /// The connection is over (a write failed, the grace of a stop ran out): socket closed.
+  void fail() {
+    done_ = true;
+    sub_->close();
+    beast::error_code ignored;
+    beast::get_lowest_layer(ws_).socket().close(ignored);
   }
 
   void flush() {
@@ -131,10 +157,7 @@ class WsSession : public Session, public std::enable_shared_from_this<WsSession<
     ws_.async_write(asio::buffer(current_.data), [self = this->shared_from_this()](beast::error_code ec, std::size_t) {
       self->writing_ = false;
       self->current_.data.clear();
-      if (ec) {
-        self->done_ = true;
-        return;
-      }
+      if (ec) return self->fail();
       self->flush();
     });
   }
@@ -163,11 +186,7 @@ class WsSession : public Session, public std::enable_shared_from_this<WsSession<
     watchdog_.async_wait([self = this->shared_from_this()](beast::error_code ec) {
       if (ec || self->done_) return;
       if (self->writing_ && std::chrono::steady_clock::now() - self->write_started_ > self->state_.options.write_timeout) {
-        self->done_ = true;
-        self->sub_->close();
-        beast::error_code ignored;
-        beast::get_lowest_layer(self->ws_).socket().close(ignored);
-        return;
+        return self->fail();
       }
       self->watch();
     });

@@ -78,6 +78,9 @@ class StreamHub {
   /// {"snapshot": [topics]}. Returns an error for the client, or "".
   std::string onClientMessage(StreamSubscriber& s, const std::string& text);
   int clients() const;
+  /// The vehicles as the last tick serialized them (a JSON array), shared with GET
+  /// /api/v1/vehicles; null before the first tick.
+  std::shared_ptr<const std::string> vehiclesItems() const;
   /// The answer to a client message that was wrong: {"error": "..."} (docs/api.md).
   static std::string errorMessage(const std::string& error);
   std::uint64_t droppedFrames() const { return dropped_; }
@@ -99,6 +102,7 @@ class StreamHub {
   std::vector<std::shared_ptr<StreamSubscriber>> subscribers_;
   planner::OccupancyGrid grid_;  ///< the fleet's cost grid: the known map plus what was sensed
   std::vector<std::string> last_paths_, last_states_;
+  std::shared_ptr<const std::string> vehicles_items_;
   std::atomic<std::uint64_t> dropped_{0};
   std::thread thread_;
   std::atomic<bool> stopping_{false};

@@ -1,0 +1,142 @@
+#!/usr/bin/env bash
+# agvd's network layer against nginx serving the same bytes, side by side in one run on this
+# machine: wrk (-t2 -c64, 10 s each) for GET /healthz, GET /api/v1/vehicles with a key,
+# GET /api/v1/missions?limit=20 and POST /api/v1/missions (each with its own Idempotency-Key):
+# requests/s, p50/p99 latency, ratio to nginx. Then 10,000 idle keep-alive connections held
+# (agvd's threads, RSS, /healthz latency meanwhile) and 1000 WebSocket clients on `vehicles`
+# for 20 s (rates, seq gaps). The last line is one JSON object with every figure.
+# Usage: scripts/bench-http.sh [--seconds N] [--idle N] [--ws N]   (needs a Release build in build/;
+# installs wrk and nginx-light from Debian when missing)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+seconds=10 idle=10000 ws=1000
+while (($#)); do
+  case "$1" in
+    --seconds) seconds=$2; shift 2 ;;
+    --idle) idle=$2; shift 2 ;;
+    --ws) ws=$2; shift 2 ;;
+    -h|--help) sed -n '2,9p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    *) echo "bench-http.sh: unknown argument '$1'" >&2; exit 2 ;;
+  esac
+done
+agvd=build/bin/agvd
+[[ -x $agvd ]] || { echo "build first: cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release && cmake --build build" >&2; exit 2; }
+missing=()
+command -v wrk >/dev/null || missing+=(wrk)
+[[ -x /usr/sbin/nginx ]] || missing+=(nginx-light)
+if ((${#missing[@]})); then
+  echo "bench-http: installing ${missing[*]}"
+  SUDO=""; [[ $(id -u) -ne 0 ]] && SUDO=sudo
+  $SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+fi
+ulimit -n "$(ulimit -Hn)"
+
+tmp=$(mktemp -d /tmp/agvd-bench-http.XXXXXX)
+pids=()
+cleanup() {
+  for p in "${pids[@]}"; do kill "$p" 2>/dev/null || true; done
+  [[ -f $tmp/nginx.pid ]] && kill "$(cat "$tmp/nginx.pid")" 2>/dev/null || true
+  wait 2>/dev/null || true
+  rm -rf "$tmp"
+}
+trap cleanup EXIT
+free_port() { python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])'; }
+
+key=agv_bench_$(od -An -N8 -tx1 /dev/urandom | tr -d ' \n')
+port=$(free_port)
+# The cap a little above the idle connections, so that /healthz is still answered beside them.
+AGV_ADMIN_KEY=$key "$agvd" --sim --port "$port" --data-dir "$tmp/data" --max-connections $((idle + 64)) \
+  >"$tmp/agvd.out" 2>"$tmp/agvd.err" &
+pids+=($!)
+agvd_pid=$!
+for _ in $(seq 100); do grep -q serving "$tmp/agvd.out" 2>/dev/null && break; sleep 0.1; done
+grep -q serving "$tmp/agvd.out" || { cat "$tmp/agvd.err" >&2; exit 1; }
+base=http://127.0.0.1:$port
+auth="Authorization: Bearer $key"
+for s in A-west A-east B-west B-east; do  # a few missions, so that the list has something to page
+  curl -sf -H "$auth" -d "{\"station\":\"$s\"}" "$base/api/v1/missions" >/dev/null
+done
+sleep 1
+
+# nginx serving the same bytes from files, on its own loopback port with its own config.
+www=$tmp/www; mkdir -p "$www/api/v1"
+curl -sf "$base/healthz" >"$www/healthz"
+curl -sf -H "$auth" "$base/api/v1/vehicles" >"$www/api/v1/vehicles"
+curl -sf -H "$auth" "$base/api/v1/missions?limit=20" >"$www/api/v1/missions"
+nport=$(free_port)
+cat >"$tmp/nginx.conf" <<CONF
+worker_processes $(nproc);
+pid $tmp/nginx.pid;
+error_log $tmp/nginx.err warn;
+events { worker_connections 4096; }
+http {
+  access_log off;
+  keepalive_requests 1000000;
+  client_body_temp_path $tmp/nginx-body;
+  default_type application/json;
+  server { listen 127.0.0.1:$nport; root $www; location / { try_files \$uri =404; } }
+}
+CONF
+/usr/sbin/nginx -c "$tmp/nginx.conf" -p "$tmp"
+nbase=http://127.0.0.1:$nport
+sleep 0.5
+
+cat >"$tmp/post.lua" <<'LUA'
+local threads = 0
+function setup(thread) threads = threads + 1; thread:set("tid", threads) end
+function init(args) n = 0; stations = {"A-west", "A-east", "B-west", "B-east"}; token = os.getenv("KEY") end
+function request()
+  n = n + 1
+  local body = '{"station":"' .. stations[n % 4 + 1] .. '"}'
+  return wrk.format("POST", "/api/v1/missions", {["Authorization"] = "Bearer " .. token,
+    ["Content-Type"] = "application/json", ["Idempotency-Key"] = "bench-" .. tid .. "-" .. n}, body)
+end
+LUA
+
+# run NAME URL [wrk args...]: prints a line, sets rps/p50/p99 of NAME
+declare -A RPS P50 P99 NON2XX
+ms() { awk '{v=$1; if (v ~ /us$/) {sub(/us/,"",v); v/=1000} else if (v ~ /ms$/) {sub(/ms/,"",v)} else if (v ~ /s$/) {sub(/s/,"",v); v*=1000}; printf "%.3f", v}'; }
+run() {
+  local name=$1 url=$2; shift 2
+  local out; out=$(KEY=$key wrk -t2 -c64 -d"${seconds}s" --latency "$@" "$url")
+  RPS[$name]=$(awk '/^Requests\/sec/ {print $2}' <<<"$out")
+  P50[$name]=$(awk '$1 == "50%" {print $2}' <<<"$out" | ms)
+  P99[$name]=$(awk '$1 == "99%" {print $2}' <<<"$out" | ms)
+  NON2XX[$name]=$(awk '/Non-2xx/ {print $5}' <<<"$out"); NON2XX[$name]=${NON2XX[$name]:-0}
+  printf '%-22s %10s req/s   p50 %8s ms   p99 %8s ms   non-2xx %s\n' "$name" "${RPS[$name]}" "${P50[$name]}" "${P99[$name]}" "${NON2XX[$name]}"
+}
+ratio() { awk -v a="$1" -v b="$2" 'BEGIN { printf "%.2f", (b > 0 ? a / b : 0) }'; }
+
+echo "== wrk -t2 -c64 -d${seconds}s: agvd and nginx (same bytes), one after the other"
+run nginx_healthz "$nbase/healthz"
+run agvd_healthz "$base/healthz"
+run nginx_vehicles "$nbase/api/v1/vehicles"
+run agvd_vehicles "$base/api/v1/vehicles" -H "$auth"
+run nginx_missions "$nbase/api/v1/missions"
+run agvd_missions "$base/api/v1/missions?limit=20" -H "$auth"
+echo "ratios to nginx: healthz $(ratio "${RPS[agvd_healthz]}" "${RPS[nginx_healthz]}")x," \
+     "vehicles $(ratio "${RPS[agvd_vehicles]}" "${RPS[nginx_vehicles]}")x," \
+     "missions?limit=20 $(ratio "${RPS[agvd_missions]}" "${RPS[nginx_missions]}")x"
+
+echo "== $idle idle keep-alive connections held"
+idle_json=$(python3 scripts/bench_http_clients.py idle 127.0.0.1 "$port" "$idle" "$agvd_pid")
+echo "$idle_json"
+echo "== $ws WebSocket clients on vehicles for 20 s"
+ws_json=$(python3 scripts/bench_http_clients.py ws 127.0.0.1 "$port" "$ws" 20 "$key")
+echo "$ws_json"
+
+# Last: every POST queues a mission, and thousands of them keep the fleet busy afterwards.
+echo "== POST /api/v1/missions (wrk Lua: a new Idempotency-Key per request)"
+run agvd_post_missions "$base/api/v1/missions" -s "$tmp/post.lua"
+
+python3 - "$idle_json" "$ws_json" <<PY
+import json, sys
+out = {"wrk": "-t2 -c64 -d${seconds}s"}
+for name, rps, p50, p99 in [$(for n in nginx_healthz agvd_healthz nginx_vehicles agvd_vehicles nginx_missions agvd_missions agvd_post_missions; do printf '("%s", %s, %s, %s),' "$n" "${RPS[$n]:-0}" "${P50[$n]:-0}" "${P99[$n]:-0}"; done)]:
+    out[name] = {"rps": rps, "p50_ms": p50, "p99_ms": p99}
+for k in ("healthz", "vehicles", "missions"):
+    out[f"ratio_{k}"] = round(out[f"agvd_{k}"]["rps"] / out[f"nginx_{k}"]["rps"], 3) if out[f"nginx_{k}"]["rps"] else 0
+out.update(json.loads(sys.argv[1]))
+out.update(json.loads(sys.argv[2]))
+print(json.dumps(out))
+PY
