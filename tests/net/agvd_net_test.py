@@ -82,7 +82,7 @@ def static_files(tmp):
         s, h, b = request(agvd, "GET", None, raw_target=b"/index.html\x00")
         check("a NUL in the target gives no file", s in (0, 400, 404), f"{s}")
     finally:
-        agvd.stop()
+        stopped(agvd)
 
     # The data directory inside the web root is refused at start (it would be served).
     inside = os.path.join(web, "data")
@@ -91,6 +91,12 @@ def static_files(tmp):
         check("a data directory inside the web root is refused", False, "agvd started")
     except RuntimeError as e:
         check("a data directory inside the web root is refused", "inside the web root" in str(e), str(e)[-300:])
+
+
+def stopped(agvd):
+    """SIGTERM: agvd exits 0 (under the sanitizers: no leak, no error at exit)."""
+    code = agvd.stop()
+    check("agvd exits 0 on SIGTERM", code == 0, f"exit {code}: {''.join(agvd.errors[-20:])}")
 
 
 def threads_of(agvd):
@@ -223,7 +229,7 @@ def deadlines_and_limits(tmp):
         ok = wait_for(lambda: request(agvd, "GET", "/healthz")[0] == 200, 5)
         check("connections closed: served again", ok)
     finally:
-        agvd.stop()
+        stopped(agvd)
 
 
 def websockets(tmp):
@@ -303,7 +309,7 @@ def websockets(tmp):
         s, h, b = request(agvd, "GET", "/healthz")
         check("/healthz needs no key and is still answered", s == 200)
     finally:
-        agvd.stop()
+        stopped(agvd)
 
 
 def tls(tmp):
@@ -331,7 +337,7 @@ def tls(tmp):
         check("plain HTTP on the TLS port gets no answer", closed and status == 0, f"{closed} {status}")
         plain.close()
     finally:
-        agvd.stop()
+        stopped(agvd)
 
 
 def graceful_stop(tmp):
@@ -389,7 +395,7 @@ def graceful_stop(tmp):
         missing = [i for i in acked if request(agvd, "GET", f"/api/v1/missions/{i}", key=KEY)[0] != 200]
         check("no acknowledged mission lost over the stop", not missing, f"missing {missing} of {len(acked)}")
     finally:
-        agvd.stop()
+        stopped(agvd)
 
 
 def main():
