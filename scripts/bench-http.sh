@@ -32,6 +32,7 @@ fi
 ulimit -n "$(ulimit -Hn)"
 
 tmp=$(mktemp -d /tmp/agvd-bench-http.XXXXXX)
+chmod 755 "$tmp"  # nginx workers (not root) read the files below
 pids=()
 cleanup() {
   for p in "${pids[@]}"; do kill "$p" 2>/dev/null || true; done
@@ -80,6 +81,9 @@ CONF
 /usr/sbin/nginx -c "$tmp/nginx.conf" -p "$tmp"
 nbase=http://127.0.0.1:$nport
 sleep 0.5
+for f in healthz api/v1/vehicles api/v1/missions; do
+  cmp -s <(curl -sf "$nbase/$f") "$www/$f" || { echo "bench-http: nginx does not serve $f" >&2; exit 1; }
+done
 
 cat >"$tmp/post.lua" <<'LUA'
 local threads = 0

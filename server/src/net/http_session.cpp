@@ -39,8 +39,7 @@ class HttpSession : public Session, public std::enable_shared_from_this<HttpSess
       : state_(state),
         stream_(std::move(stream)),
         executor_(stream_.get_executor()),
-        slot_(std::move(slot)),
-        timer_(executor_) {}
+        slot_(std::move(slot)) {}
   ~HttpSession() override { state_.untrack(this); }
 
   void run() {
@@ -82,25 +81,30 @@ class HttpSession : public Session, public std::enable_shared_from_this<HttpSess
     }
   }
 
-  /// Arms the read deadline: on expiry the read is cancelled (not the socket closed), so that
-  /// a 408 can still be written.
+  /// The read's deadline: past it, the sweep has the read cancelled (not the socket closed),
+  /// so that a 408 can still be written.
   void armTimer(std::chrono::milliseconds after) {
     timed_out_ = false;
-    const unsigned gen = ++timer_gen_;
-    timer_.expires_after(after);
-    timer_.async_wait([self = this->shared_from_this(), gen](beast::error_code ec) {
-      // A expiry that raced with the read's completion belongs to a read that is over.
-      if (ec || gen != self->timer_gen_ || !self->reading_) return;
-      self->timed_out_ = true;
-      self->cancelRead();
-    });
+    setDeadline(after);
   }
 
   /// The read is over (done or failed): its deadline no longer applies.
   void disarm() {
     reading_ = false;
-    ++timer_gen_;
-    timer_.cancel();
+    clearDeadline();
+  }
+
+  void expire() override {
+    asio::post(executor_, [self = this->shared_from_this()] {
+      if (self->upgraded_ || !self->pastDeadline(Clock::now())) return;  // a deadline renewed meanwhile
+      self->clearDeadline();
+      if (self->reading_) {
+        self->timed_out_ = true;
+        self->cancelRead();
+      } else {
+        beast::get_lowest_layer(self->stream_).close();  // a write that did not finish, or a lingering close
+      }
+    });
   }
 
   void cancelRead() { beast::get_lowest_layer(stream_).cancel(); }
@@ -126,8 +130,16 @@ class HttpSession : public Session, public std::enable_shared_from_this<HttpSess
     parser_.emplace();
     parser_->header_limit(static_cast<std::uint32_t>(state_.options.header_limit));
     parser_->body_limit(state_.options.body_limit);
-    reading_ = true;
     got_bytes_ = buffer_.size() > 0;
+    if (buffer_.size() > 0) {
+      // Usually the whole request came with the first read: parsed here, without another
+      // asynchronous round through the strand.
+      beast::error_code ec;
+      buffer_.consume(parser_->put(buffer_.data(), ec));
+      if (ec && ec != http::error::need_more) return readFailed(ec);
+      if (parser_->is_header_done()) return onHeaderParsed();
+    }
+    reading_ = true;
     armTimer(state_.options.header_timeout);
     http::async_read_header(stream_, buffer_, *parser_, [self = this->shared_from_this()](beast::error_code ec, std::size_t) {
       self->onHeader(ec);
@@ -138,8 +150,15 @@ class HttpSession : public Session, public std::enable_shared_from_this<HttpSess
     got_bytes_ = got_bytes_ || parser_->got_some();
     disarm();
     if (ec) return readFailed(ec);
+    onHeaderParsed();
+  }
+
+  void onHeaderParsed() {
     auto& req = parser_->get();
-    if (beast::websocket::is_upgrade(req) && isStreamPath(std::string_view(req.target().data(), req.target().size())) && state_.stream.open) return upgrade();
+    if (beast::websocket::is_upgrade(req) && isStreamPath(std::string_view(req.target().data(), req.target().size())) &&
+        state_.stream.open) {
+      return upgrade();
+    }
     if (const auto n = parser_->content_length(); n && *n > state_.options.body_limit) {
       // Refused before one byte of the body is read.
       return respond(problemResponse(413, "Payload Too Large",
@@ -148,6 +167,13 @@ class HttpSession : public Session, public std::enable_shared_from_this<HttpSess
                      true);
     }
     if (parser_->is_done()) return handle();
+    parser_->eager(true);
+    if (buffer_.size() > 0) {
+      beast::error_code ec;
+      buffer_.consume(parser_->put(buffer_.data(), ec));
+      if (ec && ec != http::error::need_more) return readFailed(ec);
+      if (parser_->is_done()) return handle();
+    }
     readBody();
   }
 
@@ -194,7 +220,7 @@ class HttpSession : public Session, public std::enable_shared_from_this<HttpSess
     respond(problemResponse(400, "Bad Request", "malformed HTTP request: " + ec.message()), true);
   }
 
-  HttpRequest toRequest(const Request& req) const {
+  HttpRequest toRequest(const Request& req) {
     HttpRequest r;
     r.method = std::string(req.method_string());
     r.target = std::string(req.target());
@@ -204,9 +230,12 @@ class HttpSession : public Session, public std::enable_shared_from_this<HttpSess
       r.headers[name] = std::string(f.value());
     }
     r.body = req.body();
-    beast::error_code ec;
-    const auto remote = beast::get_lowest_layer(stream_).socket().remote_endpoint(ec);
-    if (!ec) r.remote_address = remote.address().to_string();
+    if (remote_.empty()) {  // once per connection
+      beast::error_code ec;
+      const auto remote = beast::get_lowest_layer(stream_).socket().remote_endpoint(ec);
+      remote_ = ec ? "unknown" : remote.address().to_string();
+    }
+    r.remote_address = remote_;
     return r;
   }
 
@@ -216,8 +245,8 @@ class HttpSession : public Session, public std::enable_shared_from_this<HttpSess
     if (state_.stopping) return respond(problemResponse(503, "Service Unavailable", "the server is stopping"), true);
     auto req = std::make_shared<Request>(parser_->release());
     version_ = req->version();
-    asio::post(*state_.workers, [self = this->shared_from_this(), req] {
-      auto r = std::make_shared<HttpRequest>(self->toRequest(*req));
+    auto r = std::make_shared<HttpRequest>(toRequest(*req));
+    asio::post(*state_.workers, [self = this->shared_from_this(), req, r] {
       auto refusal = std::make_shared<HttpResponse>();
       std::shared_ptr<StreamSubscriber> sub;
       try {
@@ -309,10 +338,10 @@ class HttpSession : public Session, public std::enable_shared_from_this<HttpSess
     }
     head_ = false;
     close_after_ = close;
-    // A write that does not finish in time closes the connection (tcp_stream's deadline).
-    beast::get_lowest_layer(stream_).expires_after(state_.options.write_timeout);
+    // A write that does not finish in time closes the connection.
+    setDeadline(state_.options.write_timeout);
     http::async_write(stream_, res, [self = this->shared_from_this()](beast::error_code ec, std::size_t) {
-      beast::get_lowest_layer(self->stream_).expires_never();
+      self->clearDeadline();
       self->res_.reset();
       if (ec || self->close_after_) return self->close();
       self->parser_.reset();
@@ -334,7 +363,7 @@ class HttpSession : public Session, public std::enable_shared_from_this<HttpSess
     } else {
       stream_.socket().shutdown(tcp::socket::shutdown_send, ec);
       if (ec) return stream_.close();
-      stream_.expires_after(std::chrono::seconds(1));
+      setDeadline(std::chrono::seconds(1));
       drain(0);
     }
   }
@@ -353,9 +382,9 @@ class HttpSession : public Session, public std::enable_shared_from_this<HttpSess
   Stream stream_;
   asio::any_io_executor executor_;  ///< the connection's strand (still there after the stream moved on)
   std::unique_ptr<ConnectionSlot> slot_;
-  asio::steady_timer timer_;
   beast::flat_buffer buffer_;
   std::optional<http::request_parser<http::string_body>> parser_;
+  std::string remote_;  ///< the peer's address
   std::optional<http::response<http::string_body>> res_;
   unsigned version_ = 11;
   bool keep_alive_ = true;
@@ -366,7 +395,6 @@ class HttpSession : public Session, public std::enable_shared_from_this<HttpSess
   bool stopping_ = false;
   bool upgraded_ = false;
   bool head_ = false;
-  unsigned timer_gen_ = 0;
 };
 
 }  // namespace

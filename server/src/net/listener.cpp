@@ -34,6 +34,25 @@ void ServerState::untrack(Session* s) {
   sessions.erase(s);
 }
 
+void ServerState::sweep() {
+  sweeper->expires_after(kSweep);
+  sweeper->async_wait([this](beast::error_code ec) {
+    if (ec) return;
+    const auto now = Session::Clock::now();
+    std::vector<std::shared_ptr<Session>> late;
+    {
+      std::lock_guard lock(sessions_mutex);
+      for (auto& [p, w] : sessions) {
+        if (p->pastDeadline(now)) {
+          if (auto s = w.lock()) late.push_back(std::move(s));
+        }
+      }
+    }
+    for (auto& s : late) s->expire();
+    sweep();
+  });
+}
+
 HttpResponse problemResponse(int status, const std::string& title, const std::string& detail) {
   return problemJson(status, title, detail);
 }
@@ -200,6 +219,8 @@ int HttpServer::start() {
   s.workers = std::make_unique<net::asio::thread_pool>(static_cast<std::size_t>(std::max(1, s.options.workers)));
   impl_->listener = std::make_shared<net::Listener>(s, std::move(acceptor));
   impl_->listener->run();
+  s.sweeper.emplace(net::asio::make_strand(s.io));
+  s.sweep();
   impl_->stopped = false;
   for (int i = 0; i < std::max(1, s.options.threads); ++i) {
     impl_->threads.emplace_back([&s] {
@@ -246,6 +267,7 @@ void HttpServer::stop(std::chrono::milliseconds grace) {
   // Past the grace: every socket closed, and the sessions end while the io_context still runs.
   for (auto& session : open()) session->abort();
   waitForConnections(std::chrono::steady_clock::now() + std::chrono::seconds(1));
+  net::asio::post(s.sweeper->get_executor(), [&s] { s.sweeper->cancel(); });
   s.io.stop();
   for (auto& t : impl_->threads) t.join();
   impl_->threads.clear();

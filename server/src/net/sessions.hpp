@@ -16,6 +16,7 @@
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/asio/ssl/context.hpp>
+#include <boost/asio/steady_timer.hpp>
 #include <boost/asio/thread_pool.hpp>
 #include <boost/beast/core/tcp_stream.hpp>
 #include <boost/beast/http/message.hpp>
@@ -37,7 +38,21 @@ using Request = http::request<http::string_body>;
 /// What every session can be asked on stop: close now if idle, else after what is in flight.
 class Session {
  public:
+  using Clock = std::chrono::steady_clock;
   virtual ~Session() = default;
+  /// The deadline passed (seen by the server's sweep): time the read out, or close the socket.
+  /// Called from the sweep's thread: posts to the session's strand.
+  virtual void expire() = 0;
+  /// When the session's current read or write must be done (Clock ticks; max: none). Set by the
+  /// session on its strand, read by the sweep: a store per request instead of a timer per request.
+  std::atomic<Clock::rep> deadline{Clock::time_point::max().time_since_epoch().count()};
+  void setDeadline(std::chrono::milliseconds after) {
+    deadline.store((Clock::now() + after).time_since_epoch().count(), std::memory_order_relaxed);
+  }
+  void clearDeadline() { deadline.store(Clock::time_point::max().time_since_epoch().count(), std::memory_order_relaxed); }
+  bool pastDeadline(Clock::time_point now) const {
+    return deadline.load(std::memory_order_relaxed) <= now.time_since_epoch().count();
+  }
   /// Stop: close now if idle (a WebSocket with 1001), else after what is in flight.
   virtual void shutdown() = 0;
   /// The grace period is over: close the socket, whatever is in flight.
@@ -75,8 +90,12 @@ struct ServerState {
   std::unordered_map<Session*, std::weak_ptr<Session>> sessions;
   void track(const std::shared_ptr<Session>& s);
   void untrack(Session* s);
+  /// Every `kSweep` the sessions past their deadline are told (so deadlines hold to ~kSweep).
+  static constexpr std::chrono::milliseconds kSweep{100};
+  void sweep();
 
   asio::io_context io;
+  std::optional<asio::steady_timer> sweeper;
   /// API handlers that touch the database. After `io`: its queued jobs hold sessions, which must
   /// die while the io_context still exists.
   std::unique_ptr<asio::thread_pool> workers;

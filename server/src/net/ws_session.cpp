@@ -29,7 +29,7 @@ template <class Stream>
 class WsSession : public Session, public std::enable_shared_from_this<WsSession<Stream>> {
  public:
   WsSession(ServerState& state, Stream stream, std::shared_ptr<StreamSubscriber> sub, std::unique_ptr<ConnectionSlot> slot)
-      : state_(state), ws_(std::move(stream)), sub_(std::move(sub)), slot_(std::move(slot)), watchdog_(ws_.get_executor()) {}
+      : state_(state), ws_(std::move(stream)), sub_(std::move(sub)), slot_(std::move(slot)) {}
 
   ~WsSession() override {
     state_.untrack(this);
@@ -65,7 +65,6 @@ class WsSession : public Session, public std::enable_shared_from_this<WsSession<
       });
       self->accepted_ = true;
       self->read();
-      self->watch();
       if (self->state_.stopping) {
         return self->closeWith(websocket::close_reason(websocket::close_code::going_away, "server stopping"));
       }
@@ -152,10 +151,11 @@ class WsSession : public Session, public std::enable_shared_from_this<WsSession<
       return;
     }
     writing_ = true;
-    write_started_ = std::chrono::steady_clock::now();
+    setDeadline(state_.options.write_timeout);
     ws_.binary(current_.binary);
     ws_.async_write(asio::buffer(current_.data), [self = this->shared_from_this()](beast::error_code ec, std::size_t) {
       self->writing_ = false;
+      self->clearDeadline();
       self->current_.data.clear();
       if (ec) return self->fail();
       self->flush();
@@ -180,15 +180,11 @@ class WsSession : public Session, public std::enable_shared_from_this<WsSession<
   }
 
   /// A write that makes no progress for the write timeout (a client that stopped reading and
-  /// whose frames are all supersedable never fills its queue): the connection is closed.
-  void watch() {
-    watchdog_.expires_after(std::chrono::milliseconds(250));
-    watchdog_.async_wait([self = this->shared_from_this()](beast::error_code ec) {
-      if (ec || self->done_) return;
-      if (self->writing_ && std::chrono::steady_clock::now() - self->write_started_ > self->state_.options.write_timeout) {
-        return self->fail();
-      }
-      self->watch();
+  /// whose frames are all supersedable never fills its queue): the server's sweep sees the
+  /// deadline pass, and the connection is closed.
+  void expire() override {
+    asio::post(ws_.get_executor(), [self = this->shared_from_this()] {
+      if (self->writing_ && self->pastDeadline(Clock::now())) self->fail();
     });
   }
 
@@ -196,13 +192,11 @@ class WsSession : public Session, public std::enable_shared_from_this<WsSession<
   websocket::stream<Stream> ws_;
   std::shared_ptr<StreamSubscriber> sub_;
   std::unique_ptr<ConnectionSlot> slot_;
-  asio::steady_timer watchdog_;
   Request req_;
   beast::flat_buffer in_;
   std::deque<std::string> replies_;  ///< answers to the client's own messages (errors)
   StreamFrame current_;              ///< the frame being written
   std::atomic<bool> wake_posted_{false};
-  std::chrono::steady_clock::time_point write_started_{};
   websocket::close_reason reason_;
   bool accepted_ = false;
   bool writing_ = false;
