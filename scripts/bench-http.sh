@@ -5,17 +5,19 @@
 # requests/s, p50/p99 latency, ratio to nginx. Then 10,000 idle keep-alive connections held
 # (agvd's threads, RSS, /healthz latency meanwhile) and 1000 WebSocket clients on `vehicles`
 # for 20 s (rates, seq gaps). The last line is one JSON object with every figure.
-# Usage: scripts/bench-http.sh [--seconds N] [--idle N] [--ws N]   (needs a Release build in build/;
-# installs wrk and nginx-light from Debian when missing)
+# Each wrk pair runs --rounds times (default 3), nginx and agvd interleaved; the medians count.
+# Usage: scripts/bench-http.sh [--seconds N] [--rounds N] [--idle N] [--ws N]   (needs a Release
+# build in build/; installs wrk and nginx-light from Debian when missing)
 set -euo pipefail
 cd "$(dirname "$0")/.."
-seconds=10 idle=10000 ws=1000
+seconds=10 idle=10000 ws=1000 rounds=3
 while (($#)); do
   case "$1" in
     --seconds) seconds=$2; shift 2 ;;
     --idle) idle=$2; shift 2 ;;
     --ws) ws=$2; shift 2 ;;
-    -h|--help) sed -n '2,9p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    --rounds) rounds=$2; shift 2 ;;
+    -h|--help) sed -n '2,10p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "bench-http.sh: unknown argument '$1'" >&2; exit 2 ;;
   esac
 done
@@ -72,10 +74,14 @@ error_log $tmp/nginx.err warn;
 events { worker_connections 4096; }
 http {
   access_log off;
+  sendfile on;
+  tcp_nopush on;
+  tcp_nodelay on;
+  open_file_cache max=64 inactive=60s;
   keepalive_requests 1000000;
   client_body_temp_path $tmp/nginx-body;
   default_type application/json;
-  server { listen 127.0.0.1:$nport; root $www; location / { try_files \$uri =404; } }
+  server { listen 127.0.0.1:$nport; root $www; location / { } }
 }
 CONF
 /usr/sbin/nginx -c "$tmp/nginx.conf" -p "$tmp"
@@ -97,30 +103,38 @@ function request()
 end
 LUA
 
-# run NAME URL [wrk args...]: prints a line, sets rps/p50/p99 of NAME
-declare -A RPS P50 P99 NON2XX
+# run NAME URL [wrk args...]: one wrk run, printed; its figures appended to NAME's lists
+declare -A RPS P50 P99
 ms() { awk '{v=$1; if (v ~ /us$/) {sub(/us/,"",v); v/=1000} else if (v ~ /ms$/) {sub(/ms/,"",v)} else if (v ~ /s$/) {sub(/s/,"",v); v*=1000}; printf "%.3f", v}'; }
 run() {
   local name=$1 url=$2; shift 2
   local out; out=$(KEY=$key wrk -t2 -c64 -d"${seconds}s" --latency "$@" "$url")
-  RPS[$name]=$(awk '/^Requests\/sec/ {print $2}' <<<"$out")
-  P50[$name]=$(awk '$1 == "50%" {print $2}' <<<"$out" | ms)
-  P99[$name]=$(awk '$1 == "99%" {print $2}' <<<"$out" | ms)
-  NON2XX[$name]=$(awk '/Non-2xx/ {print $5}' <<<"$out"); NON2XX[$name]=${NON2XX[$name]:-0}
-  printf '%-22s %10s req/s   p50 %8s ms   p99 %8s ms   non-2xx %s\n' "$name" "${RPS[$name]}" "${P50[$name]}" "${P99[$name]}" "${NON2XX[$name]}"
+  local rps p50 p99 non2xx
+  rps=$(awk '/^Requests\/sec/ {print $2}' <<<"$out")
+  p50=$(awk '$1 == "50%" {print $2}' <<<"$out" | ms)
+  p99=$(awk '$1 == "99%" {print $2}' <<<"$out" | ms)
+  non2xx=$(awk '/Non-2xx/ {print $5}' <<<"$out")
+  RPS[$name]+="$rps "; P50[$name]+="$p50 "; P99[$name]+="$p99 "
+  printf '%-22s %10s req/s   p50 %8s ms   p99 %8s ms   non-2xx %s\n' "$name" "$rps" "$p50" "$p99" "${non2xx:-0}"
+  [[ -z $non2xx ]] || { echo "bench-http: $name answered errors" >&2; exit 1; }
 }
+median() { tr ' ' '\n' <<<"$1" | grep . | sort -g | awk '{v[NR]=$1} END {print (NR % 2 ? v[(NR+1)/2] : (v[NR/2] + v[NR/2+1]) / 2)}'; }
 ratio() { awk -v a="$1" -v b="$2" 'BEGIN { printf "%.2f", (b > 0 ? a / b : 0) }'; }
 
-echo "== wrk -t2 -c64 -d${seconds}s: agvd and nginx (same bytes), one after the other"
-run nginx_healthz "$nbase/healthz"
-run agvd_healthz "$base/healthz"
-run nginx_vehicles "$nbase/api/v1/vehicles"
-run agvd_vehicles "$base/api/v1/vehicles" -H "$auth"
-run nginx_missions "$nbase/api/v1/missions"
-run agvd_missions "$base/api/v1/missions?limit=20" -H "$auth"
-echo "ratios to nginx: healthz $(ratio "${RPS[agvd_healthz]}" "${RPS[nginx_healthz]}")x," \
-     "vehicles $(ratio "${RPS[agvd_vehicles]}" "${RPS[nginx_vehicles]}")x," \
-     "missions?limit=20 $(ratio "${RPS[agvd_missions]}" "${RPS[nginx_missions]}")x"
+echo "== wrk -t2 -c64 -d${seconds}s, $rounds rounds: nginx and agvd (same bytes) interleaved"
+for r in $(seq "$rounds"); do
+  run nginx_healthz "$nbase/healthz"
+  run agvd_healthz "$base/healthz"
+  run nginx_vehicles "$nbase/api/v1/vehicles"
+  run agvd_vehicles "$base/api/v1/vehicles" -H "$auth"
+  run nginx_missions "$nbase/api/v1/missions"
+  run agvd_missions "$base/api/v1/missions?limit=20" -H "$auth"
+done
+declare -A M
+for n in nginx_healthz agvd_healthz nginx_vehicles agvd_vehicles nginx_missions agvd_missions; do M[$n]=$(median "${RPS[$n]}"); done
+echo "medians: healthz agvd ${M[agvd_healthz]} / nginx ${M[nginx_healthz]} = $(ratio "${M[agvd_healthz]}" "${M[nginx_healthz]}")x," \
+     "vehicles ${M[agvd_vehicles]} / ${M[nginx_vehicles]} = $(ratio "${M[agvd_vehicles]}" "${M[nginx_vehicles]}")x," \
+     "missions?limit=20 ${M[agvd_missions]} / ${M[nginx_missions]} = $(ratio "${M[agvd_missions]}" "${M[nginx_missions]}")x"
 
 echo "== $idle idle keep-alive connections held"
 idle_json=$(python3 scripts/bench_http_clients.py idle 127.0.0.1 "$port" "$idle" "$agvd_pid")
@@ -134,12 +148,13 @@ echo "== POST /api/v1/missions (wrk Lua: a new Idempotency-Key per request)"
 run agvd_post_missions "$base/api/v1/missions" -s "$tmp/post.lua"
 
 python3 - "$idle_json" "$ws_json" <<PY
-import json, sys
-out = {"wrk": "-t2 -c64 -d${seconds}s"}
-for name, rps, p50, p99 in [$(for n in nginx_healthz agvd_healthz nginx_vehicles agvd_vehicles nginx_missions agvd_missions agvd_post_missions; do printf '("%s", %s, %s, %s),' "$n" "${RPS[$n]:-0}" "${P50[$n]:-0}" "${P99[$n]:-0}"; done)]:
-    out[name] = {"rps": rps, "p50_ms": p50, "p99_ms": p99}
+import json, sys, statistics
+out = {"wrk": "-t2 -c64 -d${seconds}s", "rounds": $rounds}
+figures = {$(for n in nginx_healthz agvd_healthz nginx_vehicles agvd_vehicles nginx_missions agvd_missions agvd_post_missions; do printf '"%s": ([%s], [%s], [%s]),' "$n" "$(tr ' ' ',' <<<"${RPS[$n]}")" "$(tr ' ' ',' <<<"${P50[$n]}")" "$(tr ' ' ',' <<<"${P99[$n]}")"; done)}
+for name, (rps, p50, p99) in figures.items():
+    out[name] = {"rps": statistics.median(rps), "p50_ms": statistics.median(p50), "p99_ms": statistics.median(p99)}
 for k in ("healthz", "vehicles", "missions"):
-    out[f"ratio_{k}"] = round(out[f"agvd_{k}"]["rps"] / out[f"nginx_{k}"]["rps"], 3) if out[f"nginx_{k}"]["rps"] else 0
+    out[f"ratio_{k}"] = round(out[f"agvd_{k}"]["rps"] / out[f"nginx_{k}"]["rps"], 3)
 out.update(json.loads(sys.argv[1]))
 out.update(json.loads(sys.argv[2]))
 print(json.dumps(out))

@@ -92,11 +92,13 @@ async def ws_client(host, port, key, seconds, out, start_evt):
     if b" 101 " not in head.split(b"\r\n")[0]:
         out.append(None)
         return
-    await start_evt.wait()
     updates, gaps, last = 0, 0, None
-    t_end = time.time() + seconds
+    t_end = None
     try:
-        while time.time() < t_end:
+        while t_end is None or time.time() < t_end:
+            if t_end is None and start_evt.is_set():  # frames before the common start are not counted
+                t_end = time.time() + seconds
+                updates, gaps = 0, 0
             h = await asyncio.wait_for(r.readexactly(2), timeout=5)
             n = h[1] & 0x7F
             if n == 126:
