@@ -70,6 +70,7 @@ target_link_libraries(db_tests PRIVATE agv_db Catch2::Catch2WithMain agv_warning
 catch_discover_tests(db_tests TEST_PREFIX "db: " PROPERTIES TIMEOUT 300)
 
 add_executable(server_tests
+  server/auth_test.cpp
   server/static_files_test.cpp
   server/stream_test.cpp
 )

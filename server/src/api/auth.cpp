@@ -30,27 +30,15 @@ std::string hex(const unsigned char* p, std::size_t n) {
   return out;
 }
 
-std::string sha256Raw(const std::string& text) {
+}  // namespace
+
+std::string sha256Hex(const std::string& text) {
   std::array<unsigned char, EVP_MAX_MD_SIZE> md{};
   unsigned int len = 0;
   if (EVP_Digest(text.data(), text.size(), md.data(), &len, EVP_sha256(), nullptr) != 1) {
     throw std::runtime_error("SHA-256 failed");
   }
-  return std::string(reinterpret_cast<const char*>(md.data()), len);
-}
-
-int hexDigit(char c) {
-  if (c >= '0' && c <= '9') return c - '0';
-  if (c >= 'a' && c <= 'f') return c - 'a' + 10;
-  if (c >= 'A' && c <= 'F') return c - 'A' + 10;
-  return -1;
-}
-
-}  // namespace
-
-std::string sha256Hex(const std::string& text) {
-  const std::string raw = sha256Raw(text);
-  return hex(reinterpret_cast<const unsigned char*>(raw.data()), raw.size());
+  return hex(md.data(), len);
 }
 
 std::string newApiKey() {
@@ -60,17 +48,13 @@ std::string newApiKey() {
 }
 
 void KeyRing::add(std::int64_t id, const std::string& name, const std::string& role, const std::string& hash_hex) {
-  if (hash_hex.size() != 64) throw std::invalid_argument("a key hash is 64 hex digits");
-  std::string raw(32, '\0');
-  for (std::size_t i = 0; i < 32; ++i) {
-    const int hi = hexDigit(hash_hex[2 * i]), lo = hexDigit(hash_hex[2 * i + 1]);
-    if (hi < 0 || lo < 0) throw std::invalid_argument("a key hash is 64 hex digits");
-    raw[i] = static_cast<char>(hi * 16 + lo);
+  if (hash_hex.size() != 64 || hash_hex.find_first_not_of("0123456789abcdef") != std::string::npos) {
+    throw std::invalid_argument("a key hash is 64 lowercase hex digits");
   }
   std::unique_lock lock(mutex_);
   entries_.erase(std::remove_if(entries_.begin(), entries_.end(), [&](const Entry& e) { return e.holder.id == id; }),
                  entries_.end());
-  entries_.push_back({{id, name, role}, std::move(raw)});
+  entries_.push_back({{id, name, role}, hash_hex});
 }
 
 void KeyRing::remove(std::int64_t id) {
@@ -80,7 +64,7 @@ void KeyRing::remove(std::int64_t id) {
 }
 
 std::optional<KeyRing::Holder> KeyRing::find(const std::string& secret) const {
-  const std::string h = sha256Raw(secret);
+  const std::string h = sha256Hex(secret);
   std::shared_lock lock(mutex_);
   const Entry* match = nullptr;
   for (const auto& e : entries_) {
@@ -114,7 +98,12 @@ void AuthThrottle::failed(const std::string& address, Clock::time_point now) {
         ++it;
       }
     }
-    if (peers_.size() >= max_addresses_) peers_.erase(peers_.begin());
+    if (peers_.size() >= max_addresses_) {
+      // Still full (a flood of fresh addresses): one that is not refused goes; a refused one
+      // only when nothing else is left.
+      auto victim = std::find_if(peers_.begin(), peers_.end(), [&](const auto& p) { return p.second.refused_until <= now; });
+      peers_.erase(victim != peers_.end() ? victim : peers_.begin());
+    }
   }
   Peer& p = peers_[address];
   if (now - p.window >= std::chrono::seconds(1)) {

@@ -40,7 +40,7 @@ class KeyRing {
  private:
   struct Entry {
     Holder holder;
-    std::string hash;  ///< raw 32 bytes
+    std::string hash;  ///< SHA-256 of the secret, 64 lowercase hex digits
   };
   mutable std::shared_mutex mutex_;
   std::vector<Entry> entries_;
