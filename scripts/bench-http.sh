@@ -47,8 +47,8 @@ free_port() { python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",
 
 key=agv_bench_$(od -An -N8 -tx1 /dev/urandom | tr -d ' \n')
 port=$(free_port)
-# The cap a little above the idle connections, so that /healthz is still answered beside them.
-AGV_ADMIN_KEY=$key "$agvd" --sim --port "$port" --data-dir "$tmp/data" --max-connections $((idle + 64)) \
+# The cap a little above the idle (or WebSocket) connections, so that /healthz is still answered beside them.
+AGV_ADMIN_KEY=$key "$agvd" --sim --port "$port" --data-dir "$tmp/data" --max-connections $(( (idle > ws ? idle : ws) + 64 )) \
   >"$tmp/agvd.out" 2>"$tmp/agvd.err" &
 pids+=($!)
 agvd_pid=$!

@@ -1025,13 +1025,19 @@ void StreamHub::start() {
   stopping_ = false;
   thread_ = std::thread([this] {
     std::uint64_t n = 0;
+    // A fixed rate (10 Hz), whatever a tick costs: with a thousand clients a tick takes
+    // milliseconds, and sleeping 100 ms after it would give them 9 Hz.
+    auto next = std::chrono::steady_clock::now();
     while (!stopping_) {
       try {
         tick(n++);
       } catch (const std::exception&) {
         // a database hiccup: the next tick tries again
       }
-      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      next += std::chrono::milliseconds(100);
+      const auto now = std::chrono::steady_clock::now();
+      if (next < now) next = now;  // late (a stalled machine): no burst of ticks to catch up
+      std::this_thread::sleep_until(next);
     }
   });
 }
