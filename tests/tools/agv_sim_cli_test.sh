@@ -28,7 +28,9 @@ for name in paper warehouse; do
 done
 check "paper: the hidden box and the person were sensed" "grep -c 'url(#s)' $tmp/paper/map.svg | grep -qv '^0$'"
 check "warehouse: every vehicle reported" "[[ \$(key $tmp/warehouse/summary.json \"['vehicles'].__len__()\") -ge 2 ]]"
-check "progress on stderr" "grep -q 'agv-sim: t=' '$tmp/paper.err' || [[ \$(key $tmp/paper/summary.json \"['wallTimeS']\" | cut -d. -f1) -lt 2 ]]"
+# Progress is printed once more than 2 s of wall time have passed at a step: a run that ends
+# within a step of 2 s may print none (seen on a loaded CI machine at 2.0x s).
+check "progress on stderr" "grep -q 'agv-sim: t=' '$tmp/paper.err' || [[ \$(key $tmp/paper/summary.json \"['wallTimeS']\" | cut -d. -f1) -lt 3 ]]"
 
 # The same seed twice: the same run, to the last digit (timings aside).
 for i in 1 2; do
