@@ -19,6 +19,7 @@ BUILD_PACKAGES=(
 # What the tests need on top.
 TEST_PACKAGES=(
   python3 python3-yaml                                   # API and compose-topology tests, scripts/agv-wms.py
+  openssl                                                # the network test makes its TLS certificate
   clang libclang-rt-14-dev                               # libFuzzer targets of the wire decoders
   nodejs chromium                                        # browser UI tests (node's test runner, playwright-core)
   docker-compose                                         # `docker-compose config` checks docker/compose.yaml (no engine needed)

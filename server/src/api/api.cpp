@@ -1125,12 +1125,20 @@ std::string textFrame(const std::string& topic, const std::string& type, const j
   return "{" + s.substr(std::string("{\"seq\":0,").size());
 }
 
+/// The vehicles frame around an already serialized array (as textFrame would write it).
+std::string vehiclesFrame(const char* type, const std::string& items) {
+  return std::string("{\"topic\":\"vehicles\",\"type\":\"") + type + "\",\"data\":" + items + "}";
+}
+
 }  // namespace
 
 void StreamHub::sendSnapshot(StreamSubscriber& s, const std::string& topic) {
   std::uint64_t dropped = 0;
   if (topic == "vehicles") {
-    s.push({false, textFrame("vehicles", "snapshot", vehiclesJson(fleet_)), "vehicles", false}, dropped);
+    // The tick's bytes when there are some (a thousand clients subscribing cost no serializing).
+    const auto items = vehiclesItems();
+    s.push({false, items ? vehiclesFrame("snapshot", *items) : textFrame("vehicles", "snapshot", vehiclesJson(fleet_)), "vehicles", false},
+           dropped);
   } else if (topic == "paths") {
     json paths = json::array();
     for (auto* v : fleet_.vehicles()) {
@@ -1221,7 +1229,7 @@ void StreamHub::tick(std::uint64_t n) {
     std::lock_guard lock(mutex_);
     vehicles_items_ = items;
   }
-  publish({false, "{\"topic\":\"vehicles\",\"type\":\"update\",\"data\":" + *items + "}", "vehicles", true});
+  publish({false, vehiclesFrame("update", *items), "vehicles", true});
   json paths = json::array();
   json alarms = json::array();
   for (std::size_t i = 0; i < vehicles.size(); ++i) {

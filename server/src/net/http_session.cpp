@@ -60,7 +60,7 @@ class HttpSession : public Session, public std::enable_shared_from_this<HttpSess
   void abort() override {
     asio::post(executor_, [self = this->shared_from_this()] {
       if (self->upgraded_) return;
-      self->disarm();
+      self->endRead();
       beast::get_lowest_layer(self->stream_).close();
     });
   }
@@ -81,15 +81,16 @@ class HttpSession : public Session, public std::enable_shared_from_this<HttpSess
     }
   }
 
-  /// The read's deadline: past it, the sweep has the read cancelled (not the socket closed),
-  /// so that a 408 can still be written.
-  void armTimer(std::chrono::milliseconds after) {
+  /// A read begins with its deadline: past it, the sweep has the read cancelled (not the socket
+  /// closed), so that a 408 can still be written.
+  void startRead(std::chrono::milliseconds after) {
+    reading_ = true;
     timed_out_ = false;
     setDeadline(after);
   }
 
   /// The read is over (done or failed): its deadline no longer applies.
-  void disarm() {
+  void endRead() {
     reading_ = false;
     clearDeadline();
   }
@@ -114,11 +115,10 @@ class HttpSession : public Session, public std::enable_shared_from_this<HttpSess
   void awaitNext() {
     if (stopping_ || state_.stopping) return close();
     if (buffer_.size() > 0) return readHeader();
-    reading_ = true;
     got_bytes_ = false;
-    armTimer(state_.options.idle_timeout);
+    startRead(state_.options.idle_timeout);
     stream_.async_read_some(buffer_.prepare(4096), [self = this->shared_from_this()](beast::error_code ec, std::size_t n) {
-      self->disarm();
+      self->endRead();
       if (ec || n == 0) return self->close();  // idle too long, closed by the peer, or stopping
       self->buffer_.commit(n);
       self->readHeader();
@@ -131,24 +131,28 @@ class HttpSession : public Session, public std::enable_shared_from_this<HttpSess
     parser_->header_limit(static_cast<std::uint32_t>(state_.options.header_limit));
     parser_->body_limit(state_.options.body_limit);
     got_bytes_ = buffer_.size() > 0;
-    if (buffer_.size() > 0) {
-      // Usually the whole request came with the first read: parsed here, without another
-      // asynchronous round through the strand.
-      beast::error_code ec;
-      buffer_.consume(parser_->put(buffer_.data(), ec));
-      if (ec && ec != http::error::need_more) return readFailed(ec);
-      if (parser_->is_header_done()) return onHeaderParsed();
-    }
-    reading_ = true;
-    armTimer(state_.options.header_timeout);
+    // Usually the whole request came with the first read: parsed here, without another
+    // asynchronous round through the strand.
+    if (const auto ec = parseBuffered()) return readFailed(ec);
+    if (parser_->is_header_done()) return onHeaderParsed();
+    startRead(state_.options.header_timeout);
     http::async_read_header(stream_, buffer_, *parser_, [self = this->shared_from_this()](beast::error_code ec, std::size_t) {
       self->onHeader(ec);
     });
   }
 
+  /// Feeds what is buffered to the parser; an error other than "need more".
+  beast::error_code parseBuffered() {
+    beast::error_code ec;
+    if (buffer_.size() == 0) return ec;
+    buffer_.consume(parser_->put(buffer_.data(), ec));
+    if (ec == http::error::need_more) ec = {};
+    return ec;
+  }
+
   void onHeader(beast::error_code ec) {
     got_bytes_ = got_bytes_ || parser_->got_some();
-    disarm();
+    endRead();
     if (ec) return readFailed(ec);
     onHeaderParsed();
   }
@@ -161,30 +165,25 @@ class HttpSession : public Session, public std::enable_shared_from_this<HttpSess
     }
     if (const auto n = parser_->content_length(); n && *n > state_.options.body_limit) {
       // Refused before one byte of the body is read.
-      return respond(problemResponse(413, "Payload Too Large",
+      return respond(problemJson(413, "Payload Too Large",
                                      "the body (" + std::to_string(*n) + " bytes) is larger than the limit of " +
                                          std::to_string(state_.options.body_limit) + " bytes"),
                      true);
     }
     if (parser_->is_done()) return handle();
     parser_->eager(true);
-    if (buffer_.size() > 0) {
-      beast::error_code ec;
-      buffer_.consume(parser_->put(buffer_.data(), ec));
-      if (ec && ec != http::error::need_more) return readFailed(ec);
-      if (parser_->is_done()) return handle();
-    }
+    if (const auto ec = parseBuffered()) return readFailed(ec);
+    if (parser_->is_done()) return handle();
     readBody();
   }
 
   /// The body in chunks, the deadline renewed with each: a slow but steady body is read, a
   /// stalled one is answered 408.
   void readBody() {
-    reading_ = true;
     got_bytes_ = true;
-    armTimer(state_.options.header_timeout);
+    startRead(state_.options.header_timeout);
     http::async_read_some(stream_, buffer_, *parser_, [self = this->shared_from_this()](beast::error_code ec, std::size_t) {
-      self->disarm();
+      self->endRead();
       if (ec) return self->readFailed(ec);
       if (self->parser_->is_done()) return self->handle();
       self->readBody();
@@ -194,7 +193,7 @@ class HttpSession : public Session, public std::enable_shared_from_this<HttpSess
   void readFailed(beast::error_code ec) {
     if (timed_out_) {
       if (got_bytes_ || buffer_.size() > 0) {
-        return respond(problemResponse(408, "Request Timeout",
+        return respond(problemJson(408, "Request Timeout",
                                        "the request did not arrive within " +
                                            std::to_string(state_.options.header_timeout.count()) + " ms"),
                        true);
@@ -206,18 +205,18 @@ class HttpSession : public Session, public std::enable_shared_from_this<HttpSess
       return close();
     }
     if (ec == http::error::header_limit) {
-      return respond(problemResponse(431, "Request Header Fields Too Large",
+      return respond(problemJson(431, "Request Header Fields Too Large",
                                      "the request header is larger than " + std::to_string(state_.options.header_limit) +
                                          " bytes"),
                      true);
     }
     if (ec == http::error::body_limit) {
-      return respond(problemResponse(413, "Payload Too Large",
+      return respond(problemJson(413, "Payload Too Large",
                                      "the body is larger than the limit of " + std::to_string(state_.options.body_limit) +
                                          " bytes"),
                      true);
     }
-    respond(problemResponse(400, "Bad Request", "malformed HTTP request: " + ec.message()), true);
+    respond(problemJson(400, "Bad Request", "malformed HTTP request: " + ec.message()), true);
   }
 
   HttpRequest toRequest(const Request& req) {
@@ -242,7 +241,7 @@ class HttpSession : public Session, public std::enable_shared_from_this<HttpSess
   /// The upgrade's authentication and first snapshots use the database: on the workers, then
   /// back on the strand to hand the connection over (or answer the refusal).
   void upgrade() {
-    if (state_.stopping) return respond(problemResponse(503, "Service Unavailable", "the server is stopping"), true);
+    if (state_.stopping) return respond(problemJson(503, "Service Unavailable", "the server is stopping"), true);
     auto req = std::make_shared<Request>(parser_->release());
     version_ = req->version();
     auto r = std::make_shared<HttpRequest>(toRequest(*req));
@@ -252,15 +251,15 @@ class HttpSession : public Session, public std::enable_shared_from_this<HttpSess
       try {
         sub = self->state_.stream.open(*r, *refusal);
       } catch (const std::exception& e) {
-        *refusal = problemResponse(500, "Internal Server Error", e.what());
+        *refusal = problemJson(500, "Internal Server Error", e.what());
       }
       asio::post(self->executor_, [self, req, refusal, sub]() mutable {
         if (!sub) return self->respond(std::move(*refusal), true);
         if (self->state_.stopping) {
           if (self->state_.stream.close) self->state_.stream.close(sub);
-          return self->respond(problemResponse(503, "Service Unavailable", "the server is stopping"), true);
+          return self->respond(problemJson(503, "Service Unavailable", "the server is stopping"), true);
         }
-        self->disarm();
+        self->endRead();
         self->upgraded_ = true;
         self->state_.untrack(self.get());  // the WebSocket session is tracked from here on
         startWebSocketSession(self->state_, std::move(self->stream_), std::move(*req), std::move(sub), std::move(self->slot_));
@@ -279,7 +278,7 @@ class HttpSession : public Session, public std::enable_shared_from_this<HttpSess
         // /healthz and the stream go on.
         if (state_.pending_jobs.fetch_add(1) >= kMaxPendingJobs) {
           --state_.pending_jobs;
-          return respond(problemResponse(503, "Service Unavailable", "too many requests in progress; try again"), false);
+          return respond(problemJson(503, "Service Unavailable", "too many requests in progress; try again"), false);
         }
         asio::post(*state_.workers, [self = this->shared_from_this(), r = std::move(r)] {
           HttpResponse out = self->callHandler(r);
@@ -293,14 +292,14 @@ class HttpSession : public Session, public std::enable_shared_from_this<HttpSess
     }
     head_ = r.method == "HEAD";
     if (r.method == "GET" || head_) return respond(staticFile(r.target), false);
-    respond(problemResponse(405, "Method Not Allowed", "static files are read with GET"), false);
+    respond(problemJson(405, "Method Not Allowed", "static files are read with GET"), false);
   }
 
   HttpResponse callHandler(const HttpRequest& r) const {
     try {
       return state_.handler(r);
     } catch (const std::exception& e) {
-      return problemResponse(500, "Internal Server Error", e.what());
+      return problemJson(500, "Internal Server Error", e.what());
     }
   }
 
@@ -308,9 +307,9 @@ class HttpSession : public Session, public std::enable_shared_from_this<HttpSess
     // Only regular files inside the canonical web root, whatever the target says (see
     // resolveStaticFile); anything else is 404 and never file content.
     const auto file = resolveStaticFile(state_.canonical_root, target);
-    if (!file) return problemResponse(404, "Not Found", "no such file");
+    if (!file) return problemJson(404, "Not Found", "no such file");
     std::ifstream in(*file, std::ios::binary);
-    if (!in) return problemResponse(404, "Not Found", "no such file");
+    if (!in) return problemJson(404, "Not Found", "no such file");
     std::ostringstream s;
     s << in.rdbuf();
     HttpResponse r;
@@ -354,7 +353,7 @@ class HttpSession : public Session, public std::enable_shared_from_this<HttpSess
   /// and dropped for a moment (up to 1 s, 1 MiB), so that an early answer (413, 408, 431) is
   /// not lost to a reset for unread bytes.
   void close() {
-    disarm();
+    endRead();
     beast::error_code ec;
     if constexpr (std::is_same_v<Stream, TlsStream>) {
       // No TLS close_notify round trip: the peer may be gone, and nothing waits for it.

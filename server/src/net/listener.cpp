@@ -53,10 +53,6 @@ void ServerState::sweep() {
   });
 }
 
-HttpResponse problemResponse(int status, const std::string& title, const std::string& detail) {
-  return problemJson(status, title, detail);
-}
-
 namespace {
 
 /// Accepts connections for as long as the server runs. Past the connection cap a connection is
@@ -119,7 +115,7 @@ class Listener : public std::enable_shared_from_this<Listener> {
       std::array<char, 4096> scratch{};
     };
     auto r = std::make_shared<Refusal>(std::move(socket));
-    const HttpResponse p = problemResponse(503, "Service Unavailable",
+    const HttpResponse p = problemJson(503, "Service Unavailable",
                                            "too many connections open (" + std::to_string(state_.options.max_connections) +
                                                "); try again later");
     r->res.result(http::status::service_unavailable);

@@ -105,9 +105,6 @@ struct ServerState {
   }
 };
 
-/// A problem+json answer (RFC 9457) of the network layer itself.
-HttpResponse problemResponse(int status, const std::string& title, const std::string& detail);
-
 /// Starts the HTTP session of an accepted connection (plain or TLS, by the server's options).
 void startHttpSession(ServerState& state, tcp::socket socket, std::unique_ptr<ConnectionSlot> slot);
 
