@@ -4,6 +4,7 @@ agv_add_library(agv_server_core
   src/core/scenario_file.cpp
   src/core/sim_runner.cpp
   src/core/vehicle_agent.cpp
+  src/core/vehicle_io.cpp
 )
 find_package(nlohmann_json 3 REQUIRED)
 target_link_libraries(agv_server_core PUBLIC agv_planner agv_devices agv_sim PRIVATE nlohmann_json::nlohmann_json)

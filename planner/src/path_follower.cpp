@@ -300,7 +300,7 @@ DriveCommand PathFollower::update(const Pose2& pose, double dt, double obstacle_
                            options_.k_lateral * offset - options_.k_heading * std::sin(theta_err);
 
   // Speed profile: the limit, curves ahead, the stop at the goal, obstacles ahead.
-  double v = options_.max_speed_m_s;
+  double v = std::min(options_.max_speed_m_s, speed_limit_);
   for (std::size_t i = proj.segment + 1; i + 1 < path_.size() && along_[i] < proj.along_m + 1.5; ++i) {
     const Point2 a = path_[i - 1], b = path_[i], n = path_[i + 1];
     const double h1 = std::atan2(b.y - a.y, b.x - a.x), h2 = std::atan2(n.y - b.y, n.x - b.x);

@@ -218,6 +218,9 @@ int run(int argc, char** argv) {
   o.algorithm = algorithm;
   o.seed = seed;
   o.progress = [](double t, const std::string& status) { std::fprintf(stderr, "agv-sim: t=%.0f s %s\n", t, status.c_str()); };
+  o.log = [&sc](std::size_t vehicle, double t, const std::string& line) {
+    std::fprintf(stderr, "agv-sim: t=%.2f s %s: %s\n", t, sc.vehicles.at(vehicle).name.c_str(), line.c_str());
+  };
   const server::SimRunResult result = server::runScenario(sc, o);
 
   bool reached = true, stopped = true;

@@ -306,6 +306,7 @@ int run(const Args& args) {
     c.lms151.endpoint = uris[i].lms151;
     c.nav200.endpoint = uris[i].nav200;
     c.motor.endpoint = uris[i].motor;
+    c.log = [&log, name = config.site.vehicles[i].name](const std::string& line) { log.log("warning", name + ": " + line); };
     vehicles.push_back(std::make_unique<server::VehicleRuntime>(config.site.vehicles[i].name, c));
     raw.push_back(vehicles.back().get());
   }
@@ -347,24 +348,16 @@ int run(const Args& args) {
       std::size_t i = 0;
       while (i < config.site.vehicles.size() && config.site.vehicles[i].name != vid) ++i;
       if (i == config.site.vehicles.size()) return "no vehicle '" + vid + "'";
-      devices::emulators::Fault f{};
-      if (fault == "stall") {
-        f = devices::emulators::Fault::Stall;
-      } else if (fault == "disconnect") {
-        f = devices::emulators::Fault::CloseConnection;
-      } else {
-        return "unknown fault '" + fault + "' (stall, disconnect)";
-      }
+      const auto d = sim::parseDevice(device);
+      if (!d) return "unknown device '" + device + "' (lms151, nav200, motor)";
       const auto ms = std::chrono::milliseconds(static_cast<long>(seconds * 1000));
-      if (device == "lms151") {
-        world->lms151(i).injectFault(f, ms);
-      } else if (device == "nav200") {
-        world->nav200(i).injectFault(f, ms);
-      } else if (device == "motor") {
-        world->motor(i).injectFault(f, ms);
-      } else {
-        return "unknown device '" + device + "' (lms151, nav200, motor)";
+      if (fault == "overcurrent" && *d == sim::Device::Motor) {
+        world->overcurrent(i, ms);
+        return "";
       }
+      const auto f = devices::emulators::parseFault(fault);
+      if (!f) return "unknown fault '" + fault + "' (disconnect, stall, garbage, corrupt; overcurrent for the motor)";
+      world->inject(i, *d, *f, ms);
       return "";
     };
   }

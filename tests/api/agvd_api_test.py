@@ -460,21 +460,73 @@ def run(tmp):
     w.close()
     s, metrics, _ = call(base, "GET", "/metrics", key=vkey)
 
-    # --- a device link lost during a mission: the vehicle goes offline, the mission pauses, and
-    # resumes when the link is back
+    # --- device faults during a mission (the fault policy of docs/devices.md). A NAV200 stall of
+    # 3 s is bridged by odometry and then held: the mission is never paused, the vehicle's alarms
+    # name the device, and it completes.
+    def vehicle(vid="agv-2"):
+        return call(base, "GET", f"/api/v1/vehicles/{vid}", key=vkey)[1]
+
+    def mission(mid):
+        return call(base, "GET", f"/api/v1/missions/{mid}", key=vkey)[1]
+
     s, m3, _ = call(base, "POST", "/api/v1/missions", key=okey, body={"station": "B-west", "vehicleId": "agv-2"})
-    wait_for(lambda: call(base, "GET", f"/api/v1/missions/{m3['id']}", key=vkey)[1]["state"] == "active", 20)
+    wait_for(lambda: mission(m3["id"])["state"] == "active", 20)
     time.sleep(2)
     s, b, _ = call(base, "POST", "/api/v1/sim/faults", key=okey, body={"vehicleId": "agv-2", "device": "nav200", "fault": "stall", "seconds": 3})
-    check("a NAV200 stall injected", s == 202, str(b))
-    paused = wait_for(lambda: call(base, "GET", f"/api/v1/missions/{m3['id']}", key=vkey)[1]["state"] == "paused", 10, 0.1)
-    check("link lost: the mission pauses", bool(paused))
-    offline = call(base, "GET", "/api/v1/vehicles/agv-2", key=vkey)[1]
-    check("link lost: the vehicle is offline, the link named", offline["state"] == "offline" and offline["links"]["nav200"] != "up", str(offline["links"]))
-    done = wait_for(lambda: call(base, "GET", f"/api/v1/missions/{m3['id']}", key=vkey)[1]["state"] in ("completed", "failed"), 120)
-    s, b, _ = call(base, "GET", f"/api/v1/missions/{m3['id']}", key=vkey)
+    check("a NAV200 stall injected: 202, the seconds echoed", s == 202 and b.get("seconds") == 3, str(b))
+    alarms = set()
+    deadline = time.time() + 3.5
+    while time.time() < deadline:
+        alarms |= {(a["code"], a["device"]) for a in vehicle()["alarms"]}
+        time.sleep(0.05)
+    check("NAV200 stall: the vehicle's alarms name the positioning", ("deadReckoning", "nav200") in alarms or ("positionLost", "nav200") in alarms, str(alarms))
+    done = wait_for(lambda: mission(m3["id"])["state"] in ("completed", "failed"), 120)
+    b = mission(m3["id"])
+    states = [e["state"] for e in b["events"]]
+    check("NAV200 stall of 3 s: the mission completes and is never paused", b["state"] == "completed" and "paused" not in states, str(states))
+
+    # A NAV200 switched off for 8 s: refused connections for all of it, the vehicle offline after
+    # 5 s, the mission paused, then resumed once the unit is back, and completed.
+    s, m4, _ = call(base, "POST", "/api/v1/missions", key=okey, body={"station": "B-east", "vehicleId": "agv-2"})
+    wait_for(lambda: mission(m4["id"])["state"] == "active", 20)
+    time.sleep(1)
+    t0 = time.time()
+    s, b, _ = call(base, "POST", "/api/v1/sim/faults", key=okey, body={"vehicleId": "agv-2", "device": "nav200", "fault": "disconnect", "seconds": 8})
+    check("a NAV200 disconnect of 8 s injected", s == 202, str(b))
+    paused = wait_for(lambda: mission(m4["id"])["state"] == "paused", 12, 0.1)
+    check("switched off: the mission pauses once the vehicle is offline", bool(paused) and time.time() - t0 >= 4.5, f"{time.time() - t0:.1f} s")
+    offline = vehicle()
+    check("switched off: the vehicle is offline, the link named", offline["state"] == "offline" and offline["links"]["nav200"] != "up", str(offline["links"]))
+    back = wait_for(lambda: vehicle()["links"]["nav200"] == "up", 15, 0.1)
+    check("switched off for 8 s: the link is down for all of it, back within 1.5 s after", bool(back) and 8.0 <= time.time() - t0 <= 9.5,
+          f"{time.time() - t0:.1f} s")
+    done = wait_for(lambda: mission(m4["id"])["state"] in ("completed", "failed"), 120)
+    b = mission(m4["id"])
     reasons = [e["reason"] for e in b["events"]]
     check("link back: the mission resumes and completes", b["state"] == "completed" and any("back; resuming" in r for r in reasons), str(reasons))
+
+    # A motor over-current whose cause lasts 3 s: the vehicle in error with the fault's name,
+    # resetError refused (409, why) while the board reports it, accepted after; and the bad fault
+    # names refused.
+    s, b, _ = call(base, "POST", "/api/v1/sim/faults", key=okey, body={"vehicleId": "agv-2", "device": "motor", "fault": "overcurrent", "seconds": 3})
+    check("a motor over-current injected", s == 202, str(b))
+    err = wait_for(lambda: vehicle()["state"] == "error", 5, 0.05)
+    v2 = vehicle()
+    check("over-current: the vehicle is in error, the fault named", bool(err) and "over-current" in v2.get("error", ""), str(v2.get("error")))
+    check("over-current: the alarm is the motor's", any(a["code"] == "motorFault" and a["device"] == "motor" for a in v2["alarms"]), str(v2["alarms"]))
+    s, b, _ = call(base, "POST", "/api/v1/vehicles/agv-2/actions", key=okey, body={"action": "resetError"})
+    check("resetError while the board reports the fault: 409 with why", s == 409 and "over-current" in b.get("detail", ""), f"{s} {b}")
+    check("refused: the vehicle still in error", vehicle()["state"] == "error")
+    time.sleep(3.2)
+    s, b, _ = call(base, "POST", "/api/v1/vehicles/agv-2/actions", key=okey, body={"action": "resetError"})
+    check("resetError once the cause is gone: 202", s == 202, f"{s} {b}")
+    cleared = wait_for(lambda: vehicle()["state"] == "idle", 5, 0.05)
+    check("reset: the vehicle is idle again, no alarms", bool(cleared) and vehicle()["alarms"] == [], str(vehicle()))
+    for body, field in [({"vehicleId": "agv-2", "device": "nav200", "fault": "explode"}, "fault"),
+                        ({"vehicleId": "agv-2", "device": "nav200", "fault": "overcurrent"}, "fault"),
+                        ({"vehicleId": "agv-2", "device": "nav200", "fault": "stall", "seconds": 0}, "seconds")]:
+        s, b, _ = call(base, "POST", "/api/v1/sim/faults", key=okey, body=body)
+        check(f"sim fault refused: {body['fault']} -> 422 on {field}", s == 422 and b.get("field") == field, str(b))
     s, b, _ = call(base, "POST", "/api/v1/sim/faults", key=okey, body={"vehicleId": "agv-2", "device": "laser", "fault": "stall"})
     check("an unknown device: 422", s == 422 and b["field"] == "device")
     # A person walking a loop, for the UI's simulation tools; and what is wrong with bad ones.

@@ -174,18 +174,30 @@ TEST_CASE("the driver survives faults: garbage, corrupted telegrams, stalls, dro
     REQUIRE(waitScan(driver, 8000ms).has_value());
     CHECK(driver.state() == LinkState::Up);
   }
-  SECTION("a dropped connection: down, reconnect with backoff, up again") {
+  SECTION("a dropped connection: the first retry at once, and the link is back") {
     emu.injectFault(Fault::CloseConnection);
-    bool saw_down = false;
     const auto deadline = std::chrono::steady_clock::now() + 3000ms;
-    while (std::chrono::steady_clock::now() < deadline && !saw_down) {
-      driver.poll(10ms);
-      saw_down = driver.state() == LinkState::Down;
-    }
-    CHECK(saw_down);
+    while (std::chrono::steady_clock::now() < deadline && driver.stats().connects < 2) driver.poll(10ms);
+    CHECK(driver.stats().failures == 1);
     CHECK_THAT(driver.lastError(), Catch::Contains("closed"));
     REQUIRE(waitScan(driver).has_value());
     CHECK(driver.stats().connects == 2);
+    CHECK(emu.connections() == 2);
+  }
+  SECTION("a scanner switched off for 0.6 s: refused meanwhile, down, then up again after it") {
+    const auto t0 = std::chrono::steady_clock::now();
+    emu.injectFault(Fault::CloseConnection, 600ms);
+    bool saw_down = false;
+    while (std::chrono::steady_clock::now() < t0 + 3000ms && driver.stats().connects < 2) {
+      driver.poll(10ms);
+      saw_down = saw_down || driver.state() == LinkState::Down;
+    }
+    const auto back = std::chrono::steady_clock::now() - t0;
+    CHECK(saw_down);
+    CHECK(driver.stats().failures >= 2);  // closed, then refused at least once
+    CHECK(back >= 600ms);
+    CHECK(back < 600ms + 1500ms);  // backoff capped: back within about a second of the device
+    REQUIRE(waitScan(driver).has_value());
     CHECK(emu.connections() == 2);
   }
 }

@@ -14,9 +14,16 @@ using namespace agv;
 
 namespace {
 
+/// The loop's log lines of the last run (fault reactions, link changes), for the failure message.
+std::string g_log;
+
 server::SimRunResult runSeed(const sim::Scenario& sc, std::uint32_t seed) {
   server::SimRunOptions o;
   o.seed = seed;
+  g_log.clear();
+  o.log = [](std::size_t, double t, const std::string& line) {
+    if (g_log.size() < 4000) g_log += std::to_string(t).substr(0, 6) + " s: " + line + "\n";
+  };
   return server::runScenario(sc, o);
 }
 
@@ -40,7 +47,7 @@ TEST_CASE("50 seeded random scenarios with a path: every goal reached, no collis
     const auto r = runSeed(sc, seed);
     REQUIRE(r.vehicles.size() == 1);
     const auto& v = r.vehicles[0];
-    INFO("seed " << seed << ": " << v.failure_reason);
+    INFO("seed " << seed << ": " << v.failure_reason << "\n" << g_log);
     CHECK(v.reached_goal);
     // Never into a wall, a machine, a hidden box or another vehicle.
     CHECK(v.collisions - v.moving_obstacle_collisions == 0);
@@ -74,7 +81,7 @@ TEST_CASE("random scenarios without a path: a clear reason, stopped, no collisio
     REQUIRE(sc.expect_reachable == false);
     const auto r = runSeed(sc, seed);
     const auto& v = r.vehicles[0];
-    INFO("seed " << seed);
+    INFO("seed " << seed << ": " << v.failure_reason << "\n" << g_log);
     CHECK_FALSE(v.reached_goal);
     CHECK(v.failure_reason.find("goal unreachable") != std::string::npos);
     CHECK(v.collisions == 0);

@@ -6,6 +6,13 @@ namespace agv::sim {
 
 using namespace agv::devices::emulators;
 
+std::optional<Device> parseDevice(std::string_view name) {
+  if (name == "lms151") return Device::Lms151;
+  if (name == "nav200") return Device::Nav200;
+  if (name == "motor") return Device::Motor;
+  return std::nullopt;
+}
+
 Site::Site(World world, SiteOptions options) : world_(std::move(world)), options_(std::move(options)) {}
 
 Site::~Site() { stop(); }
@@ -51,6 +58,12 @@ const std::vector<VehicleEndpoints>& Site::start() {
     e.nav200 = "tcp://" + host + ":" + std::to_string(nav_.back()->startTcp(host, port(1)));
     e.motor = "tcp://" + host + ":" + std::to_string(motor_.back()->startTcp(host, port(2)));
     endpoints_.push_back(e);
+    if (options_.lockstep) {  // fault durations in the world's time, so that they replay alike
+      const auto clock = [this] { return lockstep_time_s_.load(); };
+      lms_.back()->setFaultClock(clock);
+      nav_.back()->setFaultClock(clock);
+      motor_.back()->setFaultClock(clock);
+    }
   }
   stopping_ = false;
   if (options_.lockstep) return endpoints_;
@@ -75,16 +88,31 @@ void Site::advance(double dt_s) {
     for (auto& m : motor_) m->advance(dt);  // drives the vehicles through the world's lock
     std::lock_guard lock(mutex_);
     world_.stepObstacles(dt);
+    lockstep_time_s_ = world_.time();
   }
 }
 
-void Site::triggerScans() {
+std::vector<bool> Site::triggerScans() {
   const double t = time();
-  for (auto& l : lms_) l->triggerScan(t);
+  std::vector<bool> sent;
+  for (auto& l : lms_) sent.push_back(l->triggerScan(t));
+  return sent;
+}
+
+void Site::inject(std::size_t vehicle, Device device, Fault fault, std::chrono::milliseconds duration) {
+  switch (device) {
+    case Device::Lms151: lms_.at(vehicle)->injectFault(fault, duration); break;
+    case Device::Nav200: nav_.at(vehicle)->injectFault(fault, duration); break;
+    case Device::Motor: motor_.at(vehicle)->injectFault(fault, duration); break;
+  }
 }
 
 void Site::reseed(std::uint64_t seed) {
   for (std::size_t i = 0; i < nav_.size(); ++i) nav_[i]->reseed(seed + i);
+}
+
+void Site::overcurrent(std::size_t vehicle, std::chrono::milliseconds duration) {
+  motor_.at(vehicle)->holdDeviceFault(true, 1u << 2, duration);  // bit 2: over-current
 }
 
 double Site::time() {

@@ -2,10 +2,73 @@
 
 namespace agv::devices::emulators {
 
-void EmulatorHost::start(Acceptor acceptor, Session session) {
+std::optional<Fault> parseFault(std::string_view name) {
+  for (Fault f : {Fault::CloseConnection, Fault::Stall, Fault::Garbage, Fault::CorruptChecksum}) {
+    if (toString(f) == name) return f;
+  }
+  return std::nullopt;
+}
+
+std::string_view toString(Fault f) {
+  switch (f) {
+    case Fault::CloseConnection: return "disconnect";
+    case Fault::Stall: return "stall";
+    case Fault::Garbage: return "garbage";
+    case Fault::CorruptChecksum: return "corrupt";
+  }
+  return "unknown";
+}
+
+FaultSchedule::FaultSchedule() {
+  const auto t0 = std::chrono::steady_clock::now();
+  clock_ = [t0] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
+}
+
+void FaultSchedule::setClock(Clock clock) {
+  std::lock_guard lock(mutex_);
+  clock_ = std::move(clock);
+}
+
+double FaultSchedule::now() const {
+  Clock clock;
+  {
+    std::lock_guard lock(mutex_);
+    clock = clock_;
+  }
+  return clock();
+}
+
+void FaultSchedule::start(Fault fault, std::chrono::milliseconds duration) {
+  const double until = now() + std::chrono::duration<double>(duration).count();
+  switch (fault) {
+    case Fault::CloseConnection: down_until_ = until; break;
+    case Fault::Stall: stall_until_ = until; break;
+    case Fault::Garbage: garbage_until_ = until; break;
+    case Fault::CorruptChecksum: corrupt_until_ = until; break;
+  }
+}
+
+void EmulatorHost::start(Acceptor acceptor, Session session, Listening listening) {
   stopping_ = false;
-  thread_ = std::thread([this, acceptor = std::move(acceptor), session = std::move(session)] {
+  thread_ = std::thread([this, acceptor = std::move(acceptor), session = std::move(session),
+                         listening = std::move(listening)] {
+    bool open = true;
     while (!stopping_) {
+      if (schedule_.down()) {  // switched off: connecting is refused until the fault ends
+        if (open && listening) listening(false);
+        open = false;
+        std::this_thread::sleep_for(std::chrono::milliseconds(5));
+        continue;
+      }
+      if (!open && listening) {
+        try {
+          listening(true);
+        } catch (const io::DeviceError&) {  // the port is taken meanwhile: try again shortly
+          std::this_thread::sleep_for(std::chrono::milliseconds(50));
+          continue;
+        }
+      }
+      open = true;
       auto stream = acceptor(std::chrono::milliseconds(50));
       if (!stream) continue;
       ++connections_;
@@ -25,6 +88,7 @@ void EmulatorHost::stop() {
 }
 
 void EmulatorHost::inject(Fault fault, std::chrono::milliseconds duration) {
+  schedule_.start(fault, duration);
   std::lock_guard lock(mutex_);
   faults_.emplace_back(fault, duration);
 }

@@ -59,7 +59,6 @@ struct Session {
   Clock::time_point next_scan{};
   std::uint16_t telegram_counter = 0;
   std::uint16_t scan_counter = 0;
-  Clock::time_point stall_until{};
   bool corrupt_next = false;
   bool poll_pending = false;
   Dialect poll_dialect = Dialect::ColaA;
@@ -80,7 +79,8 @@ int Lms151Emulator::start() {
               [this](io::ByteStream& stream) {
                 runSession(stream);
                 streaming_ = false;
-              });
+              },
+              [this](bool open) { open ? listener_->resume() : listener_->suspend(); });
   return port_;
 }
 
@@ -94,24 +94,31 @@ void Lms151Emulator::runSession(io::ByteStream& stream) {
   s.stream = &stream;
   std::uint8_t buf[4096];
   std::uint64_t garbage_seed = 0x9E3779B97F4A7C15ULL;
+  const FaultSchedule& faults = host_.schedule();
+  Clock::time_point next_junk{};
   while (!host_.stopping()) {
     for (const auto& [fault, duration] : host_.takeFaults()) {
-      switch (fault) {
-        case Fault::CloseConnection: return;
-        case Fault::Stall: s.stall_until = Clock::now() + duration; break;
-        case Fault::Garbage: s.stream->writeAll(EmulatorHost::garbage(37, garbage_seed), milliseconds(500)); break;
-        case Fault::CorruptChecksum: s.corrupt_next = true; break;
-      }
+      if (fault == Fault::CloseConnection) return;
+      if (fault == Fault::Garbage) s.stream->writeAll(EmulatorHost::garbage(37, garbage_seed), milliseconds(500));
+      if (fault == Fault::CorruptChecksum) s.corrupt_next = true;
     }
-    const auto now = Clock::now();
-    const bool stalled = now < s.stall_until;
-    if (!stalled) {
+    if (faults.down()) return;
+    if (faults.garbling() && Clock::now() >= next_junk) {
+      s.stream->writeAll(EmulatorHost::garbage(37, garbage_seed), milliseconds(500));
+      next_junk = Clock::now() + milliseconds(20);
+    }
+    if (faults.stalled()) {
+      // Silent: requests are swallowed, and the mirror's turns in lockstep go unsent.
+      const io::ReadResult r = s.stream->readSome(buf, milliseconds(2));
+      if (r.status == io::ReadStatus::Closed) return;
+      trigger_pending_ = false;
+      s.poll_pending = false;
+      continue;
+    }
+    {
       const io::ReadResult r = s.stream->readSome(buf, milliseconds(2));
       if (r.status == io::ReadStatus::Closed) return;
       if (r.status == io::ReadStatus::Ok) s.framer.feed(std::span(buf, r.bytes));
-    } else {
-      std::this_thread::sleep_for(milliseconds(2));
-      continue;
     }
     while (auto req = s.framer.next()) {
       const Dialect d = req->dialect;
@@ -280,7 +287,7 @@ void Lms151Emulator::runSession(io::ByteStream& stream) {
       const Dialect out_dialect = polled ? s.poll_dialect : s.stream_dialect;
       s.poll_pending = false;
       auto frame = encodeFrame(makeScanTelegram(data, out_dialect, polled ? "sRA" : "sSN"));
-      if (s.corrupt_next) {
+      if (s.corrupt_next || faults.corrupting()) {
         s.corrupt_next = false;
         if (out_dialect == Dialect::ColaB) {
           frame.back() ^= 0x5A;

@@ -12,6 +12,7 @@
 
 #include "agv/devices/io/byte_stream.hpp"
 #include "agv/devices/io/serial_stream.hpp"
+#include "agv/devices/io/tcp_stream.hpp"
 #include "agv/devices/motor/motor_codec.hpp"
 
 namespace agv::devices::emulators {
@@ -58,23 +59,17 @@ void MotorEmulator::onStep(std::function<void(double, double, double)> observer)
 }
 
 int MotorEmulator::startTcp(const std::string& bind_address, int port) {
-  modbus_t* ctx = modbus_new_tcp(bind_address == "localhost" ? "127.0.0.1" : bind_address.c_str(), port);
+  // The listening socket is ours (not modbus_tcp_listen's), so that a "disconnect" fault can close
+  // it and open it again on the same port; libmodbus accepts on it.
+  listener_ = std::make_unique<io::TcpListener>(bind_address, port);
+  modbus_t* ctx = modbus_new_tcp(bind_address == "localhost" ? "127.0.0.1" : bind_address.c_str(), listener_->port());
   if (ctx == nullptr) throw io::DeviceError("modbus emulator: " + std::string(modbus_strerror(errno)));
-  const int listen_fd = modbus_tcp_listen(ctx, 1);
-  if (listen_fd < 0) {
-    const std::string why = modbus_strerror(errno);
-    modbus_free(ctx);
-    throw io::DeviceError("modbus emulator: cannot listen on " + bind_address + ":" + std::to_string(port) + ": " + why);
-  }
-  sockaddr_in addr{};
-  socklen_t len = sizeof addr;
-  ::getsockname(listen_fd, reinterpret_cast<sockaddr*>(&addr), &len);
   ctx_ = ctx;
   modbus_set_slave(ctx, config_.slave_id);
   if (mapping_ == nullptr) mapping_ = newMapping();
   stopping_ = false;
-  thread_ = std::thread([this, listen_fd] { run(listen_fd, -1); });
-  return ntohs(addr.sin_port);
+  thread_ = std::thread([this] { run(true, -1); });
+  return listener_->port();
 }
 
 std::string MotorEmulator::startRtuPty() {
@@ -90,7 +85,7 @@ std::string MotorEmulator::startRtuPty() {
   if (mapping_ == nullptr) mapping_ = newMapping();
   stopping_ = false;
   const int fd = pty_master_;
-  thread_ = std::thread([this, fd] { run(-1, fd); });
+  thread_ = std::thread([this, fd] { run(false, fd); });
   return path;
 }
 
@@ -109,6 +104,7 @@ void MotorEmulator::stop() {
 }
 
 void MotorEmulator::injectFault(Fault fault, std::chrono::milliseconds duration) {
+  schedule_.start(fault, duration);
   std::lock_guard lock(mutex_);
   faults_.emplace_back(fault, duration);
 }
@@ -117,6 +113,16 @@ void MotorEmulator::setDeviceFault(bool left, std::uint16_t bits) {
   std::lock_guard lock(mutex_);
   pending_fault_bits_[left ? 0 : 1] = bits;
   pending_fault_set_[left ? 0 : 1] = true;
+}
+
+void MotorEmulator::holdDeviceFault(bool left, std::uint16_t bits, std::chrono::milliseconds duration) {
+  const double until = schedule_.now() + std::chrono::duration<double>(duration).count();
+  std::lock_guard lock(mutex_);
+  const int side = left ? 0 : 1;
+  held_fault_bits_[side] = bits;
+  held_until_s_[side] = until;
+  pending_fault_bits_[side] = bits;
+  pending_fault_set_[side] = true;
 }
 
 void MotorEmulator::applyWrite(void* mapping, const std::uint8_t* q, int hl) {
@@ -160,9 +166,12 @@ void MotorEmulator::step(void* mapping, double dt) {
   now_s_ += dt;
   {
     std::lock_guard lock(mutex_);
+    const double t = schedule_.now();
     for (int side = 0; side < 2; ++side) {
+      std::uint16_t& r = regAt(m, side == 0 ? reg::kFaultLeft : reg::kFaultRight);
+      if (t < held_until_s_[side]) r |= held_fault_bits_[side];  // the cause still stands
       if (!pending_fault_set_[side]) continue;
-      regAt(m, side == 0 ? reg::kFaultLeft : reg::kFaultRight) = pending_fault_bits_[side];
+      r = pending_fault_bits_[side];
       pending_fault_set_[side] = false;
     }
   }
@@ -217,7 +226,7 @@ void MotorEmulator::advance(double dt_s) {
   if (mapping_ != nullptr) step(mapping_, dt_s);
 }
 
-void MotorEmulator::run(int listen_fd, int serial_fd) {
+void MotorEmulator::run(bool tcp, int serial_fd) {
   modbus_t* ctx = asCtx(ctx_);
   modbus_mapping_t* mapping = asMap(mapping_);
   const int hl = modbus_get_header_length(ctx);
@@ -225,9 +234,16 @@ void MotorEmulator::run(int listen_fd, int serial_fd) {
                                                                            : MODBUS_TCP_MAX_ADU_LENGTH];
   int client = serial_fd;
   auto last_step = Clock::now();
-  Clock::time_point stall_until{};
   bool garble_next = false;
   std::uint64_t seed = 7;
+  Clock::time_point next_junk{};
+  const auto drop_client = [&] {
+    if (tcp && client >= 0) {
+      ::close(client);
+      client = -1;
+      modbus_set_socket(ctx, -1);  // so that modbus_close() later does not close a reused number
+    }
+  };
   while (!stopping_) {
     const auto now = Clock::now();
     if (!config_.external_clock) {
@@ -241,23 +257,31 @@ void MotorEmulator::run(int listen_fd, int serial_fd) {
       faults.swap(faults_);
     }
     for (const auto& [fault, duration] : faults) {
-      switch (fault) {
-        case Fault::CloseConnection:
-          if (listen_fd >= 0 && client >= 0) {
-            ::close(client);
-            client = -1;
-          }
-          break;
-        case Fault::Stall: stall_until = Clock::now() + duration; break;
-        case Fault::Garbage:
-          if (client >= 0) {
-            const auto junk = EmulatorHost::garbage(11, seed);
-            [[maybe_unused]] const auto n = ::write(client, junk.data(), junk.size());
-          }
-          break;
-        case Fault::CorruptChecksum: garble_next = true; break;
+      if (fault == Fault::CloseConnection) drop_client();
+      if (fault == Fault::CorruptChecksum) garble_next = true;
+      if (fault == Fault::Garbage && client >= 0) {
+        const auto junk = EmulatorHost::garbage(11, seed);
+        [[maybe_unused]] const auto n = ::write(client, junk.data(), junk.size());
       }
     }
+    // Switched off: the connection dropped and connecting refused until the fault ends.
+    if (tcp) {
+      if (schedule_.down()) {
+        drop_client();
+        listener_->suspend();
+      } else if (listener_->fd() < 0) {
+        try {
+          listener_->resume();
+        } catch (const io::DeviceError&) {  // the port is taken meanwhile: try again shortly
+        }
+      }
+    }
+    if (schedule_.garbling() && client >= 0 && now >= next_junk) {
+      const auto junk = EmulatorHost::garbage(11, seed);
+      [[maybe_unused]] const auto n = ::write(client, junk.data(), junk.size());
+      next_junk = now + std::chrono::milliseconds(20);
+    }
+    const int listen_fd = tcp ? listener_->fd() : -1;
     fd_set readable;
     FD_ZERO(&readable);
     int max_fd = -1;
@@ -270,6 +294,10 @@ void MotorEmulator::run(int listen_fd, int serial_fd) {
       max_fd = std::max(max_fd, client);
     }
     timeval tv{0, 5000};
+    if (max_fd < 0) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+      continue;
+    }
     if (::select(max_fd + 1, &readable, nullptr, nullptr, &tv) <= 0) continue;
     if (listen_fd >= 0 && FD_ISSET(listen_fd, &readable)) {
       int server = listen_fd;
@@ -284,9 +312,8 @@ void MotorEmulator::run(int listen_fd, int serial_fd) {
     modbus_set_socket(ctx, client);
     const int rc = modbus_receive(ctx, query);
     if (rc < 0) {
-      if (listen_fd >= 0) {  // TCP: the master closed the connection
-        ::close(client);
-        client = -1;
+      if (tcp) {  // the master closed the connection
+        drop_client();
       } else {
         // RTU: a garbled frame, or no process has the line open yet (EIO); the line stays.
         modbus_flush(ctx);
@@ -296,8 +323,8 @@ void MotorEmulator::run(int listen_fd, int serial_fd) {
     }
     if (rc == 0) continue;  // RTU: addressed to another slave
     ++requests_;
-    if (Clock::now() < stall_until) continue;
-    if (garble_next) {
+    if (schedule_.stalled()) continue;  // silent: the request is neither answered nor applied
+    if (garble_next || schedule_.corrupting()) {
       garble_next = false;
       const auto junk = EmulatorHost::garbage(static_cast<std::size_t>(hl + 4), seed);
       [[maybe_unused]] const auto n = ::write(client, junk.data(), junk.size());
@@ -310,8 +337,8 @@ void MotorEmulator::run(int listen_fd, int serial_fd) {
     modbus_reply(ctx, query, rc, mapping);
     if (function == 0x06 || function == 0x10) applyWrite(mapping, query, hl);
   }
-  if (client >= 0 && client != serial_fd) ::close(client);
-  if (listen_fd >= 0) ::close(listen_fd);
+  drop_client();
+  if (listener_) listener_->close();
 }
 
 }  // namespace agv::devices::emulators

@@ -55,7 +55,8 @@ int Nav200Emulator::startTcp(const std::string& bind_address, int port) {
   listener_ = std::make_unique<io::TcpListener>(bind_address, port);
   started_ = Clock::now();
   host_.start([this](milliseconds t) -> std::unique_ptr<io::ByteStream> { return listener_->accept(t); },
-              [this](io::ByteStream& s) { runSession(s); });
+              [this](io::ByteStream& s) { runSession(s); },
+              [this](bool open) { open ? listener_->resume() : listener_->suspend(); });
   return listener_->port();
 }
 
@@ -201,29 +202,37 @@ Frame Nav200Emulator::handle(const Frame& q) {
 }
 
 void Nav200Emulator::runSession(io::ByteStream& stream) {
+  struct InSession {
+    std::atomic<bool>& flag;
+    explicit InSession(std::atomic<bool>& f) : flag(f) { flag = true; }
+    ~InSession() { flag = false; }
+  } in_session(in_session_);
   Framer framer;
   mode_ = 'S';
   std::uint8_t buf[512];
   std::uint64_t seed = config_.seed;
-  Clock::time_point stall_until{};
   bool corrupt_next = false;
+  const FaultSchedule& faults = host_.schedule();
+  Clock::time_point next_junk{};
   while (!host_.stopping()) {
     for (const auto& [fault, duration] : host_.takeFaults()) {
-      switch (fault) {
-        case Fault::CloseConnection: return;
-        case Fault::Stall: stall_until = Clock::now() + duration; break;
-        case Fault::Garbage: stream.writeAll(EmulatorHost::garbage(23, seed), milliseconds(500)); break;
-        case Fault::CorruptChecksum: corrupt_next = true; break;
-      }
+      if (fault == Fault::CloseConnection) return;
+      if (fault == Fault::Garbage) stream.writeAll(EmulatorHost::garbage(23, seed), milliseconds(500));
+      if (fault == Fault::CorruptChecksum) corrupt_next = true;
+    }
+    if (faults.down()) return;
+    if (faults.garbling() && Clock::now() >= next_junk) {
+      stream.writeAll(EmulatorHost::garbage(23, seed), milliseconds(500));
+      next_junk = Clock::now() + milliseconds(20);
     }
     const io::ReadResult r = stream.readSome(buf, milliseconds(5));
     if (r.status == io::ReadStatus::Closed) return;
     if (r.status != io::ReadStatus::Ok) continue;
     framer.feed(std::span(buf, r.bytes));
     while (auto request = framer.next()) {
-      if (Clock::now() < stall_until) continue;  // a stalled unit swallows requests
+      if (faults.stalled()) continue;  // a stalled unit swallows requests
       auto reply = encode(handle(*request));
-      if (corrupt_next) {
+      if (corrupt_next || faults.corrupting()) {
         corrupt_next = false;
         reply.back() ^= 0x5A;
       }

@@ -84,7 +84,7 @@ void TcpStream::writeAll(std::span<const std::uint8_t> bytes, std::chrono::milli
   });
 }
 
-TcpListener::TcpListener(const std::string& bind_address, int port) : fd_(-1) {
+int TcpListener::listenOn(const std::string& bind_address, int port, int& bound_port) {
   const std::string where = bind_address + ":" + std::to_string(port);
   const int fd = ::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC | SOCK_NONBLOCK, 0);
   if (fd < 0) throw DeviceError("tcp://" + where + ": socket: " + std::strerror(errno));
@@ -105,8 +105,20 @@ TcpListener::TcpListener(const std::string& bind_address, int port) : fd_(-1) {
   }
   socklen_t len = sizeof addr;
   ::getsockname(fd, reinterpret_cast<sockaddr*>(&addr), &len);
-  port_ = ntohs(addr.sin_port);
-  fd_ = fd;
+  bound_port = ntohs(addr.sin_port);
+  return fd;
+}
+
+TcpListener::TcpListener(const std::string& bind_address, int port) : bind_address_(bind_address), fd_(-1) {
+  fd_ = listenOn(bind_address, port, port_);
+}
+
+void TcpListener::suspend() { close(); }
+
+void TcpListener::resume() {
+  if (fd_ >= 0) return;
+  int bound = 0;
+  fd_ = listenOn(bind_address_, port_, bound);
 }
 
 TcpListener::~TcpListener() { close(); }

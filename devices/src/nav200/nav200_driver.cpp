@@ -44,6 +44,7 @@ void Nav200Driver::fail(const std::string& why) {
   stream_.reset();
   framer_.clear();
   state_ = LinkState::Down;
+  in_flight_ = false;
   next_attempt_ = Clock::now() + backoff_.next();
 }
 
@@ -83,6 +84,7 @@ void Nav200Driver::connectAndStart() {
   state_ = LinkState::Up;
   backoff_.reset();
   missed_in_row_ = 0;
+  in_flight_ = false;
   next_request_ = Clock::now();
 }
 
@@ -99,6 +101,8 @@ void Nav200Driver::ensureConnected() {
 }
 
 std::optional<Nav200Pose> Nav200Driver::poll(milliseconds timeout) {
+  // A position request in flight is a state: poll(0) sends one when the rate allows and returns;
+  // a later poll takes the reply, or counts it missed once its reply timeout has passed.
   const auto deadline = Clock::now() + timeout;
   while (true) {
     if (!stream_) {
@@ -111,31 +115,37 @@ std::optional<Nav200Pose> Nav200Driver::poll(milliseconds timeout) {
       if (Clock::now() >= deadline) return std::nullopt;
       continue;
     }
-    // Rate limit: at most rate_hz requests per second.
-    if (!waitUntilBefore(next_request_, deadline)) return std::nullopt;
-    next_request_ = Clock::now() + std::chrono::duration_cast<Clock::duration>(
-                                       std::chrono::duration<double>(1.0 / std::max(0.1, config_.rate_hz)));
     try {
-      const Frame request = omega_ != 0 ? getPositionWithSpeedRelative(vx_mm_s_, vy_mm_s_, omega_)
-                                        : getPositionWithSpeed(vx_mm_s_, vy_mm_s_);
-      stream_->writeAll(encode(request), config_.reply_timeout);
-      const auto reply_deadline = Clock::now() + config_.reply_timeout;
+      if (!in_flight_) {
+        // Rate limit: at most rate_hz requests per second.
+        if (!waitUntilBefore(next_request_, deadline)) return std::nullopt;
+        const auto sent = Clock::now();
+        next_request_ = sent + std::chrono::duration_cast<Clock::duration>(
+                                   std::chrono::duration<double>(1.0 / std::max(0.1, config_.rate_hz)));
+        const Frame request = omega_ != 0 ? getPositionWithSpeedRelative(vx_mm_s_, vy_mm_s_, omega_)
+                                          : getPositionWithSpeed(vx_mm_s_, vy_mm_s_);
+        stream_->writeAll(encode(request), config_.reply_timeout);
+        in_flight_ = true;
+        reply_deadline_ = sent + config_.reply_timeout;
+      }
       std::optional<Frame> reply;
-      while ((reply = readFrame(reply_deadline))) {
+      while ((reply = readFrame(std::min(deadline, reply_deadline_)))) {
         if (reply->mode == 'P' && (reply->function == 'P' || reply->function == 'E')) break;
       }
       if (!reply) {
+        if (Clock::now() < reply_deadline_) return std::nullopt;  // still in flight
+        in_flight_ = false;
         ++stats_.missed_replies;
+        state_ = LinkState::Stalled;
         if (++missed_in_row_ >= config_.max_missed_replies) {
-          state_ = LinkState::Stalled;
           fail("no position reply " + std::to_string(missed_in_row_) + " times in a row; reconnecting");
         } else {
-          state_ = LinkState::Stalled;
-          last_error_ = "no reply to a position request";
+          last_error_ = "no reply to a position request within " + std::to_string(config_.reply_timeout.count()) + " ms";
         }
         if (Clock::now() >= deadline) return std::nullopt;
         continue;
       }
+      in_flight_ = false;
       missed_in_row_ = 0;
       if (const auto err = decodeError(*reply)) {
         // The unit is up but cannot position (e.g. no reflectors in the layer): no fix.
@@ -174,6 +184,7 @@ std::optional<Nav200Pose> Nav200Driver::poll(milliseconds timeout) {
 
 std::vector<Reflector> Nav200Driver::uploadReflectors(std::uint8_t layer) {
   ensureConnected();
+  in_flight_ = false;  // its late reply is skipped like any other
   std::vector<Reflector> out;
   try {
     transact(enterUpload(), 'U');
@@ -197,6 +208,7 @@ std::vector<Reflector> Nav200Driver::uploadReflectors(std::uint8_t layer) {
 
 void Nav200Driver::downloadReflectors(std::uint8_t layer, const std::vector<Reflector>& reflectors) {
   ensureConnected();
+  in_flight_ = false;
   try {
     transact(enterDownload(), 'D');
     for (const Reflector& r : reflectors) transact(downloadReflector(layer, r.number, r.x_mm, r.y_mm), 'D');

@@ -206,6 +206,11 @@ json vehicleJson(const VehicleSnapshot& s, const std::optional<std::int64_t>& mi
             {"size", {{"lengthM", s.length_m}, {"widthM", s.width_m}}},
             {"tracking", {{"errorM", s.tracking_error_m}, {"maxM", s.tracking_max_m}, {"rmsM", s.tracking_rms_m}}}};
   if (!s.error.empty()) j["error"] = s.error;
+  json alarms = json::array();
+  for (const auto& a : s.alarms) {
+    alarms.push_back({{"code", a.code}, {"device", a.device.empty() ? json(nullptr) : json(a.device)}, {"message", a.message}});
+  }
+  j["alarms"] = alarms;
   if (detail) {
     json path = json::array();
     for (const auto& p : s.path) path.push_back({p.x, p.y});
@@ -482,6 +487,10 @@ HttpResponse Api::dispatch(const HttpRequest& req, std::string& route) {
       const json b = parseBody(req);
       if (!b.contains("action") || !b["action"].is_string()) throw invalid("missing field 'action' (pause, resume, stop, resetError)", "action");
       const std::string action = b["action"].get<std::string>();
+      if (action == "resetError") {  // through the vehicle's loop: refused while the board reports a fault
+        if (const auto refused = v->resetError()) throw Problem{409, "Conflict", "resetError refused: " + *refused, "action"};
+        return ok({{"vehicleId", v->id()}, {"action", action}, {"accepted", true}}, 202);
+      }
       const std::string err = ctx_.fleet->vehicleAction(v->id(), action, caller.name);
       if (!err.empty()) throw invalid(err, "action");
       return ok({{"vehicleId", v->id()}, {"action", action}, {"accepted", true}}, 202);
@@ -1244,7 +1253,14 @@ void StreamHub::tick(std::uint64_t n) {
     }
     if (snap.state != last_states_[i]) {
       if ((snap.state == "offline" || snap.state == "blocked" || snap.state == "error") && !last_states_[i].empty()) {
-        const std::string what = snap.state == "offline" ? "device link lost" : (snap.state == "blocked" ? "blocked" : "error");
+        std::string what = snap.state;
+        if (!snap.error.empty()) {
+          what += ": " + snap.error;
+        } else if (!snap.alarms.empty()) {
+          what += ": " + snap.alarms.front().message;
+        } else if (snap.state == "offline") {
+          what += ": device links " + snap.lms151 + "/" + snap.nav200 + "/" + snap.motor + " (lms151/nav200/motor)";
+        }
         alarms.push_back({{"time", iso(nowMs())}, {"level", "alarm"}, {"vehicleId", snap.id},
                           {"message", snap.id + ": " + what}});
       }

@@ -125,6 +125,15 @@ AgentConfig simAgentConfig(const sim::Scenario& sc, std::size_t i, planner::Algo
   return c;
 }
 
+void injectScheduled(sim::Site& site, const ScheduledFault& f) {
+  const auto ms = std::chrono::milliseconds(static_cast<long>(std::lround(f.seconds * 1000.0)));
+  if (f.overcurrent) {
+    site.overcurrent(f.vehicle, ms);
+  } else {
+    site.inject(f.vehicle, f.device, f.fault, ms);
+  }
+}
+
 SimRunResult runScenario(const sim::Scenario& sc, const SimRunOptions& o) {
   sim::SiteOptions so;
   so.lockstep = !o.realtime;
@@ -144,8 +153,14 @@ SimRunResult runScenario(const sim::Scenario& sc, const SimRunOptions& o) {
     c.motor.endpoint = endpoints[i].motor;
     if (!o.realtime) {
       c.clock = [&sim_time] { return sim_time; };
+      c.threaded_io = false;   // the loop polls its drivers: the world waits for it
       c.fix_every_n_scans = 3;  // 8.3 Hz, each fix waited for
       c.nav200.rate_hz = 1000.0;
+    }
+    if (o.log) {
+      c.log = [&o, &sim_time, i, realtime = o.realtime, wall0 = WallClock::now()](const std::string& line) {
+        o.log(i, realtime ? std::chrono::duration<double>(WallClock::now() - wall0).count() : sim_time, line);
+      };
     }
     agents.push_back(std::make_unique<VehicleAgent>(std::move(c)));
   }
@@ -175,7 +190,7 @@ SimRunResult runScenario(const sim::Scenario& sc, const SimRunOptions& o) {
       site.triggerScans();
       bool ready = true;
       for (std::size_t i = 0; i < agents.size(); ++i) {
-        agents[i]->step(std::chrono::milliseconds(200));
+        agents[i]->step(std::chrono::milliseconds(200), std::chrono::milliseconds(500));
         ready = ready && agents[i]->linksUp() && agents[i]->localizationStatus().initialised &&
                 agents[i]->scansReceived() == site.lms151(i).scansSent() && !site.lms151(i).scanPending();
       }
@@ -202,10 +217,18 @@ SimRunResult runScenario(const sim::Scenario& sc, const SimRunOptions& o) {
       if (settle_until < 0 && done == agents.size()) settle_until = sim_time + 1.0;
       site.advance(o.scan_period_s);
       sim_time = site.time();
-      site.triggerScans();
+      for (const auto& f : o.faults) {
+        if (f.at_s > sim_time - o.scan_period_s + 1e-9 && f.at_s <= sim_time + 1e-9) injectScheduled(site, f);
+      }
+      const std::vector<bool> scanning = site.triggerScans();
       done = 0;
       for (std::size_t i = 0; i < agents.size(); ++i) {
-        agents[i]->step(std::chrono::milliseconds(1000));  // a finished loop still takes its scan
+        // A finished loop still takes its scan. The loop waits only for what the devices send:
+        // a scan that went out, a fix that a unit answering will send (a silent device costs no
+        // wall time, and the run replays alike).
+        const auto scan_wait = std::chrono::milliseconds(scanning[i] ? 1000 : 0);
+        const auto fix_wait = std::chrono::milliseconds(site.nav200(i).answering() ? 1000 : 0);
+        agents[i]->step(scan_wait, fix_wait);
         observe(site, i, *agents[i], sim_time, result.vehicles[i], watch[i]);
         done += watch[i].done ? 1 : 0;
       }
@@ -215,12 +238,19 @@ SimRunResult runScenario(const sim::Scenario& sc, const SimRunOptions& o) {
     setGoals();
     std::atomic<bool> stop{false};
     std::mutex results_mutex;
+    std::vector<char> fired(o.faults.size(), 0);
     std::vector<std::thread> loops;
     for (std::size_t i = 0; i < agents.size(); ++i) {
       loops.emplace_back([&, i] {
         while (!stop && !finished(agents[i]->state())) {
           agents[i]->step(std::chrono::milliseconds(100));
           const double t = std::chrono::duration<double>(WallClock::now() - wall0).count();
+          for (const auto& f : o.faults) {
+            if (i == 0 && !fired[&f - o.faults.data()] && t >= f.at_s) {
+              fired[&f - o.faults.data()] = 1;
+              injectScheduled(site, f);
+            }
+          }
           std::lock_guard lock(results_mutex);
           observe(site, i, *agents[i], t, result.vehicles[i], watch[i]);
         }

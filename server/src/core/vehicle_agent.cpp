@@ -1,6 +1,8 @@
 #include "agv/server/vehicle_agent.hpp"
 
 #include <cmath>
+#include <algorithm>
+#include <cstdio>
 #include <limits>
 
 namespace agv::server {
@@ -22,9 +24,7 @@ std::string_view toString(AgentState s) {
 
 VehicleAgent::VehicleAgent(AgentConfig config)
     : config_(std::move(config)),
-      lms_(config_.lms151),
-      nav_(config_.nav200),
-      motor_(config_.motor),
+      io_(config_.lms151, config_.nav200, config_.motor, config_.threaded_io),
       localization_(config_.localization),
       mapper_(config_.map, config_.mapper),
       follower_(config_.follower) {
@@ -58,6 +58,13 @@ void VehicleAgent::restart() {
   replan_us_.clear();
   scan_to_command_us_.clear();
   clearTracking();
+  last_scan_s_ = last_feedback_s_ = last_fix_s_ = -1.0;
+  had_feedback_ = false;
+  dead_reckoned_m_ = dead_reckoned_s_ = longest_dead_reckoning_m_ = 0.0;
+  alarms_.clear();
+  held_by_.clear();
+  motor_error_.clear();
+  progress_since_s_ = -1.0;
 }
 
 void VehicleAgent::clearTracking() {
@@ -70,8 +77,17 @@ double VehicleAgent::trackingRmsM() const {
 }
 
 bool VehicleAgent::linksUp() const {
-  return lms_.state() == devices::LinkState::Up && nav_.state() == devices::LinkState::Up &&
-         motor_.state() == devices::LinkState::Up && scans_received_ > 0;
+  return lms151Link() == devices::LinkState::Up && nav200Link() == devices::LinkState::Up &&
+         motorLink() == devices::LinkState::Up && scans_received_ > 0;
+}
+
+void VehicleAgent::command(double left_m_s, double right_m_s) {
+  io_.command(left_m_s, right_m_s);
+  if (left_m_s != 0.0 || right_m_s != 0.0) last_drive_command_s_ = now();
+}
+
+void VehicleAgent::log(const std::string& line) const {
+  if (config_.log) config_.log(line);
 }
 
 void VehicleAgent::setGoal(const planner::Pose2& goal) {
@@ -95,6 +111,9 @@ void VehicleAgent::setGoal(const planner::Pose2& goal) {
   estop_since_s_ = -1.0;
   blocked_since_s_ = -1.0;
   goal_set_s_ = now();
+  progress_since_s_ = -1.0;
+  escapes_ = 0;
+  escape_wait_until_s_ = -1.0;
 }
 
 void VehicleAgent::clearGoal() {
@@ -103,7 +122,8 @@ void VehicleAgent::clearGoal() {
   state_ = AgentState::Idle;
   failure_.clear();
   backing_ = false;
-  motor_.setWheelSpeeds(0.0, 0.0);
+  progress_since_s_ = -1.0;
+  command(0.0, 0.0);
 }
 
 double VehicleAgent::obstacleAhead(const devices::sick::LaserScan& scan, const planner::Pose2& pose) const {
@@ -348,46 +368,268 @@ void VehicleAgent::plan(bool changed) {
   }
 }
 
-void VehicleAgent::step(std::chrono::milliseconds timeout) {
-  // Wait for the next scan first, then bring odometry and the fix up to that moment, so that the
-  // scan is placed with the pose it was taken from (a turn of 1 rad/s makes 0.04 rad per period).
-  const auto scan = lms_.poll(timeout);
-  last_changes_.clear();
-  if (scan) ++scans_received_;
-  const double scan_s = now();
-  const double now_s = now();
-  if (const auto m = motor_.poll()) {
-    // A wheel that moved further than it can since the last reading: the board's encoder
-    // counts were reset (a power cycle, a restarted emulator) or wrapped; that reading starts
-    // the odometry again instead of moving the estimate.
-    const double dl = m->left_distance_m - last_left_, dr = m->right_distance_m - last_right_;
-    const double plausible = 2.0 * config_.follower.max_speed_m_s * std::max(0.1, now_s - last_odometry_s_) + 0.05;
-    if (have_odometry_ && (std::abs(dl) > plausible || std::abs(dr) > plausible)) have_odometry_ = false;
-    last_odometry_s_ = now_s;
-    if (have_odometry_) localization_.predict(dl, dr, now_s);
-    last_left_ = m->left_distance_m;
-    last_right_ = m->right_distance_m;
-    have_odometry_ = true;
+void VehicleAgent::readMotor(double t) {
+  const auto m = io_.takeFeedback();
+  if (!m) return;
+  // A wheel that moved further than it can since the last reading: the board's encoder counts
+  // were reset (a power cycle, a restarted emulator) or wrapped; that reading starts the
+  // odometry again instead of moving the estimate.
+  const double dl = m->left_distance_m - last_left_, dr = m->right_distance_m - last_right_;
+  const double plausible = 2.0 * config_.follower.max_speed_m_s * std::max(0.1, t - last_odometry_s_) + 0.05;
+  if (have_odometry_ && (std::abs(dl) > plausible || std::abs(dr) > plausible)) have_odometry_ = false;
+  if (have_odometry_) {
+    localization_.predict(dl, dr, t);
+    // Odometry drifts with the wheels' travel (slip, turning), not with time standing: the
+    // bridging bounds count distance, and time while moving.
+    dead_reckoned_m_ += std::abs(dl + dr) / 2.0;
+    if (std::abs(dl) + std::abs(dr) > 1e-4) dead_reckoned_s_ += std::max(0.0, t - last_odometry_s_);
   }
-  const bool fix_due = config_.fix_every_n_scans <= 0 ||
-                       (scan && scans_received_ % static_cast<std::uint64_t>(config_.fix_every_n_scans) == 0);
-  if (fix_due) {
-    const auto wait = config_.fix_every_n_scans > 0 ? config_.nav200.reply_timeout : std::chrono::milliseconds(0);
-    if (const auto fix = nav_.poll(wait); fix && fix->valid) {
-      localization_.correct({fix->x_m, fix->y_m, fix->heading_rad}, now_s);
+  last_odometry_s_ = t;
+  last_left_ = m->left_distance_m;
+  last_right_ = m->right_distance_m;
+  have_odometry_ = true;
+  last_feedback_s_ = t;
+  had_feedback_ = true;
+  if (!m->faults.empty() && motor_fault_.empty()) {
+    for (const auto& f : m->faults) motor_fault_ += (motor_fault_.empty() ? "" : ", ") + f;
+    log("motor: the board reports " + motor_fault_ + ": stop; error until resetError");
+  }
+}
+
+void VehicleAgent::readFix(double t, bool scan_arrived, std::chrono::milliseconds fix_wait) {
+  // Threaded: whatever fix came. Synchronous (lockstep): every N-th scan, waited for.
+  const bool due = config_.threaded_io || config_.fix_every_n_scans <= 0 ||
+                   (scan_arrived && scans_received_ % static_cast<std::uint64_t>(config_.fix_every_n_scans) == 0);
+  if (!due) return;
+  const auto fix = io_.takeFix(config_.threaded_io ? std::chrono::milliseconds(0) : fix_wait);
+  if (!fix || !fix->valid) return;
+  localization_.correct({fix->x_m, fix->y_m, fix->heading_rad}, t);
+  if (last_fix_s_ >= 0 && t - last_fix_s_ > config_.faults.dead_reckoning_slow_after_s) {
+    char buf[128];
+    std::snprintf(buf, sizeof buf, "nav200: fix back after %.1f s (%.2f m dead reckoned, %.1f s of it moving)", t - last_fix_s_,
+                  dead_reckoned_m_, dead_reckoned_s_);
+    log(buf);
+  }
+  longest_dead_reckoning_m_ = std::max(longest_dead_reckoning_m_, dead_reckoned_m_);
+  last_fix_s_ = t;
+  dead_reckoned_m_ = 0.0;
+  dead_reckoned_s_ = 0.0;
+}
+
+void VehicleAgent::watchLinks() {
+  // Every link change, with the device and the driver's reason.
+  const LinkReport now_links[3] = {io_.lms151(), io_.nav200(), io_.motor()};
+  static constexpr const char* kNames[3] = {"lms151", "nav200", "motor"};
+  for (int i = 0; i < 3; ++i) {
+    if (now_links[i].state == last_links_[i]) continue;
+    std::string line = std::string(kNames[i]) + ": link " + std::string(devices::toString(last_links_[i])) + " -> " +
+                       std::string(devices::toString(now_links[i].state));
+    if (now_links[i].state != devices::LinkState::Up && !now_links[i].error.empty()) line += ": " + now_links[i].error;
+    log(line);
+    last_links_[i] = now_links[i].state;
+  }
+}
+
+bool VehicleAgent::applyFaultPolicy(double t) {
+  std::vector<Alarm> alarms;
+  const auto since = [&](const std::string& code) {
+    for (const auto& a : alarms_) {
+      if (a.code == code) return a.since_s;
+    }
+    return t;
+  };
+  const auto raise = [&](const char* code, const char* device, std::string message) {
+    alarms.push_back({code, device, std::move(message), since(code)});
+  };
+  const auto ms = [](double s) { return std::to_string(static_cast<long>(std::lround(s * 1000.0))) + " ms"; };
+  const double period = scanPeriodS();
+  const bool driving = goal_ && (state_ == AgentState::Moving || state_ == AgentState::Blocked || state_ == AgentState::Localizing);
+
+  // Laser: no scan for two periods, or none yet.
+  const double laser_gap = last_scan_s_ < 0 ? -1.0 : t - last_scan_s_;
+  if (last_scan_s_ >= 0 && laser_gap >= config_.faults.laser_stale_periods * period - 1e-6) {
+    const LinkReport l = io_.lms151();
+    raise("laserLost", "lms151", "no scan for " + ms(laser_gap) + (l.error.empty() ? "" : " (" + l.error + ")"));
+  }
+  // Motor board: silent for two periods (uncontrolled), or reporting a fault (latched).
+  motor_error_.clear();
+  if (had_feedback_ && t - last_feedback_s_ >= config_.faults.motor_stale_periods * period - 1e-6) {
+    const LinkReport l = io_.motor();
+    motor_error_ = "motor board: no feedback for " + ms(t - last_feedback_s_) + (l.error.empty() ? "" : " (" + l.error + ")");
+    raise("motorSilent", "motor", motor_error_);
+  }
+  if (!motor_fault_.empty()) {
+    const std::string fault = "motor board fault: " + motor_fault_;
+    motor_error_ = motor_error_.empty() ? fault : motor_error_ + "; " + fault;
+    raise("motorFault", "motor", fault);
+  }
+  // Positioning: a gap bridged by odometry within bounds, slower after a while; beyond, stop.
+  const auto loc = localization_.status(t);
+  const double fix_gap = last_fix_s_ < 0 ? 0.0 : t - last_fix_s_;
+  follower_.setSpeedLimit(std::numeric_limits<double>::infinity());
+  if (loc.initialised && last_fix_s_ >= 0 && driving) {
+    if (dead_reckoned_s_ > config_.faults.dead_reckoning_max_s || dead_reckoned_m_ > config_.faults.dead_reckoning_max_m) {
+      const LinkReport l = io_.nav200();
+      char buf[96];
+      std::snprintf(buf, sizeof buf, "no position fix for %.1f s, %.2f m dead reckoned (%.1f s moving)", fix_gap, dead_reckoned_m_,
+                    dead_reckoned_s_);
+      raise("positionLost", "nav200", std::string(buf) + (l.error.empty() ? "" : " (" + l.error + ")"));
+    } else if (fix_gap > config_.faults.dead_reckoning_slow_after_s && dead_reckoned_m_ > 0.0) {
+      follower_.setSpeedLimit(config_.faults.dead_reckoning_speed_m_s);
+      char buf[96];
+      std::snprintf(buf, sizeof buf, "dead reckoning for %.1f s (%.2f m), at most %.1f m/s", fix_gap, dead_reckoned_m_,
+                    config_.faults.dead_reckoning_speed_m_s);
+      raise("deadReckoning", "nav200", buf);
     }
   }
+  // The progress watchdog's alarm is kept by watchProgress().
+  for (const auto& a : alarms_) {
+    if (a.code == "noProgress") alarms.push_back(a);
+  }
+  alarms_ = std::move(alarms);
+
+  std::string held;
+  for (const auto& a : alarms_) {
+    if (a.code != "deadReckoning" && a.code != "noProgress" && held.empty()) held = a.code;
+  }
+  if (held != held_by_) {
+    if (!held.empty()) {
+      for (const auto& a : alarms_) {
+        if (a.code == held) log(a.device + ": " + a.message + ": stop");
+      }
+    } else {
+      log(held_by_ + " cleared: " + (goal_ ? "resuming" : "ready"));
+    }
+    held_by_ = held;
+  }
+  if (held.empty()) return false;
+  if (held == "positionLost" && io_.nav200().state == devices::LinkState::Up) {
+    const double lost_for = t - since("positionLost");
+    if (lost_for > config_.faults.position_lost_fail_s && state_ != AgentState::Failed) {
+      state_ = AgentState::Failed;
+      char buf[128];
+      std::snprintf(buf, sizeof buf, "goal unreachable: no position fix for %.0f s with the NAV200 answering (too few reflectors in view?)",
+                    fix_gap);
+      failure_ = buf;
+      log(failure_);
+    }
+  }
+  // Held: zero at once (the board brakes at its deceleration limit), the goal kept.
+  follower_.stop();
+  command(0.0, 0.0);
+  progress_since_s_ = -1.0;  // a device fault is not the vehicle's lack of progress
+  return true;
+}
+
+bool VehicleAgent::watchProgress(double t, const planner::Pose2& p) {
+  const FaultPolicy& f = config_.faults;
+  if (progress_since_s_ < 0 || std::hypot(p.x - progress_anchor_.x, p.y - progress_anchor_.y) >= f.progress_radius_m) {
+    progress_anchor_ = p;
+    progress_since_s_ = t;
+    replans_at_anchor_ = replans_;
+    escapes_ = 0;
+    std::erase_if(alarms_, [](const Alarm& a) { return a.code == "noProgress"; });
+    return false;
+  }
+  const double stuck = t - progress_since_s_;
+  if (stuck < f.progress_alarm_s) return false;
+  char why[160];
+  std::snprintf(why, sizeof why, "no progress for %.0f s (within %.1f m, %llu re-plans, state %s)", stuck, f.progress_radius_m,
+                static_cast<unsigned long long>(replans_ - replans_at_anchor_), std::string(toString(state_)).c_str());
+  if (stuck >= f.progress_fail_s) {
+    state_ = AgentState::Failed;
+    follower_.stop();
+    command(0.0, 0.0);
+    failure_ = std::string("goal unreachable: ") + why;
+    log(failure_);
+    std::erase_if(alarms_, [](const Alarm& a) { return a.code == "noProgress"; });
+    return true;
+  }
+  bool found = false;
+  for (auto& a : alarms_) {
+    if (a.code == "noProgress") {
+      a.message = why;
+      found = true;
+    }
+  }
+  if (!found) {
+    alarms_.push_back({"noProgress", "", why, t});
+    log(std::string("blocked: ") + why + ": escaping");
+  }
+  // A bounded escape, one stage every escape_stage_s: wait standing (what crosses may pass),
+  // back off, re-plan from scratch with what was sensed long ago forgotten; then drive on (or
+  // stand) until the limit.
+  if (t < escape_wait_until_s_) {
+    if (escapes_ == 1) {
+      follower_.stop();
+      command(0.0, 0.0);
+      return true;
+    }
+    return false;
+  }
+  const int stage = escapes_++;
+  escape_wait_until_s_ = t + f.escape_stage_s;
+  if (stage == 0) {
+    follower_.stop();
+    command(0.0, 0.0);
+    return true;
+  }
+  if (stage == 1 && rearIsClear(p)) {
+    backing_ = true;
+    backing_from_ = p;
+    backing_since_s_ = t;
+    follower_.stop();
+    command(-0.1, -0.1);
+    return true;
+  }
+  if (stage == 2) {
+    mapper_.forgetStale(25);  // the fresh planner reads the whole grid: no changes to hand on
+    planner::PlannerOptions po;
+    po.cost.cost_weight = config_.cost_weight;
+    po.cost.unknown_is_free = true;
+    planner_ = planner::makePlanner(config_.algorithm, mapper_.costs(), po);
+    if (const auto cell = mapper_.costs().worldToCell({goal_->x, goal_->y})) planner_->setGoal(*cell);
+    planned_since_goal_ = false;
+    follower_ = planner::PathFollower(config_.follower);
+    log("escape: re-planned from scratch");
+  }
+  return false;
+}
+
+void VehicleAgent::step(std::chrono::milliseconds timeout, std::chrono::milliseconds fix_wait) {
+  // Wait for the next scan, but never past the laser watchdog's deadline (threaded: the wait is
+  // on the scan mailbox, not on the device). Then odometry and the fix up to that moment, so
+  // that the scan is placed with the pose it was taken from.
+  auto wait = timeout;
+  if (config_.threaded_io && last_scan_s_ >= 0 && held_by_.empty()) {
+    const double due = last_scan_s_ + config_.faults.laser_stale_periods * scanPeriodS() - now();
+    wait = std::clamp(std::chrono::milliseconds(static_cast<long>(std::ceil(due * 1000.0))), std::chrono::milliseconds(0), timeout);
+  }
+  const auto scan = io_.nextScan(wait);
+  last_changes_.clear();
+  const double now_s = now();
+  if (scan) {
+    ++scans_received_;
+    last_scan_s_ = now_s;
+  }
+  readMotor(now_s);
+  readFix(now_s, scan.has_value(), fix_wait);
+  watchLinks();
+  io_.setVehicleSpeed(follower_.speed(), 0.0);
+  const bool held = applyFaultPolicy(now_s);
   if (!localization_.status(now_s).initialised) {
     if (state_ == AgentState::Localizing && now_s - goal_set_s_ > 10.0) {
       state_ = AgentState::Failed;
+      const LinkReport nav = io_.nav200();
       failure_ = "no position fix from the NAV200 within 10 s (" +
-                 (nav_.lastError().empty() ? std::string("too few reflectors in view?") : nav_.lastError()) + ")";
+                 (nav.error.empty() ? std::string("too few reflectors in view?") : nav.error) + ")";
     }
+    if (!held) command(0.0, 0.0);
     return;
   }
-  if (!scan) return;
+  if (!scan) return;  // the last command stands: within the watchdog's two periods
   const auto scan_received = scan->received;
-  const planner::Pose2 pose_now = localization_.poseAt(scan_s).value_or(pose());
+  const planner::Pose2 pose_now = localization_.poseAt(now_s).value_or(pose());
 
   // Map: the scan into the grid; only cells whose cost changed go to the planner.
   const auto changes = mapper_.integrate(pose_now, scan->ranges_m, scan->angle_min_rad, scan->angle_increment_rad);
@@ -396,10 +638,12 @@ void VehicleAgent::step(std::chrono::milliseconds timeout) {
   last_scan_ = *scan;
   last_scan_pose_ = pose_now;
 
+  if (held) return;
   if (!goal_ || state_ == AgentState::Idle || state_ == AgentState::Arrived || state_ == AgentState::Failed) {
-    motor_.setWheelSpeeds(0.0, 0.0);
+    command(0.0, 0.0);
     return;
   }
+  if (watchProgress(now_s, pose_now)) return;
   // Backing off: the vehicle stood with its own cell inside an obstacle's zone, or an obstacle
   // right in front held it; it reverses a little along where it came from, then plans again.
   if (backing_) {
@@ -407,11 +651,11 @@ void VehicleAgent::step(std::chrono::milliseconds timeout) {
     if (moved >= 0.3 || now_s - backing_since_s_ > 5.0 || !rearIsClear(pose_now)) {
       backing_ = false;
       ++backoffs_;
-      motor_.setWheelSpeeds(0.0, 0.0);
+      command(0.0, 0.0);
       plan(true);
       return;
     }
-    motor_.setWheelSpeeds(-0.1, -0.1);
+    command(-0.1, -0.1);
     return;
   }
   const bool stuck = (state_ == AgentState::Blocked && last_status_ == PlanStatus::StartBlocked && blocked_since_s_ >= 0 &&
@@ -423,14 +667,14 @@ void VehicleAgent::step(std::chrono::milliseconds timeout) {
     backing_since_s_ = now_s;
     estop_since_s_ = -1.0;
     follower_.stop();
-    motor_.setWheelSpeeds(-0.1, -0.1);
+    command(-0.1, -0.1);
     return;
   }
   // A path crossed by newly seen obstacles is re-planned; the start is always the vehicle's cell.
   // (and when the vehicle has braked to take a new path that it could not join at speed).
   plan(!changes.empty() || state_ == AgentState::Blocked || (follower_.braking() && follower_.speed() < 0.05));
   if (state_ != AgentState::Moving) {
-    motor_.setWheelSpeeds(0.0, 0.0);
+    command(0.0, 0.0);
     return;
   }
   const double dt = last_step_s_ < 0 ? 0.04 : std::clamp(now_s - last_step_s_, 0.0, 0.2);
@@ -444,7 +688,7 @@ void VehicleAgent::step(std::chrono::milliseconds timeout) {
     if (now_s - estop_since_s_ > config_.blocked_timeout_s) {
       state_ = AgentState::Failed;
       follower_.stop();
-      motor_.setWheelSpeeds(0.0, 0.0);
+      command(0.0, 0.0);
       failure_ = "goal unreachable: an obstacle in the way held the vehicle for " +
                  std::to_string(static_cast<int>(config_.blocked_timeout_s)) + " s (backed off " +
                  std::to_string(backoffs_) + " times)";
@@ -453,17 +697,17 @@ void VehicleAgent::step(std::chrono::milliseconds timeout) {
   } else {
     estop_since_s_ = -1.0;
   }
-  motor_.setWheelSpeeds(c.left_m_s, c.right_m_s);
+  command(c.left_m_s, c.right_m_s);
   scan_to_command_us_.push_back(std::chrono::duration<double, std::micro>(WallClock::now() - scan_received).count());
   tracking_error_m_.push_back(c.cross_track_m);
   tracking_max_m_ = std::max(tracking_max_m_, c.cross_track_m);
   tracking_sum2_ += c.cross_track_m * c.cross_track_m;
   if (c.arrived) {
     state_ = AgentState::Arrived;
-    motor_.setWheelSpeeds(0.0, 0.0);
+    command(0.0, 0.0);
   } else if (c.goal_missed) {
     state_ = AgentState::Failed;
-    motor_.setWheelSpeeds(0.0, 0.0);
+    command(0.0, 0.0);
     failure_ = "could not stop within " + std::to_string(static_cast<int>(config_.follower.goal_tolerance_m * 200)) +
                " cm of the goal (" + std::to_string(std::hypot(pose_now.x - goal_->x, pose_now.y - goal_->y)) + " m off)";
   }
@@ -471,10 +715,23 @@ void VehicleAgent::step(std::chrono::milliseconds timeout) {
 
 planner::LocalizationStatus VehicleAgent::localizationStatus() const { return localization_.status(now()); }
 
-void VehicleAgent::shutdown() {
-  motor_.shutdown();
-  lms_.shutdown();
-  nav_.shutdown();
+void VehicleAgent::shutdown() { io_.shutdown(); }
+
+std::optional<std::string> VehicleAgent::resetError() {
+  if (motor_fault_.empty()) return std::nullopt;
+  const auto board = io_.clearMotorAlarm();
+  if (!board) {
+    const LinkReport l = io_.motor();
+    return "the motor board did not take the alarm reset" + (l.error.empty() ? std::string() : ": " + l.error);
+  }
+  if (!board->faults.empty()) {
+    std::string names;
+    for (const auto& f : board->faults) names += (names.empty() ? "" : ", ") + f;
+    return "the motor board still reports " + names;
+  }
+  log("motor: fault " + motor_fault_ + " cleared by resetError");
+  motor_fault_.clear();
+  return std::nullopt;
 }
 
 }  // namespace agv::server

@@ -31,7 +31,11 @@ void VehicleRuntime::start() {
 }
 
 void VehicleRuntime::stop() {
-  stopping_ = true;
+  {
+    std::lock_guard lock(mutex_);
+    stopping_ = true;
+    reset_answered_.notify_all();
+  }
   if (thread_.joinable()) thread_.join();
   if (agent_) agent_->shutdown();
 }
@@ -62,10 +66,14 @@ bool VehicleRuntime::paused() const {
   return paused_;
 }
 
-void VehicleRuntime::resetError() {
-  std::lock_guard lock(mutex_);
-  snapshot_.error.clear();
-  if (result_.failed) result_ = GoalResult{result_.goal, false, false, {}};
+std::optional<std::string> VehicleRuntime::resetError() {
+  std::unique_lock lock(mutex_);
+  if (!thread_.joinable()) return "the vehicle's loop is not running";
+  const int id = ++reset_requests_;
+  if (!reset_answered_.wait_for(lock, std::chrono::seconds(3), [&] { return reset_done_ >= id || stopping_; })) {
+    return "the vehicle's loop did not answer within 3 s";
+  }
+  return reset_refused_;
 }
 
 std::vector<planner::CellChange> VehicleRuntime::takeChanges() {
@@ -130,7 +138,23 @@ void VehicleRuntime::run() {
   std::optional<planner::Pose2> goal;  // the goal being driven (kept while paused)
   std::uint64_t seq = 0;
   bool paused = false;
+  using WallClock = std::chrono::steady_clock;
+  auto links_up_since = WallClock::now();  // when the last link went down: offline after a while
+  bool links_ever_up = false;
   while (!stopping_) {
+    int reset = 0;
+    {
+      std::lock_guard lock(mutex_);
+      reset = reset_requests_ != reset_done_ ? reset_requests_ : 0;
+    }
+    if (reset != 0) {
+      auto refused = agent.resetError();
+      std::lock_guard lock(mutex_);
+      if (!refused && result_.failed) result_ = GoalResult{result_.goal, false, false, {}};
+      reset_refused_ = std::move(refused);
+      reset_done_ = reset;
+      reset_answered_.notify_all();
+    }
     {
       std::lock_guard lock(mutex_);
       if (pending_halt_) {
@@ -187,13 +211,21 @@ void VehicleRuntime::run() {
     s.tracking_rms_m = agent.trackingRmsM();
     const bool links = agent.lms151Link() == devices::LinkState::Up && agent.nav200Link() == devices::LinkState::Up &&
                        agent.motorLink() == devices::LinkState::Up;
-    if (!links) {
+    const auto wall = WallClock::now();
+    if (links && agent.scansReceived() > 0) {
+      links_up_since = wall;
+      links_ever_up = true;
+    }
+    s.error = agent.motorError();
+    s.alarms = agent.alarms();
+    const bool no_progress = std::any_of(s.alarms.begin(), s.alarms.end(), [](const Alarm& a) { return a.code == "noProgress"; });
+    if (!links_ever_up || std::chrono::duration<double>(wall - links_up_since).count() > offline_after_s_) {
       s.state = "offline";
     } else if (!s.error.empty()) {
       s.state = "error";
     } else if (paused) {
       s.state = "paused";
-    } else if (agent.state() == AgentState::Blocked) {
+    } else if (agent.state() == AgentState::Blocked || no_progress) {
       s.state = "blocked";
     } else if (goal && (agent.state() == AgentState::Moving || agent.state() == AgentState::Localizing)) {
       s.state = "moving";
@@ -357,7 +389,16 @@ void FleetManager::tick() {
       a.paused_offline = false;
       sendStep(*v, a, steps);
       transition(a.mission, "active", "device link of " + vid + " back; resuming step " + std::to_string(a.step + 1));
-    } else if (!a.paused_offline && !a.paused_operator) {
+    } else if (const auto snap = v->snapshot(); online && !a.paused_offline && (snap.state == "error") != a.paused_error) {
+      // The vehicle stands in error (its loop keeps the goal): the mission says so, and goes on
+      // once the error is cleared.
+      a.paused_error = snap.state == "error";
+      if (a.paused_error) {
+        transition(a.mission, "paused", "vehicle " + vid + " in error: " + snap.error);
+      } else {
+        transition(a.mission, "active", "vehicle " + vid + " error cleared; resuming step " + std::to_string(a.step + 1));
+      }
+    } else if (!a.paused_offline && !a.paused_operator && !a.paused_error) {
       const auto r = v->goalResult();
       if (r.goal == a.goal && r.arrived) {
         if (a.step + 1 < steps.size()) {
@@ -384,6 +425,7 @@ void FleetManager::tick() {
       it->second.step = a.step;
       it->second.goal = a.goal;
       it->second.paused_offline = a.paused_offline;
+      it->second.paused_error = a.paused_error;
     }
   }
 

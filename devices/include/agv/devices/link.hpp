@@ -27,19 +27,25 @@ class ProtocolError : public io::DeviceError {
   using io::DeviceError::DeviceError;
 };
 
-/// Exponential reconnect backoff: min, 2 min, 4 min, ... up to max; reset on success.
+/// Reconnect backoff: the first retry at once (a blip costs one connect), then min, 2 min,
+/// 4 min, ... up to max; reset on success.
 class Backoff {
  public:
-  Backoff(std::chrono::milliseconds min, std::chrono::milliseconds max) : min_(min), max_(max), next_(min) {}
+  Backoff(std::chrono::milliseconds min, std::chrono::milliseconds max) : min_(min), max_(max) {}
   std::chrono::milliseconds next() {
+    if (failures_++ == 0) return std::chrono::milliseconds(0);
     const auto now = next_;
     next_ = std::min(max_, next_ * 2);
-    return now;
+    return std::min(now, max_);
   }
-  void reset() { next_ = min_; }
+  void reset() {
+    failures_ = 0;
+    next_ = min_;
+  }
 
  private:
-  std::chrono::milliseconds min_, max_, next_;
+  std::chrono::milliseconds min_, max_, next_ = min_;
+  int failures_ = 0;
 };
 
 /// Waits for `until` (the next reconnect attempt, the next request a rate limit allows) unless
@@ -56,8 +62,9 @@ inline bool waitUntilBefore(std::chrono::steady_clock::time_point until, std::ch
 }
 
 /// Reads from `stream` into `framer` until it yields a message or `deadline` passes (nothing
-/// then). Shared by the stream drivers; `Framer` has feed(span) and next() -> optional. Throws
-/// DeviceError when the device closed the connection.
+/// then). A deadline already passed still takes what the stream holds, without waiting. Shared by
+/// the stream drivers; `Framer` has feed(span) and next() -> optional. Throws DeviceError when
+/// the device closed the connection.
 template <typename Framer>
 auto readFramed(io::ByteStream& stream, Framer& framer, std::chrono::steady_clock::time_point deadline,
                 std::span<std::uint8_t> buffer) -> decltype(framer.next()) {
@@ -65,10 +72,13 @@ auto readFramed(io::ByteStream& stream, Framer& framer, std::chrono::steady_cloc
   while (true) {
     if (auto message = framer.next()) return message;
     const auto left = std::chrono::duration_cast<milliseconds>(deadline - std::chrono::steady_clock::now());
-    if (left.count() <= 0) return {};
-    const io::ReadResult r = stream.readSome(buffer, std::min(left, milliseconds(50)));
+    const io::ReadResult r = stream.readSome(buffer, std::clamp(left, milliseconds(0), milliseconds(50)));
     if (r.status == io::ReadStatus::Closed) throw io::DeviceError(stream.describe() + ": connection closed by the device");
-    if (r.status == io::ReadStatus::Ok) framer.feed(buffer.first(r.bytes));
+    if (r.status == io::ReadStatus::Ok) {
+      framer.feed(buffer.first(r.bytes));
+      continue;
+    }
+    if (left.count() <= 0) return framer.next();
   }
 }
 

@@ -1,5 +1,6 @@
 #pragma once
 
+#include <limits>
 #include <optional>
 #include <string>
 #include <vector>
@@ -90,6 +91,9 @@ class PathFollower {
   /// may still turn towards the path.
   DriveCommand update(const Pose2& pose, double dt_s, double obstacle_ahead_m, bool may_turn = false);
   void stop() { speed_ = 0.0; }
+  /// A temporary cap below max_speed_m_s (e.g. while dead reckoning), reached within the
+  /// deceleration limit; infinity lifts it.
+  void setSpeedLimit(double v_m_s) { speed_limit_ = v_m_s; }
   /// Brakes to a standstill along the current path (within the deceleration limit); a new path
   /// ends it.
   void brake() { braking_ = true; }
@@ -108,6 +112,7 @@ class PathFollower {
   std::optional<double> goal_heading_;
   std::size_t progress_ = 0;  ///< segment index of the last projection
   double speed_ = 0.0;
+  double speed_limit_ = std::numeric_limits<double>::infinity();
   double omega_ = 0.0;
   bool final_turn_ = false;
   bool turning_ = false;  ///< turning on the spot towards the path

@@ -26,7 +26,7 @@ struct MissionStep {
 };
 
 /// What the API shows of a vehicle, copied out of its loop after every cycle.
-struct VehicleSnapshot {
+struct VehicleSnapshot {  // NOLINT: a plain record
   std::string id;
   std::string state = "offline";  ///< idle, moving, paused, blocked, error, offline
   planner::Pose2 pose;
@@ -36,7 +36,8 @@ struct VehicleSnapshot {
   bool localized = false;
   bool dead_reckoning = false;
   double position_sigma_m = 0.0;
-  std::string error;
+  std::string error;  ///< why the vehicle is in `error` (the motor board faulted or silent)
+  std::vector<Alarm> alarms;  ///< what holds or slows it now (the loop's fault policy)
   std::vector<planner::Point2> path;
   std::vector<planner::Point2> scan;  ///< the last scan's echoes in the map frame (every 4th beam)
   std::uint64_t replans = 0;
@@ -63,7 +64,9 @@ class VehicleRuntime {
   /// Stops and forgets the goal.
   void halt();
   void setPaused(bool paused);
-  void resetError();
+  /// Through the loop: clears a latched motor fault once the board reports healthy. nullopt when
+  /// accepted (or there was nothing to clear), else why it was refused.
+  std::optional<std::string> resetError();
   bool paused() const;
 
   struct GoalResult {
@@ -100,6 +103,12 @@ class VehicleRuntime {
   bool pending_halt_ = false;
   bool paused_ = false;
   bool pause_changed_ = false;
+  int reset_requests_ = 0, reset_done_ = 0;
+  std::optional<std::string> reset_refused_;
+  std::condition_variable reset_answered_;
+  /// A link not up for this long makes the vehicle offline (the fleet then pauses its mission);
+  /// shorter outages are the loop's to ride out.
+  double offline_after_s_ = 5.0;
   std::uint64_t goal_seq_ = 0;
   GoalResult result_;
   VehicleSnapshot snapshot_;
@@ -144,6 +153,7 @@ class FleetManager {
     std::uint64_t goal = 0;
     bool paused_offline = false;
     bool paused_operator = false;
+    bool paused_error = false;
   };
   void transition(std::int64_t id, const std::string& state, const std::string& reason,
                   const std::optional<std::string>& vehicle = std::nullopt,

@@ -10,8 +10,19 @@
 #include "agv/planner/planner.hpp"
 #include "agv/server/vehicle_agent.hpp"
 #include "agv/sim/scenario.hpp"
+#include "agv/sim/site.hpp"
 
 namespace agv::server {
+
+/// A device fault the run injects at a time of its own (the world's time in lockstep).
+struct ScheduledFault {
+  double at_s = 0.0;
+  std::size_t vehicle = 0;
+  sim::Device device = sim::Device::Lms151;
+  devices::emulators::Fault fault = devices::emulators::Fault::Stall;
+  bool overcurrent = false;  ///< instead of a link fault: the left motor's over-current (motor board)
+  double seconds = 1.0;
+};
 
 struct SimRunOptions {
   /// false: a fixed-step lockstep clock (the world waits for every loop to answer its scan, so a
@@ -20,6 +31,9 @@ struct SimRunOptions {
   planner::Algorithm algorithm = planner::Algorithm::DStarLite;
   std::uint32_t seed = 1;
   double scan_period_s = 0.04;  ///< the LMS151 at 25 Hz
+  std::vector<ScheduledFault> faults;
+  /// The loops' fault reactions and link changes, as they happen (time on the run's clock).
+  std::function<void(std::size_t vehicle, double t_s, const std::string& line)> log;
   /// Called about every 2 s of wall time with the simulated time and the vehicles' states.
   std::function<void(double sim_time_s, const std::string& status)> progress;
 };

@@ -5,6 +5,8 @@
 #include <functional>
 #include <memory>
 #include <mutex>
+#include <optional>
+#include <string_view>
 #include <thread>
 #include <utility>
 #include <vector>
@@ -13,36 +15,68 @@
 
 namespace agv::devices::emulators {
 
-/// Faults an emulator can inject on demand.
+/// Faults an emulator can inject on demand. Each lasts the duration given with it (0: once).
 enum class Fault {
-  CloseConnection,  ///< drop the client's connection now
-  Stall,            ///< answer nothing for the given duration
-  Garbage,          ///< write random bytes into the stream once
-  CorruptChecksum,  ///< corrupt the next telegram (a bad checksum where the protocol has one)
+  CloseConnection,  ///< drop the client's connection and refuse new ones for the duration
+  Stall,            ///< answer nothing for the duration, across reconnects
+  Garbage,          ///< write random bytes into the stream (once, or every 20 ms for the duration)
+  CorruptChecksum,  ///< corrupt the next telegram, or every one for the duration
+};
+
+/// "disconnect", "stall", "garbage", "corrupt": the names the API and the tools use.
+std::optional<Fault> parseFault(std::string_view name);
+std::string_view toString(Fault f);
+
+/// When an emulated device is unreachable, silent, noisy or corrupting, on the emulator's clock:
+/// the wall clock, or the simulated world's time in lockstep, so that "20 s" means 20 s of
+/// whatever drives the device. Thread-safe.
+class FaultSchedule {
+ public:
+  using Clock = std::function<double()>;  ///< seconds
+  FaultSchedule();
+  /// Replaces the clock (the default counts wall seconds since construction).
+  void setClock(Clock clock);
+  double now() const;
+  void start(Fault fault, std::chrono::milliseconds duration);
+  bool down() const { return active(down_until_); }
+  bool stalled() const { return active(stall_until_); }
+  bool garbling() const { return active(garbage_until_); }
+  bool corrupting() const { return active(corrupt_until_); }
+
+ private:
+  bool active(const std::atomic<double>& until) const { return now() < until.load(); }
+  mutable std::mutex mutex_;
+  Clock clock_;
+  std::atomic<double> down_until_{-1.0}, stall_until_{-1.0}, garbage_until_{-1.0}, corrupt_until_{-1.0};
 };
 
 /// The serving thread shared by the stream emulators: accepts a client (TCP) or keeps one stream
 /// (a pty master), runs a session on it until the client leaves or a CloseConnection fault, and
-/// queues faults for the session to apply.
+/// queues faults for the session to apply. While a CloseConnection fault lasts, the listening
+/// socket is closed: connecting is refused, as with a device that is switched off.
 class EmulatorHost {
  public:
   using Acceptor = std::function<std::unique_ptr<io::ByteStream>(std::chrono::milliseconds)>;
   /// Runs one client; returns when the client is gone or the host stops.
   using Session = std::function<void(io::ByteStream&)>;
+  /// Closes (false) or reopens (true) the listening socket; empty for a serial line.
+  using Listening = std::function<void(bool)>;
 
   EmulatorHost() = default;
   ~EmulatorHost() { stop(); }
   EmulatorHost(const EmulatorHost&) = delete;
   EmulatorHost& operator=(const EmulatorHost&) = delete;
 
-  void start(Acceptor acceptor, Session session);
+  void start(Acceptor acceptor, Session session, Listening listening = {});
   void stop();
   bool stopping() const { return stopping_; }
 
   void inject(Fault fault, std::chrono::milliseconds duration);
-  /// Faults queued since the last call (the session polls this).
+  /// One-shot faults queued since the last call (the session polls this).
   std::vector<std::pair<Fault, std::chrono::milliseconds>> takeFaults();
   std::uint64_t connections() const { return connections_; }
+  FaultSchedule& schedule() { return schedule_; }
+  const FaultSchedule& schedule() const { return schedule_; }
 
   /// Random-looking bytes that never contain 0x02, so they never look like a frame start.
   static std::vector<std::uint8_t> garbage(std::size_t n, std::uint64_t& seed);
@@ -53,6 +87,7 @@ class EmulatorHost {
   std::atomic<std::uint64_t> connections_{0};
   std::mutex mutex_;
   std::vector<std::pair<Fault, std::chrono::milliseconds>> faults_;
+  FaultSchedule schedule_;
 };
 
 }  // namespace agv::devices::emulators

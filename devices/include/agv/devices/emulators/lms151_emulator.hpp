@@ -61,11 +61,15 @@ class Lms151Emulator {
   }
 
   /// With `triggered`: the next scan, taken at `time_s` of the simulation, goes out as soon as the
-  /// stream runs (at most one is pending).
-  void triggerScan(double time_s) {
+  /// stream runs (at most one is pending). Says whether it will go out: a client streams and no
+  /// fault keeps the device silent (a lockstep loop then knows whether to wait for it).
+  bool triggerScan(double time_s) {
     trigger_time_s_ = time_s;
     trigger_pending_ = true;
+    return streaming_ && !host_.schedule().stalled() && !host_.schedule().down();
   }
+  /// The clock fault durations are counted on (the world's time in lockstep).
+  void setFaultClock(FaultSchedule::Clock clock) { host_.schedule().setClock(std::move(clock)); }
   bool scanPending() const { return trigger_pending_; }
   std::uint64_t scansSent() const { return scans_sent_; }
   std::uint64_t connections() const { return host_.connections(); }

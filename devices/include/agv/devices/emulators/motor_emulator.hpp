@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <mutex>
 #include <string>
 #include <thread>
@@ -11,6 +12,7 @@
 #include <vector>
 
 #include "agv/devices/emulators/fault.hpp"
+#include "agv/devices/io/tcp_stream.hpp"
 
 namespace agv::devices::emulators {
 
@@ -42,8 +44,13 @@ class MotorEmulator {
 
   /// Link faults (CloseConnection on TCP, Stall, Garbage, CorruptChecksum = a garbled reply).
   void injectFault(Fault fault, std::chrono::milliseconds duration = std::chrono::milliseconds(0));
+  /// The clock fault durations are counted on (the world's time in lockstep).
+  void setFaultClock(FaultSchedule::Clock clock) { schedule_.setClock(std::move(clock)); }
   /// Device faults: the bits of 0x20A5 (left) or 0x20A6 (right); they stop that wheel until cleared.
   void setDeviceFault(bool left, std::uint16_t bits);
+  /// A device fault whose cause lasts `duration` (on the fault clock): the bits come back after a
+  /// ClearAlarm until then, and stay latched after it until the next ClearAlarm.
+  void holdDeviceFault(bool left, std::uint16_t bits, std::chrono::milliseconds duration);
 
   double actualRpmLeft() const { return rpm_left_; }
   double actualRpmRight() const { return rpm_right_; }
@@ -63,13 +70,15 @@ class MotorEmulator {
   void advance(double dt_s);
 
  private:
-  void run(int listen_fd, int serial_fd);
+  void run(bool tcp, int serial_fd);
   void step(void* mapping, double dt_s);
   void applyWrite(void* mapping, const std::uint8_t* query, int header_length);
 
   MotorEmulatorConfig config_;
   std::thread thread_;
   std::atomic<bool> stopping_{false};
+  std::unique_ptr<io::TcpListener> listener_;
+  FaultSchedule schedule_;
   void* ctx_ = nullptr;
   void* mapping_ = nullptr;  ///< modbus_mapping_t*, guarded by map_mutex_
   std::mutex map_mutex_;
@@ -79,6 +88,8 @@ class MotorEmulator {
   std::vector<std::pair<Fault, std::chrono::milliseconds>> faults_;
   std::uint16_t pending_fault_bits_[2] = {0, 0};
   bool pending_fault_set_[2] = {false, false};
+  std::uint16_t held_fault_bits_[2] = {0, 0};
+  double held_until_s_[2] = {-1.0, -1.0};
   std::function<void(double, double, double)> observer_;
 
   std::atomic<double> rpm_left_{0}, rpm_right_{0};

@@ -64,6 +64,10 @@ class Nav200Emulator {
   }
   std::uint64_t posesSent() const { return poses_sent_; }
   std::uint64_t connections() const { return host_.connections(); }
+  /// The clock fault durations are counted on (the world's time in lockstep).
+  void setFaultClock(FaultSchedule::Clock clock) { host_.schedule().setClock(std::move(clock)); }
+  /// A client is connected and no fault keeps the unit silent: a request now is answered.
+  bool answering() const { return in_session_ && !host_.schedule().stalled() && !host_.schedule().down(); }
   /// The last vehicle speed received with a position request (mm/s; angular 65536/turn/s).
   std::int16_t lastSpeedX() const { return last_vx_; }
 
@@ -74,6 +78,7 @@ class Nav200Emulator {
   Nav200EmulatorConfig config_;
   PoseSource source_;
   EmulatorHost host_;
+  std::atomic<bool> in_session_{false};
   std::unique_ptr<io::TcpListener> listener_;
   std::unique_ptr<io::ByteStream> pty_master_;
   mutable std::mutex mutex_;  // guards layers_ and radii_

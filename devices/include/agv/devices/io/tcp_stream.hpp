@@ -43,8 +43,15 @@ class TcpListener {
   /// Waits up to `timeout` for a client; nullptr on timeout or after close().
   std::unique_ptr<TcpStream> accept(std::chrono::milliseconds timeout);
   void close();
+  /// Closes the listening socket (connecting is refused) and opens it again on the same port.
+  void suspend();
+  void resume();
+  /// The listening socket (-1 while suspended or closed), for a library that accepts itself.
+  int fd() const { return fd_; }
 
  private:
+  static int listenOn(const std::string& bind_address, int port, int& bound_port);
+  std::string bind_address_;
   std::atomic<int> fd_;
   int port_ = 0;
 };

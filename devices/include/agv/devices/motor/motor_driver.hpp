@@ -22,7 +22,7 @@ struct MotorConfig {
   std::uint16_t watchdog_ms = 500;  ///< the board stops the wheels if not commanded for this long
   std::chrono::milliseconds response_timeout{200};
   std::chrono::milliseconds backoff_min{100};
-  std::chrono::milliseconds backoff_max{5000};
+  std::chrono::milliseconds backoff_max{1000};  ///< devices on the vehicle's own network
 };
 
 /// What the board reports, in SI units.

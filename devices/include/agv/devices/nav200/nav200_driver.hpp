@@ -27,7 +27,7 @@ struct Nav200Config {
   std::chrono::milliseconds connect_timeout{1000};
   std::chrono::milliseconds reply_timeout{500};
   std::chrono::milliseconds backoff_min{100};
-  std::chrono::milliseconds backoff_max{5000};
+  std::chrono::milliseconds backoff_max{1000};  ///< devices on the vehicle's own network
   int max_missed_replies = 3;          ///< this many missing replies in a row: Stalled, then reconnect
 };
 
@@ -56,6 +56,8 @@ class Nav200Driver {
   /// Speed sent with the next position requests (vehicle frame, m/s and rad/s).
   void setVehicleSpeed(double vx_m_s, double vy_m_s, double omega_rad_s);
   /// Keeps the link up for up to `timeout`; returns a pose when one was requested and answered.
+  /// Never waits past `timeout`: with 0 it sends a request when the rate allows, or takes the
+  /// reply to the one in flight, and returns at once (a reconnect excepted: see VehicleIo).
   std::optional<Nav200Pose> poll(std::chrono::milliseconds timeout);
   /// Reads every reflector of `layer` from the unit (upload mode), then resumes positioning.
   std::vector<Reflector> uploadReflectors(std::uint8_t layer);
@@ -95,6 +97,8 @@ class Nav200Driver {
   int missed_in_row_ = 0;
   std::chrono::steady_clock::time_point next_attempt_{};
   std::chrono::steady_clock::time_point next_request_{};
+  bool in_flight_ = false;  ///< a position request sent, its reply not yet read
+  std::chrono::steady_clock::time_point reply_deadline_{};
 };
 
 }  // namespace agv::devices::nav200

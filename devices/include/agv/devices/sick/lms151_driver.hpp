@@ -26,7 +26,7 @@ struct Lms151Config {
   std::chrono::milliseconds reply_timeout{1000};
   std::chrono::milliseconds ready_timeout{15000};  ///< polling STlms until it reports measurement
   std::chrono::milliseconds backoff_min{100};
-  std::chrono::milliseconds backoff_max{5000};
+  std::chrono::milliseconds backoff_max{1000};  ///< devices on the vehicle's own network
   double stall_periods = 3.0;      ///< a gap longer than this many scan periods: Stalled
   double reconnect_periods = 25.0;  ///< stalled this long: reconnect
 };

@@ -3,6 +3,9 @@
 #include <atomic>
 #include <memory>
 #include <mutex>
+#include <optional>
+#include <string_view>
+#include <chrono>
 #include <string>
 #include <thread>
 #include <vector>
@@ -20,6 +23,10 @@ struct VehicleEndpoints {
   std::string nav200;  ///< tcp://127.0.0.1:PORT (serial-over-TCP)
   std::string motor;   ///< tcp://127.0.0.1:PORT (Modbus TCP)
 };
+
+/// A vehicle's device, as the fault API names it: "lms151", "nav200", "motor".
+enum class Device { Lms151, Nav200, Motor };
+std::optional<Device> parseDevice(std::string_view name);
 
 struct SiteOptions {
   std::string bind_address = "127.0.0.1";
@@ -53,8 +60,14 @@ class Site {
 
   /// Lockstep only: advances the world by `dt_s` in steps of step_s (wheels, then obstacles).
   void advance(double dt_s);
-  /// Lockstep only: every scanner takes one scan of the world as it is now.
-  void triggerScans();
+  /// Lockstep only: every scanner takes one scan of the world as it is now. Says per vehicle
+  /// whether its scan goes out (a silent or switched-off scanner sends none).
+  std::vector<bool> triggerScans();
+  /// Starts a device fault for `duration` of the site's time (the world's in lockstep).
+  void inject(std::size_t vehicle, Device device, devices::emulators::Fault fault, std::chrono::milliseconds duration);
+  /// An over-current of the left motor whose cause lasts `duration`: the board reports the
+  /// fault bit and stops that wheel; a ClearAlarm clears it only once the cause is gone.
+  void overcurrent(std::size_t vehicle, std::chrono::milliseconds duration);
   /// Lockstep: restarts the emulators' noise from `seed` (call when the measured run begins).
   void reseed(std::uint64_t seed);
   /// The world's time in seconds.
@@ -81,6 +94,7 @@ class Site {
   std::vector<VehicleEndpoints> endpoints_;
   std::thread stepper_;
   std::atomic<bool> stopping_{false};
+  std::atomic<double> lockstep_time_s_{0.0};  ///< the world's time, readable without its lock
 };
 
 }  // namespace agv::sim
