@@ -78,10 +78,12 @@ target_link_libraries(server_tests PRIVATE agv_server Catch2::Catch2WithMain agv
 catch_discover_tests(server_tests TEST_PREFIX "server: " PROPERTIES TIMEOUT 120)
 
 add_executable(integration_tests
+  integration/fault_policy_test.cpp
   integration/navigation_test.cpp
   integration/random_scenarios_test.cpp
 )
 target_link_libraries(integration_tests PRIVATE agv_server_core agv_sim Catch2::Catch2WithMain agv_warnings agv_options)
+target_compile_definitions(integration_tests PRIVATE AGV_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 catch_discover_tests(integration_tests TEST_PREFIX "integration: " PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
 
 if(AGV_BUILD_TOOLS)

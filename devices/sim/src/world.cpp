@@ -113,6 +113,11 @@ void World::stepObstacles(double dt) {
   }
 }
 
+double SimVehicle::forwardSpeed() const {
+  const double k = 2.0 * std::numbers::pi * params.wheel_radius_m / (60.0 * params.gear_ratio);
+  return 0.5 * (left_rpm - right_rpm) * k;  // the right motor mirrored
+}
+
 void World::driveVehicle(std::size_t i, double left_rpm, double right_rpm, double dt) {
   SimVehicle& v = vehicles_[i];
   v.left_rpm = left_rpm;

@@ -33,12 +33,12 @@ void MotorDriver::fail(const std::string& why) {
     ctx_ = nullptr;
   }
   state_ = LinkState::Down;
-  next_attempt_ = Clock::now() + backoff_.next();
+  next_attempt_ = linkNow(config_.clock) + backoff_.next();
 }
 
 bool MotorDriver::ensureConnected() {
   if (ctx_ != nullptr) return true;
-  if (Clock::now() < next_attempt_) return false;
+  if (linkNow(config_.clock) < next_attempt_) return false;
   state_ = LinkState::Connecting;
   const io::Endpoint e = io::parseEndpoint(config_.endpoint, io::SerialOptions{115200, io::Parity::None, 8, 1});
   modbus_t* ctx = nullptr;

@@ -45,7 +45,7 @@ void Nav200Driver::fail(const std::string& why) {
   framer_.clear();
   state_ = LinkState::Down;
   in_flight_ = false;
-  next_attempt_ = Clock::now() + backoff_.next();
+  next_attempt_ = linkNow(config_.clock) + backoff_.next();
 }
 
 std::optional<Frame> Nav200Driver::readFrame(Clock::time_point deadline) {
@@ -85,13 +85,12 @@ void Nav200Driver::connectAndStart() {
   backoff_.reset();
   missed_in_row_ = 0;
   in_flight_ = false;
-  next_request_ = Clock::now();
+  next_request_ = linkNow(config_.clock);
 }
 
 void Nav200Driver::ensureConnected() {
   if (stream_) return;
-  const auto now = Clock::now();
-  if (now < next_attempt_) throw io::DeviceError("NAV200 link down: " + last_error_);
+  if (linkNow(config_.clock) < next_attempt_) throw io::DeviceError("NAV200 link down: " + last_error_);
   try {
     connectAndStart();
   } catch (const io::DeviceError& e) {
@@ -106,7 +105,7 @@ std::optional<Nav200Pose> Nav200Driver::poll(milliseconds timeout) {
   const auto deadline = Clock::now() + timeout;
   while (true) {
     if (!stream_) {
-      if (!waitUntilBefore(next_attempt_, deadline)) return std::nullopt;
+      if (!waitUntilBefore(config_.clock, next_attempt_, deadline)) return std::nullopt;
       try {
         connectAndStart();
       } catch (const io::DeviceError& e) {
@@ -118,8 +117,8 @@ std::optional<Nav200Pose> Nav200Driver::poll(milliseconds timeout) {
     try {
       if (!in_flight_) {
         // Rate limit: at most rate_hz requests per second.
-        if (!waitUntilBefore(next_request_, deadline)) return std::nullopt;
-        const auto sent = Clock::now();
+        if (!waitUntilBefore(config_.clock, next_request_, deadline)) return std::nullopt;
+        const auto sent = linkNow(config_.clock);
         next_request_ = sent + std::chrono::duration_cast<Clock::duration>(
                                    std::chrono::duration<double>(1.0 / std::max(0.1, config_.rate_hz)));
         const Frame request = omega_ != 0 ? getPositionWithSpeedRelative(vx_mm_s_, vy_mm_s_, omega_)
@@ -129,11 +128,14 @@ std::optional<Nav200Pose> Nav200Driver::poll(milliseconds timeout) {
         reply_deadline_ = sent + config_.reply_timeout;
       }
       std::optional<Frame> reply;
-      while ((reply = readFrame(std::min(deadline, reply_deadline_)))) {
+      // Bytes are waited for on the steady clock: until the caller's deadline, and with the
+      // steady clock as the link's, not past the reply's either.
+      const auto read_until = config_.clock ? deadline : std::min(deadline, reply_deadline_);
+      while ((reply = readFrame(read_until))) {
         if (reply->mode == 'P' && (reply->function == 'P' || reply->function == 'E')) break;
       }
       if (!reply) {
-        if (Clock::now() < reply_deadline_) return std::nullopt;  // still in flight
+        if (linkNow(config_.clock) < reply_deadline_) return std::nullopt;  // still in flight
         in_flight_ = false;
         ++stats_.missed_replies;
         state_ = LinkState::Stalled;

@@ -66,7 +66,7 @@ void Lms151Driver::fail(const std::string& why) {
   stream_.reset();
   framer_.clear();
   state_ = LinkState::Down;
-  next_attempt_ = Clock::now() + backoff_.next();
+  next_attempt_ = linkNow(config_.clock) + backoff_.next();
 }
 
 std::optional<Telegram> Lms151Driver::readTelegram(Clock::time_point deadline) {
@@ -147,14 +147,14 @@ void Lms151Driver::connectAndStart() {
 
   state_ = LinkState::Up;
   backoff_.reset();
-  last_scan_ = Clock::now();
+  last_scan_ = linkNow(config_.clock);
 }
 
 std::optional<LaserScan> Lms151Driver::poll(milliseconds timeout) {
   const auto deadline = Clock::now() + timeout;
   while (true) {
     if (!stream_) {
-      if (!waitUntilBefore(next_attempt_, deadline)) return std::nullopt;
+      if (!waitUntilBefore(config_.clock, next_attempt_, deadline)) return std::nullopt;
       try {
         connectAndStart();
       } catch (const io::DeviceError& e) {
@@ -178,7 +178,7 @@ std::optional<LaserScan> Lms151Driver::poll(milliseconds timeout) {
             continue;
           }
           scan->received = Clock::now();
-          last_scan_ = scan->received;
+          last_scan_ = linkNow(config_.clock);
           state_ = LinkState::Up;
           ++stats_.scans;
           return scan;
@@ -190,7 +190,7 @@ std::optional<LaserScan> Lms151Driver::poll(milliseconds timeout) {
       fail(e.what());
       continue;
     }
-    const auto gap = Clock::now() - last_scan_;
+    const auto gap = linkNow(config_.clock) - last_scan_;
     const auto period = scanPeriod();
     if (gap > period * config_.stall_periods && state_ == LinkState::Up) {
       state_ = LinkState::Stalled;

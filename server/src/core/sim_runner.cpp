@@ -44,6 +44,14 @@ void observe(sim::Site& site, std::size_t i, const VehicleAgent& agent, double t
     }
     return std::tuple{me.pose, contact, std::abs(me.left_rpm) + std::abs(me.right_rpm) > 1.0, from_side};
   });
+  TruthSample sample;
+  sample.t_s = t;
+  sample.pose = {pose.x, pose.y, pose.theta};
+  sample.speed_m_s = site.withWorld([i](sim::World& world) { return world.vehicles()[i].forwardSpeed(); });
+  sample.commanded_m_s = agent.commandedSpeed();
+  for (const auto& a : agent.alarms()) sample.alarms.push_back(a.code);
+  sample.state = std::string(toString(agent.state()));
+  r.truth.push_back(std::move(sample));
   const bool touching = hit != sim::World::Contact::None;
   if (touching && !w.colliding) {
     const char* with = hit == sim::World::Contact::Static ? "static" : hit == sim::World::Contact::Moving ? "moving" : "vehicle";
@@ -125,15 +133,6 @@ AgentConfig simAgentConfig(const sim::Scenario& sc, std::size_t i, planner::Algo
   return c;
 }
 
-void injectScheduled(sim::Site& site, const ScheduledFault& f) {
-  const auto ms = std::chrono::milliseconds(static_cast<long>(std::lround(f.seconds * 1000.0)));
-  if (f.overcurrent) {
-    site.overcurrent(f.vehicle, ms);
-  } else {
-    site.inject(f.vehicle, f.device, f.fault, ms);
-  }
-}
-
 SimRunResult runScenario(const sim::Scenario& sc, const SimRunOptions& o) {
   sim::SiteOptions so;
   so.lockstep = !o.realtime;
@@ -145,6 +144,15 @@ SimRunResult runScenario(const sim::Scenario& sc, const SimRunOptions& o) {
   const auto endpoints = site.start();
 
   double sim_time = 0.0;  // the agents' clock in lockstep: the world's time, frozen while connecting
+  // The drivers' link clock in lockstep: the wall clock while connecting (the world frozen), then
+  // the world's time, so that reconnect backoff and reply timeouts replay alike.
+  const auto link_origin = WallClock::now();
+  double link_offset_s = 0.0;
+  bool connecting = true;
+  const devices::LinkClock link_clock = [&] {
+    const double s = connecting ? std::chrono::duration<double>(WallClock::now() - link_origin).count() : link_offset_s + sim_time;
+    return link_origin + std::chrono::duration_cast<WallClock::duration>(std::chrono::duration<double>(s));
+  };
   std::vector<std::unique_ptr<VehicleAgent>> agents;
   for (std::size_t i = 0; i < sc.vehicles.size(); ++i) {
     AgentConfig c = simAgentConfig(sc, i, o.algorithm);
@@ -154,6 +162,7 @@ SimRunResult runScenario(const sim::Scenario& sc, const SimRunOptions& o) {
     if (!o.realtime) {
       c.clock = [&sim_time] { return sim_time; };
       c.threaded_io = false;   // the loop polls its drivers: the world waits for it
+      c.lms151.clock = c.nav200.clock = c.motor.clock = link_clock;
       c.fix_every_n_scans = 3;  // 8.3 Hz, each fix waited for
       c.nav200.rate_hz = 1000.0;
     }
@@ -209,6 +218,8 @@ SimRunResult runScenario(const sim::Scenario& sc, const SimRunOptions& o) {
       }
     }
     site.reseed(o.seed);
+    link_offset_s = std::chrono::duration<double>(WallClock::now() - link_origin).count();
+    connecting = false;
     for (auto& a : agents) a->restart();
     setGoals();
     std::size_t done = 0;
@@ -217,9 +228,7 @@ SimRunResult runScenario(const sim::Scenario& sc, const SimRunOptions& o) {
       if (settle_until < 0 && done == agents.size()) settle_until = sim_time + 1.0;
       site.advance(o.scan_period_s);
       sim_time = site.time();
-      for (const auto& f : o.faults) {
-        if (f.at_s > sim_time - o.scan_period_s + 1e-9 && f.at_s <= sim_time + 1e-9) injectScheduled(site, f);
-      }
+      if (o.on_step) o.on_step(sim_time, site);
       const std::vector<bool> scanning = site.triggerScans();
       done = 0;
       for (std::size_t i = 0; i < agents.size(); ++i) {
@@ -238,19 +247,13 @@ SimRunResult runScenario(const sim::Scenario& sc, const SimRunOptions& o) {
     setGoals();
     std::atomic<bool> stop{false};
     std::mutex results_mutex;
-    std::vector<char> fired(o.faults.size(), 0);
     std::vector<std::thread> loops;
     for (std::size_t i = 0; i < agents.size(); ++i) {
       loops.emplace_back([&, i] {
         while (!stop && !finished(agents[i]->state())) {
           agents[i]->step(std::chrono::milliseconds(100));
           const double t = std::chrono::duration<double>(WallClock::now() - wall0).count();
-          for (const auto& f : o.faults) {
-            if (i == 0 && !fired[&f - o.faults.data()] && t >= f.at_s) {
-              fired[&f - o.faults.data()] = 1;
-              injectScheduled(site, f);
-            }
-          }
+          if (i == 0 && o.on_step) o.on_step(t, site);
           std::lock_guard lock(results_mutex);
           observe(site, i, *agents[i], t, result.vehicles[i], watch[i]);
         }

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdint>
+#include <functional>
 #include <span>
 #include <string_view>
 #include <thread>
@@ -48,11 +49,23 @@ class Backoff {
   int failures_ = 0;
 };
 
-/// Waits for `until` (the next reconnect attempt, the next request a rate limit allows) unless
-/// `deadline` comes first: then it waits for the deadline and says false. Shared by the drivers'
-/// poll loops, which must never block past the caller's deadline.
-inline bool waitUntilBefore(std::chrono::steady_clock::time_point until, std::chrono::steady_clock::time_point deadline) {
-  if (std::chrono::steady_clock::now() >= until) return true;
+/// The clock a driver's link policy runs on: reconnect backoff, the request rate, how long a
+/// reply may be in flight, how long a gap makes a stall. Empty: the steady clock. A lockstep
+/// simulation passes its own (the world's time), so that the policy replays alike whatever the
+/// machine's speed; waits for bytes are on the steady clock all the same.
+using LinkClock = std::function<std::chrono::steady_clock::time_point()>;
+inline std::chrono::steady_clock::time_point linkNow(const LinkClock& clock) {
+  return clock ? clock() : std::chrono::steady_clock::now();
+}
+
+/// Waits for `until` (on the link clock: the next reconnect attempt, the next request a rate
+/// limit allows) unless `deadline` (steady clock) comes first: then it waits for the deadline and
+/// says false. A clock of its own does not advance while the driver sleeps: no wait then. Shared
+/// by the drivers' poll loops, which must never block past the caller's deadline.
+inline bool waitUntilBefore(const LinkClock& clock, std::chrono::steady_clock::time_point until,
+                            std::chrono::steady_clock::time_point deadline) {
+  if (linkNow(clock) >= until) return true;
+  if (clock) return false;
   if (until >= deadline) {
     std::this_thread::sleep_until(deadline);
     return false;

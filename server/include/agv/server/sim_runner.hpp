@@ -14,16 +14,6 @@
 
 namespace agv::server {
 
-/// A device fault the run injects at a time of its own (the world's time in lockstep).
-struct ScheduledFault {
-  double at_s = 0.0;
-  std::size_t vehicle = 0;
-  sim::Device device = sim::Device::Lms151;
-  devices::emulators::Fault fault = devices::emulators::Fault::Stall;
-  bool overcurrent = false;  ///< instead of a link fault: the left motor's over-current (motor board)
-  double seconds = 1.0;
-};
-
 struct SimRunOptions {
   /// false: a fixed-step lockstep clock (the world waits for every loop to answer its scan, so a
   /// run goes as fast as the machine allows and is the same for the same seed). true: wall clock.
@@ -31,7 +21,9 @@ struct SimRunOptions {
   planner::Algorithm algorithm = planner::Algorithm::DStarLite;
   std::uint32_t seed = 1;
   double scan_period_s = 0.04;  ///< the LMS151 at 25 Hz
-  std::vector<ScheduledFault> faults;
+  /// Called before every step of the loops with the run's time (the world's in lockstep; from
+  /// the first vehicle's thread in real time): a test injects faults or drops boxes here.
+  std::function<void(double t_s, sim::Site& site)> on_step;
   /// The loops' fault reactions and link changes, as they happen (time on the run's clock).
   std::function<void(std::size_t vehicle, double t_s, const std::string& line)> log;
   /// Called about every 2 s of wall time with the simulated time and the vehicles' states.
@@ -44,6 +36,16 @@ struct ContactEvent {
   planner::Pose2 pose;      ///< the vehicle's true pose then
   std::string with;         ///< "static", "moving" or "vehicle"
   bool counted = false;     ///< a collision (driven into), else struck while standing or from the side
+};
+
+/// The vehicle as the world has it, and as its loop commanded it, at one step of the run.
+struct TruthSample {
+  double t_s = 0.0;
+  planner::Pose2 pose;           ///< the true pose
+  double speed_m_s = 0.0;        ///< the true forward speed, from the wheels
+  double commanded_m_s = 0.0;    ///< what the loop commands now
+  std::vector<std::string> alarms;  ///< the loop's alarm codes now
+  std::string state;             ///< the loop's state
 };
 
 /// What happened to one vehicle of a run, measured against ground truth.
@@ -67,6 +69,7 @@ struct VehicleRunResult {
   std::vector<planner::Point2> planned;              ///< the last planned path
   std::vector<std::pair<double, double>> tracking;   ///< (time s, cross-track error m)
   planner::OccupancyGrid sensed;                     ///< the map with what the scanner found
+  std::vector<TruthSample> truth;                    ///< every step of the run
 };
 
 struct SimRunResult {

@@ -33,7 +33,7 @@ struct FaultPolicy {
   /// the vehicle stops until a fix comes.
   double dead_reckoning_max_m = 3.0;
   double dead_reckoning_max_s = 5.0;
-  double dead_reckoning_slow_after_s = 0.4;
+  double dead_reckoning_slow_after_s = 0.6;  ///< five missed fixes at 8 Hz: a blip never slows
   double dead_reckoning_speed_m_s = 0.5;
   /// Stopped for want of a fix this long while the NAV200 answers (too few reflectors in view,
   /// not a link fault, which the fleet rides out as offline): the goal fails.

@@ -19,10 +19,13 @@ struct MotorConfig {
   double max_rpm = 3000.0;
   std::uint16_t accel_ms = 300;
   std::uint16_t decel_ms = 300;
-  std::uint16_t watchdog_ms = 500;  ///< the board stops the wheels if not commanded for this long
+  /// The board stops the wheels if not commanded for this long: 2.5 scan periods, so that a
+  /// board that no longer hears the loop (a stalled link) stops within 0.1 m at 1 m/s.
+  std::uint16_t watchdog_ms = 100;
   std::chrono::milliseconds response_timeout{200};
   std::chrono::milliseconds backoff_min{100};
   std::chrono::milliseconds backoff_max{1000};  ///< devices on the vehicle's own network
+  LinkClock clock;  ///< the link policy's clock (empty: steady); see link.hpp
 };
 
 /// What the board reports, in SI units.

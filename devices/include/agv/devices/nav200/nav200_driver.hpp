@@ -29,6 +29,7 @@ struct Nav200Config {
   std::chrono::milliseconds backoff_min{100};
   std::chrono::milliseconds backoff_max{1000};  ///< devices on the vehicle's own network
   int max_missed_replies = 3;          ///< this many missing replies in a row: Stalled, then reconnect
+  LinkClock clock;  ///< the link policy's clock (empty: steady); see link.hpp
 };
 
 /// A pose in SI units. `valid` is false when the unit reports no fix (quality 0xFE/0xFF).

@@ -29,6 +29,7 @@ struct Lms151Config {
   std::chrono::milliseconds backoff_max{1000};  ///< devices on the vehicle's own network
   double stall_periods = 3.0;      ///< a gap longer than this many scan periods: Stalled
   double reconnect_periods = 25.0;  ///< stalled this long: reconnect
+  LinkClock clock;  ///< the link policy's clock (empty: steady); see link.hpp
 };
 
 /// One scan in SI units, in the sensor frame with x straight ahead: the LMS's -45..225 deg

@@ -53,6 +53,8 @@ struct SimVehicle {
   double left_rpm = 0.0;   ///< motor speeds as the board turns them
   double right_rpm = 0.0;  ///< (the right motor mirrored: negative = forward)
   double distance_m = 0.0;
+  /// The forward speed the wheels give (m/s).
+  double forwardSpeed() const;
 };
 
 /// The ground truth of the simulated site: a fine occupancy grid (for example 5 cm cells) with the
