@@ -1,6 +1,7 @@
 # server/: agv_server_core (vehicle agents, the simulation runner, scenario files), agv_server
 # (fleet manager, REST API, HTTP server: Beast in http_server.cpp only) and the agvd executable.
 agv_add_library(agv_server_core
+  src/core/fault_trial.cpp
   src/core/scenario_file.cpp
   src/core/sim_runner.cpp
   src/core/vehicle_agent.cpp

@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "agv/planner/scenario_runner.hpp"
+#include "agv/server/fault_trial.hpp"
 #include "agv/server/scenario_file.hpp"
 #include "agv/server/sim_runner.hpp"
 #include "agv/sim/site.hpp"
@@ -32,6 +33,7 @@ constexpr const char* kUsage = R"(agv-sim: scenarios of the simulated world, dri
 Usage:
   agv-sim run --scenario FILE.json --out DIR [--seed N] [--realtime] [--algo dstarlite|dstar]
   agv-sim serve --site FILE.json [--bind ADDR] [--base-port N] [--seed N]
+  agv-sim faults [--realtime] [--only NAME]
 
 run: drives every vehicle of the scenario from its start to its goal. The scenario names a map (a
 Moving AI .map relative to the scenario, "generate" with kind, width, height, seed, or "random"
@@ -49,6 +51,14 @@ serve: runs the site's world in real time with the emulators of every vehicle (L
 motor board) listening on ADDR (default 0.0.0.0): vehicle i on ports base+3i (LMS151), base+3i+1
 (NAV200, serial over TCP) and base+3i+2 (motor board, Modbus TCP); base defaults to 2111. Prints
 one JSON line per vehicle with its endpoints, then "ready", and runs until SIGINT or SIGTERM.
+
+faults: the fault policy's figures (docs/devices.md). For every device and fault (stall and
+disconnect for 2 s, garbage and corrupt telegrams for 1 s), a vehicle drives a corridor at 1 m/s;
+as it passes x = 6 m the fault begins and a box 2.4 m wide is dropped 1.2 m ahead of its bumper.
+Prints one JSON line per fault, measured in the world's truth: stopCommandedMs, standstillMs,
+drivenM and brakingM after the fault, contacts, reachedGoal, durationS, the alarms in order; then
+ten 0.1 s NAV200 blips against a run without. --only runs the faults whose name contains NAME.
+Exit status 0 when no fault ends in a contact or a missed goal.
 )";
 
 json percentileJson(const std::vector<double>& v) {
@@ -319,6 +329,46 @@ int serve(int argc, char** argv) {
 
 }  // namespace
 
+int faults(int argc, char** argv) {
+  const Args args = parseArgs(argc, argv, {"--only"}, {"--realtime"});
+  const bool realtime = std::find(args.flags.begin(), args.flags.end(), "--realtime") != args.flags.end();
+  const std::string only = valueOr(args, "--only", "");
+  bool all_good = true;
+  const auto line = [&](const std::string& name, const server::FaultTrial& r) {
+    const json j = {{"fault", name},
+                    {"realtime", realtime},
+                    {"stopCommandedMs", std::lround(r.stop_commanded_s * 1000.0)},
+                    {"standstillMs", std::lround(r.standstill_s * 1000.0)},
+                    {"drivenM", std::round(r.driven_m * 1000.0) / 1000.0},
+                    {"brakingM", std::round(r.braking_m * 1000.0) / 1000.0},
+                    {"speedAtFaultMS", std::round(r.speed_at_fault_m_s * 1000.0) / 1000.0},
+                    {"contacts", r.run.contacts.size()},
+                    {"reachedGoal", r.run.reached_goal},
+                    {"failureReason", r.run.failure_reason.empty() ? json(nullptr) : json(r.run.failure_reason)},
+                    {"durationS", std::round(r.run.duration_s * 100.0) / 100.0},
+                    {"alarms", r.alarm_order}};
+    std::cout << j.dump() << std::endl;
+    all_good = all_good && r.run.contacts.empty() && r.run.reached_goal;
+  };
+  for (const auto& f : server::standardFaults()) {
+    if (!only.empty() && f.name.find(only) == std::string::npos) continue;
+    server::FaultTrialOptions o;
+    o.fault = f;
+    o.realtime = realtime;
+    o.log = [](std::size_t, double t, const std::string& text) { std::fprintf(stderr, "agv-sim: t=%.2f s %s\n", t, text.c_str()); };
+    line(f.name, server::runFaultTrial(o));
+  }
+  if (only.empty() || std::string("nav200 blips").find(only) != std::string::npos) {
+    server::FaultTrialOptions o;
+    o.realtime = realtime;
+    o.drop_box = false;
+    line("none", server::runFaultTrial(o));
+    for (int i = 0; i < 10; ++i) o.nav200_blips_s.push_back(2.0 + 1.5 * i);
+    line("nav200 blips 10 x 0.1 s", server::runFaultTrial(o));
+  }
+  return all_good ? 0 : 1;
+}
+
 int main(int argc, char** argv) {
   if (argc < 2 || std::string(argv[1]) == "--help" || std::string(argv[1]) == "-h") {
     std::cout << kUsage;
@@ -327,6 +377,7 @@ int main(int argc, char** argv) {
   try {
     if (std::string(argv[1]) == "run") return run(argc, argv);
     if (std::string(argv[1]) == "serve") return serve(argc, argv);
+    if (std::string(argv[1]) == "faults") return faults(argc, argv);
     std::cerr << "agv-sim: error: unknown subcommand '" << argv[1] << "' (run 'agv-sim --help')\n";
   } catch (const sim::ScenarioError& e) {
     std::cerr << "agv-sim: error: " << e.what() << '\n';

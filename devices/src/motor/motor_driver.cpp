@@ -123,6 +123,7 @@ std::optional<MotorState> MotorDriver::poll() {
   s.enabled = (status & kStatusEnabled) != 0;
   s.watchdog_tripped = (status & kStatusWatchdog) != 0;
   s.emergency_stop = (status & kStatusEmergencyStop) != 0;
+  s.connection = connects_;
   s.received = Clock::now();
   return s;
 }

@@ -377,6 +377,8 @@ void VehicleAgent::readMotor(double t) {
   const double dl = m->left_distance_m - last_left_, dr = m->right_distance_m - last_right_;
   const double plausible = 2.0 * config_.follower.max_speed_m_s * std::max(0.1, t - last_odometry_s_) + 0.05;
   if (have_odometry_ && (std::abs(dl) > plausible || std::abs(dr) > plausible)) have_odometry_ = false;
+  if (m->connection != motor_connection_) have_odometry_ = false;  // a reconnect starts the distances again
+  motor_connection_ = m->connection;
   if (have_odometry_) {
     localization_.predict(dl, dr, t);
     // Odometry drifts with the wheels' travel (slip, turning), not with time standing: the
@@ -388,7 +390,10 @@ void VehicleAgent::readMotor(double t) {
   last_left_ = m->left_distance_m;
   last_right_ = m->right_distance_m;
   have_odometry_ = true;
-  last_feedback_s_ = t;
+  // When the board answered, on the loop's clock (threaded: the reading's own time stamp).
+  last_feedback_s_ = config_.threaded_io && !config_.clock
+                         ? std::chrono::duration<double>(m->received - started_).count()
+                         : t;
   had_feedback_ = true;
   if (!m->faults.empty() && motor_fault_.empty()) {
     for (const auto& f : m->faults) motor_fault_ += (motor_fault_.empty() ? "" : ", ") + f;
@@ -601,9 +606,14 @@ void VehicleAgent::step(std::chrono::milliseconds timeout, std::chrono::millisec
   // on the scan mailbox, not on the device). Then odometry and the fix up to that moment, so
   // that the scan is placed with the pose it was taken from.
   auto wait = timeout;
-  if (config_.threaded_io && last_scan_s_ >= 0 && held_by_.empty()) {
-    const double due = last_scan_s_ + config_.faults.laser_stale_periods * scanPeriodS() - now();
-    wait = std::clamp(std::chrono::milliseconds(static_cast<long>(std::ceil(due * 1000.0))), std::chrono::milliseconds(0), timeout);
+  if (config_.threaded_io && held_by_.empty()) {
+    // Wake for the watchdogs too: two periods after the last scan, and after the last reading
+    // of the board (which comes every 20 ms, not with the scans).
+    double due = 1e9;
+    if (last_scan_s_ >= 0) due = last_scan_s_ + config_.faults.laser_stale_periods * scanPeriodS();
+    if (had_feedback_) due = std::min(due, last_feedback_s_ + config_.faults.motor_stale_periods * scanPeriodS());
+    const double left_ms = std::ceil((due - now()) * 1000.0);
+    if (left_ms < 1e8) wait = std::clamp(std::chrono::milliseconds(static_cast<long>(left_ms)), std::chrono::milliseconds(0), timeout);
   }
   const auto scan = io_.nextScan(wait);
   last_changes_.clear();

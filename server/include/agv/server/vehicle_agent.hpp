@@ -215,6 +215,7 @@ class VehicleAgent {
   // The fault policy's state.
   double last_scan_s_ = -1.0, last_feedback_s_ = -1.0, last_fix_s_ = -1.0;
   bool had_feedback_ = false;
+  std::uint64_t motor_connection_ = 0;
   double dead_reckoned_m_ = 0.0;  ///< odometry travelled since the last accepted fix
   double dead_reckoned_s_ = 0.0;  ///< time spent moving since the last accepted fix
   double longest_dead_reckoning_m_ = 0.0;

@@ -42,6 +42,8 @@ struct MotorState {
   bool enabled = false;
   bool watchdog_tripped = false;
   bool emergency_stop = false;
+  /// The connection the reading came over (1, 2, ...): distances start again at 0 with each.
+  std::uint64_t connection = 0;
   std::chrono::steady_clock::time_point received;
 };
 
