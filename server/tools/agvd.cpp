@@ -310,6 +310,14 @@ int run(const Args& args) {
     vehicles.push_back(std::make_unique<server::VehicleRuntime>(config.site.vehicles[i].name, c));
     raw.push_back(vehicles.back().get());
   }
+  if (world) {
+    for (std::size_t i = 0; i < vehicles.size(); ++i) {
+      vehicles[i]->setSimProbe([&world, i] {
+        const sim::ContactCounts c = world->contacts(i);
+        return server::SimContacts{c.static_objects, c.people, c.vehicles, c.while_driving};
+      });
+    }
+  }
   for (auto& v : vehicles) v->start();
   server::FleetManager fleet(missions, db_mutex, raw, nowMs);
   fleet.onEvent([&log](const db::MissionEvent& e, const db::Mission& m) {

@@ -527,6 +527,33 @@ def run(tmp):
                         ({"vehicleId": "agv-2", "device": "nav200", "fault": "stall", "seconds": 0}, "seconds")]:
         s, b, _ = call(base, "POST", "/api/v1/sim/faults", key=okey, body=body)
         check(f"sim fault refused: {body['fault']} -> 422 on {field}", s == 422 and b.get("field") == field, str(b))
+    # A person pacing across aisle B at 1 m/s, where round 1's vehicle spun in place for minutes:
+    # in real time the missions end, completed or failed with a reason, within the progress
+    # watchdog's limit (30 s without progress), never active for good.
+    s, b, _ = call(base, "POST", "/api/v1/sim/obstacles", key=okey,
+                   body={"type": "moving", "waypoints": [[11.0, 7.5], [11.0, 9.3]], "speed": 1.0, "radius": 0.25})
+    check("the pacing person added", s == 201, str(b))
+    s, m5, _ = call(base, "POST", "/api/v1/missions", key=okey,
+                    body={"steps": [{"x": 9.82, "y": 8.6, "theta": -0.84}, {"station": "B-east"}], "vehicleId": "agv-2"})
+    check("a mission across the pacing person's way accepted", s == 201, str(m5))
+    ended = wait_for(lambda: mission(m5["id"])["state"] in ("completed", "failed", "cancelled"), 150, 0.5)
+    b = mission(m5["id"])
+    check("pacing person: the mission ends by itself (completed, or failed with a reason)",
+          bool(ended) and (b["state"] == "completed" or (b["state"] == "failed" and b["events"][-1]["reason"])),
+          f"{b['state']}: {[e['reason'] for e in b['events']]}")
+    # The contacts of the simulated world's truth: none so far; a box dropped onto the standing
+    # vehicle is one (counted on the vehicle and in /metrics, as not driving).
+    c0 = vehicle()["sim"]["contacts"]
+    check("sim contacts: none with anything static so far, none with a vehicle", c0["static"] == 0 and c0["vehicles"] == 0, str(c0))
+    here = vehicle()["pose"]
+    s, b, _ = call(base, "POST", "/api/v1/sim/obstacles", key=okey, body={"x": here["x"], "y": here["y"], "size": 0.3})
+    touched = wait_for(lambda: vehicle()["sim"]["contacts"]["static"] == 1, 3, 0.05)
+    c1 = vehicle()["sim"]["contacts"]
+    check("sim contacts: a box dropped onto the standing vehicle is one static contact, not while driving",
+          bool(touched) and c1["whileDriving"] == c0["whileDriving"], str(c1))
+    s, metrics, _ = call(base, "GET", "/metrics", key=vkey)
+    check("sim contacts in /metrics", 'agvd_sim_contacts_total{vehicle="agv-2",with="static"} 1' in str(metrics))
+
     s, b, _ = call(base, "POST", "/api/v1/sim/faults", key=okey, body={"vehicleId": "agv-2", "device": "laser", "fault": "stall"})
     check("an unknown device: 422", s == 422 and b["field"] == "device")
     # A person walking a loop, for the UI's simulation tools; and what is wrong with bad ones.

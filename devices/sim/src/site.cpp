@@ -1,6 +1,7 @@
 #include "agv/sim/site.hpp"
 
 #include <chrono>
+#include <cmath>
 
 namespace agv::sim {
 
@@ -76,6 +77,7 @@ const std::vector<VehicleEndpoints>& Site::start() {
       last = now;
       std::lock_guard lock(mutex_);
       world_.stepObstacles(dt);  // vehicles are moved by their motor emulators
+      countContacts();
     }
   });
   return endpoints_;
@@ -88,6 +90,7 @@ void Site::advance(double dt_s) {
     for (auto& m : motor_) m->advance(dt);  // drives the vehicles through the world's lock
     std::lock_guard lock(mutex_);
     world_.stepObstacles(dt);
+    countContacts();
     lockstep_time_s_ = world_.time();
   }
 }
@@ -113,6 +116,29 @@ void Site::reseed(std::uint64_t seed) {
 
 void Site::overcurrent(std::size_t vehicle, std::chrono::milliseconds duration) {
   motor_.at(vehicle)->holdDeviceFault(true, 1u << 2, duration);  // bit 2: over-current
+}
+
+void Site::countContacts() {
+  const std::size_t n = world_.vehicles().size();
+  contacts_.resize(n);
+  touching_.resize(n, World::Contact::None);
+  for (std::size_t i = 0; i < n; ++i) {
+    const World::Contact c = world_.contact(i);
+    if (c != World::Contact::None && touching_[i] == World::Contact::None) {
+      ContactCounts& k = contacts_[i];
+      if (c == World::Contact::Static) ++k.static_objects;
+      if (c == World::Contact::Moving) ++k.people;
+      if (c == World::Contact::Vehicle) ++k.vehicles;
+      const SimVehicle& v = world_.vehicles()[i];
+      if (std::abs(v.left_rpm) + std::abs(v.right_rpm) > 1.0) ++k.while_driving;
+    }
+    touching_[i] = c;
+  }
+}
+
+ContactCounts Site::contacts(std::size_t vehicle) {
+  std::lock_guard lock(mutex_);
+  return vehicle < contacts_.size() ? contacts_[vehicle] : ContactCounts{};
 }
 
 double Site::time() {

@@ -211,6 +211,13 @@ json vehicleJson(const VehicleSnapshot& s, const std::optional<std::int64_t>& mi
     alarms.push_back({{"code", a.code}, {"device", a.device.empty() ? json(nullptr) : json(a.device)}, {"message", a.message}});
   }
   j["alarms"] = alarms;
+  if (s.sim) {
+    j["sim"] = {{"contacts",
+                 {{"static", s.sim->static_objects},
+                  {"people", s.sim->people},
+                  {"vehicles", s.sim->vehicles},
+                  {"whileDriving", s.sim->while_driving}}}};
+  }
   if (detail) {
     json path = json::array();
     for (const auto& p : s.path) path.push_back({p.x, p.y});
@@ -426,6 +433,21 @@ HttpResponse Api::dispatch(const HttpRequest& req, std::string& route) {
       const auto s = v->snapshot();
       out << "agvd_replans_total{vehicle=\"" << v->id() << "\"} " << s.replans << '\n';
       out << "agvd_last_replan_seconds{vehicle=\"" << v->id() << "\"} " << s.last_replan_us / 1e6 << '\n';
+    }
+    if (ctx_.simulation) {
+      out << "# HELP agvd_sim_contacts_total Simulation: contacts of a vehicle's footprint with the world, by what.\n"
+             "# TYPE agvd_sim_contacts_total counter\n"
+             "# HELP agvd_sim_contacts_while_driving_total Simulation: those begun while the wheels turned.\n"
+             "# TYPE agvd_sim_contacts_while_driving_total counter\n";
+      for (auto* v : ctx_.fleet->vehicles()) {
+        const auto s = v->snapshot();
+        if (!s.sim) continue;
+        for (const auto& [with, n] : {std::pair{"static", s.sim->static_objects}, std::pair{"person", s.sim->people},
+                                      std::pair{"vehicle", s.sim->vehicles}}) {
+          out << "agvd_sim_contacts_total{vehicle=\"" << v->id() << "\",with=\"" << with << "\"} " << n << '\n';
+        }
+        out << "agvd_sim_contacts_while_driving_total{vehicle=\"" << v->id() << "\"} " << s.sim->while_driving << '\n';
+      }
     }
     out << "# HELP agvd_stream_clients WebSocket clients.\n# TYPE agvd_stream_clients gauge\nagvd_stream_clients "
         << (ctx_.stream ? ctx_.stream->clients() : 0) << '\n';

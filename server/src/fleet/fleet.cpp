@@ -180,6 +180,7 @@ void VehicleRuntime::run() {
     }
     agent.step(std::chrono::milliseconds(100));
     const auto loc = agent.localizationStatus();
+    const std::optional<SimContacts> contacts = sim_probe_ ? std::optional(sim_probe_()) : std::nullopt;
     std::lock_guard lock(mutex_);
     VehicleSnapshot& s = snapshot_;
     s.pose = agent.pose();
@@ -218,6 +219,7 @@ void VehicleRuntime::run() {
     }
     s.error = agent.motorError();
     s.alarms = agent.alarms();
+    s.sim = contacts;
     const bool no_progress = std::any_of(s.alarms.begin(), s.alarms.end(), [](const Alarm& a) { return a.code == "noProgress"; });
     if (!links_ever_up || std::chrono::duration<double>(wall - links_up_since).count() > offline_after_s_) {
       s.state = "offline";

@@ -25,6 +25,11 @@ struct MissionStep {
   std::optional<std::string> station;
 };
 
+/// In a simulation: the contacts of the vehicle's footprint with the world (its truth).
+struct SimContacts {
+  std::uint64_t static_objects = 0, people = 0, vehicles = 0, while_driving = 0;
+};
+
 /// What the API shows of a vehicle, copied out of its loop after every cycle.
 struct VehicleSnapshot {  // NOLINT: a plain record
   std::string id;
@@ -45,6 +50,7 @@ struct VehicleSnapshot {  // NOLINT: a plain record
   /// Distance from the path being driven: now, and the largest and RMS since the goal was set.
   double tracking_error_m = 0.0, tracking_max_m = 0.0, tracking_rms_m = 0.0;
   double length_m = 0.8, width_m = 0.6;  ///< the footprint
+  std::optional<SimContacts> sim;  ///< in a simulation only
 };
 
 /// A vehicle's navigation loop in its own thread. Thread-safe: the fleet and the API talk to it
@@ -58,6 +64,8 @@ class VehicleRuntime {
 
   void start();
   void stop();
+  /// In a simulation: where the loop reads the world's contact counts for its snapshot.
+  void setSimProbe(std::function<SimContacts()> probe) { sim_probe_ = std::move(probe); }
 
   /// Drives to `goal`; returns the goal's number, which goalResult() reports on.
   std::uint64_t goTo(const planner::Pose2& goal);
@@ -93,6 +101,7 @@ class VehicleRuntime {
 
   std::string id_;
   AgentConfig config_;
+  std::function<SimContacts()> sim_probe_;
   planner::OccupancyGrid known_costs_;  ///< the known map inflated as the loop inflates it
   std::unique_ptr<VehicleAgent> agent_;
   std::thread thread_;

@@ -43,6 +43,14 @@ struct SiteOptions {
   devices::emulators::Lms151EmulatorConfig lms151;
 };
 
+/// Contacts of a vehicle's footprint with the world, each counted once as it begins.
+struct ContactCounts {
+  std::uint64_t static_objects = 0;  ///< walls, machines, boxes
+  std::uint64_t people = 0;          ///< moving obstacles
+  std::uint64_t vehicles = 0;
+  std::uint64_t while_driving = 0;   ///< of all those, begun while the wheels turned
+};
+
 /// A simulated site in real time: the world plus, for every vehicle, an LMS151 emulator whose
 /// scans are ray cast in the world, a NAV200 emulator reporting the vehicle's true pose (with the
 /// emulator's noise) and the reflectors it sees, and a motor board emulator whose wheel speeds
@@ -72,6 +80,8 @@ class Site {
   void reseed(std::uint64_t seed);
   /// The world's time in seconds.
   double time();
+  /// The contacts of vehicle `vehicle` so far (checked at every world step).
+  ContactCounts contacts(std::size_t vehicle);
 
   /// Runs `fn(World&)` under the world's lock (to read ground truth or add obstacles live).
   template <typename Fn>
@@ -95,6 +105,9 @@ class Site {
   std::thread stepper_;
   std::atomic<bool> stopping_{false};
   std::atomic<double> lockstep_time_s_{0.0};  ///< the world's time, readable without its lock
+  void countContacts();  ///< under mutex_
+  std::vector<ContactCounts> contacts_;
+  std::vector<World::Contact> touching_;
 };
 
 }  // namespace agv::sim
