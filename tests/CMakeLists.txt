@@ -73,8 +73,9 @@ add_executable(server_tests
   server/auth_test.cpp
   server/static_files_test.cpp
   server/stream_test.cpp
+  server/vehicle_io_test.cpp
 )
-target_link_libraries(server_tests PRIVATE agv_server Catch2::Catch2WithMain agv_warnings agv_options)
+target_link_libraries(server_tests PRIVATE agv_server agv_server_core Catch2::Catch2WithMain agv_warnings agv_options)
 catch_discover_tests(server_tests TEST_PREFIX "server: " PROPERTIES TIMEOUT 120)
 
 add_executable(integration_tests

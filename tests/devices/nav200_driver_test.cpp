@@ -125,6 +125,23 @@ TEST_CASE("the NAV200 driver survives garbage, bad checksums, stalls and drops",
     REQUIRE(waitPose(driver, 5000ms).has_value());
     CHECK(driver.state() == LinkState::Up);
   }
+  SECTION("a stall lasts its duration across reconnects: no pose for all of it") {
+    const auto t0 = std::chrono::steady_clock::now();
+    emu.injectFault(Fault::Stall, 1500ms);
+    std::optional<Nav200Pose> pose;
+    while (!pose && std::chrono::steady_clock::now() < t0 + 6000ms) pose = driver.poll(20ms);
+    REQUIRE(pose.has_value());
+    CHECK(std::chrono::steady_clock::now() - t0 >= 1500ms);
+    CHECK(driver.stats().connects >= 2);  // it reconnected during the stall, and the stall held
+  }
+  SECTION("poll(0) never waits for a reply: the request in flight is a state") {
+    emu.injectFault(Fault::Stall, 1000ms);
+    for (int i = 0; i < 20; ++i) {
+      const auto t = std::chrono::steady_clock::now();
+      driver.poll(0ms);
+      CHECK(std::chrono::steady_clock::now() - t < 150ms);  // the reply timeout is 300 ms
+    }
+  }
   SECTION("a dropped connection") {
     emu.injectFault(Fault::CloseConnection);
     REQUIRE(waitPose(driver, 5000ms).has_value());

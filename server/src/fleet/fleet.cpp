@@ -386,7 +386,18 @@ void FleetManager::tick() {
     if (!online && !a.paused_offline) {
       a.paused_offline = true;
       v->halt();
-      transition(a.mission, "paused", "device link of " + vid + " lost");
+      // Name the links that are not up, and what the loop says of them.
+      const auto snap = v->snapshot();
+      std::string which;
+      for (const auto& [name, state] : {std::pair{"lms151", snap.lms151}, std::pair{"nav200", snap.nav200}, std::pair{"motor", snap.motor}}) {
+        if (state != "up") which += std::string(which.empty() ? "" : ", ") + name + " " + state;
+      }
+      std::string why;
+      for (const auto& al : snap.alarms) {
+        if (!al.device.empty()) why += std::string(why.empty() ? "" : "; ") + al.device + ": " + al.message;
+      }
+      transition(a.mission, "paused",
+                 "device link of " + vid + " lost" + (which.empty() ? "" : " (" + which + ")") + (why.empty() ? "" : ": " + why));
     } else if (online && a.paused_offline && !v->paused()) {
       a.paused_offline = false;
       sendStep(*v, a, steps);
