@@ -188,16 +188,17 @@ TEST_CASE("the driver survives faults: garbage, corrupted telegrams, stalls, dro
     const auto t0 = std::chrono::steady_clock::now();
     emu.injectFault(Fault::CloseConnection, 600ms);
     bool saw_down = false;
-    while (std::chrono::steady_clock::now() < t0 + 3000ms && driver.stats().connects < 2) {
-      driver.poll(10ms);
+    std::optional<LaserScan> scan;
+    while (std::chrono::steady_clock::now() < t0 + 4000ms && !scan) {
+      scan = driver.poll(10ms);
       saw_down = saw_down || driver.state() == LinkState::Down;
     }
     const auto back = std::chrono::steady_clock::now() - t0;
+    REQUIRE(scan.has_value());
     CHECK(saw_down);
     CHECK(driver.stats().failures >= 2);  // closed, then refused at least once
     CHECK(back >= 600ms);
     CHECK(back < 600ms + 1500ms);  // backoff capped: back within about a second of the device
-    REQUIRE(waitScan(driver).has_value());
     CHECK(emu.connections() == 2);
   }
 }

@@ -77,6 +77,10 @@ void EmulatorHost::start(Acceptor acceptor, Session session, Listening listening
       } catch (const io::DeviceError&) {
         // the client went away; wait for the next one
       }
+      if (schedule_.down() && listening) {  // refuse before the client sees the close and retries
+        listening(false);
+        open = false;
+      }
       stream->close();
     }
   });

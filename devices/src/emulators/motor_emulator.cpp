@@ -257,7 +257,7 @@ void MotorEmulator::run(bool tcp, int serial_fd) {
       faults.swap(faults_);
     }
     for (const auto& [fault, duration] : faults) {
-      if (fault == Fault::CloseConnection) drop_client();
+      if (fault == Fault::CloseConnection && !schedule_.down()) drop_client();  // once; a lasting one below
       if (fault == Fault::CorruptChecksum) garble_next = true;
       if (fault == Fault::Garbage && client >= 0) {
         const auto junk = EmulatorHost::garbage(11, seed);
@@ -267,8 +267,8 @@ void MotorEmulator::run(bool tcp, int serial_fd) {
     // Switched off: the connection dropped and connecting refused until the fault ends.
     if (tcp) {
       if (schedule_.down()) {
+        listener_->suspend();  // refuse before the master sees the close and retries
         drop_client();
-        listener_->suspend();
       } else if (listener_->fd() < 0) {
         try {
           listener_->resume();
