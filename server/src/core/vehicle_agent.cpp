@@ -450,7 +450,7 @@ bool VehicleAgent::applyFaultPolicy(double t) {
   const double period = scanPeriodS();
   const bool driving = goal_ && (state_ == AgentState::Moving || state_ == AgentState::Blocked || state_ == AgentState::Localizing);
 
-  // Laser: no scan for two periods, or none yet.
+  // Laser: no scan for two periods (none yet is not a fault: the link is coming up).
   const double laser_gap = last_scan_s_ < 0 ? -1.0 : t - last_scan_s_;
   if (last_scan_s_ >= 0 && laser_gap >= config_.faults.laser_stale_periods * period - 1e-6) {
     const LinkReport l = io_.lms151();
