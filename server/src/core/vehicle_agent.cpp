@@ -42,10 +42,7 @@ double VehicleAgent::now() const {
 void VehicleAgent::restart() {
   localization_ = planner::Localization(config_.localization);
   mapper_ = planner::ScanMapper(config_.map, config_.mapper);
-  planner::PlannerOptions po;
-  po.cost.cost_weight = config_.cost_weight;
-  po.cost.unknown_is_free = true;
-  planner_ = planner::makePlanner(config_.algorithm, mapper_.costs(), po);
+  resetPlanner();
   follower_ = planner::PathFollower(config_.follower);
   goal_.reset();
   state_ = AgentState::Idle;
@@ -65,6 +62,13 @@ void VehicleAgent::restart() {
   held_by_.clear();
   motor_error_.clear();
   progress_since_s_ = -1.0;
+}
+
+void VehicleAgent::resetPlanner() {
+  planner::PlannerOptions po;
+  po.cost.cost_weight = config_.cost_weight;
+  po.cost.unknown_is_free = true;
+  planner_ = planner::makePlanner(config_.algorithm, mapper_.costs(), po);
 }
 
 void VehicleAgent::clearTracking() {
@@ -589,10 +593,7 @@ bool VehicleAgent::watchProgress(double t, const planner::Pose2& p) {
   }
   if (stage == 2) {
     mapper_.forgetStale(25);  // the fresh planner reads the whole grid: no changes to hand on
-    planner::PlannerOptions po;
-    po.cost.cost_weight = config_.cost_weight;
-    po.cost.unknown_is_free = true;
-    planner_ = planner::makePlanner(config_.algorithm, mapper_.costs(), po);
+    resetPlanner();
     if (const auto cell = mapper_.costs().worldToCell({goal_->x, goal_->y})) planner_->setGoal(*cell);
     planned_since_goal_ = false;
     follower_ = planner::PathFollower(config_.follower);

@@ -175,6 +175,8 @@ class VehicleAgent {
   /// The progress watchdog; true when it has taken the step (escape or failure).
   bool watchProgress(double t, const planner::Pose2& pose);
   void command(double left_m_s, double right_m_s);
+  /// A planner from scratch on the mapper's costs (at restart, and as the last escape).
+  void resetPlanner();
   void log(const std::string& line) const;
   double scanPeriodS() const { return 1.0 / std::max(1.0, config_.lms151.frequency_hz); }
 
