@@ -1,6 +1,17 @@
 find_package(Catch2 2 REQUIRED)
 include(Catch)
 
+# Every discovered Catch2 entry must run a test case and every test case an assertion: Catch2 2.x
+# exits 0 when a name matches no test case (catch_discover_tests splits names at ';', say) and
+# passes a case that asserts nothing. Our main turns both into failures (support/catch_main.cpp);
+# "ctest: an entry that runs nothing is red" proves it (tools/catch_guard_test.sh).
+add_library(agv_catch_main STATIC support/catch_main.cpp)
+target_link_libraries(agv_catch_main PUBLIC Catch2::Catch2 PRIVATE agv_options)
+add_executable(catch_guard_probe support/catch_guard_probe.cpp)
+target_link_libraries(catch_guard_probe PRIVATE agv_catch_main agv_warnings agv_options)
+add_test(NAME "ctest: an entry that runs nothing is red"
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/tools/catch_guard_test.sh $<TARGET_FILE:catch_guard_probe> ${PROJECT_SOURCE_DIR})
+
 # One executable per library (shared/STYLE.md 3.6). Tests read the public data from ../shared/data.
 set(AGV_SHARED_DATA "${PROJECT_SOURCE_DIR}/../shared/data" CACHE PATH "shared test data (Moving AI maps, SICK recordings)")
 
@@ -21,7 +32,7 @@ add_executable(planner_tests
   planner/scan_mapper_test.cpp
   planner/scenario_runner_test.cpp
 )
-target_link_libraries(planner_tests PRIVATE agv_planner Catch2::Catch2WithMain agv_warnings agv_options)
+target_link_libraries(planner_tests PRIVATE agv_planner agv_catch_main agv_warnings agv_options)
 target_compile_definitions(planner_tests PRIVATE AGV_SHARED_DATA="${AGV_SHARED_DATA}")
 catch_discover_tests(planner_tests TEST_PREFIX "planner: " PROPERTIES TIMEOUT 600)
 
@@ -46,7 +57,7 @@ add_executable(devices_tests
   devices/nav200_driver_test.cpp
   devices/sopas_test.cpp
 )
-target_link_libraries(devices_tests PRIVATE agv_devices agv_device_codecs agv_capture Catch2::Catch2WithMain agv_warnings agv_options)
+target_link_libraries(devices_tests PRIVATE agv_devices agv_device_codecs agv_capture agv_catch_main agv_warnings agv_options)
 target_compile_definitions(devices_tests PRIVATE AGV_SHARED_DATA="${AGV_SHARED_DATA}")
 catch_discover_tests(devices_tests TEST_PREFIX "devices: " PROPERTIES TIMEOUT 600)
 
@@ -60,13 +71,13 @@ add_executable(sim_tests
   sim/site_test.cpp
   sim/world_test.cpp
 )
-target_link_libraries(sim_tests PRIVATE agv_sim Catch2::Catch2WithMain agv_warnings agv_options)
+target_link_libraries(sim_tests PRIVATE agv_sim agv_catch_main agv_warnings agv_options)
 catch_discover_tests(sim_tests TEST_PREFIX "sim: " PROPERTIES TIMEOUT 600)
 
 add_executable(db_tests
   db/database_test.cpp
 )
-target_link_libraries(db_tests PRIVATE agv_db Catch2::Catch2WithMain agv_warnings agv_options)
+target_link_libraries(db_tests PRIVATE agv_db agv_catch_main agv_warnings agv_options)
 catch_discover_tests(db_tests TEST_PREFIX "db: " PROPERTIES TIMEOUT 300)
 
 add_executable(server_tests
@@ -75,7 +86,7 @@ add_executable(server_tests
   server/stream_test.cpp
   server/vehicle_io_test.cpp
 )
-target_link_libraries(server_tests PRIVATE agv_server agv_server_core Catch2::Catch2WithMain agv_warnings agv_options)
+target_link_libraries(server_tests PRIVATE agv_server agv_server_core agv_catch_main agv_warnings agv_options)
 catch_discover_tests(server_tests TEST_PREFIX "server: " PROPERTIES TIMEOUT 120)
 
 add_executable(integration_tests
@@ -83,7 +94,7 @@ add_executable(integration_tests
   integration/navigation_test.cpp
   integration/random_scenarios_test.cpp
 )
-target_link_libraries(integration_tests PRIVATE agv_server_core agv_sim Catch2::Catch2WithMain agv_warnings agv_options)
+target_link_libraries(integration_tests PRIVATE agv_server_core agv_sim agv_catch_main agv_warnings agv_options)
 target_compile_definitions(integration_tests PRIVATE AGV_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 catch_discover_tests(integration_tests TEST_PREFIX "integration: " PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
 

@@ -81,7 +81,7 @@ TEST_CASE("reflectors round-trip", "[devices][nav200]") {
   CHECK_THAT(error, Catch::Contains("expected 10 data bytes, got 9"));
 }
 
-TEST_CASE("bad frames are errors with offsets; the framer resynchronises", "[devices][nav200]") {
+TEST_CASE("bad frames are errors with offsets, and the framer resynchronises", "[devices][nav200]") {
   auto good = encode(getPosition());
   auto bad = good;
   bad.back() ^= 0x01;

@@ -41,7 +41,7 @@ TEST_CASE("odometry alone integrates arcs and grows the covariance", "[planner][
   CHECK(loc.status(2.0).dead_reckoning);  // no fix for 2 s
 }
 
-TEST_CASE("fixes and odometry fuse to better than either; outliers are rejected", "[planner][localization]") {
+TEST_CASE("fixes and odometry fuse to better than either, and outliers are rejected", "[planner][localization]") {
   LocalizationOptions o;
   o.fix_sigma_m = 0.01;
   o.fix_sigma_rad = 0.005;

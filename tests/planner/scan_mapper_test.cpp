@@ -27,7 +27,7 @@ constexpr double kMin = -std::numbers::pi / 2, kInc = std::numbers::pi / 180.0;
 
 }  // namespace
 
-TEST_CASE("a sensed wall becomes lethal, its surroundings costlier; the change goes to the planner",
+TEST_CASE("a sensed wall becomes lethal, its surroundings costlier, and the change goes to the planner",
           "[planner][mapper]") {
   OccupancyGrid map(100, 60, 0.1);  // 10 x 6 m of 10 cm cells, origin (0, 0)
   ScanMapperOptions o;
@@ -67,7 +67,7 @@ TEST_CASE("a sensed wall becomes lethal, its surroundings costlier; the change g
   for (const Cell c : after.path) CHECK(mapper.costs().cost(c) < kInscribedCost);
 }
 
-TEST_CASE("an obstacle that moves away is cleared; the static map never is", "[planner][mapper]") {
+TEST_CASE("an obstacle that moves away is cleared, the static map never is", "[planner][mapper]") {
   OccupancyGrid map(80, 40, 0.1);
   for (int y = 0; y < 40; ++y) map.setCost({70, y}, kLethalCost);  // a static wall at x = 7.0..7.1 m
   ScanMapperOptions o;

@@ -5,13 +5,21 @@
 set -euo pipefail
 root=${1:?usage: check_layering.sh REPO_ROOT}
 status=0
+passes=0
+failures=0
 check() {  # check DIR PATTERN WHY
   local dir=$root/$1
-  [[ -d $dir ]] || return 0
+  if [[ ! -d $dir ]]; then
+    echo "layering: $1/ is missing"
+    status=1 failures=$((failures + 1))
+    return 0
+  fi
   if hits=$(grep -rnE "#include *[<\"]($2)" "$dir" --include='*.hpp' --include='*.cpp' --include='*.h'); then
     echo "layering violation in $1/ ($3):"
     echo "$hits"
-    status=1
+    status=1 failures=$((failures + 1))
+  else
+    passes=$((passes + 1))
   fi
 }
 check planner/include 'boost/|agv/server|agv/devices|agv/db|nlohmann|sqlite|SQLiteCpp|thread>|mutex>' "std and Eigen only"
@@ -24,7 +32,9 @@ check db 'agv/server|agv/devices|agv/planner|boost/' "knows nothing of the rest"
 if hits=$(grep -rnE '#include *[<"]boost/(beast|asio)' "$root/server" --include='*.hpp' --include='*.cpp' | grep -v "^$root/server/src/net/"); then
   echo "layering violation in server/ (Beast and Asio only in server/src/net):"
   echo "$hits"
-  status=1
+  status=1 failures=$((failures + 1))
+else
+  passes=$((passes + 1))
 fi
-((status == 0)) && echo "layering: ok"
+echo "$passes passed, $failures failed"
 exit $status
