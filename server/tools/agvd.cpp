@@ -314,7 +314,8 @@ int run(const Args& args) {
     for (std::size_t i = 0; i < vehicles.size(); ++i) {
       vehicles[i]->setSimProbe([&world, i] {
         const sim::ContactCounts c = world->contacts(i);
-        return server::SimContacts{c.static_objects, c.people, c.vehicles, c.while_driving};
+        const sim::SimPose p = world->withWorld([i](const sim::World& w) { return w.vehicles()[i].pose; });
+        return server::SimContacts{c.static_objects, c.people, c.vehicles, c.while_driving, {p.x, p.y, p.theta}};
       });
     }
   }
@@ -331,6 +332,7 @@ int run(const Args& args) {
 
   server::ApiContext ctx;
   ctx.stream = &hub;
+  ctx.log = [&log](const std::string& level, const std::string& line) { log.log(level, line); };
   ctx.db = &database;
   ctx.db_mutex = &db_mutex;
   ctx.missions = &missions;

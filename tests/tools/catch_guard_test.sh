@@ -5,7 +5,7 @@
 # all fail; and scripts/test-summary.py fails a ctest report with an entry that ran no check.
 # Usage: catch_guard_test.sh PROBE REPO_ROOT
 set -uo pipefail
-probe=${1:?usage: catch_guard_test.sh PROBE REPO_ROOT}
+probe=$(realpath "${1:?usage: catch_guard_test.sh PROBE REPO_ROOT}")
 root=${2:?usage: catch_guard_test.sh PROBE REPO_ROOT}
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT

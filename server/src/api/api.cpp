@@ -216,7 +216,8 @@ json vehicleJson(const VehicleSnapshot& s, const std::optional<std::int64_t>& mi
                  {{"static", s.sim->static_objects},
                   {"people", s.sim->people},
                   {"vehicles", s.sim->vehicles},
-                  {"whileDriving", s.sim->while_driving}}}};
+                  {"whileDriving", s.sim->while_driving}}},
+                {"truePose", {{"x", s.sim->true_pose.x}, {"y", s.sim->true_pose.y}, {"theta", s.sim->true_pose.theta}}}};
   }
   if (detail) {
     json path = json::array();
@@ -340,9 +341,13 @@ HttpResponse Api::handle(const HttpRequest& req) {
   } catch (const Problem& p) {
     r = problem(p);
   } catch (const db::DbError& e) {
+    // A full disk or a read-only data directory: the transaction rolled back, nothing was
+    // written; the client may retry once the operator has made room.
     r = problem({503, "Service Unavailable", std::string("database: ") + e.what(), {}});
+    if (ctx_.log) ctx_.log("error", req.method + " " + req.target.substr(0, 200) + " answered 503: database: " + e.what());
   } catch (const std::exception& e) {
     r = problem({500, "Internal Server Error", e.what(), {}});
+    if (ctx_.log) ctx_.log("error", req.method + " " + req.target.substr(0, 200) + " answered 500: " + e.what());
   }
   const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   std::lock_guard lock(metrics_mutex_);

@@ -60,6 +60,9 @@ struct ApiContext {
   /// `seconds`, "disconnect" drops the connection). Returns an error or "".
   std::function<std::string(const std::string& vehicle, const std::string& device, const std::string& fault, double seconds)>
       inject_fault;
+  /// Where the API reports what it could not do (a database that refused a write, a 500):
+  /// `level` is "error" or "warning".
+  std::function<void(const std::string& level, const std::string& line)> log;
 };
 
 /// REST API v1 (JSON, camelCase), /healthz, /readyz, /metrics. Every route but /healthz needs a

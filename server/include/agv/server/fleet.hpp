@@ -25,9 +25,11 @@ struct MissionStep {
   std::optional<std::string> station;
 };
 
-/// In a simulation: the contacts of the vehicle's footprint with the world (its truth).
+/// In a simulation: the vehicle as the world has it (its truth): the contacts of its footprint
+/// with the world, counted at every world step, and its true pose.
 struct SimContacts {
   std::uint64_t static_objects = 0, people = 0, vehicles = 0, while_driving = 0;
+  planner::Pose2 true_pose;
 };
 
 /// What the API shows of a vehicle, copied out of its loop after every cycle.
