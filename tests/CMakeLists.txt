@@ -44,6 +44,29 @@ if(AGV_BUILD_TOOLS)
   set_tests_properties("tool: agv-plan end to end" PROPERTIES TIMEOUT 900)
 endif()
 
+# Every query of every Moving AI map in shared/data, every algorithm, through agv-plan bench (a
+# spread sample of 100 under the sanitizers, where it would take an hour).
+if(AGV_BUILD_TOOLS)
+  set(movingai_limit 0)
+  if(AGV_SANITIZE)
+    set(movingai_limit 100)
+  endif()
+  set(movingai "${AGV_SHARED_DATA}/movingai")
+  foreach(pair "arena.map|arena.map.scen" "ht_chantry.map|ht_chantry.map.scen" "maze512-1-0.map|maze512-1-0.map.scen"
+               "random512-10-0.map|random512-10-0.map.scen" "Berlin_0_1024.map|Berlin_0_1024.map.scen"
+               "warehouse-10-20-10-2-1.map|warehouse-10-20-10-2-1-even-1.scen")
+    string(REPLACE "|" ";" parts "${pair}")
+    list(GET parts 0 map)
+    list(GET parts 1 scen)
+    foreach(algo astar dstarlite dstar)
+      add_test(NAME "movingai: ${map} ${algo}"
+               COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/tools/movingai_bench_test.sh $<TARGET_FILE:agv-plan>
+                       ${movingai}/${map} ${movingai}/${scen} ${algo} ${movingai_limit})
+      set_tests_properties("movingai: ${map} ${algo}" PROPERTIES TIMEOUT 1200)
+    endforeach()
+  endforeach()
+endif()
+
 # Layering: planner/ must not include the server, Beast or JSON (shared/DESIGN.md).
 add_test(NAME "layering: planner depends on std only"
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/tools/check_layering.sh ${PROJECT_SOURCE_DIR})

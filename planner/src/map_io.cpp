@@ -220,9 +220,22 @@ std::vector<ScenarioQuery> readScenario(std::istream& in, const std::string& nam
     if (!parseDouble(w[8], q.optimal_length) || q.optimal_length < 0) {
       r.fail("optimal length '" + w[8] + "' is not a non-negative number");
     }
+    q.optimal_half_unit = halfUnitOfLastDigit(w[8]);
     queries.push_back(std::move(q));
   }
   return queries;
+}
+
+double halfUnitOfLastDigit(const std::string& text) {
+  double value = 0.0;
+  if (!parseDouble(text, value)) return 0.0;
+  const auto e = text.find_first_of("eE");
+  const std::string mantissa = text.substr(0, e);
+  int exponent = 0;
+  if (e != std::string::npos && !parseInt(text.substr(e + 1), exponent)) return 0.0;
+  const auto dot = mantissa.find('.');
+  const int decimals = dot == std::string::npos ? 0 : static_cast<int>(mantissa.size() - dot - 1);
+  return 0.5 * std::pow(10.0, exponent - decimals);
 }
 
 std::vector<ScenarioQuery> loadScenario(const std::filesystem::path& file) {
@@ -318,6 +331,7 @@ DynamicScenario readDynamicScenario(std::istream& in, const std::string& name) {
           !parseDouble(w[6], e.optimal_length)) {
         r.fail("expected 'Q bucket sx sy gx gy optimal'");
       }
+      e.optimal_half_unit = halfUnitOfLastDigit(w[6]);
     } else {
       r.fail("expected a 'P' (patch) or 'Q' (query) line, got '" + w[0] + "'");
     }

@@ -22,8 +22,8 @@ class ResultTally {
  public:
   ResultTally(BenchSummary& summary, double tolerance) : s_(summary), tolerance_(tolerance) {}
 
-  void add(const PlanResult& r, double micros, double expected, int line, Cell start, Cell goal,
-           std::size_t memory_bytes, std::size_t cells) {
+  void add(const PlanResult& r, double micros, double expected, double half_unit, int line, Cell start,
+           Cell goal, std::size_t memory_bytes, std::size_t cells) {
     ++s_.queries;
     times_.push_back(micros);
     s_.expansions += r.expansions;
@@ -34,8 +34,10 @@ class ResultTally {
     if (r.found()) {
       ++s_.solved;
       s_.max_abs_error = std::max(s_.max_abs_error, std::abs(got - expected));
+      s_.max_excess_relative =
+          std::max(s_.max_excess_relative, (std::abs(got - expected) - half_unit) / std::max(1.0, expected));
     }
-    if (!r.found() || std::abs(got - expected) > tolerance_ * std::max(1.0, expected)) {
+    if (!r.found() || std::abs(got - expected) > half_unit + tolerance_ * std::max(1.0, expected)) {
       ++s_.mismatches;
       if (s_.first_mismatches.size() < 10) {
         s_.first_mismatches.push_back({line, start, goal, expected, got, r.status});
@@ -114,7 +116,7 @@ BenchSummary runBench(const OccupancyGrid& grid, const std::vector<ScenarioQuery
     planner->setStart(q.start);
     const PlanResult r = planner->plan();
     const double us = microsSince(t0);
-    tally.add(r, us, q.optimal_length, q.line, q.start, q.goal, planner->memoryBytes(), grid.size());
+    tally.add(r, us, q.optimal_length, q.optimal_half_unit, q.line, q.start, q.goal, planner->memoryBytes(), grid.size());
     if (options.progress && (i % 64 == 63 || i + 1 == picked.size())) options.progress(i + 1, picked.size());
   }
   tally.finish();
@@ -152,7 +154,7 @@ BenchSummary runDynamic(const OccupancyGrid& base, const DynamicScenario& scenar
     planner->setStart(e.start);
     const PlanResult r = planner->plan();
     const double us = microsSince(t0);
-    tally.add(r, us, e.optimal_length, e.line, e.start, e.goal, planner->memoryBytes(), base.size());
+    tally.add(r, us, e.optimal_length, e.optimal_half_unit, e.line, e.start, e.goal, planner->memoryBytes(), base.size());
     ++done;
     if (options.progress && (done % 64 == 0 || done == limit)) options.progress(done, limit);
   }

@@ -44,8 +44,9 @@ Usage:
                     [--dynamic DYN.scen --goals G --steps K]
 
 Subcommands:
-  bench     solve every query of a Moving AI scenario, compare with the optimal length
-            (relative tolerance 1e-4); exit status 1 on any mismatch
+  bench     solve every query of a Moving AI scenario, compare with the optimal length at
+            the precision the file prints it (half a unit of its last digit, plus --tolerance
+            relative); report the largest difference; exit status 1 on any mismatch
   dynamic   run a GPPC dynamic scenario (version 2, patch file); the planner keeps its state
             across patches, as D* is meant to
   navigate  navigation in unknown terrain: the vehicle knows no obstacles at first, senses the
@@ -58,7 +59,7 @@ Subcommands:
 
 Options:
   --limit N          use N queries spread evenly over the scenario (default: all)
-  --tolerance T      relative tolerance for optimal lengths (default 1e-4)
+  --tolerance T      relative slack beyond the printed precision (default 1e-7)
   --weight W         cost weight of graded cells (default 0 for benchmarks: plain octile; 1 for show)
   --unknown-blocked  treat unknown cells as blocked (default: free-space assumption)
   --resolution M     metres per cell for Moving AI maps (default 0.30)
@@ -210,7 +211,7 @@ std::string mismatchesJson(const std::vector<Mismatch>& list) {
 JsonObject benchJson(const std::string& command, const std::string& algo, const BenchSummary& s) {
   JsonObject o;
   o.add("command", command).add("algo", algo).add("queries", s.queries).add("solved", s.solved)
-      .add("mismatches", s.mismatches).add("maxAbsError", s.max_abs_error).add("medianUs", s.median_us)
+      .add("mismatches", s.mismatches).add("maxAbsError", s.max_abs_error).add("maxExcessRelative", s.max_excess_relative).add("medianUs", s.median_us)
       .add("p99Us", s.p99_us).add("expansionsPerSec", s.expansions_per_sec).add("expansions", s.expansions)
       .add("totalMs", s.total_ms).add("stateBytesPerCell", s.state_bytes_per_cell)
       .addRaw("firstMismatches", mismatchesJson(s.first_mismatches));
@@ -230,7 +231,7 @@ int cmdBench(const Args& args, bool dynamic) {
   o.algorithm = algorithmArg(args.str("algo"));
   o.planner.cost = costArgs(args, 0.0);
   o.limit = static_cast<std::size_t>(args.integer("limit", 0, 0, 1L << 40));
-  o.tolerance = args.number("tolerance", 1e-4);
+  o.tolerance = args.number("tolerance", BenchOptions{}.tolerance);
   const OccupancyGrid grid = loadMap(map_file, args.number("resolution", 0.30));
   Progress progress(dynamic ? "dynamic" : "bench", args.has("quiet"));
   o.progress = progress.fn();

@@ -29,12 +29,16 @@ run() {
 expect() {
   if tail -n 1 "$tmp/$1.out" | grep -Eq -- "$2"; then ok; else bad "$1: summary does not match /$2/: $(tail -n 1 "$tmp/$1.out" | cut -c1-300)"; fi
 }
+# expect_file WHAT FILE TEXT: FILE exists and contains TEXT (fixed string)
+expect_file() {
+  if [[ -s $2 ]] && grep -Fq -- "$3" "$2"; then ok; else bad "$1: $2 is missing, empty or lacks '$3'"; fi
+}
 # expect_err NAME TEXT: stderr of NAME contains TEXT
 expect_err() {
   if grep -Fq -- "$2" "$tmp/$1.err"; then ok; else bad "$1: stderr lacks '$2': $(head -c 300 "$tmp/$1.err")"; fi
 }
 
-run help 0 --help && grep -q "agv-plan bench" "$tmp/help.out" && ok
+run help 0 --help && expect_file help "$tmp/help.out" "agv-plan bench    --map M.map --scen M.map.scen"
 
 for algo in astar dstar dstarlite; do
   run "bench-$algo" 0 bench --map "$data/arena.map" --scen "$data/arena.map.scen" --algo "$algo" --quiet &&
@@ -61,7 +65,7 @@ run badlimit 2 bench --map "$data/arena.map" --scen "$data/arena.map.scen" --alg
 # Maps of our own: generate, bench, dynamic, navigate.
 run generate 0 generate --kind warehouse --width 96 --height 80 --seed 3 --out "$tmp/w.map" \
   --scen "$tmp/w.map.scen" --queries 30 --dynamic "$tmp/w-dyn.scen" --goals 6 --steps 6 &&
-  expect generate '"queries":30' && [[ -s "$tmp/w-dyn.patch" ]] && ok
+  expect generate '"queries":30' && expect_file "generate's patch file" "$tmp/w-dyn.patch" "patch"
 for algo in astar dstar dstarlite; do
   run "gen-bench-$algo" 0 bench --map "$tmp/w.map" --scen "$tmp/w.map.scen" --algo "$algo" --quiet &&
     expect "gen-bench-$algo" '"queries":30,"solved":30,"mismatches":0,'
@@ -74,7 +78,12 @@ run navigate 0 navigate --map "$tmp/w.map" --scen "$tmp/w.map.scen" --algo dstar
   expect_err navigate "navigate: 5/5 queries"
 
 # Formats: Moving AI -> ROS -> Moving AI is lossless for free/blocked maps.
-run to-ros 0 convert --in "$data/arena.map" --out "$tmp/arena.yaml" && [[ -s "$tmp/arena.pgm" ]] && ok
+run to-ros 0 convert --in "$data/arena.map" --out "$tmp/arena.yaml" && expect_file "the ROS YAML" "$tmp/arena.yaml" "image: arena.pgm"
+# A binary PGM of the map's size: "P5", (comments), width and height 49, maximum value 255.
+if [[ $(head -c 2 "$tmp/arena.pgm" 2>/dev/null) == P5 ]] &&
+   [[ $(head -c 80 "$tmp/arena.pgm" | sed '/^#/d' | head -3 | tr -s ' \n' ' ') == "P5 49 49 255 "* ]]; then ok; else
+  bad "convert did not write a 49x49 binary PGM: $(head -c 40 "$tmp/arena.pgm" 2>/dev/null | od -c | head -3)"
+fi
 run from-ros 0 convert --in "$tmp/arena.yaml" --out "$tmp/arena2.map"
 "$plan" convert --in "$data/arena.map" --out "$tmp/arena1.map" >/dev/null
 if cmp -s "$tmp/arena1.map" "$tmp/arena2.map"; then ok; else bad "Moving AI -> ROS -> Moving AI changed the map"; fi
@@ -83,7 +92,12 @@ if cmp -s "$tmp/arena1.map" "$tmp/arena2.map"; then ok; else bad "Moving AI -> R
 run show-png 0 show --map "$tmp/w.map" --inflate --out "$tmp/w.png" --start 10,10 --goal 80,70 &&
   expect show-png '"status":"found"'
 if [[ $(head -c 8 "$tmp/w.png" | od -An -tx1 | tr -d ' \n') == 89504e470d0a1a0a ]]; then ok; else bad "show did not write a PNG"; fi
-run show-svg 0 show --map "$data/arena.map" --out "$tmp/a.svg" --start 1,11 --goal 40,40 && grep -q "<polyline" "$tmp/a.svg" && ok
+run show-svg 0 show --map "$data/arena.map" --out "$tmp/a.svg" --start 1,11 --goal 40,40 && expect_file show-svg "$tmp/a.svg" "<polyline"
+# The path drawn is a polyline from the start cell's centre, of many points.
+points=$(grep -o '<polyline[^>]*points="[^"]*"' "$tmp/a.svg" | head -1 | sed 's/.*points="//; s/"$//')
+if [[ $points == "1.5,11.5 "* ]] && (($(wc -w <<<"$points") >= 10)); then ok; else
+  bad "show-svg: the <polyline> does not start at (1.5, 11.5) with 10 points or more: '${points:0:80}'"
+fi
 run show-bad 2 show --map "$data/arena.map" --out "$tmp/a.gif" && expect_err show-bad "must end in .png or .svg"
 
 echo "$passes passed, $failures failed"

@@ -12,9 +12,12 @@ namespace agv::planner {
 
 /// Path costs are integers: one straight move over a free cell costs kCostScale, a diagonal one
 /// round(sqrt(2) * kCostScale). Integers make costs exactly comparable across algorithms (D* and
-/// D* Lite compare sums for equality); the rounding error is below 1e-5 relative.
+/// D* Lite compare sums for equality). The scale is fine enough that a path's cost in cells is
+/// exact to the 8 decimals benchmark files print: the rounding error is 3.7e-10 per diagonal
+/// move (2e-7 over a 1000-cell path), and two paths' costs can only swap order when they differ
+/// by more than 30000 diagonal moves. A path of 10^9 cells at the highest graded cost still fits.
 using Cost = std::uint64_t;
-inline constexpr Cost kCostScale = 10000;
+inline constexpr Cost kCostScale = 1'000'000'000;
 inline constexpr Cost kInfiniteCost = std::numeric_limits<Cost>::max();
 
 /// Saturating addition: anything plus infinity is infinity.
@@ -110,7 +113,7 @@ class GridGraph {
   int height_ = 0;
   int stride_ = 2;
   CostOptions options_{};
-  Cost diagonal_ = 14142;
+  Cost diagonal_ = 1'414'213'562;
   std::array<std::int64_t, 8> offset_{};
   std::array<bool, 256> passable_{};
   std::array<std::array<Cost, 256>, 2> move_cost_{};

@@ -43,8 +43,15 @@ struct ScenarioQuery {
   Cell start;
   Cell goal;
   double optimal_length = 0.0;  ///< in cells, octile moves, no corner cutting
+  /// Half a unit of the last digit the file printed for optimal_length (0.005 for "16.24"): the
+  /// precision an exact answer is compared at.
+  double optimal_half_unit = 0.0;
   int line = 0;                 ///< line in the file, for messages
 };
+
+/// Half a unit of the last digit of a decimal number as printed: 0.5 for "16", 0.005 for
+/// "16.24", 5e-7 for "1.5e-6". 0 if `text` is not a number.
+double halfUnitOfLastDigit(const std::string& text);
 
 std::vector<ScenarioQuery> readScenario(std::istream& in, const std::string& name = "<stream>");
 std::vector<ScenarioQuery> loadScenario(const std::filesystem::path& file);
@@ -69,6 +76,7 @@ struct DynamicEvent {
   Cell start;        ///< Query
   Cell goal;         ///< Query
   double optimal_length = 0.0;
+  double optimal_half_unit = 0.0;  ///< as ScenarioQuery::optimal_half_unit
   int line = 0;
 };
 

@@ -37,7 +37,13 @@ struct BenchOptions {
   Algorithm algorithm = Algorithm::DStarLite;
   PlannerOptions planner;
   std::size_t limit = 0;
-  double tolerance = 1e-4;  ///< relative
+  /// An answer is exact when it is within half a unit of the last digit the scenario printed,
+  /// plus this much relative slack. The slack covers the publishers' own arithmetic: the
+  /// random512-10-0 file prints 6 significant digits that are up to 1.2e-8 (relative) beyond
+  /// half a unit off the exact length (503.293 for 503.2935060). 1e-7 is 1e-4 cell at 1000
+  /// cells, below the smallest difference between two octile lengths of paths that short
+  /// (|a + b sqrt 2| >= 1 / (2.9 b), 3.4e-4 for b = 1000 diagonal moves): exact, still.
+  double tolerance = 1e-7;
   ProgressFn progress;
 };
 
@@ -46,6 +52,9 @@ struct BenchSummary {
   std::size_t solved = 0;
   std::size_t mismatches = 0;
   double max_abs_error = 0.0;
+  /// The largest difference beyond the printed precision, relative to the expected length (0
+  /// when every answer is within half a unit of the printed digits).
+  double max_excess_relative = 0.0;
   double median_us = 0.0;
   double p99_us = 0.0;
   double expansions_per_sec = 0.0;
