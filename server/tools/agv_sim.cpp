@@ -42,7 +42,9 @@ reflectors (default: every 4 m along the walls), the vehicles' starts and goals 
 metres and radians) and noise levels; see docker/scenarios/ and docs/simulation.md. By default the
 world runs on a fixed-step lockstep clock, as fast as the machine allows and the same for the same
 seed; --realtime runs it on the wall clock (as agvd does). Writes DIR/summary.json (reachedGoal,
-collisions, replans, maxTrackingErrorM, rmsTrackingErrorM, pathLengthM, durationS, replanUs,
+collisions, replans, maxTrackingErrorM, rmsTrackingErrorM (from the world's truth), truth
+{maxCrossTrackM, rmsCrossTrackM, maxLocalizationErrorM, rmsLocalizationErrorM, goalErrorM,
+goalHeadingErrorRad}, pathLengthM, durationS, replanUs,
 scanToCommandUs, and per vehicle under "vehicles"), DIR/map.svg and DIR/tracking.svg. The last
 line on stdout is the summary. Exit status: 0 every goal reached without collision, 1 not, 2 bad
 usage or scenario.
@@ -74,6 +76,15 @@ std::string svgHeader(double w, double h, double scale) {
   return buf;
 }
 
+json truthJson(const server::TruthFigures& f) {
+  return {{"maxCrossTrackM", f.max_cross_track_m},
+          {"rmsCrossTrackM", f.rms_cross_track_m},
+          {"maxLocalizationErrorM", f.max_localization_error_m},
+          {"rmsLocalizationErrorM", f.rms_localization_error_m},
+          {"goalErrorM", f.goal_error_m},
+          {"goalHeadingErrorRad", f.goal_heading_error_rad}};
+}
+
 json vehicleJson(const server::VehicleRunResult& r) {
   json contacts = json::array();
   for (const auto& c : r.contacts) {
@@ -92,6 +103,10 @@ json vehicleJson(const server::VehicleRunResult& r) {
           {"emergencyStops", r.emergency_stops},
           {"maxTrackingErrorM", r.max_tracking_error_m},
           {"rmsTrackingErrorM", r.rms_tracking_error_m},
+          {"truth", truthJson(r.truth_figures)},
+          {"estimated", {{"maxTrackingErrorM", r.estimated_max_tracking_error_m}, {"rmsTrackingErrorM", r.estimated_rms_tracking_error_m}}},
+          {"metHiddenObstacle", r.met_hidden_obstacle},
+          {"replansAfterMeeting", r.replans_after_meeting},
           {"pathLengthM", r.path_length_m},
           {"durationS", r.duration_s},
           {"replanUs", percentileJson(r.replan_us)},
@@ -237,6 +252,7 @@ int run(int argc, char** argv) {
   std::size_t collisions = 0, struck = 0;
   std::uint64_t replans = 0, scratch = 0, estops = 0;
   double max_err = 0, rms = 0, length = 0, duration = 0;
+  server::TruthFigures truth;  // the worst of the vehicles
   std::vector<double> replan_us, s2c_us;
   std::string reason;
   json vehicles = json::array();
@@ -251,6 +267,13 @@ int run(int argc, char** argv) {
     estops += v.emergency_stops;
     max_err = std::max(max_err, v.max_tracking_error_m);
     rms = std::max(rms, v.rms_tracking_error_m);
+    const server::TruthFigures& f = v.truth_figures;
+    truth.max_cross_track_m = std::max(truth.max_cross_track_m, f.max_cross_track_m);
+    truth.rms_cross_track_m = std::max(truth.rms_cross_track_m, f.rms_cross_track_m);
+    truth.max_localization_error_m = std::max(truth.max_localization_error_m, f.max_localization_error_m);
+    truth.rms_localization_error_m = std::max(truth.rms_localization_error_m, f.rms_localization_error_m);
+    truth.goal_error_m = std::max(truth.goal_error_m, f.goal_error_m);
+    truth.goal_heading_error_rad = std::max(truth.goal_heading_error_rad, f.goal_heading_error_rad);
     length += v.path_length_m;
     duration = std::max(duration, v.duration_s);
     replan_us.insert(replan_us.end(), v.replan_us.begin(), v.replan_us.end());
@@ -270,6 +293,7 @@ int run(int argc, char** argv) {
                   {"emergencyStops", estops},
                   {"maxTrackingErrorM", max_err},
                   {"rmsTrackingErrorM", rms},
+                  {"truth", truthJson(truth)},
                   {"pathLengthM", length},
                   {"durationS", duration},
                   {"replanUs", percentileJson(replan_us)},

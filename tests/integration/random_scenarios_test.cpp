@@ -29,10 +29,10 @@ server::SimRunResult runSeed(const sim::Scenario& sc, std::uint32_t seed) {
 
 }  // namespace
 
-TEST_CASE("50 seeded random scenarios with a path: every goal reached, no collision") {
+TEST_CASE("50 seeded random scenarios with a path: every goal reached round a hidden obstacle, no collision, on track in truth") {
   int runs = 0, skipped = 0;
-  std::size_t moving_collisions = 0;
-  double worst_max_error = 0.0, worst_rms_error = 0.0;
+  std::size_t moving_collisions = 0, struck = 0;
+  double worst_max_error = 0.0, worst_rms_error = 0.0, worst_localization = 0.0, worst_goal = 0.0;
   std::uint32_t worst_seed = 0;
   sim::RandomScenarioOptions options;
   options.max_speed_m_s = 1.0;  // the issue's tracking target is at 1 m/s
@@ -53,15 +53,33 @@ TEST_CASE("50 seeded random scenarios with a path: every goal reached, no collis
     CHECK(v.collisions - v.moving_obstacle_collisions == 0);
     moving_collisions += v.moving_obstacle_collisions;
     if (v.moving_obstacle_collisions > 0) WARN("seed " << seed << ": touched a person who walked into its way");
+    // Contacts of a standing vehicle, or from the side or behind: only a person walking into it.
+    for (const auto& c : v.contacts) {
+      INFO("contact at t = " << c.t_s << " s with " << c.with << (c.counted ? " (driving into it)" : ""));
+      CHECK((c.counted || c.with == "moving"));
+    }
+    struck += v.struck_while_stopped;
     CHECK(v.stopped_at_end);
     CHECK(v.plans_from_scratch == 1);
-    // The executed path within +-5 cm of the planned one (estimated pose against the path being
-    // followed, as in the paper's Fig. 9), RMS at most 2 cm, with the default noise.
-    CHECK(v.max_tracking_error_m <= 0.05);
-    CHECK(v.rms_tracking_error_m <= 0.02);
-    if (v.max_tracking_error_m > worst_max_error) worst_seed = seed;
-    worst_max_error = std::max(worst_max_error, v.max_tracking_error_m);
-    worst_rms_error = std::max(worst_rms_error, v.rms_tracking_error_m);
+    // What the run exists for: a hidden box on the way the known map gives, sensed, and the
+    // vehicle re-planning (incrementally) round it; else "no collision" would prove nothing.
+    CHECK(v.met_hidden_obstacle);
+    CHECK(v.replans_after_meeting >= 1);
+    // The executed path within +-5 cm of the planned one, RMS at most 2 cm, with the default
+    // noise: from the world's truth (the true pose against the path being driven), not from the
+    // loop's own estimate.
+    const auto& f = v.truth_figures;
+    REQUIRE(f.cross_track_samples > 100);
+    CHECK(v.max_tracking_error_m == f.max_cross_track_m);
+    CHECK(f.max_cross_track_m <= 0.05);
+    CHECK(f.rms_cross_track_m <= 0.02);
+    // Arrived where it was sent, in truth: within the follower's tolerance plus the localization error.
+    CHECK(f.goal_error_m <= 0.05);
+    if (f.max_cross_track_m > worst_max_error) worst_seed = seed;
+    worst_max_error = std::max(worst_max_error, f.max_cross_track_m);
+    worst_rms_error = std::max(worst_rms_error, f.rms_cross_track_m);
+    worst_localization = std::max(worst_localization, f.max_localization_error_m);
+    worst_goal = std::max(worst_goal, f.goal_error_m);
     ++runs;
   }
   // People here walk their loops without regard for vehicles; the loop slows for what is in the
@@ -69,8 +87,10 @@ TEST_CASE("50 seeded random scenarios with a path: every goal reached, no collis
   // touches none of them (a person walking into a vehicle from the side or behind, or into one
   // that stands, is counted apart, as struck while stopped).
   CHECK(moving_collisions == 0);
-  WARN("worst tracking error over 50 runs: max " << worst_max_error << " m (seed " << worst_seed << "), RMS " << worst_rms_error
-                                                  << " m; moving-obstacle contacts: " << moving_collisions);
+  WARN("worst true cross-track error over 50 runs: max " << worst_max_error << " m (seed " << worst_seed << "), RMS "
+                                                         << worst_rms_error << " m; localization error max " << worst_localization
+                                                         << " m; goal error max " << worst_goal << " m; moving-obstacle contacts: "
+                                                         << moving_collisions << ", struck while stopped: " << struck);
 }
 
 TEST_CASE("random scenarios without a path: a clear reason, stopped, no collision") {

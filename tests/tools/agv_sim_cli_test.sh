@@ -27,6 +27,15 @@ for name in paper warehouse; do
   check "$name: stopped at the goal" "[[ \$(key $tmp/$name/summary.json \"['stoppedAtEnd']\") == true ]]"
 done
 check "paper: the hidden box and the person were sensed" "grep -c 'url(#s)' $tmp/paper/map.svg | grep -qv '^0$'"
+check "paper: the hidden box on the known way was met, and re-planned round" \
+  "[[ \$(key $tmp/paper/summary.json \"['vehicles'][0]['metHiddenObstacle']\") == true && \$(key $tmp/paper/summary.json \"['vehicles'][0]['replansAfterMeeting']\") -gt 0 ]]"
+# The paper's claim, measured from the world's truth: the true pose within 5 cm of the path being
+# driven, RMS 2 cm; the tracking keys are the truth's; nothing struck while standing.
+within() { python3 -c "import json,sys; d=json.load(open(sys.argv[1])); t=d['truth']; sys.exit(0 if $2 else 1)" "$1"; }
+check "paper: truth figures within 5 cm / 2 cm" \
+  "within $tmp/paper/summary.json \"0 < t['maxCrossTrackM'] <= 0.05 and 0 < t['rmsCrossTrackM'] <= 0.02 and d['maxTrackingErrorM'] == t['maxCrossTrackM'] and d['rmsTrackingErrorM'] == t['rmsCrossTrackM']\""
+check "paper: localization and goal error from the truth" \
+  "within $tmp/paper/summary.json \"0 < t['maxLocalizationErrorM'] < 0.05 and 0 < t['rmsLocalizationErrorM'] <= t['maxLocalizationErrorM'] and t['goalErrorM'] < 0.05 and t['goalHeadingErrorRad'] < 0.1 and d['struckWhileStopped'] == 0\""
 check "warehouse: every vehicle reported" "[[ \$(key $tmp/warehouse/summary.json \"['vehicles'].__len__()\") -ge 2 ]]"
 # Progress is printed once more than 2 s of wall time have passed at a step: a run that ends
 # within a step of 2 s may print none (seen on a loaded CI machine at 2.0x s).

@@ -4,10 +4,14 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <memory>
 #include <mutex>
+#include <numbers>
 #include <thread>
 
+#include "agv/planner/inflation.hpp"
+#include "agv/planner/planner.hpp"
 #include "agv/sim/site.hpp"
 
 namespace agv::server {
@@ -23,7 +27,53 @@ struct Watch {
   bool colliding = false;
   std::size_t seen_errors = 0;
   bool done = false;
+  double cross_track_sq = 0.0, localization_sq = 0.0;
+  /// The path the vehicle would drive on its known map alone: a hidden obstacle sensed on it is
+  /// one the vehicle met (whether it saw it before its first plan or on the way).
+  std::vector<planner::Point2> known_path;
+  std::uint64_t replans_at_meeting = 0;
+  const planner::OccupancyGrid* known = nullptr;  ///< the map the vehicle was given
+  const std::vector<sim::HiddenBox>* boxes = nullptr;  ///< the world's hidden boxes (truth)
 };
+
+/// Distance from `p` to the polyline `path` (to its one point if it has one).
+double distanceToPath(const std::vector<planner::Point2>& path, planner::Point2 p) {
+  if (path.size() == 1) return std::hypot(p.x - path[0].x, p.y - path[0].y);
+  double best = std::numeric_limits<double>::infinity();
+  for (std::size_t k = 1; k < path.size(); ++k) {
+    const planner::Point2 a = path[k - 1], b = path[k];
+    const double dx = b.x - a.x, dy = b.y - a.y, len2 = dx * dx + dy * dy;
+    const double u = len2 > 0 ? std::clamp(((p.x - a.x) * dx + (p.y - a.y) * dy) / len2, 0.0, 1.0) : 0.0;
+    best = std::min(best, std::hypot(p.x - (a.x + u * dx), p.y - (a.y + u * dy)));
+  }
+  return best;
+}
+
+/// Whether the sensed map has an obstacle on a cell of `path` that the known map lacks and that
+/// is one of the world's hidden boxes (within a cell of it: not a person passing by).
+bool hiddenObstacleOn(const std::vector<planner::Point2>& path, const planner::OccupancyGrid& known,
+                      const planner::OccupancyGrid& sensed, const std::vector<sim::HiddenBox>& boxes) {
+  const double margin = sensed.resolution();
+  const auto inBox = [&](planner::Point2 q) {
+    return std::any_of(boxes.begin(), boxes.end(), [&](const sim::HiddenBox& b) {
+      return q.x >= b.min.x - margin && q.x <= b.max.x + margin && q.y >= b.min.y - margin && q.y <= b.max.y + margin;
+    });
+  };
+  for (std::size_t k = 1; k < path.size(); ++k) {
+    const planner::Point2 a = path[k - 1], b = path[k];
+    const int n = std::max(1, static_cast<int>(std::ceil(std::hypot(b.x - a.x, b.y - a.y) / (sensed.resolution() / 2))));
+    for (int j = 0; j <= n; ++j) {
+      const planner::Point2 q{a.x + (b.x - a.x) * j / n, a.y + (b.y - a.y) * j / n};
+      const auto c = sensed.worldToCell(q);
+      if (!c || !known.inBounds(*c)) continue;
+      if (sensed.cost(*c) == planner::kLethalCost && known.cost(*c) != planner::kLethalCost &&
+          inBox(sensed.cellCenter(*c))) {
+        return true;
+      }
+    }
+  }
+  return false;
+}
 
 void observe(sim::Site& site, std::size_t i, const VehicleAgent& agent, double t, VehicleRunResult& r, Watch& w) {
   // A contact while the wheels turn is a collision, unless a moving obstacle (which does not
@@ -69,9 +119,38 @@ void observe(sim::Site& site, std::size_t i, const VehicleAgent& agent, double t
   }
   const auto& errors = agent.trackingErrorM();
   while (w.seen_errors < errors.size()) r.tracking.emplace_back(t, errors[w.seen_errors++]);
+
+  // The truth's figures: the vehicle that drives against the path it drives and its estimate.
+  TruthFigures& f = r.truth_figures;
+  if (agent.localizationStatus().initialised) {
+    const planner::Pose2 est = agent.pose();
+    const double e = std::hypot(est.x - pose.x, est.y - pose.y);
+    f.max_localization_error_m = std::max(f.max_localization_error_m, e);
+    w.localization_sq += e * e;
+    ++f.localization_samples;
+    f.rms_localization_error_m = std::sqrt(w.localization_sq / static_cast<double>(f.localization_samples));
+  }
+  const auto& path = agent.plannedPath();
+  if (agent.state() == AgentState::Moving && !path.empty()) {
+    const double d = distanceToPath(path, {pose.x, pose.y});
+    f.max_cross_track_m = std::max(f.max_cross_track_m, d);
+    w.cross_track_sq += d * d;
+    ++f.cross_track_samples;
+    f.rms_cross_track_m = std::sqrt(w.cross_track_sq / static_cast<double>(f.cross_track_samples));
+  }
+  if (!r.met_hidden_obstacle && !w.known_path.empty() && w.known && w.boxes &&
+      hiddenObstacleOn(w.known_path, *w.known, agent.mapper().obstacles(), *w.boxes)) {
+    r.met_hidden_obstacle = true;
+    w.replans_at_meeting = agent.replans();
+  }
   if (!w.done && finished(agent.state())) {
     w.done = true;
     r.duration_s = t;
+    if (agent.state() == AgentState::Arrived && agent.goal()) {
+      const planner::Pose2 g = *agent.goal();
+      f.goal_error_m = std::hypot(g.x - pose.x, g.y - pose.y);
+      f.goal_heading_error_rad = std::abs(std::remainder(g.theta - pose.theta, 2 * std::numbers::pi));
+    }
   }
 }
 
@@ -94,8 +173,11 @@ void finish(sim::Site& site, std::size_t i, const VehicleAgent& agent, double t,
   r.scan_to_command_us = agent.scanToCommandUs();
   r.planned = agent.plannedPath();
   r.sensed = agent.mapper().obstacles();
-  r.max_tracking_error_m = agent.trackingMaxM();
-  r.rms_tracking_error_m = agent.trackingRmsM();
+  r.estimated_max_tracking_error_m = agent.trackingMaxM();
+  r.estimated_rms_tracking_error_m = agent.trackingRmsM();
+  r.max_tracking_error_m = r.truth_figures.max_cross_track_m;
+  r.rms_tracking_error_m = r.truth_figures.rms_cross_track_m;
+  if (r.met_hidden_obstacle) r.replans_after_meeting = agent.replans() - w.replans_at_meeting;
 }
 
 std::string status(const std::vector<std::unique_ptr<VehicleAgent>>& agents) {
@@ -177,6 +259,21 @@ SimRunResult runScenario(const sim::Scenario& sc, const SimRunOptions& o) {
   result.realtime = o.realtime;
   result.vehicles.resize(agents.size());
   std::vector<Watch> watch(agents.size());
+  for (std::size_t i = 0; i < watch.size(); ++i) {
+    Watch& w = watch[i];
+    w.known = &sc.known;
+    w.boxes = &sc.boxes;
+    const sim::VehicleSpec& v = sc.vehicles[i];
+    if (!v.goal || sc.boxes.empty()) continue;
+    const AgentConfig c = simAgentConfig(sc, i, planner::Algorithm::AStar);
+    const planner::OccupancyGrid costs = planner::Inflator(c.mapper.inflation, sc.known.resolution()).inflate(sc.known);
+    const auto from = costs.worldToCell({v.start.x, v.start.y}), to = costs.worldToCell({v.goal->x, v.goal->y});
+    if (!from || !to) continue;
+    auto p = planner::makePlanner(planner::Algorithm::AStar, costs);
+    p->setGoal(*to);
+    p->setStart(*from);
+    if (const auto r = p->plan(); r.found()) w.known_path = r.world_path;
+  }
   for (std::size_t i = 0; i < agents.size(); ++i) result.vehicles[i].name = sc.vehicles[i].name;
   const auto wall0 = WallClock::now();
   auto last_progress = wall0;

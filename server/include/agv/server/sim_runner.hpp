@@ -48,6 +48,17 @@ struct TruthSample {
   std::string state;             ///< the loop's state
 };
 
+/// The vehicle that actually drove, measured from the world's truth at every step (not from the
+/// loop's own estimate): the true pose's distance to the path being driven (the path the
+/// follower holds at that step, only while moving along it), the true pose's distance to the
+/// estimated one, and the true pose at arrival against the goal.
+struct TruthFigures {
+  double max_cross_track_m = 0.0, rms_cross_track_m = 0.0;
+  double max_localization_error_m = 0.0, rms_localization_error_m = 0.0;
+  double goal_error_m = 0.0, goal_heading_error_rad = 0.0;  ///< at arrival; 0 if never arrived
+  std::size_t cross_track_samples = 0, localization_samples = 0;
+};
+
 /// What happened to one vehicle of a run, measured against ground truth.
 struct VehicleRunResult {
   std::string name;
@@ -61,7 +72,15 @@ struct VehicleRunResult {
   std::vector<ContactEvent> contacts;  ///< every contact, when and where
   bool stopped_at_end = true;   ///< the wheels stood still when the run ended
   std::uint64_t replans = 0, plans_from_scratch = 0, emergency_stops = 0;
+  /// The truth's cross-track error (TruthFigures): the executed path against the planned one.
   double max_tracking_error_m = 0.0, rms_tracking_error_m = 0.0;
+  /// The follower's own view: its estimated pose against the path it follows.
+  double estimated_max_tracking_error_m = 0.0, estimated_rms_tracking_error_m = 0.0;
+  TruthFigures truth_figures;
+  /// Whether the scanner found, on the first planned path's cells, an obstacle the known map
+  /// did not have (a hidden obstacle met), and the re-plans after it.
+  bool met_hidden_obstacle = false;
+  std::uint64_t replans_after_meeting = 0;
   double path_length_m = 0.0;
   double duration_s = 0.0;      ///< simulated time until arrival or the end
   std::vector<double> replan_us, scan_to_command_us;
