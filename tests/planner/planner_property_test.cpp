@@ -31,9 +31,21 @@ std::uint8_t randomCost(SplitMix64& rng) {
   }
 }
 
+/// What the reference said, over the whole run: the property means little unless both answers
+/// (a path, none) occur often and the paths are not trivial.
+struct Coverage {
+  std::uint64_t found = 0, no_path = 0, long_paths = 0;
+};
+
 void checkAgainstReference(const World& w, std::vector<std::unique_ptr<Planner>>& planners,
-                           std::uint64_t seed, int edit) {
+                           std::uint64_t seed, int edit, Coverage& coverage) {
   const PlanResult ref = referencePlan(w.grid, w.start, w.goal, w.cost);
+  if (ref.found()) {
+    ++coverage.found;
+    if (ref.path.size() >= 10) ++coverage.long_paths;
+  } else {
+    ++coverage.no_path;
+  }
   for (auto& p : planners) {
     const PlanResult r = p->plan();
     INFO("seed " << seed << " edit " << edit << " " << p->name() << " start (" << w.start.x << ","
@@ -54,7 +66,7 @@ void checkAgainstReference(const World& w, std::vector<std::unique_ptr<Planner>>
 TEST_CASE("D* and D* Lite equal A* from scratch after every edit", "[planner][property]") {
   constexpr std::uint64_t kSeeds = 2500;
   constexpr int kEdits = 12;
-  std::uint64_t plans = 0;
+  Coverage coverage;
   for (std::uint64_t seed = 1; seed <= kSeeds; ++seed) {
     SplitMix64 rng(seed * 7919);
     World w;
@@ -79,7 +91,7 @@ TEST_CASE("D* and D* Lite equal A* from scratch after every edit", "[planner][pr
       p->setGoal(w.goal);
       p->setStart(w.start);
     }
-    checkAgainstReference(w, planners, seed, 0);
+    checkAgainstReference(w, planners, seed, 0, coverage);
     for (int edit = 1; edit <= kEdits; ++edit) {
       const PlanResult current = referencePlan(w.grid, w.start, w.goal, w.cost);
       std::vector<CellChange> changes;
@@ -133,9 +145,14 @@ TEST_CASE("D* and D* Lite equal A* from scratch after every edit", "[planner][pr
         p->setStart(w.start);
         p->setGoal(w.goal);
       }
-      checkAgainstReference(w, planners, seed, edit);
-      plans += planners.size();
+      checkAgainstReference(w, planners, seed, edit, coverage);
     }
   }
-  CHECK(plans == kSeeds * kEdits * 3);
+  // Both outcomes compared often: at least a tenth of the 30000 edits each, and thousands of
+  // paths of ten cells or more (the incremental planners' real work).
+  const std::uint64_t edits = kSeeds * kEdits;
+  INFO("found " << coverage.found << ", no path " << coverage.no_path << ", long paths " << coverage.long_paths);
+  CHECK(coverage.found >= edits / 10);
+  CHECK(coverage.no_path >= edits / 10);
+  CHECK(coverage.long_paths >= edits / 10);
 }
