@@ -101,6 +101,7 @@ add_executable(db_tests
   db/database_test.cpp
 )
 target_link_libraries(db_tests PRIVATE agv_db agv_catch_main agv_warnings agv_options)
+target_compile_definitions(db_tests PRIVATE AGV_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 catch_discover_tests(db_tests TEST_PREFIX "db: " PROPERTIES TIMEOUT 300)
 
 add_executable(server_tests

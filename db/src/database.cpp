@@ -9,7 +9,7 @@ namespace agv::db {
 namespace {
 
 /// The schema, one migration per entry; never edit a released one, append a new one.
-constexpr std::array<const char*, 1> kMigrations = {
+constexpr std::array<const char*, 2> kMigrations = {
     // 1: maps, stations, vehicles, missions with their events, API keys, idempotency keys.
     R"sql(
 CREATE TABLE maps (
@@ -74,6 +74,14 @@ CREATE TABLE idempotency_keys (
   request_hash  TEXT NOT NULL,
   mission_id    INTEGER NOT NULL REFERENCES missions(id) ON DELETE CASCADE,
   created_at    INTEGER NOT NULL
+);
+)sql",
+    // 2: settings, the site-wide choices that survive a restart (the active map, ...).
+    R"sql(
+CREATE TABLE settings (
+  key         TEXT PRIMARY KEY,
+  value       TEXT NOT NULL,
+  updated_at  INTEGER NOT NULL
 );
 )sql",
 };
@@ -184,6 +192,19 @@ int Database::schemaVersion() {
 }
 
 int Database::latestSchemaVersion() { return static_cast<int>(kMigrations.size()); }
+
+std::optional<std::string> Database::setting(std::string_view key) {
+  Statement s(*this, "SELECT value FROM settings WHERE key = ?");
+  s.bind(1, key);
+  return s.step() ? std::optional(s.text(0)) : std::nullopt;
+}
+
+void Database::setSetting(std::string_view key, std::string_view value, std::int64_t now_ms) {
+  Statement s(*this, "INSERT INTO settings (key, value, updated_at) VALUES (?, ?, ?) "
+                     "ON CONFLICT (key) DO UPDATE SET value = excluded.value, updated_at = excluded.updated_at");
+  s.bind(1, key).bind(2, value).bind(3, now_ms);
+  s.run();
+}
 
 std::int64_t Database::lastInsertId() const { return sqlite3_last_insert_rowid(db_); }
 int Database::changes() const { return sqlite3_changes(db_); }

@@ -10,7 +10,12 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <sqlite3.h>
+
+#include <algorithm>
+
 #include "agv/db/database.hpp"
+#include "agv/db/key_store.hpp"
 #include "agv/db/mission_store.hpp"
 
 using namespace agv::db;
@@ -208,4 +213,63 @@ TEST_CASE("kill -9 while missions are being created: every acknowledged mission 
   for (const auto id : acknowledged) found += store.get(id).has_value() ? 1 : 0;
   CHECK(found == acknowledged.size());
   CHECK(store.events(*acknowledged.rbegin()).size() == 1);
+}
+
+TEST_CASE("a database of the previous schema, as agvd wrote it, is upgraded with its rows intact", "[db][migration]") {
+  TempDir dir;
+  const fs::path file = dir.path / "agvd.db";
+  {  // The fixture loaded into a file with SQLite alone, as the previous agvd left it.
+    const fs::path fixture = fs::path(AGV_SOURCE_DIR) / "tests/db/fixtures/agvd-schema-v1.sql";
+    std::ifstream in(fixture, std::ios::binary);
+    REQUIRE(in);
+    std::string sql(static_cast<std::size_t>(fs::file_size(fixture)), '\0');
+    in.read(sql.data(), static_cast<std::streamsize>(sql.size()));
+    REQUIRE(in.gcount() == static_cast<std::streamsize>(sql.size()));
+    sqlite3* raw = nullptr;
+    REQUIRE(sqlite3_open(file.c_str(), &raw) == SQLITE_OK);
+    char* error = nullptr;
+    const int rc = sqlite3_exec(raw, sql.c_str(), nullptr, nullptr, &error);
+    INFO((error ? error : ""));
+    sqlite3_free(error);
+    sqlite3_close(raw);
+    REQUIRE(rc == SQLITE_OK);
+  }
+  Database db(file);
+  CHECK(db.schemaVersion() == Database::latestSchemaVersion());
+  CHECK(Database::latestSchemaVersion() == 2);
+  const auto count = [&db](const char* table) {
+    Statement s(db, std::string("SELECT count(*) FROM ") + table);
+    REQUIRE(s.step());
+    return s.integer(0);
+  };
+  CHECK(count("maps") == 1);
+  CHECK(count("stations") == 8);
+  CHECK(count("missions") == 4);
+  CHECK(count("mission_events") == 12);
+  CHECK(count("api_keys") == 2);
+  CHECK(count("idempotency_keys") == 3);
+  // The rows read back through the stores as they were written.
+  MissionStore missions(db);
+  const auto m4 = missions.get(4);
+  REQUIRE(m4);
+  CHECK(m4->priority == 5);
+  CHECK(m4->state == "queued");
+  CHECK(m4->steps.find("B-west") != std::string::npos);
+  const auto m1 = missions.get(1);
+  REQUIRE(m1);
+  CHECK(m1->state == "active");
+  CHECK(m1->vehicle_id.has_value());
+  CHECK(missions.events(1).size() >= 3);
+  KeyStore keys(db);
+  const auto listed = keys.list();
+  CHECK(std::any_of(listed.begin(), listed.end(), [](const ApiKey& k) { return k.name == "wms" && k.role == "operator"; }));
+  // The new table works, and the upgraded file opens again unchanged.
+  CHECK_FALSE(db.setting("activeMap"));
+  db.setSetting("activeMap", "1", 1);
+  CHECK(db.setting("activeMap") == std::optional<std::string>("1"));
+  db.setSetting("activeMap", "2", 2);
+  CHECK(db.setting("activeMap") == std::optional<std::string>("2"));
+  Database again(file);
+  CHECK(again.schemaVersion() == 2);
+  CHECK(again.setting("activeMap") == std::optional<std::string>("2"));
 }

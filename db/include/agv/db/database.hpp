@@ -67,6 +67,9 @@ class Database {
   void exec(std::string_view sql);
   int schemaVersion();
   static int latestSchemaVersion();
+  /// A site-wide setting (table settings), nullopt if never set.
+  std::optional<std::string> setting(std::string_view key);
+  void setSetting(std::string_view key, std::string_view value, std::int64_t now_ms);
   std::int64_t lastInsertId() const;
   int changes() const;
   const std::filesystem::path& file() const { return file_; }
