@@ -134,6 +134,15 @@ endif()
 add_test(NAME "api: agvd REST end to end"
          COMMAND python3 ${CMAKE_CURRENT_SOURCE_DIR}/api/agvd_api_test.py $<TARGET_FILE:agvd>)
 set_tests_properties("api: agvd REST end to end" PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
+# Every acknowledged mission and cancel across 12 kill -9 cycles under concurrent writers.
+add_test(NAME "api: agvd durable across kill -9, again and again"
+         COMMAND python3 ${CMAKE_CURRENT_SOURCE_DIR}/api/agvd_durability_test.py $<TARGET_FILE:agvd>)
+set_tests_properties("api: agvd durable across kill -9, again and again" PROPERTIES TIMEOUT 300 RUN_SERIAL TRUE)
+# A full and a read-only data directory (tmpfs and ext4 on a loop device, as root): 503, a log
+# line, nothing half-written, and back once there is room.
+add_test(NAME "api: agvd on a full or read-only data directory"
+         COMMAND python3 ${CMAKE_CURRENT_SOURCE_DIR}/api/agvd_disk_full_test.py $<TARGET_FILE:agvd>)
+set_tests_properties("api: agvd on a full or read-only data directory" PROPERTIES TIMEOUT 180 RUN_SERIAL TRUE)
 # agvd's network layer as a client and an attacker would drive it (real sockets on loopback).
 add_test(NAME "net: agvd network layer end to end"
          COMMAND python3 ${CMAKE_CURRENT_SOURCE_DIR}/net/agvd_net_test.py $<TARGET_FILE:agvd>)

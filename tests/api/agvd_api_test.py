@@ -176,6 +176,24 @@ def seq_of(op, payload):
     return json.loads(payload)["seq"]
 
 
+def ids_of(listing):
+    return [x["id"] for x in listing["items"]]
+
+
+def path_clearance(path, c):
+    """The distance from the point c to the polyline path ([x, y, ...] points); inf for no path."""
+    pts = [p[:2] for p in path]
+    if len(pts) == 1:
+        return math.hypot(pts[0][0] - c[0], pts[0][1] - c[1])
+    best = math.inf
+    for (ax, ay), (bx, by) in zip(pts, pts[1:]):
+        dx, dy = bx - ax, by - ay
+        n = dx * dx + dy * dy
+        t = 0.0 if n == 0 else max(0.0, min(1.0, ((c[0] - ax) * dx + (c[1] - ay) * dy) / n))
+        best = min(best, math.hypot(c[0] - ax - t * dx, c[1] - ay - t * dy))
+    return best
+
+
 def main():
     tmp = tempfile.mkdtemp(prefix="agvd-api-")
     try:
@@ -183,7 +201,7 @@ def main():
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     print(f"{passes} passed, {len(failures)} failed")
-    sys.exit(1 if failures else 0)
+    sys.exit(1 if failures or passes == 0 else 0)
 
 
 def run(tmp):
@@ -196,7 +214,8 @@ def run(tmp):
     check("admin key written on first start", os.path.exists(key_file))
     check("admin.key is mode 0600", stat.S_IMODE(os.stat(key_file).st_mode) == 0o600)
     admin = open(key_file).read().strip()
-    check("admin key printed once", any(admin in line for line in a.lines))
+    check("admin key printed once", [line for line in a.lines if admin in line and "admin key (shown once" in line] != [],
+          "".join(a.lines))
 
     # --- auth and roles
     s, b, _ = call(base, "GET", "/healthz")
@@ -226,11 +245,15 @@ def run(tmp):
     s, b, _ = call(base, "GET", "/api/v1/vehicles", key=vkey)
     check("viewer lists vehicles", s == 200 and len(b["items"]) >= 3)
     ids = [v["id"] for v in b["items"]]
-    online = wait_for(lambda: all(v["state"] == "idle" and v["localization"]["localized"]
-                                  for v in call(base, "GET", "/api/v1/vehicles", key=vkey)[1]["items"]), 30)
+
+    def all_idle_and_localized():
+        items = call(base, "GET", "/api/v1/vehicles", key=vkey)[1]["items"]
+        return len(items) == len(ids) and all(v["state"] == "idle" and v["localization"]["localized"] for v in items)
+    online = wait_for(all_idle_and_localized, 30)
     check("vehicles come up idle and localized", bool(online))
     s, b, _ = call(base, "GET", "/api/v1/vehicles/" + ids[0], key=vkey)
-    check("one vehicle: pose, links, path", s == 200 and set(b["links"]) == {"lms151", "nav200", "motor"} and "path" in b)
+    check("one vehicle: pose, links, path", s == 200 and b["id"] == ids[0] and set(b["pose"]) == {"x", "y", "theta"}
+          and set(b["links"]) == {"lms151", "nav200", "motor"} and isinstance(b.get("path"), list), str(b))
     check("a vehicle: footprint, tracking error, last re-plan time",
           b["size"]["lengthM"] > 0 and b["size"]["widthM"] > 0 and set(b["tracking"]) == {"errorM", "maxM", "rmsM"}
           and "lastReplanUs" in b, str(b))
@@ -291,8 +314,10 @@ def run(tmp):
     body = {"station": "B-east", "priority": 5}
     s, m1, h = call(base, "POST", "/api/v1/missions", key=okey, body=body, headers={"Idempotency-Key": "order-4711"})
     check("mission created: 201 with Location", s == 201 and m1["state"] == "queued" and h["Location"].endswith(str(m1["id"])))
+    n_after_first = count()
     s, m1b, h = call(base, "POST", "/api/v1/missions", key=okey, body=body, headers={"Idempotency-Key": "order-4711"})
-    check("retried POST: the first answer, no second mission", s == 200 and m1b["id"] == m1["id"])
+    check("retried POST: the first answer, no second mission", s == 200 and m1b["id"] == m1["id"] and
+          h.get("Idempotent-Replayed") == "true" and count() == n_after_first, f"{s} {h.get('Idempotent-Replayed')}")
     s, b, _ = call(base, "POST", "/api/v1/missions", key=okey, body={"station": "A-east"}, headers={"Idempotency-Key": "order-4711"})
     check("the key reused for another request: 422", s == 422 and b["field"] == "Idempotency-Key")
     done = wait_for(lambda: call(base, "GET", f"/api/v1/missions/{m1['id']}", key=vkey)[1]["state"] in
@@ -306,6 +331,7 @@ def run(tmp):
     check("the vehicle stands at the station", abs(v["pose"]["x"] - 16.5) < 0.15 and abs(v["pose"]["y"] - 8.4) < 0.15, str(v["pose"]))
 
     # --- paging, filters, cancel
+    m1_on = m["vehicleId"]  # the vehicle that drove m1
     created = []
     for i in range(5):
         s, b, _ = call(base, "POST", "/api/v1/missions", key=okey,
@@ -315,26 +341,46 @@ def run(tmp):
     check("page 1: newest first, a cursor", s == 200 and [x["id"] for x in p1["items"]] == created[::-1][:2] and p1["nextCursor"])
     s, p2, _ = call(base, "GET", "/api/v1/missions?limit=2&cursor=" + p1["nextCursor"], key=vkey)
     check("page 2 continues", [x["id"] for x in p2["items"]] == created[::-1][2:4])
+    # The vehicle filter is on the vehicle a mission was assigned to: created[0] once agv-1 has it,
+    # not the four queued behind it (no vehicle yet), m1 only if agv-1 drove it.
+    assigned = wait_for(lambda: call(base, "GET", f"/api/v1/missions/{created[0]}", key=vkey)[1]["vehicleId"] == "agv-1", 10, 0.1)
     s, b, _ = call(base, "GET", "/api/v1/missions?vehicleId=agv-1&limit=100", key=vkey)
-    check("filter by vehicle", all(x["vehicleId"] == "agv-1" for x in b["items"]))
+    got = ids_of(b)
+    check("filter by vehicle: agv-1's missions, only those", s == 200 and bool(assigned) and created[0] in got
+          and not set(created[1:]) & set(got) and (m1["id"] in got) == (m1_on == "agv-1")
+          and all(x["vehicleId"] == "agv-1" for x in b["items"]), f"{got} created {created} m1 {m1['id']} on {m1_on}")
+    other = next(v for v in ids if v != "agv-1")
+    s, b, _ = call(base, "GET", f"/api/v1/missions?vehicleId={other}&limit=100", key=vkey)
+    got = ids_of(b)
+    check("filter by another vehicle: none of agv-1's", s == 200 and not set(created) & set(got)
+          and all(x["vehicleId"] == other for x in b["items"]) and (m1["id"] in got) == (m1_on == other), str(got))
     s, b, _ = call(base, "GET", "/api/v1/missions?cursor=abc", key=vkey)
     check("a bad cursor: 400", s == 400 and b["field"] == "cursor")
     s, b, _ = call(base, "POST", f"/api/v1/missions/{created[-1]}/cancel", key=okey)
     check("cancel: cancelled with the reason", s == 200 and b["state"] == "cancelled" and "wms" in b["failureReason"])
     s, b, _ = call(base, "POST", f"/api/v1/missions/{created[-1]}/cancel", key=okey)
     check("cancel again: 409", s == 409)
-    s, b, _ = call(base, "GET", "/api/v1/missions?state=cancelled", key=vkey)
-    check("filter by state", any(x["id"] == created[-1] for x in b["items"]))
+    s, b, _ = call(base, "GET", "/api/v1/missions?state=cancelled&limit=100", key=vkey)
+    got = ids_of(b)
+    check("filter by state: the cancelled one, no other", s == 200 and created[-1] in got and m1["id"] not in got
+          and not set(created[:-1]) & set(got) and all(x["state"] == "cancelled" for x in b["items"]), str(got))
+    s, b, _ = call(base, "GET", "/api/v1/missions?state=completed&limit=100", key=vkey)
+    got = ids_of(b)
+    check("filter by state: completed has m1, not the cancelled one", s == 200 and m1["id"] in got and created[-1] not in got
+          and all(x["state"] == "completed" for x in b["items"]), str(got))
 
     # --- stations and maps
     s, b, _ = call(base, "GET", "/api/v1/stations", key=vkey)
     check("stations of the site", s == 200 and any(x["name"] == "A-east" for x in b["items"]))
     s, b, _ = call(base, "POST", "/api/v1/stations", key=okey, body={"name": "charger", "pose": {"x": 12.0, "y": 4.8, "theta": 0}})
-    check("a station added", s == 201)
+    listed = [x for x in call(base, "GET", "/api/v1/stations", key=vkey)[1]["items"] if x["name"] == "charger"]
+    check("a station added: 201, then listed with its pose", s == 201 and len(listed) == 1
+          and (listed[0]["pose"]["x"], listed[0]["pose"]["y"]) == (12.0, 4.8), f"{s} {listed}")
     s, b, _ = call(base, "POST", "/api/v1/stations", key=okey, body={"name": "charger", "pose": {"x": 12.0, "y": 4.8}})
     check("a duplicate station: 409", s == 409)
     s, b, _ = call(base, "DELETE", "/api/v1/stations/charger", key=okey)
-    check("a station removed", s == 204)
+    left = [x["name"] for x in call(base, "GET", "/api/v1/stations", key=vkey)[1]["items"]]
+    check("a station removed: 204, no longer listed", s == 204 and "charger" not in left and "A-east" in left, f"{s} {left}")
     s, maps, _ = call(base, "GET", "/api/v1/maps", key=vkey)
     check("the site's map", s == 200 and maps["items"] and maps["items"][0]["width"] > 0)
     mid = maps["items"][0]["id"]
@@ -380,13 +426,23 @@ def run(tmp):
             if method.upper() == "DELETE" and "stations" in path:
                 concrete = "/api/v1/stations/none-such"
             s, b, _ = call(base, method.upper(), concrete, key=admin, body={} if method.upper() == "POST" else None)
-            routed = not (isinstance(b, dict) and "no such route" in str(b.get("detail", ""))) and s != 405
+            # Answers: routed (not "no such route", not 405), and not broken (a 5xx is a failure;
+            # /readyz's own 503 is its answer "not ready", with what is not).
+            not_ready = path == "/readyz" and s == 503 and isinstance(b, dict) and b.get("ready") is False
+            routed = (not (isinstance(b, dict) and "no such route" in str(b.get("detail", ""))) and s != 405
+                      and (0 < s < 500 or not_ready))
             check(f"openapi route answers: {method.upper()} {path}", routed, f"{s} {b}")
     s, metrics, _ = call(base, "GET", "/metrics", key=vkey)
     metrics = metrics.decode() if isinstance(metrics, bytes) else metrics
     seen = set(re.findall(r'route="([A-Z]+ [^"]+)"', metrics))
     documented = {f"{m.upper()} {p}" for p, ops in doc["paths"].items() for m in ops}
-    check("every route answered is documented", seen <= documented, str(seen - documented))
+    check("openapi: a document with routes", len(documented) >= 20, str(sorted(documented)))
+    # Every documented route was called just above: each must be counted under its own label.
+    check("metrics: every route called is counted by its route label", documented <= seen, str(sorted(documented - seen)))
+    check("every route answered is documented", seen and seen <= documented, str(seen - documented))
+    n_created = re.search(r'agvd_http_requests_total\{route="POST /api/v1/missions",status="201"\} (\d+)', metrics)
+    check("metrics: the missions created, by route and status", n_created and int(n_created.group(1)) >= len(created) + 1,
+          str(n_created and n_created.group(0)))
     check("metrics: missions by state", 'agvd_missions{state="completed"}' in metrics)
 
     # --- the WebSocket stream
@@ -415,6 +471,7 @@ def run(tmp):
     s, m2, _ = call(base, "POST", "/api/v1/missions", key=okey, body={"station": "A-east", "vehicleId": "agv-1"})
     seen_states, seqs, grid_updates, vehicle_updates = [], [seq_of(*f) for f in frames], [], 0
     dropped = False
+    box, before, probes, last_probe = None, None, [], 0.0
     deadline = time.time() + 180
     while time.time() < deadline and "completed" not in seen_states and "failed" not in seen_states:
         op, p = w.recv()
@@ -431,7 +488,8 @@ def run(tmp):
             if not dropped and v["state"] == "moving" and v["pose"]["x"] > 3.0:
                 # The operator drops a box on the vehicle's planned path, 2.5 m ahead (into the
                 # world, not the map): the paper's experiment, live.
-                path = call(base, "GET", "/api/v1/vehicles/agv-1", key=vkey)[1]["path"]
+                before = call(base, "GET", "/api/v1/vehicles/agv-1", key=vkey)[1]
+                path = before["path"]
                 along, target = 0.0, None
                 for (ax, ay), (bx, by) in zip(path, path[1:]):
                     along += math.hypot(bx - ax, by - ay)
@@ -439,13 +497,52 @@ def run(tmp):
                         target = (bx, by)
                         break
                 if target:
+                    box = (target[0], target[1], 0.4)
                     dropped = call(base, "POST", "/api/v1/sim/obstacles", key=okey,
-                                   body={"x": target[0], "y": target[1], "size": 0.4})[0] == 201
+                                   body={"x": box[0], "y": box[1], "size": box[2]})[0] == 201
+            elif dropped and time.time() - last_probe >= 0.1:
+                # From then on, at up to 10 Hz: re-plans, the planned path's distance from the
+                # box's centre, and where the world has the vehicle (its truth, not the estimate).
+                last_probe = time.time()
+                d = call(base, "GET", "/api/v1/vehicles/agv-1", key=vkey)[1]
+                tp = d["sim"]["truePose"]
+                probes.append({"replans": d["replans"], "dist": math.hypot(tp["x"] - box[0], tp["y"] - box[1]),
+                               "clearance": path_clearance(d["path"], box) if d["path"] else None, "contacts": d["sim"]["contacts"]})
     check("stream: the mission's events as they happen", seen_states[:3] == ["assigned", "active", "completed"][:len(seen_states[:3])]
           and "completed" in seen_states, str(seen_states))
     check("stream: sequence numbers without gaps", seqs == list(range(seqs[0], seqs[0] + len(seqs))), str(seqs[:20]))
     check("stream: poses at up to 10 Hz", vehicle_updates > 20)
     check("a box dropped into the simulated world", dropped)
+    # The box: it was on the planned path (the path through its centre), 2.5 m along it; the
+    # vehicle re-planned around it before it got there (a path that keeps its half-width plus the
+    # box's half-size off the box's centre), no path after that went through it again, its true
+    # centre never came nearer, the world counted no contact, and the mission completed.
+    if dropped:
+        need = before["size"]["widthM"] / 2 + box[2] / 2
+        tp0 = before["sim"]["truePose"]
+        ahead = math.hypot(tp0["x"] - box[0], tp0["y"] - box[1])
+        on_path = path_clearance(before["path"], box)
+        trace = [(round(p["dist"], 2), p["clearance"] and round(p["clearance"], 2), p["replans"]) for p in probes[:40]]
+        check("box drop: on the planned path, ahead of the vehicle", on_path < box[2] / 2 and 1.0 <= ahead <= 3.5,
+              f"path {on_path:.2f} m from the box, the vehicle {ahead:.2f} m")
+        around = next((i for i, p in enumerate(probes) if p["clearance"] is not None and p["clearance"] >= need), None)
+        closest = min(range(len(probes)), key=lambda i: probes[i]["dist"]) if probes else None
+        check("box drop: the vehicle re-planned around it before reaching it", around is not None and around <= closest
+              and probes[around]["replans"] > before["replans"] and probes[around]["dist"] >= need,
+              f"need {need:.2f} m, replans before {before['replans']}, around at {around}, closest at {closest}; "
+              f"(distance, path clearance, replans): {trace}")
+        later = [p for p in probes[around or 0:] if p["clearance"] is not None]
+        check("box drop: every path from then on keeps half-width + half-size off its centre",
+              around is not None and later and min(p["clearance"] for p in later) >= need,
+              f"need {need:.2f} m; {len(later)} paths, nearest {later and min(p['clearance'] for p in later)}; {trace}")
+        check("box drop: the vehicle's true centre never nearer the box than that", probes and min(p["dist"] for p in probes) >= need,
+              f"need {need:.2f} m, nearest {probes and min(p['dist'] for p in probes)}")
+        after = call(base, "GET", "/api/v1/vehicles/agv-1", key=vkey)[1]["sim"]["contacts"]
+        c_before = before["sim"]["contacts"]
+        check("box drop: no contact with it (the world's count)", after["static"] == c_before["static"]
+              and after["whileDriving"] == c_before["whileDriving"], f"{c_before} -> {after}")
+        s, b, _ = call(base, "GET", f"/api/v1/missions/{m2['id']}", key=vkey)
+        check("box drop: the vehicle still completes its mission", b["state"] == "completed", f"{b['state']} {b.get('failureReason')}")
     check("stream: grid changes as small rectangles, not the map",
           grid_updates and all(g[20] == 1 and int.from_bytes(g[16:18], "little") * int.from_bytes(g[18:20], "little") <
                                 grid_meta["data"]["width"] * grid_meta["data"]["height"] for g in grid_updates), str(len(grid_updates)))
@@ -483,7 +580,8 @@ def run(tmp):
     done = wait_for(lambda: mission(m3["id"])["state"] in ("completed", "failed"), 120)
     b = mission(m3["id"])
     states = [e["state"] for e in b["events"]]
-    check("NAV200 stall of 3 s: the mission completes and is never paused", b["state"] == "completed" and "paused" not in states, str(states))
+    check("NAV200 stall of 3 s: the mission completes and is never paused", b["state"] == "completed" and "paused" not in states,
+          f"{states} {[e['reason'] for e in b['events'] if e['state'] == 'paused']}")
 
     # A NAV200 switched off for 8 s: refused connections for all of it, the vehicle offline after
     # 5 s, the mission paused, then resumed once the unit is back, and completed.
@@ -541,18 +639,33 @@ def run(tmp):
     check("pacing person: the mission ends by itself (completed, or failed with a reason)",
           bool(ended) and (b["state"] == "completed" or (b["state"] == "failed" and b["events"][-1]["reason"])),
           f"{b['state']}: {[e['reason'] for e in b['events']]}")
-    # The contacts of the simulated world's truth: none so far; a box dropped onto the standing
-    # vehicle is one (counted on the vehicle and in /metrics, as not driving).
+    # The contacts of the simulated world's truth: none so far; a box dropped onto a standing
+    # vehicle is one (counted on the vehicle and in /metrics, as not driving). The world counts a
+    # contact when one begins, of one kind at a time: the vehicle must not be touching the pacing
+    # person then (agv-2 may have stopped in its way), so the box goes onto the idle vehicle
+    # farthest from the person's line x = 11, y 7.5..9.3, where the world has it.
     c0 = vehicle()["sim"]["contacts"]
     check("sim contacts: none with anything static so far, none with a vehicle", c0["static"] == 0 and c0["vehicles"] == 0, str(c0))
-    here = vehicle()["pose"]
-    s, b, _ = call(base, "POST", "/api/v1/sim/obstacles", key=okey, body={"x": here["x"], "y": here["y"], "size": 0.3})
-    touched = wait_for(lambda: vehicle()["sim"]["contacts"]["static"] == 1, 3, 0.05)
-    c1 = vehicle()["sim"]["contacts"]
-    check("sim contacts: a box dropped onto the standing vehicle is one static contact, not while driving",
-          bool(touched) and c1["whileDriving"] == c0["whileDriving"], str(c1))
-    s, metrics, _ = call(base, "GET", "/metrics", key=vkey)
-    check("sim contacts in /metrics", 'agvd_sim_contacts_total{vehicle="agv-2",with="static"} 1' in str(metrics))
+
+    def from_person(v):
+        tp = v["sim"]["truePose"]
+        return path_clearance([[11.0, 7.5], [11.0, 9.3]], (tp["x"], tp["y"]))
+    idle = [vehicle(vid) for vid in ids]
+    idle = [v for v in idle if v["state"] == "idle" and v["sim"]["contacts"]["static"] == 0]
+    standing = max(idle, key=from_person) if idle else None
+    check("sim contacts: an idle vehicle clear of the pacing person", standing and from_person(standing) > 1.5,
+          str(standing and (standing["id"], standing["state"], from_person(standing))))
+    if standing:
+        sid, here, cs0 = standing["id"], standing["sim"]["truePose"], standing["sim"]["contacts"]
+        s, b, _ = call(base, "POST", "/api/v1/sim/obstacles", key=okey, body={"x": here["x"], "y": here["y"], "size": 0.3})
+        touched = wait_for(lambda: vehicle(sid)["sim"]["contacts"]["static"] == cs0["static"] + 1, 3, 0.05)
+        c1 = vehicle(sid)["sim"]["contacts"]
+        check("sim contacts: a box dropped onto the standing vehicle is one static contact, not while driving",
+              s == 201 and bool(touched) and c1["whileDriving"] == cs0["whileDriving"], f"{sid}: {cs0} -> {c1}")
+        s, metrics, _ = call(base, "GET", "/metrics", key=vkey)
+        metrics = metrics.decode() if isinstance(metrics, bytes) else str(metrics)
+        check("sim contacts in /metrics", f'agvd_sim_contacts_total{{vehicle="{sid}",with="static"}} 1' in metrics.splitlines(),
+              str([line for line in metrics.splitlines() if "sim_contacts_total" in line]))
 
     s, b, _ = call(base, "POST", "/api/v1/sim/faults", key=okey, body={"vehicleId": "agv-2", "device": "laser", "fault": "stall"})
     check("an unknown device: 422", s == 422 and b["field"] == "device")

@@ -32,12 +32,13 @@ class Checks:
 
 
 class Agvd:
-    """agvd --sim on a free port; `url` is http(s)://127.0.0.1:PORT."""
+    """agvd --sim on a free port; `url` is http(s)://127.0.0.1:PORT. `preexec_fn` runs in the child
+    before agvd (limits, signal dispositions); `errors` collects its stderr (the log)."""
 
-    def __init__(self, binary, data_dir, args=(), env=None, timeout=30):
+    def __init__(self, binary, data_dir, args=(), env=None, timeout=30, preexec_fn=None):
         self.proc = subprocess.Popen([binary, "--sim", "--port", "0", "--data-dir", data_dir, *args],
                                      stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                     env={**os.environ, **(env or {})})
+                                     env={**os.environ, **(env or {})}, preexec_fn=preexec_fn)
         self.lines, self.errors = [], []
         self.url = None
         deadline = time.time() + timeout
@@ -218,6 +219,44 @@ def seq_of(op, payload):
     if op == 2:
         return int.from_bytes(payload[4:8], "little")
     return json.loads(payload)["seq"]
+
+
+def half_missions(db_file):
+    """What agvd's database (agvd.db) holds half: missions without 'queued' / 'accepted' as their
+    first event, or whose steps do not parse as a non-empty list of {x, y, theta}; idempotency
+    keys and events without their mission. Returns (those problems, what PRAGMA integrity_check
+    says, the missions' ids). Opened read-only: it may run beside agvd (in WAL mode a reader) and
+    never checkpoints."""
+    import sqlite3
+    con = sqlite3.connect(f"file:{db_file}?mode=ro", uri=True, timeout=10)
+    try:
+        bad = []
+        first = {mid: (state, reason) for mid, state, reason in con.execute(
+            "SELECT mission_id, state, reason FROM mission_events e WHERE id = "
+            "(SELECT MIN(id) FROM mission_events WHERE mission_id = e.mission_id)")}
+        ids = []
+        for mid, steps in con.execute("SELECT id, steps FROM missions ORDER BY id"):
+            ids.append(mid)
+            if first.get(mid) != ("queued", "accepted"):
+                bad.append(f"mission {mid}: first event {first.get(mid)}")
+            try:
+                parsed = json.loads(steps)
+                ok = (isinstance(parsed, list) and parsed != []
+                      and all(isinstance(s, dict) and {"x", "y", "theta"} <= set(s) for s in parsed))
+            except (TypeError, ValueError):
+                ok = False
+            if not ok:
+                bad.append(f"mission {mid}: steps {str(steps)[:80]!r}")
+        for key, mid in con.execute("SELECT key, mission_id FROM idempotency_keys k WHERE NOT EXISTS "
+                                    "(SELECT 1 FROM missions m WHERE m.id = k.mission_id)"):
+            bad.append(f"idempotency key {key}: mission {mid} is not there")
+        for (mid,) in con.execute("SELECT DISTINCT mission_id FROM mission_events e WHERE NOT EXISTS "
+                                  "(SELECT 1 FROM missions m WHERE m.id = e.mission_id)"):
+            bad.append(f"events of mission {mid}, which is not there")
+        integrity = con.execute("PRAGMA integrity_check").fetchone()[0]
+        return bad, integrity, ids
+    finally:
+        con.close()
 
 
 def wait_for(fn, timeout, step=0.2):

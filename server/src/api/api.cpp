@@ -351,6 +351,14 @@ HttpResponse Api::handle(const HttpRequest& req) {
   }
   const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   std::lock_guard lock(metrics_mutex_);
+  if (req.method != "GET" && req.method != "HEAD") {
+    if (r.status == 503 && route != "unmatched") {
+      write_error_ = r.body.size() > 300 ? r.body.substr(0, 300) : r.body;
+      write_error_at_ = std::chrono::steady_clock::now();
+    } else if (r.status < 400) {
+      write_error_.clear();
+    }
+  }
   ++requests_[route + " " + std::to_string(r.status)];
   auto& l = latency_[route];
   l.first += s;
@@ -409,7 +417,17 @@ HttpResponse Api::dispatch(const HttpRequest& req, std::string& route) {
       std::lock_guard lock(*ctx_.db_mutex);
       ctx_.db->schemaVersion();  // throws when the database is gone
     }
-    return ok({{"ready", ready}, {"database", "ok"}, {"vehicles", links}}, ready ? 200 : 503);
+    json database = "ok";
+    {
+      std::lock_guard lock(metrics_mutex_);
+      if (!write_error_.empty() && std::chrono::steady_clock::now() - write_error_at_ < std::chrono::seconds(10)) {
+        // It reads, but the last write failed: not ready for a WMS that must write missions.
+        const json e = json::parse(write_error_, nullptr, false);
+        database = "writes failing: " + (e.is_object() && e.contains("detail") && e["detail"].is_string() ? e["detail"].get<std::string>() : write_error_);
+        ready = false;
+      }
+    }
+    return ok({{"ready", ready}, {"database", database}, {"vehicles", links}}, ready ? 200 : 503);
   }
   if (path == "/metrics") {
     route = "GET /metrics";

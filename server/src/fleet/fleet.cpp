@@ -496,6 +496,15 @@ void FleetManager::tick() {
 }
 
 bool FleetManager::cancel(std::int64_t id, const std::string& reason) {
+  std::optional<db::Mission> m;
+  {
+    std::lock_guard lock(db_mutex_);
+    m = store_.get(id);
+  }
+  if (!m || db::isFinalState(m->state)) return false;
+  // Written first: a database that refuses the write (a full disk) throws here, and the mission
+  // stays what it was, driven on, instead of dropped by the fleet while the database keeps it.
+  transition(id, "cancelled", reason);
   std::string driving;
   {
     std::lock_guard lock(mutex_);
@@ -507,13 +516,6 @@ bool FleetManager::cancel(std::int64_t id, const std::string& reason) {
   if (!driving.empty()) {
     if (auto* v = vehicle(driving)) v->halt();
   }
-  std::optional<db::Mission> m;
-  {
-    std::lock_guard lock(db_mutex_);
-    m = store_.get(id);
-  }
-  if (!m || db::isFinalState(m->state)) return false;
-  transition(id, "cancelled", reason);
   return true;
 }
 

@@ -93,6 +93,10 @@ class Api {
   KeyRing keys_;
   AuthThrottle throttle_;
   std::mutex metrics_mutex_;
+  /// The last write the database refused (a full disk, a read-only file system) and when:
+  /// /readyz answers 503 with it for 10 s after each one, or until a write succeeds.
+  std::string write_error_;
+  std::chrono::steady_clock::time_point write_error_at_{};
   std::map<std::string, std::uint64_t> requests_;  ///< "route status" -> count
   std::map<std::string, std::pair<double, std::uint64_t>> latency_;  ///< route -> (sum s, count)
 };
