@@ -48,13 +48,22 @@ TEST_CASE("the driver starts the emulated LMS151 and receives 25 Hz scans", "[de
   const Dialect dialect = GENERATE(Dialect::ColaA, Dialect::ColaB);
   const double resolution = GENERATE(0.25, 0.5);
   CAPTURE(toString(dialect), resolution);
-  Lms151Emulator emu({}, room);
+  // The mirror's turns are the test's: one scan per trigger, stamped with the trigger's time, so
+  // that the driver is checked on what it decodes (every scan, in order, its device time), not
+  // on how fast a loaded machine runs.
+  Lms151EmulatorConfig ec;
+  ec.triggered = true;
+  Lms151Emulator emu(ec, room);
   const int port = emu.start();
   Lms151Config config = configFor(port, dialect);
   config.resolution_deg = resolution;
   config.rssi = true;
   Lms151Driver driver(config);
-  const auto first = waitScan(driver);
+  std::optional<LaserScan> first;
+  for (int i = 0; i < 100 && !first; ++i) {
+    emu.triggerScan(1.0);
+    first = driver.poll(50ms);
+  }
   REQUIRE(first.has_value());
   CHECK(driver.state() == LinkState::Up);
   CHECK(driver.appliedConfig().frequency == 2500);
@@ -67,18 +76,19 @@ TEST_CASE("the driver starts the emulated LMS151 and receives 25 Hz scans", "[de
   // Straight ahead (the middle beam) the wall at 1.5 m, elsewhere the room at 4 m.
   CHECK(first->ranges_m[beams / 2] == Approx(1.5f));
   CHECK(first->ranges_m[10] == Approx(4.0f));
-  // Scans keep coming at 25 Hz: ten scans in about 0.4 s.
-  const auto t0 = std::chrono::steady_clock::now();
+  CHECK(first->device_time_us == 1'000'000);
+  // Ten turns of the mirror at 25 Hz: every scan arrives, in order, with its device time.
   std::uint16_t last = first->scan_counter;
-  for (int i = 0; i < 10; ++i) {
+  for (int i = 1; i <= 10; ++i) {
+    const double t = 1.0 + 0.04 * i;
+    REQUIRE(emu.triggerScan(t));
     const auto s = waitScan(driver);
     REQUIRE(s.has_value());
     CHECK(static_cast<std::uint16_t>(s->scan_counter - last) == 1);
+    CHECK(s->device_time_us == static_cast<std::uint32_t>(t * 1e6));
     last = s->scan_counter;
   }
-  const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  CHECK(elapsed > 0.25);
-  CHECK(elapsed < 2.0);
+  CHECK_FALSE(driver.poll(50ms).has_value());  // no trigger, no scan: nothing made up
   CHECK(driver.stats().connects == 1);
   driver.shutdown();
   CHECK(driver.state() == LinkState::Down);

@@ -39,6 +39,23 @@ void drive(MotorDriver& d, double left, double right, std::chrono::milliseconds 
   }
 }
 
+/// A board whose time runs only when the test says (MotorEmulatorConfig::external_clock): ramps,
+/// distances and the watchdog counted in its steps, whatever the machine's load.
+MotorEmulator steppedBoard() {
+  MotorEmulatorConfig c;
+  c.external_clock = true;
+  return MotorEmulator(c);
+}
+
+/// `steps` control cycles of 20 ms on the board's clock: a command each (unless `quiet`), then
+/// the board's time advanced by 20 ms.
+void driveStepped(MotorDriver& d, MotorEmulator& board, double left, double right, int steps, bool quiet = false) {
+  for (int i = 0; i < steps; ++i) {
+    if (!quiet) REQUIRE(d.setWheelSpeeds(left, right));
+    board.advance(0.02);
+  }
+}
+
 }  // namespace
 
 TEST_CASE("wheel speed conversions and fault names", "[devices][motor]") {
@@ -65,10 +82,12 @@ TEST_CASE("wheel speed conversions and fault names", "[devices][motor]") {
 TEST_CASE("the driver drives both wheels over Modbus", "[devices][motor]") {
   const bool rtu = GENERATE(false, true);
   CAPTURE(rtu);
-  MotorEmulator emu;
+  MotorEmulator emu = steppedBoard();
   const std::string endpoint = rtu ? "serial://" + emu.startRtuPty() + "?baud=115200&parity=none"
                                    : "tcp://127.0.0.1:" + std::to_string(emu.startTcp());
   MotorDriver driver(configFor(endpoint));
+  REQUIRE(driver.poll().has_value());  // connected, configured and enabled ...
+  emu.advance(0.02);                   // ... as the board's next cycle reports
   const auto first = driver.poll();
   INFO(driver.lastError());
   REQUIRE(first.has_value());
@@ -76,39 +95,44 @@ TEST_CASE("the driver drives both wheels over Modbus", "[devices][motor]") {
   CHECK(first->enabled);
   CHECK(first->faults.empty());
 
-  drive(driver, 0.5, 0.5, 400ms);
+  driveStepped(driver, emu, 0.5, 0.5, 20);  // 0.4 s on the board's clock
   CHECK(emu.targetRpmLeft() == 477);
   CHECK(emu.targetRpmRight() == -477);  // mirrored motor
   const auto moving = driver.poll();
   REQUIRE(moving.has_value());
   CHECK(moving->left_speed_m_s == Approx(0.5).margin(0.01));
   CHECK(moving->right_speed_m_s == Approx(0.5).margin(0.01));  // un-mirrored: forward is positive
-  CHECK(moving->left_distance_m > 0.1);
-  CHECK(moving->right_distance_m > 0.1);
-  CHECK(moving->left_distance_m == Approx(moving->right_distance_m).margin(0.02));
+  // 0.4 s, the first 0.048 s ramping up (1000 r/min per 0.1 s to 477): 0.5 * (0.4 - 0.024) m.
+  CHECK(moving->left_distance_m == Approx(0.188).margin(0.012));
+  CHECK(moving->right_distance_m == Approx(moving->left_distance_m).margin(0.002));
 
-  drive(driver, 0.2, -0.2, 300ms);  // turn on the spot
+  driveStepped(driver, emu, 0.2, -0.2, 15);  // turn on the spot
   const auto turning = driver.poll();
   REQUIRE(turning.has_value());
   CHECK(turning->left_speed_m_s == Approx(0.2).margin(0.01));
   CHECK(turning->right_speed_m_s == Approx(-0.2).margin(0.01));
-  driver.shutdown();
-  std::this_thread::sleep_for(200ms);
+  driver.shutdown();  // commands zero
+  driveStepped(driver, emu, 0, 0, 10, true);
   CHECK(emu.actualRpmLeft() == Approx(0.0).margin(1.0));
 }
 
 TEST_CASE("the command watchdog stops the wheels when the host goes quiet", "[devices][motor]") {
-  MotorEmulator emu;
+  MotorEmulator emu = steppedBoard();
   MotorDriver driver(configFor("tcp://127.0.0.1:" + std::to_string(emu.startTcp())));
   REQUIRE(driver.poll().has_value());
-  drive(driver, 0.5, 0.5, 300ms);
+  driveStepped(driver, emu, 0.5, 0.5, 15);
   CHECK(std::abs(emu.actualRpmLeft()) > 400);
-  std::this_thread::sleep_for(600ms);  // no commands for longer than the 300 ms watchdog
+  // Quiet for 0.28 s since the last command (one step was taken after it), inside the 300 ms
+  // watchdog: still driving; then past it: stopped.
+  driveStepped(driver, emu, 0, 0, 13, true);
+  CHECK_FALSE(emu.watchdogTripped());
+  CHECK(std::abs(emu.actualRpmLeft()) > 400);
+  driveStepped(driver, emu, 0, 0, 17, true);
   const auto quiet = driver.poll();
   REQUIRE(quiet.has_value());
   CHECK(quiet->watchdog_tripped);
   CHECK(quiet->left_speed_m_s == Approx(0.0).margin(0.005));
-  drive(driver, 0.3, 0.3, 300ms);  // commanding again resumes
+  driveStepped(driver, emu, 0.3, 0.3, 15);  // commanding again resumes
   const auto again = driver.poll();
   REQUIRE(again.has_value());
   CHECK_FALSE(again->watchdog_tripped);

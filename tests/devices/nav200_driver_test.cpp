@@ -45,6 +45,10 @@ TEST_CASE("NAV200 over a serial line: start-up, poses with speed, 8 Hz", "[devic
   Nav200Config config = fastConfig("serial://" + tty + "?baud=19200&parity=even");
   config.rate_hz = 8.0;
   config.reflector_radius = 40;
+  // The link's clock is the test's: the rate limit is checked on it, not on how fast a loaded
+  // machine runs (the emulator's replies still come over the real serial line).
+  auto link_time = std::chrono::steady_clock::now();
+  config.clock = [&link_time] { return link_time; };
   Nav200Driver driver(config);
   driver.setVehicleSpeed(0.5, 0.0, 0.0);
   const auto pose = waitPose(driver);
@@ -56,12 +60,17 @@ TEST_CASE("NAV200 over a serial line: start-up, poses with speed, 8 Hz", "[devic
   CHECK(pose->heading_rad == Approx(30.0 * std::numbers::pi / 180.0).margin(0.02));
   CHECK(emu.reflectorRadius(0) == 40);  // the start-up sequence set it
   CHECK(emu.lastSpeedX() == 500);       // the speed travelled with the request
-  // Rate limited to 8 Hz: 8 poses take about a second.
-  const auto t0 = std::chrono::steady_clock::now();
-  for (int i = 0; i < 8; ++i) REQUIRE(waitPose(driver).has_value());
-  const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  CHECK(elapsed > 0.8);
-  CHECK(elapsed < 2.5);
+  // Rate limited to 8 Hz: no request until 125 ms of the link's time have passed since the last
+  // one, then one, answered.
+  for (int i = 0; i < 8; ++i) {
+    const auto sent = emu.posesSent();
+    link_time += 124ms;
+    CHECK_FALSE(driver.poll(100ms).has_value());
+    CHECK(emu.posesSent() == sent);
+    link_time += 1ms;
+    REQUIRE(waitPose(driver).has_value());
+    CHECK(emu.posesSent() == sent + 1);
+  }
 }
 
 TEST_CASE("too few reflectors or a dropout: reported as no fix", "[devices][nav200]") {

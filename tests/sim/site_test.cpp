@@ -29,6 +29,7 @@ TEST_CASE("drivers see the simulated world and drive the vehicle in it", "[sim][
   SiteOptions options;
   options.nav200.position_noise_m = 0.001;
   options.nav200.heading_noise_rad = 0.0005;
+  options.lockstep = true;  // the world moves only when the test advances it: no wall clock
   Site site(std::move(world), options);
   const auto& endpoints = site.start();
   REQUIRE(endpoints.size() == 1);
@@ -37,7 +38,10 @@ TEST_CASE("drivers see the simulated world and drive the vehicle in it", "[sim][
   lc.endpoint = endpoints[0].lms151;
   devices::sick::Lms151Driver lms(lc);
   std::optional<devices::sick::LaserScan> scan;
-  for (int i = 0; i < 50 && !scan; ++i) scan = lms.poll(100ms);
+  for (int i = 0; i < 50 && !scan; ++i) {
+    site.triggerScans();
+    scan = lms.poll(100ms);
+  }
   REQUIRE(scan.has_value());
   // Straight ahead from the scanner (2.3, 3.0): the hidden box at x = 7.0.
   const std::size_t ahead = scan->ranges_m.size() / 2;
@@ -63,20 +67,25 @@ TEST_CASE("drivers see the simulated world and drive the vehicle in it", "[sim][
   mc.geometry.wheel_radius_m = 0.1;
   mc.geometry.gear_ratio = 10.0;
   devices::motor::MotorDriver motor(mc);
-  const auto t0 = std::chrono::steady_clock::now();
-  while (std::chrono::steady_clock::now() - t0 < 1500ms) {  // 0.5 m/s for 1.5 s, ramps included
-    motor.setWheelSpeeds(0.5, 0.5);
-    std::this_thread::sleep_for(20ms);
+  REQUIRE(motor.poll().has_value());
+  for (int i = 0; i < 75; ++i) {  // 0.5 m/s for 1.5 s of the world's time, ramps included
+    REQUIRE(motor.setWheelSpeeds(0.5, 0.5));
+    site.advance(0.02);
   }
   motor.shutdown();
-  std::this_thread::sleep_for(300ms);
+  site.advance(0.3);
   const SimPose truth = site.withWorld([](World& w) { return w.vehicles()[0].pose; });
-  CHECK(truth.x > 2.5);
-  CHECK(truth.x < 2.85);
+  // 0.5 m/s for 1.5 s, less half the ramp up and plus half the ramp down (each 0.5 m/s in
+  // accel_ms = decel_ms): 0.75 m from x = 2.0, within a step's travel.
+  INFO("x " << truth.x << " accel " << mc.accel_ms << " ms decel " << mc.decel_ms << " ms");
+  CHECK(truth.x == Approx(2.0 + 0.5 * 1.5 - 0.25 * (mc.accel_ms - mc.decel_ms) / 1000.0).margin(0.03));
   CHECK(truth.y == Approx(3.0).margin(0.01));
   // The NAV200 reports where the vehicle went.
   pose.reset();
-  for (int i = 0; i < 50 && !(pose && pose->valid); ++i) pose = nav.poll(100ms);
+  for (int i = 0; i < 50 && !(pose && pose->valid); ++i) {
+    site.advance(0.02);
+    pose = nav.poll(100ms);
+  }
   REQUIRE(pose.has_value());
   CHECK(pose->x_m == Approx(truth.x).margin(0.01));
   CHECK_FALSE(site.withWorld([](World& w) { return w.collides(0); }));
