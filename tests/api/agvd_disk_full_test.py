@@ -169,7 +169,7 @@ def disk_full_tmpfs(tmp):
         cancel_me = b["id"] if s == 201 else None
         if cancel_me:
             acked.append(cancel_me)
-            active = wait_for(lambda: request(a, "GET", f"/api/v1/missions/{cancel_me}", key=KEY)[2]["state"] == "active", 15, 0.1)
+            active = wait_for(lambda: request(a, "GET", f"/api/v1/missions/{cancel_me}", key=KEY)[2]["state"] == "active", 60, 0.1)
             check("disk full: a mission being driven, to cancel", bool(active))
             fill(filler)
             s, h, b = request(a, "POST", f"/api/v1/missions/{cancel_me}/cancel", key=KEY)

@@ -8,6 +8,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <cmath>
 
 #include "agv/devices/io/byte_stream.hpp"
@@ -41,6 +42,14 @@ MotorEmulator::~MotorEmulator() {
 }
 
 namespace {
+
+/// Garbage to the client, never a SIGPIPE for the process when it has gone: send() with
+/// MSG_NOSIGNAL on a socket, write() on a serial line (a pty, where there is no such signal).
+void writeJunk(int fd, const std::vector<std::uint8_t>& junk) {
+  if (::send(fd, junk.data(), junk.size(), MSG_NOSIGNAL) < 0 && errno == ENOTSOCK) {
+    [[maybe_unused]] const auto n = ::write(fd, junk.data(), junk.size());
+  }
+}
 
 void* newMapping() {
   modbus_mapping_t* m = modbus_mapping_new_start_address(0, 0, 0, 0, reg::kFirst, reg::kLast - reg::kFirst + 1, 0, 0);
@@ -261,7 +270,7 @@ void MotorEmulator::run(bool tcp, int serial_fd) {
       if (fault == Fault::CorruptChecksum) garble_next = true;
       if (fault == Fault::Garbage && client >= 0) {
         const auto junk = EmulatorHost::garbage(11, seed);
-        [[maybe_unused]] const auto n = ::write(client, junk.data(), junk.size());
+        writeJunk(client, junk);
       }
     }
     // Switched off: the connection dropped and connecting refused until the fault ends.
@@ -278,7 +287,7 @@ void MotorEmulator::run(bool tcp, int serial_fd) {
     }
     if (schedule_.garbling() && client >= 0 && now >= next_junk) {
       const auto junk = EmulatorHost::garbage(11, seed);
-      [[maybe_unused]] const auto n = ::write(client, junk.data(), junk.size());
+      writeJunk(client, junk);
       next_junk = now + std::chrono::milliseconds(20);
     }
     const int listen_fd = tcp ? listener_->fd() : -1;
@@ -327,7 +336,7 @@ void MotorEmulator::run(bool tcp, int serial_fd) {
     if (garble_next || schedule_.corrupting()) {
       garble_next = false;
       const auto junk = EmulatorHost::garbage(static_cast<std::size_t>(hl + 4), seed);
-      [[maybe_unused]] const auto n = ::write(client, junk.data(), junk.size());
+      writeJunk(client, junk);
       continue;
     }
     const std::uint8_t function = query[hl];

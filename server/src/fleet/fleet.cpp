@@ -383,6 +383,16 @@ void FleetManager::tick() {
     const auto steps = decodeSteps(m->steps);
     const bool online = v->online();
     bool finished = false;
+    // A goal goes out only while the mission is still this vehicle's, checked and sent under the
+    // fleet's lock: a cancel between this round's read and the send erases it first (and halts
+    // after), so a cancelled mission's next step never sets a vehicle moving without a mission.
+    const auto sendIfStillActive = [&] {
+      std::lock_guard lock(mutex_);
+      const auto it = active_.find(vid);
+      if (it == active_.end() || it->second.mission != a.mission) return false;
+      sendStep(*v, a, steps);
+      return true;
+    };
     if (!online && !a.paused_offline) {
       a.paused_offline = true;
       v->halt();
@@ -400,7 +410,7 @@ void FleetManager::tick() {
                  "device link of " + vid + " lost" + (which.empty() ? "" : " (" + which + ")") + (why.empty() ? "" : ": " + why));
     } else if (online && a.paused_offline && !v->paused()) {
       a.paused_offline = false;
-      sendStep(*v, a, steps);
+      if (!sendIfStillActive()) continue;  // cancelled meanwhile
       transition(a.mission, "active", "device link of " + vid + " back; resuming step " + std::to_string(a.step + 1));
     } else if (const auto snap = v->snapshot(); online && !a.paused_offline && (snap.state == "error") != a.paused_error) {
       // The vehicle stands in error (its loop keeps the goal): the mission says so, and goes on
@@ -416,7 +426,7 @@ void FleetManager::tick() {
       if (r.goal == a.goal && r.arrived) {
         if (a.step + 1 < steps.size()) {
           ++a.step;
-          sendStep(*v, a, steps);
+          if (!sendIfStillActive()) continue;  // cancelled meanwhile
           transition(a.mission, "active",
                      "step " + std::to_string(a.step) + " reached; driving to step " + std::to_string(a.step + 1),
                      std::nullopt, static_cast<std::int64_t>(a.step));
