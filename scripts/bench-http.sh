@@ -49,12 +49,11 @@ key=agv_bench_$(od -An -N8 -tx1 /dev/urandom | tr -d ' \n')
 port=$(free_port)
 # The cap a little above the idle (or WebSocket) connections, so that /healthz is still answered beside them.
 AGV_ADMIN_KEY=$key "$agvd" --sim --port "$port" --data-dir "$tmp/data" --max-connections $(( (idle > ws ? idle : ws) + 64 )) \
-  >"$tmp/agvd.out" 2>"$tmp/agvd.err" &
+  --log-format json >"$tmp/agvd.out" 2>"$tmp/agvd.err" &
 pids+=($!)
 agvd_pid=$!
-for _ in $(seq 100); do grep -q serving "$tmp/agvd.out" 2>/dev/null && break; sleep 0.1; done
-grep -q serving "$tmp/agvd.out" || { cat "$tmp/agvd.err" >&2; exit 1; }
-base=http://127.0.0.1:$port
+# Its ready line (the JSON ready event, or the text line), parsed by the tests' harness.
+base=$(python3 tests/support/agvd_harness.py ready --json --pid "$agvd_pid" --timeout 10 "$tmp/agvd.out" "$tmp/agvd.err") || exit 1
 auth="Authorization: Bearer $key"
 for s in A-west A-east B-west B-east; do  # a few missions, so that the list has something to page
   curl -sf -H "$auth" -d "{\"station\":\"$s\"}" "$base/api/v1/missions" >/dev/null

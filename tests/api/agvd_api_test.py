@@ -17,165 +17,11 @@ import sys
 import tempfile
 import threading
 import time
-import urllib.error
-import urllib.request
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "support"))
+from agvd_harness import Agvd, WebSocket, check, seq_of, wait_for  # noqa: E402
 
 AGVD = sys.argv[1]
-failures = []
-passes = 0
-
-
-def check(name, ok, detail=""):
-    global passes
-    if ok:
-        passes += 1
-    else:
-        failures.append(name)
-        print(f"FAIL: {name} {detail}", flush=True)
-
-
-class Agvd:
-    def __init__(self, data_dir, env=None):
-        self.proc = subprocess.Popen([AGVD, "--sim", "--port", "0", "--data-dir", data_dir],
-                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                     env={**os.environ, **(env or {})})
-        self.lines = []
-        self.url = None
-        deadline = time.time() + 30
-        while time.time() < deadline:
-            line = self.proc.stdout.readline()
-            if not line:
-                break
-            self.lines.append(line)
-            m = re.search(r"serving (http://[0-9.]+:\d+)/", line)
-            if m:
-                self.url = m.group(1)
-                break
-        if not self.url:
-            raise RuntimeError("agvd did not start: " + "".join(self.lines) + self.proc.stderr.read())
-        threading.Thread(target=self._drain, daemon=True).start()
-
-    def _drain(self):
-        for line in self.proc.stderr:
-            pass
-
-    def stop(self, sig=signal.SIGTERM):
-        self.proc.send_signal(sig)
-        self.proc.wait(timeout=20)
-
-
-def call(base, method, path, key=None, body=None, headers=None, raw=None):
-    data = raw if raw is not None else (json.dumps(body).encode() if body is not None else None)
-    req = urllib.request.Request(base + path, data=data, method=method)
-    if key:
-        req.add_header("Authorization", "Bearer " + key)
-    if data is not None:
-        req.add_header("Content-Type", "application/json")
-    for k, v in (headers or {}).items():
-        req.add_header(k, v)
-    try:
-        with urllib.request.urlopen(req, timeout=20) as r:
-            text = r.read()
-            ctype = r.headers.get("Content-Type", "")
-            return r.status, (json.loads(text) if "json" in ctype and text else text), r.headers
-    except urllib.error.HTTPError as e:
-        text = e.read()
-        ctype = e.headers.get("Content-Type", "")
-        return e.code, (json.loads(text) if "json" in ctype and text else text), e.headers
-
-
-def wait_for(fn, timeout, step=0.5):
-    deadline = time.time() + timeout
-    while time.time() < deadline:
-        v = fn()
-        if v:
-            return v
-        time.sleep(step)
-    return None
-
-
-class WebSocket:
-    """A minimal WebSocket client (RFC 6455) for the test: handshake, masked text frames out,
-    text and binary frames in."""
-
-    def __init__(self, url, path):
-        import base64
-        import socket
-        host, port = url.replace("http://", "").split(":")
-        self.sock = socket.create_connection((host, int(port)), timeout=10)
-        key = base64.b64encode(os.urandom(16)).decode()
-        self.sock.sendall((f"GET {path} HTTP/1.1\r\nHost: {host}:{port}\r\nUpgrade: websocket\r\n"
-                           f"Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n\r\n").encode())
-        head = b""
-        while b"\r\n\r\n" not in head:
-            chunk = self.sock.recv(1)
-            if not chunk:
-                break
-            head += chunk
-        self.status = int(head.split(b" ")[1]) if head else 0
-        self.buf = b""
-
-    def _read(self, n):
-        while len(self.buf) < n:
-            chunk = self.sock.recv(65536)
-            if not chunk:
-                raise EOFError("closed")
-            self.buf += chunk
-        out, self.buf = self.buf[:n], self.buf[n:]
-        return out
-
-    def recv(self):
-        """(opcode, payload) of the next data message (fragments joined); answers pings."""
-        op0, parts = None, []
-        while True:
-            b0, b1 = self._read(2)
-            n = b1 & 0x7F
-            if n == 126:
-                n = int.from_bytes(self._read(2), "big")
-            elif n == 127:
-                n = int.from_bytes(self._read(8), "big")
-            payload = self._read(n)
-            op = b0 & 0x0F
-            if op == 9:
-                self._send(10, payload)
-                continue
-            if op == 8:
-                raise EOFError("close frame")
-            if op != 0:
-                op0 = op
-            parts.append(payload)
-            if b0 & 0x80:
-                return op0, b"".join(parts)
-
-    def _send(self, op, payload):
-        mask = os.urandom(4)
-        n = len(payload)
-        head = bytes([0x80 | op])
-        if n < 126:
-            head += bytes([0x80 | n])
-        elif n < 65536:
-            head += bytes([0x80 | 126]) + n.to_bytes(2, "big")
-        else:
-            head += bytes([0x80 | 127]) + n.to_bytes(8, "big")
-        self.sock.sendall(head + mask + bytes(b ^ mask[i % 4] for i, b in enumerate(payload)))
-
-    def send_text(self, text):
-        self._send(1, text.encode())
-
-    def close(self):
-        try:
-            self._send(8, b"")
-        except OSError:
-            pass
-        self.sock.close()
-
-
-def seq_of(op, payload):
-    if op == 2:
-        return int.from_bytes(payload[4:8], "little")
-    return json.loads(payload)["seq"]
-
-
 def ids_of(listing):
     return [x["id"] for x in listing["items"]]
 
@@ -200,15 +46,14 @@ def main():
         run(tmp)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
-    print(f"{passes} passed, {len(failures)} failed")
-    sys.exit(1 if failures or passes == 0 else 0)
+    sys.exit(check.summary())
 
 
 def run(tmp):
     data = os.path.join(tmp, "data")
     env = {k: v for k, v in os.environ.items() if k != "AGV_ADMIN_KEY"}
     os.environ.pop("AGV_ADMIN_KEY", None)
-    a = Agvd(data)
+    a = Agvd(AGVD, data)
     base = a.url
     key_file = os.path.join(data, "admin.key")
     check("admin key written on first start", os.path.exists(key_file))
@@ -218,58 +63,58 @@ def run(tmp):
           "".join(a.lines))
 
     # --- auth and roles
-    s, b, _ = call(base, "GET", "/healthz")
+    s, _, b = a.call("GET", "/healthz")
     check("healthz without a key", s == 200 and b["status"] == "ok")
-    s, b, h = call(base, "GET", "/api/v1/vehicles")
+    s, h, b = a.call("GET", "/api/v1/vehicles")
     check("no key: 401 problem+json", s == 401 and b["status"] == 401 and "Authorization" in b["detail"], str(b))
-    s, b, _ = call(base, "GET", "/api/v1/vehicles", key="wrong")
+    s, _, b = a.call("GET", "/api/v1/vehicles", key="wrong")
     check("wrong key: 401", s == 401 and "not valid" in b["detail"])
-    s, viewer, _ = call(base, "POST", "/api/v1/keys", key=admin, body={"name": "wall screen", "role": "viewer"})
+    s, _, viewer = a.call("POST", "/api/v1/keys", key=admin, body={"name": "wall screen", "role": "viewer"})
     check("admin creates a viewer key", s == 201 and viewer["key"].startswith("agv_"))
-    s, operator, _ = call(base, "POST", "/api/v1/keys", key=admin, body={"name": "wms", "role": "operator"})
+    s, _, operator = a.call("POST", "/api/v1/keys", key=admin, body={"name": "wms", "role": "operator"})
     check("admin creates an operator key", s == 201)
     vkey, okey = viewer["key"], operator["key"]
-    s, b, _ = call(base, "GET", "/api/v1/keys", key=admin)
+    s, _, b = a.call("GET", "/api/v1/keys", key=admin)
     check("keys listed without secrets", s == 200 and all("key" not in k for k in b["items"]) and len(b["items"]) == 3)
-    s, b, _ = call(base, "GET", "/api/v1/keys", key=okey)
+    s, _, b = a.call("GET", "/api/v1/keys", key=okey)
     check("keys need admin: 403", s == 403 and "admin" in b["detail"])
-    s, b, _ = call(base, "POST", "/api/v1/keys", key=admin, body={"name": "x", "role": "god"})
+    s, _, b = a.call("POST", "/api/v1/keys", key=admin, body={"name": "x", "role": "god"})
     check("a bad role: 422 with the field", s == 422 and b["field"] == "role")
-    s, b, _ = call(base, "GET", "/api/v1/session", key=vkey)
+    s, _, b = a.call("GET", "/api/v1/session", key=vkey)
     check("session: the key's name and role, simulation", s == 200 and b["name"] == "wall screen" and b["role"] == "viewer"
           and b["simulation"] is True, str(b))
-    s, b, _ = call(base, "GET", "/api/v1/session", key="wrong")
+    s, _, b = a.call("GET", "/api/v1/session", key="wrong")
     check("session with a wrong key: 401", s == 401)
 
     # --- vehicles
-    s, b, _ = call(base, "GET", "/api/v1/vehicles", key=vkey)
+    s, _, b = a.call("GET", "/api/v1/vehicles", key=vkey)
     check("viewer lists vehicles", s == 200 and len(b["items"]) >= 3)
     ids = [v["id"] for v in b["items"]]
 
     def all_idle_and_localized():
-        items = call(base, "GET", "/api/v1/vehicles", key=vkey)[1]["items"]
+        items = a.call("GET", "/api/v1/vehicles", key=vkey)[2]["items"]
         return len(items) == len(ids) and all(v["state"] == "idle" and v["localization"]["localized"] for v in items)
     online = wait_for(all_idle_and_localized, 30)
     check("vehicles come up idle and localized", bool(online))
-    s, b, _ = call(base, "GET", "/api/v1/vehicles/" + ids[0], key=vkey)
+    s, _, b = a.call("GET", "/api/v1/vehicles/" + ids[0], key=vkey)
     check("one vehicle: pose, links, path", s == 200 and b["id"] == ids[0] and set(b["pose"]) == {"x", "y", "theta"}
           and set(b["links"]) == {"lms151", "nav200", "motor"} and isinstance(b.get("path"), list), str(b))
     check("a vehicle: footprint, tracking error, last re-plan time",
           b["size"]["lengthM"] > 0 and b["size"]["widthM"] > 0 and set(b["tracking"]) == {"errorM", "maxM", "rmsM"}
           and "lastReplanUs" in b, str(b))
-    s, b, _ = call(base, "GET", "/api/v1/vehicles/nope", key=vkey)
+    s, _, b = a.call("GET", "/api/v1/vehicles/nope", key=vkey)
     check("unknown vehicle: 404", s == 404)
-    s, b, _ = call(base, "POST", "/api/v1/vehicles/" + ids[0] + "/actions", key=okey, body={"action": "fly"})
+    s, _, b = a.call("POST", "/api/v1/vehicles/" + ids[0] + "/actions", key=okey, body={"action": "fly"})
     check("unknown action: 422", s == 422 and b["field"] == "action")
-    s, b, _ = call(base, "POST", "/api/v1/vehicles/" + ids[0] + "/actions", key=vkey, body={"action": "pause"})
+    s, _, b = a.call("POST", "/api/v1/vehicles/" + ids[0] + "/actions", key=vkey, body={"action": "pause"})
     check("actions need operator: 403", s == 403)
 
     # --- missions: errors first, none of them stores anything
     def count():
-        return len(call(base, "GET", "/api/v1/missions?limit=500", key=vkey)[1]["items"])
+        return len(a.call("GET", "/api/v1/missions?limit=500", key=vkey)[2]["items"])
     before = count()
     cases = [
-        ("bad JSON", dict(raw=b'{"goal":'), 400, None),
+        ("bad JSON", dict(body=b'{"goal":'), 400, None),
         ("no goal", dict(body={"priority": 1}), 422, "goal"),
         ("goal outside the map", dict(body={"goal": {"x": 500, "y": 1}}), 422, "goal.x"),
         ("goal inside an obstacle", dict(body={"goal": {"x": 3.0, "y": 3.0}}), 422, "goal.x"),
@@ -281,7 +126,7 @@ def run(tmp):
         ("a bad step", dict(body={"steps": [{"station": "A-east"}, {"x": 1}]}), 422, "steps[1].y"),
     ]
     for name, kw, status, field in cases:
-        s, b, _ = call(base, "POST", "/api/v1/missions", key=okey, **kw)
+        s, _, b = a.call("POST", "/api/v1/missions", key=okey, **kw)
         ok = s == status and isinstance(b, dict) and b.get("status") == status and b.get("detail")
         if field:
             ok = ok and b.get("field") == field
@@ -302,114 +147,114 @@ def run(tmp):
     b = json.loads(r.read())
     check("mission error: huge body -> 413", r.status == 413 and b["status"] == 413 and "larger than" in b["detail"], str(b))
     conn.close()
-    s, b, _ = call(base, "POST", "/api/v1/missions", key=vkey, body={"station": "A-east"})
+    s, _, b = a.call("POST", "/api/v1/missions", key=vkey, body={"station": "A-east"})
     check("missions need operator: 403", s == 403)
     check("no error stored a mission", count() == before)
-    s, b, _ = call(base, "GET", "/api/v1/missions/999999", key=vkey)
+    s, _, b = a.call("GET", "/api/v1/missions/999999", key=vkey)
     check("unknown mission: 404", s == 404)
-    s, b, _ = call(base, "GET", "/api/v1/missions?state=flying", key=vkey)
+    s, _, b = a.call("GET", "/api/v1/missions?state=flying", key=vkey)
     check("unknown state filter: 400", s == 400 and b["field"] == "state")
 
     # --- a mission driven to completion, with an idempotent retry
     body = {"station": "B-east", "priority": 5}
-    s, m1, h = call(base, "POST", "/api/v1/missions", key=okey, body=body, headers={"Idempotency-Key": "order-4711"})
+    s, h, m1 = a.call("POST", "/api/v1/missions", key=okey, body=body, headers={"Idempotency-Key": "order-4711"})
     check("mission created: 201 with Location", s == 201 and m1["state"] == "queued" and h["Location"].endswith(str(m1["id"])))
     n_after_first = count()
-    s, m1b, h = call(base, "POST", "/api/v1/missions", key=okey, body=body, headers={"Idempotency-Key": "order-4711"})
+    s, h, m1b = a.call("POST", "/api/v1/missions", key=okey, body=body, headers={"Idempotency-Key": "order-4711"})
     check("retried POST: the first answer, no second mission", s == 200 and m1b["id"] == m1["id"] and
           h.get("Idempotent-Replayed") == "true" and count() == n_after_first, f"{s} {h.get('Idempotent-Replayed')}")
-    s, b, _ = call(base, "POST", "/api/v1/missions", key=okey, body={"station": "A-east"}, headers={"Idempotency-Key": "order-4711"})
+    s, _, b = a.call("POST", "/api/v1/missions", key=okey, body={"station": "A-east"}, headers={"Idempotency-Key": "order-4711"})
     check("the key reused for another request: 422", s == 422 and b["field"] == "Idempotency-Key")
-    done = wait_for(lambda: call(base, "GET", f"/api/v1/missions/{m1['id']}", key=vkey)[1]["state"] in
+    done = wait_for(lambda: a.call("GET", f"/api/v1/missions/{m1['id']}", key=vkey)[2]["state"] in
                     ("completed", "failed"), 120)
-    s, m, _ = call(base, "GET", f"/api/v1/missions/{m1['id']}", key=vkey)
+    s, _, m = a.call("GET", f"/api/v1/missions/{m1['id']}", key=vkey)
     check("the mission reaches completed", m["state"] == "completed", str(m))
     reasons = [e["reason"] for e in m["events"]]
     check("its history: accepted, assigned, active, goal reached",
           reasons[0] == "accepted" and any(r.startswith("assigned to") for r in reasons) and reasons[-1] == "goal reached", str(reasons))
-    s, v, _ = call(base, "GET", "/api/v1/vehicles/" + m["vehicleId"], key=vkey)
+    s, _, v = a.call("GET", "/api/v1/vehicles/" + m["vehicleId"], key=vkey)
     check("the vehicle stands at the station", abs(v["pose"]["x"] - 16.5) < 0.15 and abs(v["pose"]["y"] - 8.4) < 0.15, str(v["pose"]))
 
     # --- paging, filters, cancel
     m1_on = m["vehicleId"]  # the vehicle that drove m1
     created = []
     for i in range(5):
-        s, b, _ = call(base, "POST", "/api/v1/missions", key=okey,
+        s, _, b = a.call("POST", "/api/v1/missions", key=okey,
                        body={"steps": [{"station": "A-west"}, {"x": 7.2, "y": 6.6, "theta": 1.57}], "vehicleId": "agv-1"})
         created.append(b["id"])
-    s, p1, _ = call(base, "GET", "/api/v1/missions?limit=2", key=vkey)
+    s, _, p1 = a.call("GET", "/api/v1/missions?limit=2", key=vkey)
     check("page 1: newest first, a cursor", s == 200 and [x["id"] for x in p1["items"]] == created[::-1][:2] and p1["nextCursor"])
-    s, p2, _ = call(base, "GET", "/api/v1/missions?limit=2&cursor=" + p1["nextCursor"], key=vkey)
+    s, _, p2 = a.call("GET", "/api/v1/missions?limit=2&cursor=" + p1["nextCursor"], key=vkey)
     check("page 2 continues", [x["id"] for x in p2["items"]] == created[::-1][2:4])
     # The vehicle filter is on the vehicle a mission was assigned to: created[0] once agv-1 has it,
     # not the four queued behind it (no vehicle yet), m1 only if agv-1 drove it.
-    assigned = wait_for(lambda: call(base, "GET", f"/api/v1/missions/{created[0]}", key=vkey)[1]["vehicleId"] == "agv-1", 10, 0.1)
-    s, b, _ = call(base, "GET", "/api/v1/missions?vehicleId=agv-1&limit=100", key=vkey)
+    assigned = wait_for(lambda: a.call("GET", f"/api/v1/missions/{created[0]}", key=vkey)[2]["vehicleId"] == "agv-1", 10, step=0.1)
+    s, _, b = a.call("GET", "/api/v1/missions?vehicleId=agv-1&limit=100", key=vkey)
     got = ids_of(b)
     check("filter by vehicle: agv-1's missions, only those", s == 200 and bool(assigned) and created[0] in got
           and not set(created[1:]) & set(got) and (m1["id"] in got) == (m1_on == "agv-1")
           and all(x["vehicleId"] == "agv-1" for x in b["items"]), f"{got} created {created} m1 {m1['id']} on {m1_on}")
     other = next(v for v in ids if v != "agv-1")
-    s, b, _ = call(base, "GET", f"/api/v1/missions?vehicleId={other}&limit=100", key=vkey)
+    s, _, b = a.call("GET", f"/api/v1/missions?vehicleId={other}&limit=100", key=vkey)
     got = ids_of(b)
     check("filter by another vehicle: none of agv-1's", s == 200 and not set(created) & set(got)
           and all(x["vehicleId"] == other for x in b["items"]) and (m1["id"] in got) == (m1_on == other), str(got))
-    s, b, _ = call(base, "GET", "/api/v1/missions?cursor=abc", key=vkey)
+    s, _, b = a.call("GET", "/api/v1/missions?cursor=abc", key=vkey)
     check("a bad cursor: 400", s == 400 and b["field"] == "cursor")
-    s, b, _ = call(base, "POST", f"/api/v1/missions/{created[-1]}/cancel", key=okey)
+    s, _, b = a.call("POST", f"/api/v1/missions/{created[-1]}/cancel", key=okey)
     check("cancel: cancelled with the reason", s == 200 and b["state"] == "cancelled" and "wms" in b["failureReason"])
-    s, b, _ = call(base, "POST", f"/api/v1/missions/{created[-1]}/cancel", key=okey)
+    s, _, b = a.call("POST", f"/api/v1/missions/{created[-1]}/cancel", key=okey)
     check("cancel again: 409", s == 409)
-    s, b, _ = call(base, "GET", "/api/v1/missions?state=cancelled&limit=100", key=vkey)
+    s, _, b = a.call("GET", "/api/v1/missions?state=cancelled&limit=100", key=vkey)
     got = ids_of(b)
     check("filter by state: the cancelled one, no other", s == 200 and created[-1] in got and m1["id"] not in got
           and not set(created[:-1]) & set(got) and all(x["state"] == "cancelled" for x in b["items"]), str(got))
-    s, b, _ = call(base, "GET", "/api/v1/missions?state=completed&limit=100", key=vkey)
+    s, _, b = a.call("GET", "/api/v1/missions?state=completed&limit=100", key=vkey)
     got = ids_of(b)
     check("filter by state: completed has m1, not the cancelled one", s == 200 and m1["id"] in got and created[-1] not in got
           and all(x["state"] == "completed" for x in b["items"]), str(got))
 
     # --- stations and maps
-    s, b, _ = call(base, "GET", "/api/v1/stations", key=vkey)
+    s, _, b = a.call("GET", "/api/v1/stations", key=vkey)
     check("stations of the site", s == 200 and any(x["name"] == "A-east" for x in b["items"]))
-    s, b, _ = call(base, "POST", "/api/v1/stations", key=okey, body={"name": "charger", "pose": {"x": 12.0, "y": 4.8, "theta": 0}})
-    listed = [x for x in call(base, "GET", "/api/v1/stations", key=vkey)[1]["items"] if x["name"] == "charger"]
+    s, _, b = a.call("POST", "/api/v1/stations", key=okey, body={"name": "charger", "pose": {"x": 12.0, "y": 4.8, "theta": 0}})
+    listed = [x for x in a.call("GET", "/api/v1/stations", key=vkey)[2]["items"] if x["name"] == "charger"]
     check("a station added: 201, then listed with its pose", s == 201 and len(listed) == 1
           and (listed[0]["pose"]["x"], listed[0]["pose"]["y"]) == (12.0, 4.8), f"{s} {listed}")
-    s, b, _ = call(base, "POST", "/api/v1/stations", key=okey, body={"name": "charger", "pose": {"x": 12.0, "y": 4.8}})
+    s, _, b = a.call("POST", "/api/v1/stations", key=okey, body={"name": "charger", "pose": {"x": 12.0, "y": 4.8}})
     check("a duplicate station: 409", s == 409)
-    s, b, _ = call(base, "DELETE", "/api/v1/stations/charger", key=okey)
-    left = [x["name"] for x in call(base, "GET", "/api/v1/stations", key=vkey)[1]["items"]]
+    s, _, b = a.call("DELETE", "/api/v1/stations/charger", key=okey)
+    left = [x["name"] for x in a.call("GET", "/api/v1/stations", key=vkey)[2]["items"]]
     check("a station removed: 204, no longer listed", s == 204 and "charger" not in left and "A-east" in left, f"{s} {left}")
-    s, maps, _ = call(base, "GET", "/api/v1/maps", key=vkey)
+    s, _, maps = a.call("GET", "/api/v1/maps", key=vkey)
     check("the site's map", s == 200 and maps["items"] and maps["items"][0]["width"] > 0)
     mid = maps["items"][0]["id"]
-    s, grid, h = call(base, "GET", f"/api/v1/maps/{mid}/grid", key=vkey)
+    s, h, grid = a.call("GET", f"/api/v1/maps/{mid}/grid", key=vkey)
     check("the grid: width x height bytes", s == 200 and len(grid) == int(h["X-Grid-Width"]) * int(h["X-Grid-Height"]))
 
     # --- map import: Moving AI text and a ROS map_server PGM + YAML
     text = "type octile\nheight 3\nwidth 4\nmap\n....\n.@@.\n....\n"
-    s, b, h = call(base, "POST", "/api/v1/maps?name=hall&resolution=0.5", key=admin, raw=text.encode(),
+    s, h, b = a.call("POST", "/api/v1/maps?name=hall&resolution=0.5", key=admin, body=text.encode(),
                    headers={"Content-Type": "text/plain"})
     check("a Moving AI map imported", s == 201 and b["width"] == 4 and b["height"] == 3 and b["resolution"] == 0.5, str(b))
-    s, g, _ = call(base, "GET", f"/api/v1/maps/{b['id']}/grid", key=vkey)
+    s, _, g = a.call("GET", f"/api/v1/maps/{b['id']}/grid", key=vkey)
     check("its grid: the obstacles where the text has them", s == 200 and list(g[4:8]) == [0, 254, 254, 0], str(list(g)))
-    s, b2, _ = call(base, "POST", "/api/v1/maps?name=hall", key=admin, raw=text.encode(), headers={"Content-Type": "text/plain"})
+    s, _, b2 = a.call("POST", "/api/v1/maps?name=hall", key=admin, body=text.encode(), headers={"Content-Type": "text/plain"})
     check("the same name again: version 2", s == 201 and b2["version"] == 2)
     import base64
     pgm = b"P5\n3 2\n255\n" + bytes([254, 0, 254, 205, 254, 254])
     yaml = "image: some/dir/hall.pgm\nresolution: 0.1\norigin: [1.0, 2.0, 0.0]\noccupied_thresh: 0.65\nfree_thresh: 0.196\nnegate: 0\n"
-    s, b3, _ = call(base, "POST", "/api/v1/maps", key=admin, body={"name": "ros-hall", "yaml": yaml, "pgm": base64.b64encode(pgm).decode()})
+    s, _, b3 = a.call("POST", "/api/v1/maps", key=admin, body={"name": "ros-hall", "yaml": yaml, "pgm": base64.b64encode(pgm).decode()})
     check("a ROS map imported", s == 201 and b3["width"] == 3 and b3["origin"] == [1.0, 2.0], str(b3))
-    s, g, _ = call(base, "GET", f"/api/v1/maps/{b3['id']}/grid", key=vkey)
+    s, _, g = a.call("GET", f"/api/v1/maps/{b3['id']}/grid", key=vkey)
     check("its grid: free, lethal, unknown", s == 200 and list(g) == [0, 254, 0, 255, 0, 0], str(list(g)))
-    s, b, _ = call(base, "POST", "/api/v1/maps?name=bad", key=admin, raw=b"type octile\nheight x\n", headers={"Content-Type": "text/plain"})
+    s, _, b = a.call("POST", "/api/v1/maps?name=bad", key=admin, body=b"type octile\nheight x\n", headers={"Content-Type": "text/plain"})
     check("a broken map: 422 and why", s == 422 and "not a map" in b["detail"], str(b))
-    s, b, _ = call(base, "POST", "/api/v1/maps?name=hall", key=okey, raw=text.encode(), headers={"Content-Type": "text/plain"})
+    s, _, b = a.call("POST", "/api/v1/maps?name=hall", key=okey, body=text.encode(), headers={"Content-Type": "text/plain"})
     check("map import needs admin", s == 403)
 
     # --- the OpenAPI document: every route in it answers, every route answered is in it
-    s, doc, _ = call(base, "GET", "/api/v1/openapi.json", key=vkey)
+    s, _, doc = a.call("GET", "/api/v1/openapi.json", key=vkey)
     check("openapi 3", s == 200 and doc["openapi"].startswith("3."))
     subst = {"{id}": str(created[0]), "{name}": "A-east"}
     for path, ops in doc["paths"].items():
@@ -425,14 +270,14 @@ def run(tmp):
                 concrete = concrete.replace(k, v)
             if method.upper() == "DELETE" and "stations" in path:
                 concrete = "/api/v1/stations/none-such"
-            s, b, _ = call(base, method.upper(), concrete, key=admin, body={} if method.upper() == "POST" else None)
+            s, _, b = a.call(method.upper(), concrete, key=admin, body={} if method.upper() == "POST" else None)
             # Answers: routed (not "no such route", not 405), and not broken (a 5xx is a failure;
             # /readyz's own 503 is its answer "not ready", with what is not).
             not_ready = path == "/readyz" and s == 503 and isinstance(b, dict) and b.get("ready") is False
             routed = (not (isinstance(b, dict) and "no such route" in str(b.get("detail", ""))) and s != 405
                       and (0 < s < 500 or not_ready))
             check(f"openapi route answers: {method.upper()} {path}", routed, f"{s} {b}")
-    s, metrics, _ = call(base, "GET", "/metrics", key=vkey)
+    s, _, metrics = a.call("GET", "/metrics", key=vkey)
     metrics = metrics.decode() if isinstance(metrics, bytes) else metrics
     seen = set(re.findall(r'route="([A-Z]+ [^"]+)"', metrics))
     documented = {f"{m.upper()} {p}" for p, ops in doc["paths"].items() for m in ops}
@@ -446,10 +291,10 @@ def run(tmp):
     check("metrics: missions by state", 'agvd_missions{state="completed"}' in metrics)
 
     # --- the WebSocket stream
-    w = WebSocket(base, "/api/v1/stream")
+    w = WebSocket(a, "/api/v1/stream")
     check("stream without a key: 401", w.status == 401)
     w.close()
-    w = WebSocket(base, f"/api/v1/stream?key={vkey}&topics=vehicles,paths,grid,missions,events")
+    w = WebSocket(a, f"/api/v1/stream?key={vkey}&topics=vehicles,paths,grid,missions,events")
     check("stream: upgraded", w.status == 101)
     frames = []
     deadline = time.time() + 5
@@ -464,11 +309,11 @@ def run(tmp):
           len(full[0]) == 24 + grid_meta["data"]["width"] * grid_meta["data"]["height"])
     # The missions of the paging checks are not this section's business: cancelled, so that the
     # stream's mission runs at once (and its 180 s measure only it).
-    for mm in call(base, "GET", "/api/v1/missions?limit=100", key=vkey)[1]["items"]:
+    for mm in a.call("GET", "/api/v1/missions?limit=100", key=vkey)[2]["items"]:
         if mm["state"] not in ("completed", "failed", "cancelled"):
-            call(base, "POST", f"/api/v1/missions/{mm['id']}/cancel", key=okey)
-    wait_for(lambda: all(v["state"] == "idle" for v in call(base, "GET", "/api/v1/vehicles", key=vkey)[1]["items"]), 20)
-    s, m2, _ = call(base, "POST", "/api/v1/missions", key=okey, body={"station": "A-east", "vehicleId": "agv-1"})
+            a.call("POST", f"/api/v1/missions/{mm['id']}/cancel", key=okey)
+    wait_for(lambda: all(v["state"] == "idle" for v in a.call("GET", "/api/v1/vehicles", key=vkey)[2]["items"]), 20)
+    s, _, m2 = a.call("POST", "/api/v1/missions", key=okey, body={"station": "A-east", "vehicleId": "agv-1"})
     seen_states, seqs, grid_updates, vehicle_updates = [], [seq_of(*f) for f in frames], [], 0
     dropped = False
     box, before, probes, last_probe = None, None, [], 0.0
@@ -488,7 +333,7 @@ def run(tmp):
             if not dropped and v["state"] == "moving" and v["pose"]["x"] > 3.0:
                 # The operator drops a box on the vehicle's planned path, 2.5 m ahead (into the
                 # world, not the map): the paper's experiment, live.
-                before = call(base, "GET", "/api/v1/vehicles/agv-1", key=vkey)[1]
+                before = a.call("GET", "/api/v1/vehicles/agv-1", key=vkey)[2]
                 path = before["path"]
                 along, target = 0.0, None
                 for (ax, ay), (bx, by) in zip(path, path[1:]):
@@ -498,13 +343,13 @@ def run(tmp):
                         break
                 if target:
                     box = (target[0], target[1], 0.4)
-                    dropped = call(base, "POST", "/api/v1/sim/obstacles", key=okey,
-                                   body={"x": box[0], "y": box[1], "size": box[2]})[0] == 201
+                    dropped = a.call("POST", "/api/v1/sim/obstacles", key=okey,
+                                     body={"x": box[0], "y": box[1], "size": box[2]})[0] == 201
             elif dropped and time.time() - last_probe >= 0.1:
                 # From then on, at up to 10 Hz: re-plans, the planned path's distance from the
                 # box's centre, and where the world has the vehicle (its truth, not the estimate).
                 last_probe = time.time()
-                d = call(base, "GET", "/api/v1/vehicles/agv-1", key=vkey)[1]
+                d = a.call("GET", "/api/v1/vehicles/agv-1", key=vkey)[2]
                 tp = d["sim"]["truePose"]
                 probes.append({"replans": d["replans"], "dist": math.hypot(tp["x"] - box[0], tp["y"] - box[1]),
                                "clearance": path_clearance(d["path"], box) if d["path"] else None, "contacts": d["sim"]["contacts"]})
@@ -537,11 +382,11 @@ def run(tmp):
               f"need {need:.2f} m; {len(later)} paths, nearest {later and min(p['clearance'] for p in later)}; {trace}")
         check("box drop: the vehicle's true centre never nearer the box than that", probes and min(p["dist"] for p in probes) >= need,
               f"need {need:.2f} m, nearest {probes and min(p['dist'] for p in probes)}")
-        after = call(base, "GET", "/api/v1/vehicles/agv-1", key=vkey)[1]["sim"]["contacts"]
+        after = a.call("GET", "/api/v1/vehicles/agv-1", key=vkey)[2]["sim"]["contacts"]
         c_before = before["sim"]["contacts"]
         check("box drop: no contact with it (the world's count)", after["static"] == c_before["static"]
               and after["whileDriving"] == c_before["whileDriving"], f"{c_before} -> {after}")
-        s, b, _ = call(base, "GET", f"/api/v1/missions/{m2['id']}", key=vkey)
+        s, _, b = a.call("GET", f"/api/v1/missions/{m2['id']}", key=vkey)
         check("box drop: the vehicle still completes its mission", b["state"] == "completed", f"{b['state']} {b.get('failureReason')}")
     check("stream: grid changes as small rectangles, not the map",
           grid_updates and all(g[20] == 1 and int.from_bytes(g[16:18], "little") * int.from_bytes(g[18:20], "little") <
@@ -555,21 +400,21 @@ def run(tmp):
             break
     check("stream: an unknown topic is refused in words", err and "bogus" in err, str(err))
     w.close()
-    s, metrics, _ = call(base, "GET", "/metrics", key=vkey)
+    s, _, metrics = a.call("GET", "/metrics", key=vkey)
 
     # --- device faults during a mission (the fault policy of docs/devices.md). A NAV200 stall of
     # 3 s is bridged by odometry and then held: the mission is never paused, the vehicle's alarms
     # name the device, and it completes.
     def vehicle(vid="agv-2"):
-        return call(base, "GET", f"/api/v1/vehicles/{vid}", key=vkey)[1]
+        return a.call("GET", f"/api/v1/vehicles/{vid}", key=vkey)[2]
 
     def mission(mid):
-        return call(base, "GET", f"/api/v1/missions/{mid}", key=vkey)[1]
+        return a.call("GET", f"/api/v1/missions/{mid}", key=vkey)[2]
 
-    s, m3, _ = call(base, "POST", "/api/v1/missions", key=okey, body={"station": "B-west", "vehicleId": "agv-2"})
+    s, _, m3 = a.call("POST", "/api/v1/missions", key=okey, body={"station": "B-west", "vehicleId": "agv-2"})
     wait_for(lambda: mission(m3["id"])["state"] == "active", 20)
     time.sleep(2)
-    s, b, _ = call(base, "POST", "/api/v1/sim/faults", key=okey, body={"vehicleId": "agv-2", "device": "nav200", "fault": "stall", "seconds": 3})
+    s, _, b = a.call("POST", "/api/v1/sim/faults", key=okey, body={"vehicleId": "agv-2", "device": "nav200", "fault": "stall", "seconds": 3})
     check("a NAV200 stall injected: 202, the seconds echoed", s == 202 and b.get("seconds") == 3, str(b))
     alarms = set()
     deadline = time.time() + 3.5
@@ -585,17 +430,17 @@ def run(tmp):
 
     # A NAV200 switched off for 8 s: refused connections for all of it, the vehicle offline after
     # 5 s, the mission paused, then resumed once the unit is back, and completed.
-    s, m4, _ = call(base, "POST", "/api/v1/missions", key=okey, body={"station": "B-east", "vehicleId": "agv-2"})
+    s, _, m4 = a.call("POST", "/api/v1/missions", key=okey, body={"station": "B-east", "vehicleId": "agv-2"})
     wait_for(lambda: mission(m4["id"])["state"] == "active", 20)
     time.sleep(1)
     t0 = time.time()
-    s, b, _ = call(base, "POST", "/api/v1/sim/faults", key=okey, body={"vehicleId": "agv-2", "device": "nav200", "fault": "disconnect", "seconds": 8})
+    s, _, b = a.call("POST", "/api/v1/sim/faults", key=okey, body={"vehicleId": "agv-2", "device": "nav200", "fault": "disconnect", "seconds": 8})
     check("a NAV200 disconnect of 8 s injected", s == 202, str(b))
-    paused = wait_for(lambda: mission(m4["id"])["state"] == "paused", 12, 0.1)
+    paused = wait_for(lambda: mission(m4["id"])["state"] == "paused", 12, step=0.1)
     check("switched off: the mission pauses once the vehicle is offline", bool(paused) and time.time() - t0 >= 4.5, f"{time.time() - t0:.1f} s")
     offline = vehicle()
     check("switched off: the vehicle is offline, the link named", offline["state"] == "offline" and offline["links"]["nav200"] != "up", str(offline["links"]))
-    back = wait_for(lambda: vehicle()["links"]["nav200"] == "up", 15, 0.1)
+    back = wait_for(lambda: vehicle()["links"]["nav200"] == "up", 15, step=0.1)
     check("switched off for 8 s: the link is down for all of it, back within 1.5 s after", bool(back) and 8.0 <= time.time() - t0 <= 9.5,
           f"{time.time() - t0:.1f} s")
     done = wait_for(lambda: mission(m4["id"])["state"] in ("completed", "failed"), 120)
@@ -606,35 +451,35 @@ def run(tmp):
     # A motor over-current whose cause lasts 3 s: the vehicle in error with the fault's name,
     # resetError refused (409, why) while the board reports it, accepted after; and the bad fault
     # names refused.
-    s, b, _ = call(base, "POST", "/api/v1/sim/faults", key=okey, body={"vehicleId": "agv-2", "device": "motor", "fault": "overcurrent", "seconds": 3})
+    s, _, b = a.call("POST", "/api/v1/sim/faults", key=okey, body={"vehicleId": "agv-2", "device": "motor", "fault": "overcurrent", "seconds": 3})
     check("a motor over-current injected", s == 202, str(b))
-    err = wait_for(lambda: vehicle()["state"] == "error", 5, 0.05)
+    err = wait_for(lambda: vehicle()["state"] == "error", 5, step=0.05)
     v2 = vehicle()
     check("over-current: the vehicle is in error, the fault named", bool(err) and "over-current" in v2.get("error", ""), str(v2.get("error")))
     check("over-current: the alarm is the motor's", any(a["code"] == "motorFault" and a["device"] == "motor" for a in v2["alarms"]), str(v2["alarms"]))
-    s, b, _ = call(base, "POST", "/api/v1/vehicles/agv-2/actions", key=okey, body={"action": "resetError"})
+    s, _, b = a.call("POST", "/api/v1/vehicles/agv-2/actions", key=okey, body={"action": "resetError"})
     check("resetError while the board reports the fault: 409 with why", s == 409 and "over-current" in b.get("detail", ""), f"{s} {b}")
     check("refused: the vehicle still in error", vehicle()["state"] == "error")
     time.sleep(3.2)
-    s, b, _ = call(base, "POST", "/api/v1/vehicles/agv-2/actions", key=okey, body={"action": "resetError"})
+    s, _, b = a.call("POST", "/api/v1/vehicles/agv-2/actions", key=okey, body={"action": "resetError"})
     check("resetError once the cause is gone: 202", s == 202, f"{s} {b}")
-    cleared = wait_for(lambda: vehicle()["state"] == "idle", 5, 0.05)
+    cleared = wait_for(lambda: vehicle()["state"] == "idle", 5, step=0.05)
     check("reset: the vehicle is idle again, no alarms", bool(cleared) and vehicle()["alarms"] == [], str(vehicle()))
     for body, field in [({"vehicleId": "agv-2", "device": "nav200", "fault": "explode"}, "fault"),
                         ({"vehicleId": "agv-2", "device": "nav200", "fault": "overcurrent"}, "fault"),
                         ({"vehicleId": "agv-2", "device": "nav200", "fault": "stall", "seconds": 0}, "seconds")]:
-        s, b, _ = call(base, "POST", "/api/v1/sim/faults", key=okey, body=body)
+        s, _, b = a.call("POST", "/api/v1/sim/faults", key=okey, body=body)
         check(f"sim fault refused: {body['fault']} -> 422 on {field}", s == 422 and b.get("field") == field, str(b))
     # A person pacing across aisle B at 1 m/s, where round 1's vehicle spun in place for minutes:
     # in real time the missions end, completed or failed with a reason, within the progress
     # watchdog's limit (30 s without progress), never active for good.
-    s, b, _ = call(base, "POST", "/api/v1/sim/obstacles", key=okey,
+    s, _, b = a.call("POST", "/api/v1/sim/obstacles", key=okey,
                    body={"type": "moving", "waypoints": [[11.0, 7.5], [11.0, 9.3]], "speed": 1.0, "radius": 0.25})
     check("the pacing person added", s == 201, str(b))
-    s, m5, _ = call(base, "POST", "/api/v1/missions", key=okey,
+    s, _, m5 = a.call("POST", "/api/v1/missions", key=okey,
                     body={"steps": [{"x": 9.82, "y": 8.6, "theta": -0.84}, {"station": "B-east"}], "vehicleId": "agv-2"})
     check("a mission across the pacing person's way accepted", s == 201, str(m5))
-    ended = wait_for(lambda: mission(m5["id"])["state"] in ("completed", "failed", "cancelled"), 150, 0.5)
+    ended = wait_for(lambda: mission(m5["id"])["state"] in ("completed", "failed", "cancelled"), 150, step=0.5)
     b = mission(m5["id"])
     check("pacing person: the mission ends by itself (completed, or failed with a reason)",
           bool(ended) and (b["state"] == "completed" or (b["state"] == "failed" and b["events"][-1]["reason"])),
@@ -657,20 +502,20 @@ def run(tmp):
           str(standing and (standing["id"], standing["state"], from_person(standing))))
     if standing:
         sid, here, cs0 = standing["id"], standing["sim"]["truePose"], standing["sim"]["contacts"]
-        s, b, _ = call(base, "POST", "/api/v1/sim/obstacles", key=okey, body={"x": here["x"], "y": here["y"], "size": 0.3})
-        touched = wait_for(lambda: vehicle(sid)["sim"]["contacts"]["static"] == cs0["static"] + 1, 3, 0.05)
+        s, _, b = a.call("POST", "/api/v1/sim/obstacles", key=okey, body={"x": here["x"], "y": here["y"], "size": 0.3})
+        touched = wait_for(lambda: vehicle(sid)["sim"]["contacts"]["static"] == cs0["static"] + 1, 3, step=0.05)
         c1 = vehicle(sid)["sim"]["contacts"]
         check("sim contacts: a box dropped onto the standing vehicle is one static contact, not while driving",
               s == 201 and bool(touched) and c1["whileDriving"] == cs0["whileDriving"], f"{sid}: {cs0} -> {c1}")
-        s, metrics, _ = call(base, "GET", "/metrics", key=vkey)
+        s, _, metrics = a.call("GET", "/metrics", key=vkey)
         metrics = metrics.decode() if isinstance(metrics, bytes) else str(metrics)
         check("sim contacts in /metrics", f'agvd_sim_contacts_total{{vehicle="{sid}",with="static"}} 1' in metrics.splitlines(),
               str([line for line in metrics.splitlines() if "sim_contacts_total" in line]))
 
-    s, b, _ = call(base, "POST", "/api/v1/sim/faults", key=okey, body={"vehicleId": "agv-2", "device": "laser", "fault": "stall"})
+    s, _, b = a.call("POST", "/api/v1/sim/faults", key=okey, body={"vehicleId": "agv-2", "device": "laser", "fault": "stall"})
     check("an unknown device: 422", s == 422 and b["field"] == "device")
     # A person walking a loop, for the UI's simulation tools; and what is wrong with bad ones.
-    s, b, _ = call(base, "POST", "/api/v1/sim/obstacles", key=okey,
+    s, _, b = a.call("POST", "/api/v1/sim/obstacles", key=okey,
                    body={"type": "moving", "waypoints": [[8.0, 2.0], [8.0, 3.0]], "speed": 0.5, "radius": 0.2})
     check("a person added to the world: 201", s == 201 and b["type"] == "moving" and b["speed"] == 0.5, str(b))
     for name, body, field in [
@@ -679,9 +524,9 @@ def run(tmp):
             ("a waypoint off the map", {"type": "moving", "waypoints": [[8.0, 2.0], [900.0, 2.0]]}, "waypoints"),
             ("too fast", {"type": "moving", "waypoints": [[8.0, 2.0], [8.0, 3.0]], "speed": 40}, "speed"),
             ("an unknown type", {"type": "ufo", "x": 1, "y": 1}, "type")]:
-        s, b, _ = call(base, "POST", "/api/v1/sim/obstacles", key=okey, body=body)
+        s, _, b = a.call("POST", "/api/v1/sim/obstacles", key=okey, body=body)
         check("sim obstacle refused: " + name, s == 422 and b.get("field") == field, str(b))
-    s, b, _ = call(base, "POST", "/api/v1/sim/obstacles", key=vkey, body={"x": 8.0, "y": 2.0})
+    s, _, b = a.call("POST", "/api/v1/sim/obstacles", key=vkey, body={"x": 8.0, "y": 2.0})
     check("sim obstacles need operator: 403", s == 403)
 
     # --- kill -9 while missions are being created; restart; every 201 is there
@@ -692,7 +537,7 @@ def run(tmp):
         i = 0
         while not stop.is_set():
             try:
-                s, b, _ = call(base, "POST", "/api/v1/missions", key=okey, body={"station": "A-west", "priority": -1},
+                s, _, b = a.call("POST", "/api/v1/missions", key=okey, body={"station": "A-west", "priority": -1},
                                headers={"Idempotency-Key": f"bulk-{i}"})
                 if s == 201:
                     acknowledged.append(b["id"])
@@ -702,19 +547,19 @@ def run(tmp):
     threads = [threading.Thread(target=writer) for _ in range(3)]
     for t in threads:
         t.start()
-    wait_for(lambda: len(acknowledged) >= 30, 30, 0.05)
+    wait_for(lambda: len(acknowledged) >= 30, 30, step=0.05)
     a.stop(signal.SIGKILL)
     stop.set()
     for t in threads:
         t.join()
     check("some missions acknowledged before the kill", len(acknowledged) >= 30, str(len(acknowledged)))
-    a = Agvd(data)
+    a = Agvd(AGVD, data)
     base = a.url
-    missing = [i for i in acknowledged if call(base, "GET", f"/api/v1/missions/{i}", key=okey)[0] != 200]
+    missing = [i for i in acknowledged if a.call("GET", f"/api/v1/missions/{i}", key=okey)[0] != 200]
     check("after kill -9 every acknowledged mission is there", not missing, str(missing[:10]))
-    s, b, _ = call(base, "GET", f"/api/v1/missions/{acknowledged[-1]}", key=okey)
+    s, _, b = a.call("GET", f"/api/v1/missions/{acknowledged[-1]}", key=okey)
     check("queued missions note the restart", any("restarted" in e["reason"] for e in b["events"]), str(b["events"]))
-    s, b, _ = call(base, "GET", "/api/v1/vehicles", key=okey)
+    s, _, b = a.call("GET", "/api/v1/vehicles", key=okey)
     check("the old keys still work after the restart", s == 200)
     check("no new admin key on restart", not any("admin key (shown once" in line for line in a.lines))
     a.stop()
@@ -739,8 +584,8 @@ def run(tmp):
     check("--help", r.returncode == 0 and "--data-dir" in r.stdout)
 
     # AGV_ADMIN_KEY is taken as the admin key
-    b2 = Agvd(os.path.join(tmp, "data2"), env={"AGV_ADMIN_KEY": "let-me-in"})
-    s, _, _ = call(b2.url, "GET", "/api/v1/keys", key="let-me-in")
+    b2 = Agvd(AGVD, os.path.join(tmp, "data2"), env={"AGV_ADMIN_KEY": "let-me-in"})
+    s, _, _ = b2.call("GET", "/api/v1/keys", key="let-me-in")
     check("AGV_ADMIN_KEY is the admin key", s == 200)
     check("no admin.key file written with AGV_ADMIN_KEY", not os.path.exists(os.path.join(tmp, "data2", "admin.key")))
     b2.stop()

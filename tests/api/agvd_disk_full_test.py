@@ -27,14 +27,13 @@ import tempfile
 import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "support"))
-from agvd_harness import Agvd, Checks, half_missions, request, wait_for  # noqa: E402
+from agvd_harness import Agvd, check, half_missions, request, wait_for  # noqa: E402
 
 AGVD = sys.argv[1]
 FORCE_RLIMIT = "--rlimit" in sys.argv[2:]
 KEY = "agv_disk_full_test_admin_key_0123456789"
 ENV = {"AGV_ADMIN_KEY": KEY}
 LOG_503 = re.compile(r"\berror\b.*\bPOST /api/v1/missions answered 503: database: ")
-check = Checks()
 
 
 def sh(*cmd):
@@ -78,7 +77,7 @@ def refused_writes(a, label, n=6):
     check(f"{label}: every POST it cannot store: 503 problem+json 'database: ...'", statuses == [503] * n and problem,
           f"{statuses} {answers[0][2]}")
     print(f"  {label}: agvd answered {answers[0][2].get('detail') if isinstance(answers[0][2], dict) else answers[0][2]}", flush=True)
-    got = wait_for(lambda: logged_503s(a) - logged0 >= n, 5, 0.05)
+    got = wait_for(lambda: logged_503s(a) - logged0 >= n, 5, step=0.05)
     check(f"{label}: each 503 logged at level error: 'POST /api/v1/missions answered 503: database: ...'", bool(got),
           f"{logged_503s(a) - logged0} of {n}; log tail: {''.join(a.errors[-3:])}")
     s, _, b = request(a, "GET", "/api/v1/missions?limit=500", key=KEY)
@@ -133,7 +132,7 @@ def after_restart(data, label, acked, preexec_fn=None):
 def seed_missions(a, acked, n=4):
     """A few missions stored while there is room, once the vehicles are up (so that /readyz says
     what it thinks of the database, not of links coming up)."""
-    wait_for(lambda: request(a, "GET", "/readyz", key=KEY)[0] == 200, 15, 0.1)
+    wait_for(lambda: request(a, "GET", "/readyz", key=KEY)[0] == 200, 15, step=0.1)
     for i in range(n):
         s, _, b = post(a, {"station": "B-east", "priority": i}, f"seed-{len(acked)}-{i}" if i % 2 else None)
         if s == 201:
@@ -169,7 +168,7 @@ def disk_full_tmpfs(tmp):
         cancel_me = b["id"] if s == 201 else None
         if cancel_me:
             acked.append(cancel_me)
-            active = wait_for(lambda: request(a, "GET", f"/api/v1/missions/{cancel_me}", key=KEY)[2]["state"] == "active", 60, 0.1)
+            active = wait_for(lambda: request(a, "GET", f"/api/v1/missions/{cancel_me}", key=KEY)[2]["state"] == "active", 60, step=0.1)
             check("disk full: a mission being driven, to cancel", bool(active))
             fill(filler)
             s, h, b = request(a, "POST", f"/api/v1/missions/{cancel_me}/cancel", key=KEY)
@@ -266,7 +265,7 @@ def emergency_read_only(tmp):
                     return False
             except OSError as e:
                 return e.errno == errno.EROFS
-        ro = wait_for(read_only, 5, 0.1)
+        ro = wait_for(read_only, 5, step=0.1)
         check("emergency read-only: the kernel made the mount read-only (a new file: EROFS)", bool(ro),
               sh("findmnt", "-no", "OPTIONS", mnt).stdout)
         refused_writes(a, "emergency read-only")

@@ -21,13 +21,12 @@ import threading
 import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "support"))
-from agvd_harness import Agvd, Checks, half_missions, request  # noqa: E402
+from agvd_harness import Agvd, check, half_missions, request  # noqa: E402
 
 AGVD = sys.argv[1]
 CYCLES = int(sys.argv[2]) if len(sys.argv) > 2 else 12
 KEY = "agv_durability_test_admin_key_0123456789"
 WRITERS = 3
-check = Checks()
 
 STATIONS = ["A-west", "A-east", "B-west", "B-east", "dock-west", "dock-east", "cross-west", "cross-east"]
 GOALS = [(16.5, 4.8, 0.0), (2.0, 8.4, 0.0), (7.2, 6.6, 1.5708), (14.4, 6.6, -1.5708), (6.0, 1.2, 0.0)]

@@ -10,6 +10,7 @@ starting it again brings them back and the mission resumes and completes.
 
 Usage: compose_topology_test.py BUILD_BIN_DIR
 """
+import http.client
 import json
 import os
 import re
@@ -21,24 +22,17 @@ import sys
 import tempfile
 import threading
 import time
-import urllib.error
-import urllib.request
 
 import yaml
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "support"))
+from agvd_harness import Agvd, call, check, wait_for  # noqa: E402
 
 REPO = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", ".."))
 BIN = os.path.abspath(sys.argv[1]) if len(sys.argv) > 1 else os.path.join(REPO, "build", "bin")
 COMPOSE = os.path.join(REPO, "docker", "compose.yaml")
-failures, passes = [], 0
-
-
-def check(name, ok, detail=""):
-    global passes
-    if ok:
-        passes += 1
-    else:
-        failures.append(name)
-        print(f"FAIL: {name} {detail}", flush=True)
+# What a poll of agvd may meet while the world restarts (and an answer without the field asked for).
+HICCUPS = (OSError, http.client.HTTPException, ValueError, KeyError, TypeError)
 
 
 def to_repo(path):
@@ -82,32 +76,6 @@ def free_ports(n):
             for s in socks:
                 s.close()
     raise RuntimeError("no free ports")
-
-
-def call(base, method, path, key, body=None):
-    data = json.dumps(body).encode() if body is not None else None
-    req = urllib.request.Request(base + path, data=data, method=method)
-    req.add_header("Authorization", "Bearer " + key)
-    if data is not None:
-        req.add_header("Content-Type", "application/json")
-    try:
-        with urllib.request.urlopen(req, timeout=10) as r:
-            return r.status, json.loads(r.read() or b"null")
-    except urllib.error.HTTPError as e:
-        return e.code, json.loads(e.read())
-
-
-def wait_for(fn, timeout, step=0.5):
-    deadline = time.time() + timeout
-    while time.time() < deadline:
-        try:
-            v = fn()
-            if v:
-                return v
-        except (urllib.error.URLError, OSError, ValueError, KeyError):
-            pass
-        time.sleep(step)
-    return None
 
 
 class Proc:
@@ -197,7 +165,7 @@ def main():
     site, base = static_checks(compose)
     services = compose["services"]
     tmp = tempfile.mkdtemp(prefix="agvd-compose-")
-    procs = []
+    procs, agvd = [], None
     try:
         # The site file with `world` as 127.0.0.1 and the ports shifted to free ones; the map by
         # its absolute path (the copy lives elsewhere).
@@ -224,16 +192,15 @@ def main():
         world = Proc("world", world_cmd)
         procs.append(world)
         world.wait_line(r"^ready$", 30)
-        agvd = Proc("agvd", agvd_cmd)
-        procs.append(agvd)
-        url = agvd.wait_line(r"serving (http://[0-9.]+:\d+)/", 30).group(1)
+        agvd = Agvd(agvd_cmd[0], None, agvd_cmd[1:], sim=False, port=None)  # the command as compose has it
+        url = agvd.url
         key_file = os.path.join(tmp, "data", "admin.key")
-        key = wait_for(lambda: open(key_file).read().strip(), 10)
+        key = wait_for(lambda: open(key_file).read().strip(), 10, ignore=HICCUPS)
         check("agvd wrote its admin key", bool(key))
         up = wait_for(lambda: all(v["state"] == "idle" and v["localization"]["localized"]
-                                  for v in call(url, "GET", "/api/v1/vehicles", key)[1]["items"]), 40)
+                                  for v in agvd.call("GET", "/api/v1/vehicles", key=key)[2]["items"]), 40, ignore=HICCUPS)
         check("agvd connected to the world's devices over TCP: vehicles idle and localized", bool(up),
-              str(call(url, "GET", "/api/v1/vehicles", key)[1]))
+              str(agvd.call("GET", "/api/v1/vehicles", key=key)[2]))
 
         # The load generator, as the wms service runs it (a faster rate, a count, the URL mapped).
         wms_cmd = [to_repo(a) if a.startswith("/opt/") else a for a in services["wms"]["command"]]
@@ -248,41 +215,53 @@ def main():
         check("every event of the load generator is one JSON line", all(json.loads(l) for l in wms.lines))
 
         # A mission under way when the world goes away.
-        status, m = call(url, "POST", "/api/v1/missions", key, {"station": "A-east", "vehicleId": "agv-2"})
+        status, _, m = agvd.call("POST", "/api/v1/missions", key=key, body={"station": "A-east", "vehicleId": "agv-2"})
         check("a mission for the world restart", status == 201, str(m))
-        moving = wait_for(lambda: call(url, "GET", f"/api/v1/missions/{m['id']}", key)[1]["state"] == "active" and
-                          call(url, "GET", "/api/v1/vehicles/agv-2", key)[1]["speed"] > 0.2, 60)
+        moving = wait_for(lambda: agvd.call("GET", f"/api/v1/missions/{m['id']}", key=key)[2]["state"] == "active" and
+                          agvd.call("GET", "/api/v1/vehicles/agv-2", key=key)[2]["speed"] > 0.2, 60, ignore=HICCUPS)
         check("the mission is active, the vehicle moving", bool(moving))
         world.stop()
-        offline = wait_for(lambda: all(v["state"] == "offline" for v in call(url, "GET", "/api/v1/vehicles", key)[1]["items"]), 20)
-        check("world stopped: every vehicle offline", bool(offline), str(call(url, "GET", "/api/v1/vehicles", key)[1]))
-        paused = wait_for(lambda: call(url, "GET", f"/api/v1/missions/{m['id']}", key)[1]["state"] == "paused", 10)
+        offline = wait_for(lambda: all(v["state"] == "offline" for v in agvd.call("GET", "/api/v1/vehicles", key=key)[2]["items"]),
+                           20, ignore=HICCUPS)
+        check("world stopped: every vehicle offline", bool(offline), str(agvd.call("GET", "/api/v1/vehicles", key=key)[2]))
+        paused = wait_for(lambda: agvd.call("GET", f"/api/v1/missions/{m['id']}", key=key)[2]["state"] == "paused", 10,
+                          ignore=HICCUPS)
         check("world stopped: the mission paused", bool(paused))
-        status, _ = call(url, "GET", "/healthz", key)
-        check("agvd itself keeps running", status == 200 and agvd.p.poll() is None)
+        status, _, _ = agvd.call("GET", "/healthz", key=key)
+        check("agvd itself keeps running", status == 200 and agvd.proc.poll() is None)
 
         world = Proc("world", world_cmd)
         procs.append(world)
         world.wait_line(r"^ready$", 30)
         back = wait_for(lambda: all(v["state"] != "offline" and v["localization"]["localized"]
-                                    for v in call(url, "GET", "/api/v1/vehicles", key)[1]["items"]), 40)
-        check("world started again: the vehicles come back", bool(back), str(call(url, "GET", "/api/v1/vehicles", key)[1]))
-        done = wait_for(lambda: call(url, "GET", f"/api/v1/missions/{m['id']}", key)[1]["state"] in ("completed", "failed"), 120)
-        _, final = call(url, "GET", f"/api/v1/missions/{m['id']}", key)
+                                    for v in agvd.call("GET", "/api/v1/vehicles", key=key)[2]["items"]), 40, ignore=HICCUPS)
+        check("world started again: the vehicles come back", bool(back), str(agvd.call("GET", "/api/v1/vehicles", key=key)[2]))
+        done = wait_for(lambda: agvd.call("GET", f"/api/v1/missions/{m['id']}", key=key)[2]["state"] in ("completed", "failed"),
+                        120, ignore=HICCUPS)
+        _, _, final = agvd.call("GET", f"/api/v1/missions/{m['id']}", key=key)
         reasons = [e["reason"] for e in final.get("events", [])]
         check("the mission resumed and completed", done and final["state"] == "completed" and
               any("back; resuming" in r for r in reasons), json.dumps({"state": final["state"], "reasons": reasons}))
-        _, v = call(url, "GET", "/api/v1/vehicles/agv-2", key)
+        _, _, v = agvd.call("GET", "/api/v1/vehicles/agv-2", key=key)
         check("the vehicle at the station", abs(v["pose"]["x"] - 16.5) < 0.2 and abs(v["pose"]["y"] - 4.8) < 0.2, str(v["pose"]))
     finally:
+        for p in procs:  # the WMS first, then agvd, then the world
+            if p.name == "wms":
+                p.stop()
+        if agvd:
+            try:
+                agvd.stop()
+            except RuntimeError as e:
+                print(str(e)[:300], flush=True)
         for p in reversed(procs):
             p.stop()
-        if failures:
+        if check.failures:
             for p in procs:
                 print(f"--- {p.name} (last lines)\n" + "\n".join(p.lines[-15:]))
+            if agvd:
+                print(agvd.output(15))
         shutil.rmtree(tmp, ignore_errors=True)
-    print(f"{passes} passed, {len(failures)} failed")
-    return 1 if failures else 0
+    return check.summary()
 
 
 if __name__ == "__main__":

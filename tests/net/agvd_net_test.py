@@ -20,11 +20,10 @@ import threading
 import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "support"))
-from agvd_harness import Agvd, Checks, WebSocket, read_response, request, seq_of, wait_for  # noqa: E402
+from agvd_harness import Agvd, WebSocket, check, read_response, request, seq_of, wait_for  # noqa: E402
 
 AGVD = sys.argv[1]
 KEY = "agv_net_test_admin_key_0123456789"
-check = Checks()
 
 
 def static_files(tmp):

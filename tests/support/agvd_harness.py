@@ -1,7 +1,15 @@
-"""Shared harness for tests that drive agvd over real sockets: start and stop it, raw HTTP
-requests (exact bytes on the wire), a small RFC 6455 WebSocket client, checks."""
+"""The one harness of the Python tests that drive agvd (tests/api, tests/net, tests/compose, the
+load generator of scripts/bench-http.sh): start and stop agvd (`Agvd`), find where it serves
+(`parse_ready`, the only parser of its ready line), HTTP calls (`call`: the usual client; `request`:
+exact bytes on the wire), a small RFC 6455 WebSocket client, counted checks (`check`) and polling
+(`wait_for`).
+
+Run as a program it waits for a started agvd's ready line for a shell script (scripts/bench-http.sh):
+  agvd_harness.py ready [--json] [--pid PID] STDOUT_FILE STDERR_FILE   (prints the URL; see `main`)
+"""
 
 import base64
+import http.client
 import json
 import os
 import re
@@ -9,11 +17,16 @@ import signal
 import socket
 import ssl
 import subprocess
+import sys
 import threading
 import time
+import urllib.parse
 
 
 class Checks:
+    """Counted checks: check(name, ok, detail) prints FAIL with the detail when ok is falsy and
+    returns ok; summary() prints the counts and is the exit status (1 on a failure or no check)."""
+
     def __init__(self):
         self.failures = []
         self.passes = 0
@@ -31,50 +44,235 @@ class Checks:
         return 1 if self.failures or self.passes == 0 else 0
 
 
+check = Checks()  # the test's checks (one test per process)
+
+
+def wait_for(predicate, timeout, what=None, step=0.2, ignore=()):
+    """Polls predicate() every `step` seconds until it returns a truthy value, which is returned;
+    None after `timeout` seconds (then, with `what`, says what it waited for and the last value).
+    Exceptions of the types in `ignore` count as a falsy answer (a server restarting)."""
+    deadline = time.time() + timeout
+    last = None
+    while True:
+        try:
+            last = predicate()
+        except ignore as e:  # noqa: PERF203
+            last = e
+        else:
+            if last:
+                return last
+        if time.time() >= deadline:
+            break
+        time.sleep(step)
+    if what:
+        print(f"  wait_for: no {what} within {timeout} s (last: {str(last)[:300]})", flush=True)
+    return None
+
+
+_TEXT_READY = re.compile(r"\bserving (https?)://(\[[^\]]+\]|[^/\s:]+):(\d+)/")
+
+
+def parse_ready(line):
+    """Where agvd serves, from one line of its output, or None: the JSON ready event of
+    --log-format json on stderr, {"event": "ready", "url": "http://127.0.0.1:PORT/", "port": PORT,
+    "tls": false, ...}, or the text line on stdout, "agvd: serving http://HOST:PORT/ (UI and API,
+    data in DIR)". Returns {"url": "http://HOST:PORT" (no trailing slash), "port": PORT, "tls": bool,
+    "source": "json" or "text"}."""
+    line = line.strip()
+    if line.startswith("{"):
+        try:
+            event = json.loads(line)
+        except ValueError:
+            return None
+        if not isinstance(event, dict) or event.get("event") != "ready":
+            return None
+        url = str(event.get("url", "")).rstrip("/")
+        port = event.get("port")
+        if not isinstance(port, int):
+            m = re.search(r":(\d+)$", url)
+            port = int(m.group(1)) if m else None
+        if not url or port is None:
+            return None
+        tls = event.get("tls")
+        return {"url": url, "port": port, "tls": bool(tls) if tls is not None else url.startswith("https"), "source": "json"}
+    m = _TEXT_READY.search(line)
+    if not m:
+        return None
+    return {"url": f"{m.group(1)}://{m.group(2)}:{m.group(3)}", "port": int(m.group(3)), "tls": m.group(1) == "https",
+            "source": "text"}
+
+
 class Agvd:
-    """agvd --sim on a free port; `url` is http(s)://127.0.0.1:PORT. `preexec_fn` runs in the child
-    before agvd (limits, signal dispositions); `errors` collects its stderr (the log)."""
+    """agvd started and stopped: by default `binary --sim --port 0 --data-dir DATA_DIR ARGS
+    --log-format json` (sim=False, port=None, data_dir=None leave those out; a --log-format in
+    ARGS is kept). Waits for the ready line (parse_ready: the JSON ready event preferred, the text
+    line when there is none), then `url` is http(s)://HOST:PORT, `port`, `tls`, `ready` (what
+    parse_ready found). `lines` and `errors` keep its stdout and stderr (the log), `output()` both
+    for a failure message. `preexec_fn` runs in the child before agvd (limits, signals). A context
+    manager: leaving it stops agvd (`stop`: SIGTERM, SIGKILL after a bound)."""
 
-    def __init__(self, binary, data_dir, args=(), env=None, timeout=30, preexec_fn=None):
-        self.proc = subprocess.Popen([binary, "--sim", "--port", "0", "--data-dir", data_dir, *args],
-                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                     env={**os.environ, **(env or {})}, preexec_fn=preexec_fn)
+    JSON_GRACE = 1.0  # seconds to wait for the JSON ready event once the text line is there
+
+    def __init__(self, binary, data_dir=None, args=(), env=None, timeout=30, preexec_fn=None, *,
+                 sim=True, port=0, log_format="json"):
+        cmd = [binary]
+        if sim:
+            cmd.append("--sim")
+        if port is not None:
+            cmd += ["--port", str(port)]
+        if data_dir is not None:
+            cmd += ["--data-dir", data_dir]
+        cmd += list(args)
+        if log_format and "--log-format" not in cmd:
+            cmd += ["--log-format", log_format]
+        self.cmd = cmd
+        self.json_log = "--log-format" in cmd and cmd[cmd.index("--log-format") + 1:][:1] == ["json"]
         self.lines, self.errors = [], []
-        self.url = None
-        deadline = time.time() + timeout
-        while time.time() < deadline:
-            line = self.proc.stdout.readline()
-            if not line:
-                break
-            self.lines.append(line)
-            m = re.search(r"serving (https?://[0-9.]+:\d+)/", line)
-            if m:
-                self.url = m.group(1)
-                break
-        if not self.url:
-            self.proc.kill()
-            raise RuntimeError("agvd did not start: " + "".join(self.lines) + self.proc.stderr.read())
-        self.port = int(self.url.rsplit(":", 1)[1])
-        self.tls = self.url.startswith("https")
-        threading.Thread(target=self._drain, daemon=True).start()
+        self.url = self.port = self.tls = self.ready = None
+        self._found = {}  # source -> what parse_ready found first
+        self._cv = threading.Condition()
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, errors="replace",
+                                     env={**os.environ, **(env or {})}, preexec_fn=preexec_fn)
+        self._readers = [threading.Thread(target=self._read, args=(self.proc.stdout, self.lines), daemon=True),
+                         threading.Thread(target=self._read, args=(self.proc.stderr, self.errors), daemon=True)]
+        for t in self._readers:
+            t.start()
+        try:
+            self.ready = self._wait_ready(timeout)
+        except BaseException:
+            self.kill()
+            raise
+        self.url, self.port, self.tls = self.ready["url"], self.ready["port"], self.ready["tls"]
 
-    def _drain(self):
-        for line in self.proc.stderr:
-            self.errors.append(line)
+    def _read(self, stream, into):
+        for line in stream:
+            r = parse_ready(line)
+            with self._cv:
+                into.append(line)
+                if r and r["source"] not in self._found:
+                    self._found[r["source"]] = r
+                self._cv.notify_all()
+        with self._cv:
+            self._cv.notify_all()
+
+    def _wait_ready(self, timeout):
+        deadline = time.time() + timeout
+        text_at = None
+        with self._cv:
+            while True:
+                if "json" in self._found:
+                    return self._found["json"]
+                now = time.time()
+                exited = self.proc.poll() is not None and not any(t.is_alive() for t in self._readers)
+                if "text" in self._found:
+                    text_at = text_at or now
+                    # Without --log-format json there is no event to wait for; with it, agvd from
+                    # before the ready event prints only the text line.
+                    if not self.json_log or exited or now - text_at >= self.JSON_GRACE:
+                        return self._found["text"]
+                if exited:
+                    raise RuntimeError(f"agvd exited with {self.proc.returncode} before it served: {' '.join(self.cmd)}\n"
+                                       + self.output())
+                if now >= deadline:
+                    raise RuntimeError(f"agvd did not start within {timeout} s: {' '.join(self.cmd)}\n" + self.output())
+                self._cv.wait(0.1)
+
+    def output(self, tail=60):
+        """The last `tail` lines of its stdout and of its stderr, for a failure message."""
+        with self._cv:
+            out, err = list(self.lines[-tail:]), list(self.errors[-tail:])
+        return "--- agvd stdout\n" + "".join(out) + "--- agvd stderr\n" + "".join(err)
 
     def stop(self, sig=signal.SIGTERM, timeout=20):
+        """Sends `sig` (unless it has exited) and returns its exit status. One that is still there
+        after `timeout` seconds is killed (SIGKILL) and RuntimeError raised with its output."""
         if self.proc.poll() is None:
             self.proc.send_signal(sig)
-        return self.proc.wait(timeout=timeout)
+        try:
+            code = self.proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.kill()
+            raise RuntimeError(f"agvd did not exit within {timeout} s of signal {sig}: killed\n" + self.output())
+        for t in self._readers:
+            t.join(timeout=5)
+        return code
+
+    def kill(self):
+        if self.proc.poll() is None:
+            self.proc.kill()
+        try:
+            self.proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        if self.proc.poll() is None:
+            try:
+                self.stop()
+            except RuntimeError as e:
+                print(str(e)[:2000], flush=True)
+        return False
+
+    def call(self, method, path, **kw):
+        """call() on this agvd: `path` relative to its url."""
+        return call(method, path, base=self.url, **kw)
 
     def connect(self, timeout=10):
         s = socket.create_connection(("127.0.0.1", self.port), timeout=timeout)
         if self.tls:
-            ctx = ssl.create_default_context()
-            ctx.check_hostname = False
-            ctx.verify_mode = ssl.CERT_NONE
-            s = ctx.wrap_socket(s)
+            s = _insecure_tls().wrap_socket(s)
         return s
+
+
+def _insecure_tls():
+    ctx = ssl.create_default_context()
+    ctx.check_hostname = False
+    ctx.verify_mode = ssl.CERT_NONE  # the tests' certificates are made on the spot
+    return ctx
+
+
+def call(method, url_or_path, key=None, body=None, headers=None, timeout=20, base=None):
+    """One HTTP request: `url_or_path` a full URL, or a path on `base` (Agvd.call passes its url).
+    `body`: bytes sent as they are, anything else as JSON; both with Content-Type application/json
+    unless `headers` name one. `key`: Authorization: Bearer KEY. Returns (status, headers, answer):
+    headers case-insensitive (an http.client.HTTPMessage), the answer parsed JSON when the
+    Content-Type says json, text for text/*, bytes otherwise. Connection errors raise OSError."""
+    url = url_or_path if re.match(r"https?://", url_or_path) else (base or "").rstrip("/") + url_or_path
+    if not re.match(r"https?://", url):
+        raise ValueError(f"call: {url_or_path!r} is not a URL and no base was given")
+    u = urllib.parse.urlsplit(url)
+    if u.scheme == "https":
+        conn = http.client.HTTPSConnection(u.hostname, u.port, timeout=timeout, context=_insecure_tls())
+    else:
+        conn = http.client.HTTPConnection(u.hostname, u.port, timeout=timeout)
+    data = None if body is None else body if isinstance(body, bytes) else json.dumps(body).encode()
+    hdrs = {}
+    if key:
+        hdrs["Authorization"] = "Bearer " + key
+    if data is not None:
+        hdrs["Content-Type"] = "application/json"
+    for k, v in (headers or {}).items():
+        hdrs = {h: x for h, x in hdrs.items() if h.lower() != k.lower()}
+        hdrs[k] = v
+    try:
+        conn.request(method, (u.path or "/") + (f"?{u.query}" if u.query else ""), body=data, headers=hdrs)
+        r = conn.getresponse()
+        payload = r.read()
+    finally:
+        conn.close()
+    ctype = r.headers.get("Content-Type", "")
+    answer = payload
+    if "json" in ctype and payload:
+        try:
+            answer = json.loads(payload)
+        except ValueError:
+            pass
+    elif ctype.startswith("text/"):
+        answer = payload.decode("utf-8", errors="replace")
+    return r.status, r.headers, answer
 
 
 _leftover = {}  # id(socket) -> bytes read past the last response (pipelined answers)
@@ -259,11 +457,79 @@ def half_missions(db_file):
         con.close()
 
 
-def wait_for(fn, timeout, step=0.2):
-    deadline = time.time() + timeout
-    while time.time() < deadline:
-        v = fn()
-        if v:
-            return v
-        time.sleep(step)
-    return None
+def main(argv):
+    """agvd_harness.py ready [--timeout S] [--pid PID] [--json] FILE...: waits until one of the
+    files (agvd's stdout, its stderr) holds its ready line and prints the URL (http(s)://HOST:PORT).
+    With --json (agvd runs with --log-format json) the JSON ready event is preferred: the text line
+    is taken once no event has come for a second. Exit 1 on the timeout (default 30 s) or when PID
+    has exited, with the files' tails on stderr."""
+    args = list(argv)
+    if not args or args[0] != "ready":
+        print(main.__doc__, file=sys.stderr)
+        return 2
+    args.pop(0)
+    timeout, pid, json_log, files = 30.0, None, False, []
+    while args:
+        a = args.pop(0)
+        if a == "--timeout":
+            timeout = float(args.pop(0))
+        elif a == "--pid":
+            pid = int(args.pop(0))
+        elif a == "--json":
+            json_log = True
+        else:
+            files.append(a)
+
+    def alive():
+        if pid is None:
+            return True
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return False
+        except PermissionError:
+            return True
+        try:  # a zombie (our parent's child, not yet reaped) has exited too
+            with open(f"/proc/{pid}/stat") as f:
+                return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+        except OSError:
+            return True
+
+    def scan():
+        found = {}
+        for path in files:
+            try:
+                with open(path, errors="replace") as f:
+                    for line in f:
+                        r = parse_ready(line)
+                        if r:
+                            found.setdefault(r["source"], r)
+            except OSError:
+                pass
+        return found
+
+    deadline, text_at = time.time() + timeout, None
+    while True:
+        found, running = scan(), alive()
+        now = time.time()
+        if "json" in found:
+            print(found["json"]["url"])
+            return 0
+        if "text" in found:
+            text_at = text_at or now
+            if not json_log or not running or now - text_at >= Agvd.JSON_GRACE:
+                print(found["text"]["url"])
+                return 0
+        if not running or now >= deadline:
+            print(f"agvd_harness: agvd {'exited' if not running else f'did not serve within {timeout} s'}", file=sys.stderr)
+            for path in files:
+                try:
+                    print(f"--- {path}\n" + "".join(open(path, errors="replace").readlines()[-30:]), file=sys.stderr)
+                except OSError:
+                    pass
+            return 1
+        time.sleep(0.1)
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

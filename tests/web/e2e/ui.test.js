@@ -4,7 +4,9 @@
 // test is saved in tests/web/screenshots/ (kept on failure too).
 import { after, before, test } from 'node:test';
 import assert from 'node:assert/strict';
-import { ADMIN_KEY, clickWorld, launchBrowser, shot, signIn, startAgvd, waitInPage } from './harness.js';
+import {
+  agvdFetch, api as harnessApi, clickWorld, launchBrowser, openUi as harnessOpenUi, shot, signIn, sleep, startAgvd, until, waitInPage,
+} from './harness.js';
 
 let agvd, browser;
 
@@ -19,22 +21,8 @@ after(async () => {
   agvd?.cleanup();
 });
 
-/// Signs in and waits until the map, its grid and the three vehicles of the site are drawn.
-async function openUi(name) {
-  const page = await signIn(browser, agvd.url);
-  try {
-    await waitInPage(page, () => {
-      const m = window.agvUi?.map;
-      const list = window.agvUi.vehicles;
-      return m && m.geometry && m.gridUpdates >= 1 && m.vehicles.length === 3 && m.frames > 0 &&
-        list.length === 3 && list.every((v) => v.localization?.localized);
-    }, null, { timeout: 30000, what: 'the map and three localized vehicles' });
-  } catch (e) {
-    await shot(page, name);
-    throw e;
-  }
-  return page;
-}
+/// The UI signed in, the map and the site's three vehicles drawn (harness.js).
+const openUi = (name) => harnessOpenUi(browser, agvd, name);
 
 async function waitMissionState(page, id, states, timeout) {
   return waitInPage(page, ([mid, want]) => {
@@ -51,31 +39,10 @@ async function newestMissionId(page, after = 0) {
   }, after, { what: 'the new mission in the list' });
 }
 
-/// An agvd route with the admin key (POST when `body` is given); its JSON answer.
-async function api(route, body) {
-  const res = await fetch(agvd.url + route, {
-    method: body === undefined ? 'GET' : 'POST',
-    headers: { Authorization: `Bearer ${ADMIN_KEY}`, 'Content-Type': 'application/json' },
-    body: body === undefined ? undefined : JSON.stringify(body),
-  });
-  assert.ok(res.ok, `${route}: HTTP ${res.status} ${await res.clone().text()}`);
-  return res.json();
-}
-
+/// An agvd route with the admin key (POST when `body` is given); its JSON answer (harness.js, on
+/// the agvd of the moment: the restart test starts another).
+const api = (route, body) => harnessApi(agvd, route, body);
 const vehicle = (id) => api(`/api/v1/vehicles/${id}`);
-const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
-
-/// Polls `fn` (async, in node) until it returns a truthy value; that value.
-async function until(fn, { timeout = 30000, what = 'a condition' } = {}) {
-  const deadline = Date.now() + timeout;
-  let last;
-  while (Date.now() < deadline) {
-    last = await fn();
-    if (last) return last;
-    await sleep(200);
-  }
-  throw new Error(`timed out after ${timeout} ms waiting for ${what}`);
-}
 
 /// Asserts that `selector` is in the page (once) and hidden: a missing element is not "hidden".
 async function assertHidden(page, selector) {
@@ -510,11 +477,7 @@ test('the UI says it is offline while agvd restarts, then recovers with fresh sn
 });
 
 test('a viewer key sees the map but no controls', async () => {
-  const res = await fetch(`${agvd.url}/api/v1/keys`, {
-    method: 'POST',
-    headers: { Authorization: `Bearer ${ADMIN_KEY}`, 'Content-Type': 'application/json' },
-    body: JSON.stringify({ name: 'wall-screen', role: 'viewer' }),
-  });
+  const res = await agvdFetch(agvd, '/api/v1/keys', { body: { name: 'wall-screen', role: 'viewer' } });
   assert.equal(res.status, 201);
   const { key } = await res.json();
   const page = await signIn(browser, agvd.url, key);
