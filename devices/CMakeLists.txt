@@ -11,10 +11,6 @@ agv_add_library(agv_device_codecs
 
 # Transports and drivers (POSIX sockets and termios; no Asio).
 agv_add_library(agv_devices
-  src/emulators/fault.cpp
-  src/emulators/lms151_emulator.cpp
-  src/emulators/motor_emulator.cpp
-  src/emulators/nav200_emulator.cpp
   src/motor/motor_driver.cpp
   src/nav200/nav200_driver.cpp
   src/io/endpoint.cpp
@@ -39,8 +35,10 @@ if(AGV_BUILD_TOOLS)
   target_include_directories(agv_capture PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/tools)
   target_link_libraries(agv_capture PRIVATE nlohmann_json::nlohmann_json agv_warnings agv_options)
 
+  find_package(CLI11 CONFIG REQUIRED)  # Debian libcli11-dev; header-only, used by agv_devtool.cpp alone
   add_executable(agv-devtool tools/agv_devtool.cpp)
-  target_link_libraries(agv-devtool PRIVATE agv_devices agv_device_codecs agv_capture nlohmann_json::nlohmann_json
+  target_link_libraries(agv-devtool PRIVATE agv_devices agv_emulators agv_device_codecs agv_capture nlohmann_json::nlohmann_json
+                                            CLI11::CLI11
                                             agv_warnings agv_options)
 endif()
-add_subdirectory(sim)
+add_subdirectory(emulators)

@@ -80,7 +80,7 @@ add_executable(devices_tests
   devices/nav200_driver_test.cpp
   devices/sopas_test.cpp
 )
-target_link_libraries(devices_tests PRIVATE agv_devices agv_device_codecs agv_capture agv_catch_main agv_warnings agv_options)
+target_link_libraries(devices_tests PRIVATE agv_devices agv_emulators agv_device_codecs agv_capture agv_catch_main agv_warnings agv_options)
 target_compile_definitions(devices_tests PRIVATE AGV_SHARED_DATA="${AGV_SHARED_DATA}")
 catch_discover_tests(devices_tests TEST_PREFIX "devices: " PROPERTIES TIMEOUT 600)
 
@@ -110,7 +110,7 @@ add_executable(server_tests
   server/stream_test.cpp
   server/vehicle_io_test.cpp
 )
-target_link_libraries(server_tests PRIVATE agv_server agv_server_core agv_catch_main agv_warnings agv_options)
+target_link_libraries(server_tests PRIVATE agv_server_net agv_server_api agv_server_core agv_emulators agv_catch_main agv_warnings agv_options)
 catch_discover_tests(server_tests TEST_PREFIX "server: " PROPERTIES TIMEOUT 120)
 
 add_executable(integration_tests

@@ -10,8 +10,8 @@
 #include <cmath>
 #include <string>
 
-#include "agv/server/fault_trial.hpp"
-#include "agv/server/scenario_file.hpp"
+#include "agv/sim/fault_trial.hpp"
+#include "agv/sim/scenario_file.hpp"
 #include "agv/sim/scenario.hpp"
 
 using namespace agv;

@@ -5,7 +5,7 @@
 #include <cmath>
 #include <thread>
 
-#include "agv/server/vehicle_agent.hpp"
+#include "agv/vehicle/agent.hpp"
 #include "agv/sim/site.hpp"
 
 using namespace agv;

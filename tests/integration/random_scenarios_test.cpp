@@ -6,8 +6,8 @@
 
 #include <string>
 
-#include "agv/server/scenario_file.hpp"
-#include "agv/server/sim_runner.hpp"
+#include "agv/sim/scenario_file.hpp"
+#include "agv/sim/runner.hpp"
 #include "agv/sim/scenario.hpp"
 
 using namespace agv;

@@ -10,7 +10,7 @@
 #include "agv/devices/emulators/lms151_emulator.hpp"
 #include "agv/devices/emulators/motor_emulator.hpp"
 #include "agv/devices/emulators/nav200_emulator.hpp"
-#include "agv/server/vehicle_io.hpp"
+#include "agv/vehicle/vehicle_io.hpp"
 
 using namespace agv;
 using namespace std::chrono_literals;

@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Fails if a lower layer includes an upper one (shared/DESIGN.md: arrows point one way).
-# planner/ may use std and Eigen only; devices/ and db/ may not include the server or JSON;
-# Beast and Asio live in server/src/net alone.
+# planner/ may use std and Eigen only; devices/ and db/ may not include the server or JSON; the
+# emulators are reached only by the simulator; the vehicle knows no server, database or simulator;
+# simulator headers only in server/sim and agvd's composition (server/app); Beast and Asio live in
+# server/net alone; SQL only in db/.
 set -euo pipefail
 root=${1:?usage: check_layering.sh REPO_ROOT}
 status=0
@@ -26,11 +28,16 @@ check planner/include 'boost/|agv/server|agv/devices|agv/db|nlohmann|sqlite|SQLi
 check planner/src 'boost/|agv/server|agv/devices|agv/db|nlohmann|sqlite|SQLiteCpp|thread>|mutex>' "std and Eigen only"
 check devices/include 'agv/server|agv/db|agv/planner|nlohmann|sqlite|SQLiteCpp|boost/beast' "knows nothing of the server or the database"
 check devices/src 'agv/server|agv/db|agv/planner|nlohmann|sqlite|SQLiteCpp|boost/beast' "knows nothing of the server or the database"
-check devices/sim 'agv/server|agv/db|nlohmann|sqlite|SQLiteCpp|boost/beast' "the world knows nothing of the server"
+check devices/emulators 'agv/server|agv/db|agv/planner|agv/sim|nlohmann|sqlite|SQLiteCpp|boost/beast' "emulators know nothing of the server"
+check server/vehicle 'agv/server|agv/db|agv/sim|agv/devices/emulators|sqlite|boost/' "the vehicle: planner and devices only"
+check server/sim 'agv/server/(api|fleet|stream|http_server|json_codec)|agv/db|sqlite|boost/' "the simulator knows no fleet, database or API"
+check server/core 'agv/sim/|agv/devices/emulators|agv/server/(api|auth|http_server|static_files)|sqlite|boost/' "core: vehicle and db only"
+check server/api 'agv/sim/|agv/devices/emulators|agv/server/(http_server|static_files)|sqlite|boost/' "api: core only"
+check server/net 'agv/sim/|agv/devices/emulators|sqlite' "net: api only"
 check db 'agv/server|agv/devices|agv/planner|boost/' "knows nothing of the rest"
-# Boost.Beast and Asio only in the network layer (server/src/net), nowhere else in the server.
-if hits=$(grep -rnE '#include *[<"]boost/(beast|asio)' "$root/server" --include='*.hpp' --include='*.cpp' | grep -v "^$root/server/src/net/"); then
-  echo "layering violation in server/ (Beast and Asio only in server/src/net):"
+# Boost.Beast and Asio only in the network layer (server/net), nowhere else in the server.
+if hits=$(grep -rnE '#include *[<"]boost/(beast|asio)' "$root/server" --include='*.hpp' --include='*.cpp' | grep -v "^$root/server/net/"); then
+  echo "layering violation in server/ (Beast and Asio only in server/net):"
   echo "$hits"
   status=1 failures=$((failures + 1))
 else

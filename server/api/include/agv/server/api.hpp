@@ -1,0 +1,103 @@
+#pragma once
+
+#include <atomic>
+#include <chrono>
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "agv/db/database.hpp"
+#include "agv/db/key_store.hpp"
+#include "agv/db/mission_store.hpp"
+#include "agv/server/auth.hpp"
+#include "agv/server/fleet.hpp"
+#include "agv/server/stream.hpp"
+
+namespace agv::server {
+
+/// An HTTP request as the API sees it (the transport is elsewhere): header names lowercase.
+struct HttpRequest {
+  std::string method;
+  std::string target;  ///< path and query
+  std::map<std::string, std::string> headers;
+  std::string body;
+  std::string remote_address;  ///< the peer's IP address (rate limits), empty when unknown
+};
+
+struct HttpResponse {
+  int status = 200;
+  std::string content_type = "application/json";
+  std::string body;
+  std::vector<std::pair<std::string, std::string>> headers;
+};
+
+/// An application/problem+json answer (RFC 9457): type, title, status, detail and, when given,
+/// the request field that was wrong.
+HttpResponse problemJson(int status, const std::string& title, const std::string& detail, const std::string& field = {});
+
+/// What the API serves from.
+struct ApiContext {
+  db::Database* db = nullptr;
+  std::mutex* db_mutex = nullptr;
+  db::MissionStore* missions = nullptr;
+  db::KeyStore* keys = nullptr;
+  FleetManager* fleet = nullptr;
+  std::int64_t map_id = 0;          ///< the site's map in the database
+  bool simulation = false;
+  std::string version = "0.1.0";
+  /// Simulation only: drops a hidden box into the world (not the map). Empty without --sim.
+  std::function<void(double x, double y, double size)> drop_box;
+  /// Simulation only: a moving obstacle (a person) walking the closed loop `waypoints` (x, y).
+  std::function<void(const std::vector<std::pair<double, double>>& waypoints, double radius, double speed)> add_walker;
+  StreamHub* stream = nullptr;
+  /// Simulation only: a link fault on one vehicle's emulated device ("stall" answers nothing for
+  /// `seconds`, "disconnect" drops the connection). Returns an error or "".
+  std::function<std::string(const std::string& vehicle, const std::string& device, const std::string& fault, double seconds)>
+      inject_fault;
+  /// Where the API reports what it could not do (a database that refused a write, a 500):
+  /// `level` is "error" or "warning".
+  std::function<void(const std::string& level, const std::string& line)> log;
+};
+
+/// REST API v1 (JSON, camelCase), /healthz, /readyz, /metrics. Every route but /healthz needs a
+/// key (Authorization: Bearer KEY); writes need operator, keys admin. Errors are
+/// application/problem+json naming the field that was wrong; none of them changes any state.
+/// Thread-safe.
+class Api {
+ public:
+  explicit Api(ApiContext context);
+  HttpResponse handle(const HttpRequest& request);
+  /// Every route the API answers, "METHOD /path/{param}" (the OpenAPI test checks them).
+  static std::vector<std::string> routes();
+  /// The key of the caller, checked in memory (no SQL): empty role when missing or wrong, and
+  /// `retry_after` set when the caller's address is refused for too many failures (429).
+  struct Caller {
+    std::string name;
+    std::string role;
+    std::chrono::milliseconds retry_after{0};
+  };
+  Caller authenticate(const HttpRequest& request);
+  /// False for the requests answered from memory alone (health, vehicles, session, OpenAPI):
+  /// the network layer runs those on its I/O threads and the rest on its workers.
+  static bool touchesDatabase(const HttpRequest& request);
+
+ private:
+  HttpResponse dispatch(const HttpRequest& request, std::string& route);
+  ApiContext ctx_;
+  KeyRing keys_;
+  AuthThrottle throttle_;
+  std::mutex metrics_mutex_;
+  /// The last write the database refused (a full disk, a read-only file system) and when:
+  /// /readyz answers 503 with it for 10 s after each one, or until a write succeeds.
+  std::string write_error_;
+  std::chrono::steady_clock::time_point write_error_at_{};
+  std::map<std::string, std::uint64_t> requests_;  ///< "route status" -> count
+  std::map<std::string, std::pair<double, std::uint64_t>> latency_;  ///< route -> (sum s, count)
+};
+
+}  // namespace agv::server

@@ -1,0 +1,486 @@
+// agvd: the fleet server. Owns the vehicles (their drivers and navigation loops), the maps and
+// the missions (SQLite), and serves the REST API and the browser UI on one port.
+#include <sys/stat.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <csignal>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "agv/db/database.hpp"
+#include "agv/db/key_store.hpp"
+#include "agv/db/mission_store.hpp"
+#include "agv/server/api.hpp"
+#include "agv/server/auth.hpp"
+#include "agv/server/fleet.hpp"
+#include "agv/server/http_server.hpp"
+#include "agv/sim/scenario_file.hpp"
+#include "agv/sim/runner.hpp"
+#include "agv/server/static_files.hpp"
+#include "agv/server/stream.hpp"
+#include "agv/sim/site.hpp"
+
+#ifndef AGV_SOURCE_DIR
+#define AGV_SOURCE_DIR "."
+#endif
+
+namespace {
+
+using namespace agv;
+namespace fs = std::filesystem;
+
+constexpr const char* kUsage = R"(agvd: navigation and fleet server for automatic guided vehicles
+
+Usage:
+  agvd [--sim] [--site FILE.json] [options]     a simulated site (the default)
+  agvd --config SITE.json [options]             real vehicles: device URIs in the site file
+
+Options:
+  --port N           HTTP port (default 8080; 0 picks a free one)
+  --bind ADDR        address to listen on (default 127.0.0.1; 0.0.0.0 for every interface)
+  --data-dir DIR     where the database (agvd.db) and admin.key live (default ./agvd-data)
+  --web-root DIR     the browser UI's files (default: web/ of the source tree)
+  --site FILE        the simulated site (default docker/scenarios/warehouse.json)
+  --seed N           noise seed of the simulated devices (default 1)
+  --log-format F     text (default) or json, on stderr
+  --tls-cert FILE    serve https and wss with this PEM certificate (chain) ...
+  --tls-key FILE     ... and this PEM private key (both or neither; without them plain HTTP)
+  --http-threads N   I/O threads of the network layer (default: the number of cores)
+  --api-workers N    threads for API requests that use the database (default 2)
+  --max-connections N  connections open at once; the next gets 503 (default 10000)
+  --header-timeout S   a request header must arrive within S seconds (default 10)
+  --idle-timeout S     keep-alive connections idle longer are closed (default 60)
+  --write-timeout S    writes that do not finish within S seconds close the connection (default 30)
+  --help             this text
+
+On first start the admin key is AGV_ADMIN_KEY when that is set; otherwise one is generated,
+printed once and written to DATA-DIR/admin.key (mode 0600). Every API route but /healthz needs
+a key: Authorization: Bearer KEY. The API is described at /api/v1/openapi.json.
+)";
+
+volatile std::sig_atomic_t g_stop = 0;
+extern "C" void onSignal(int) { g_stop = 1; }
+
+std::int64_t nowMs() {
+  return std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::system_clock::now().time_since_epoch()).count();
+}
+
+struct Logger {
+  bool json = false;
+  std::mutex mutex;
+  void log(const std::string& level, const std::string& message) {
+    std::lock_guard lock(mutex);
+    if (json) {
+      std::string escaped;
+      for (char c : message) {
+        if (c == '"' || c == '\\') escaped += '\\';
+        if (static_cast<unsigned char>(c) >= 0x20) escaped += c;
+      }
+      std::fprintf(stderr, "{\"timeMs\":%lld,\"level\":\"%s\",\"message\":\"%s\"}\n", static_cast<long long>(nowMs()),
+                   level.c_str(), escaped.c_str());
+    } else {
+      std::fprintf(stderr, "agvd: %s%s\n", level == "info" ? "" : (level + ": ").c_str(), message.c_str());
+    }
+    std::fflush(stderr);
+  }
+};
+
+struct Args {
+  bool sim = true;
+  std::string config;
+  std::string site = std::string(AGV_SOURCE_DIR) + "/docker/scenarios/warehouse.json";
+  int port = 8080;
+  std::string bind = "127.0.0.1";
+  std::string data_dir = "agvd-data";
+  std::string web_root = std::string(AGV_SOURCE_DIR) + "/web";
+  std::string log_format = "text";
+  std::uint32_t seed = 1;
+  std::string tls_cert, tls_key;
+  int http_threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  int api_workers = 2;
+  int max_connections = 10000;
+  double header_timeout_s = 10, idle_timeout_s = 60, write_timeout_s = 30;
+};
+
+double parseSeconds(const std::string& flag, const std::string& v) {
+  std::size_t used = 0;
+  double x = 0;
+  try {
+    x = std::stod(v, &used);
+  } catch (const std::exception&) {
+    used = 0;
+  }
+  if (used != v.size() || !(x >= 0.05 && x <= 3600)) {
+    throw std::invalid_argument(flag + " must be a number of seconds 0.05..3600, got '" + v + "'");
+  }
+  return x;
+}
+
+int parseInt(const std::string& flag, const std::string& v, int lo, int hi) {
+  std::size_t used = 0;
+  long n = 0;
+  try {
+    n = std::stol(v, &used);
+  } catch (const std::exception&) {
+    used = 0;
+  }
+  if (used != v.size() || n < lo || n > hi) {
+    throw std::invalid_argument(flag + " must be a whole number " + std::to_string(lo) + ".." + std::to_string(hi) + ", got '" + v + "'");
+  }
+  return static_cast<int>(n);
+}
+
+Args parse(int argc, char** argv) {
+  Args a;
+  for (int i = 1; i < argc; ++i) {
+    const std::string k = argv[i];
+    auto value = [&]() -> std::string {
+      if (i + 1 >= argc) throw std::invalid_argument("option " + k + " needs a value");
+      return argv[++i];
+    };
+    if (k == "--sim") {
+      a.sim = true;
+    } else if (k == "--config") {
+      a.config = value();
+      a.sim = false;
+    } else if (k == "--site") {
+      a.site = value();
+    } else if (k == "--port") {
+      a.port = parseInt(k, value(), 0, 65535);
+    } else if (k == "--bind") {
+      a.bind = value();
+    } else if (k == "--data-dir") {
+      a.data_dir = value();
+    } else if (k == "--web-root") {
+      a.web_root = value();
+    } else if (k == "--seed") {
+      a.seed = static_cast<std::uint32_t>(parseInt(k, value(), 0, 2147483647));
+    } else if (k == "--tls-cert") {
+      a.tls_cert = value();
+    } else if (k == "--tls-key") {
+      a.tls_key = value();
+    } else if (k == "--http-threads") {
+      a.http_threads = parseInt(k, value(), 1, 256);
+    } else if (k == "--api-workers") {
+      a.api_workers = parseInt(k, value(), 1, 64);
+    } else if (k == "--max-connections") {
+      a.max_connections = parseInt(k, value(), 1, 1000000);
+    } else if (k == "--header-timeout") {
+      a.header_timeout_s = parseSeconds(k, value());
+    } else if (k == "--idle-timeout") {
+      a.idle_timeout_s = parseSeconds(k, value());
+    } else if (k == "--write-timeout") {
+      a.write_timeout_s = parseSeconds(k, value());
+    } else if (k == "--log-format") {
+      a.log_format = value();
+      if (a.log_format != "text" && a.log_format != "json") throw std::invalid_argument("--log-format must be text or json");
+    } else {
+      throw std::invalid_argument("unknown option " + k);
+    }
+  }
+  if (a.tls_cert.empty() != a.tls_key.empty()) throw std::invalid_argument("--tls-cert and --tls-key go together");
+  return a;
+}
+
+std::chrono::milliseconds millis(double seconds) { return std::chrono::milliseconds(static_cast<long>(seconds * 1000)); }
+
+/// The admin key on first start (or AGV_ADMIN_KEY, whenever set).
+void ensureAdminKey(db::KeyStore& keys, const fs::path& data_dir, Logger& log) {
+  if (const char* env = std::getenv("AGV_ADMIN_KEY"); env && *env) {
+    const std::string hash = server::sha256Hex(env);
+    if (!keys.findActive(hash)) keys.add("admin (AGV_ADMIN_KEY)", "admin", hash, nowMs());
+    log.log("info", "admin key: the one in AGV_ADMIN_KEY");
+    return;
+  }
+  if (keys.countActiveAdmins() > 0) {
+    log.log("info", "admin key: in " + (data_dir / "admin.key").string() + " (written on first start)");
+    return;
+  }
+  const std::string key = server::newApiKey();
+  const fs::path file = data_dir / "admin.key";
+  {
+    std::ofstream out(file);
+    if (!out) throw std::runtime_error(file.string() + ": cannot write the admin key");
+    out << key << '\n';
+  }
+  ::chmod(file.c_str(), 0600);
+  keys.add("admin", "admin", server::sha256Hex(key), nowMs());
+  std::cout << "agvd: admin key (shown once, also in " << file.string() << "): " << key << std::endl;
+}
+
+/// The site's map and stations in the database (once per map name).
+std::int64_t storeSite(db::Database& d, const sim::Scenario& site, const std::string& name) {
+  std::int64_t map_id = 0;
+  {
+    db::Statement q(d, "SELECT id FROM maps WHERE name = ? ORDER BY version DESC LIMIT 1");
+    q.bind(1, std::string_view(name));
+    if (q.step()) map_id = q.integer(0);
+  }
+  db::Database::Transaction t(d);
+  if (map_id == 0) {
+    db::Statement s(d,
+                    "INSERT INTO maps (name, version, width, height, resolution, origin_x, origin_y, grid, source, created_at) "
+                    "VALUES (?, 1, ?, ?, ?, ?, ?, ?, ?, ?)");
+    s.bind(1, std::string_view(name))
+        .bind(2, static_cast<std::int64_t>(site.known.width()))
+        .bind(3, static_cast<std::int64_t>(site.known.height()))
+        .bind(4, site.known.resolution())
+        .bind(5, site.known.origin().x)
+        .bind(6, site.known.origin().y)
+        .bindBlob(7, site.known.costs())
+        .bind(8, std::string_view("site file"))
+        .bind(9, nowMs())
+        .run();
+    map_id = d.lastInsertId();
+  }
+  for (const auto& st : site.stations) {
+    db::Statement s(d, "INSERT OR IGNORE INTO stations (map_id, name, x, y, theta) VALUES (?, ?, ?, ?, ?)");
+    s.bind(1, map_id).bind(2, std::string_view(st.name)).bind(3, st.pose.x).bind(4, st.pose.y).bind(5, st.pose.theta).run();
+  }
+  t.commit();
+  return map_id;
+}
+
+int run(const Args& args) {
+  Logger log;
+  log.json = args.log_format == "json";
+  std::signal(SIGINT, onSignal);
+  std::signal(SIGTERM, onSignal);
+  std::signal(SIGPIPE, SIG_IGN);
+
+  // The site: simulated (world and emulators in this process) or real devices.
+  server::SiteConfig config;
+  std::string site_file = args.sim ? args.site : args.config;
+  if (args.sim) {
+    config.site = server::loadScenario(site_file, args.seed);
+  } else {
+    config = server::loadSiteConfig(site_file);
+  }
+  if (config.site.vehicles.empty()) throw sim::ScenarioError(site_file + ": no vehicles");
+
+  fs::create_directories(args.data_dir);
+  {
+    // The database and admin.key must never be reachable as static files.
+    std::error_code ec;
+    const fs::path data = fs::canonical(args.data_dir, ec);
+    const fs::path web = fs::canonical(args.web_root, ec);
+    if (!ec && server::pathInside(data, web)) {
+      throw std::invalid_argument("--data-dir " + args.data_dir + " lies inside the web root " + args.web_root +
+                                  ": its database and keys would be served; choose a directory outside it");
+    }
+  }
+  db::Database database(fs::path(args.data_dir) / "agvd.db");
+  std::mutex db_mutex;
+  db::MissionStore missions(database);
+  db::KeyStore keys(database);
+  ensureAdminKey(keys, args.data_dir, log);
+  const std::int64_t map_id = storeSite(database, config.site, fs::path(site_file).stem().string());
+
+  std::unique_ptr<sim::Site> world;
+  std::vector<server::DeviceUris> uris = config.devices;
+  if (args.sim) {
+    sim::SiteOptions so;
+    so.nav200.position_noise_m = config.site.noise.nav200_position_m;
+    so.nav200.heading_noise_rad = config.site.noise.nav200_heading_rad;
+    so.nav200.dropout_probability = config.site.noise.nav200_dropout;
+    so.nav200.seed = args.seed;
+    world = std::make_unique<sim::Site>(sim::buildWorld(config.site), so);
+    for (const auto& e : world->start()) uris.push_back({e.lms151, e.nav200, e.motor});
+    log.log("info", "simulated site " + site_file + ": " + std::to_string(config.site.vehicles.size()) +
+                        " vehicles, their LMS151, NAV200 and motor board emulators on loopback");
+  }
+  std::vector<std::unique_ptr<server::VehicleRuntime>> vehicles;
+  std::vector<server::VehicleRuntime*> raw;
+  for (std::size_t i = 0; i < config.site.vehicles.size(); ++i) {
+    server::AgentConfig c = server::simAgentConfig(config.site, i, planner::Algorithm::DStarLite);
+    c.lms151.endpoint = uris[i].lms151;
+    c.nav200.endpoint = uris[i].nav200;
+    c.motor.endpoint = uris[i].motor;
+    c.log = [&log, name = config.site.vehicles[i].name](const std::string& line) { log.log("warning", name + ": " + line); };
+    vehicles.push_back(std::make_unique<server::VehicleRuntime>(config.site.vehicles[i].name, c));
+    raw.push_back(vehicles.back().get());
+  }
+  if (world) {
+    for (std::size_t i = 0; i < vehicles.size(); ++i) {
+      vehicles[i]->setSimProbe([&world, i] {
+        const sim::ContactCounts c = world->contacts(i);
+        const sim::SimPose p = world->withWorld([i](const sim::World& w) { return w.vehicles()[i].pose; });
+        return server::SimContacts{c.static_objects, c.people, c.vehicles, c.while_driving, {p.x, p.y, p.theta}};
+      });
+    }
+  }
+  for (auto& v : vehicles) v->start();
+  server::FleetManager fleet(missions, db_mutex, raw, nowMs);
+  fleet.onEvent([&log](const db::MissionEvent& e, const db::Mission& m) {
+    log.log("info", "mission " + std::to_string(m.id) + " " + e.state + ": " + e.reason);
+  });
+  fleet.start();
+
+  server::StreamHub hub(fleet, missions, db_mutex, map_id);
+  fleet.onEvent([&hub](const db::MissionEvent& e, const db::Mission& m) { hub.missionEvent(e, m); });
+  hub.start();
+
+  server::ApiContext ctx;
+  ctx.stream = &hub;
+  ctx.log = [&log](const std::string& level, const std::string& line) { log.log(level, line); };
+  ctx.db = &database;
+  ctx.db_mutex = &db_mutex;
+  ctx.missions = &missions;
+  ctx.keys = &keys;
+  ctx.fleet = &fleet;
+  ctx.map_id = map_id;
+  ctx.simulation = args.sim;
+  if (world) {
+    ctx.drop_box = [&world](double x, double y, double size) {
+      world->withWorld([&](sim::World& w) { w.addBox({{x - size / 2, y - size / 2}, {x + size / 2, y + size / 2}}); });
+    };
+    ctx.add_walker = [&world](const std::vector<std::pair<double, double>>& waypoints, double radius, double speed) {
+      sim::MovingObstacle o;
+      o.radius_m = radius;
+      o.speed_m_s = speed;
+      for (const auto& [x, y] : waypoints) o.waypoints.push_back({x, y});
+      world->withWorld([&](sim::World& w) { w.addMovingObstacle(std::move(o)); });
+    };
+  }
+  if (world) {
+    ctx.inject_fault = [&world, &config](const std::string& vid, const std::string& device, const std::string& fault,
+                                         double seconds) -> std::string {
+      std::size_t i = 0;
+      while (i < config.site.vehicles.size() && config.site.vehicles[i].name != vid) ++i;
+      if (i == config.site.vehicles.size()) return "no vehicle '" + vid + "'";
+      const auto d = sim::parseDevice(device);
+      if (!d) return "unknown device '" + device + "' (lms151, nav200, motor)";
+      const auto ms = std::chrono::milliseconds(static_cast<long>(seconds * 1000));
+      if (fault == "overcurrent" && *d == sim::Device::Motor) {
+        world->overcurrent(i, ms);
+        return "";
+      }
+      const auto f = devices::emulators::parseFault(fault);
+      if (!f) return "unknown fault '" + fault + "' (disconnect, stall, garbage, corrupt; overcurrent for the motor)";
+      world->inject(i, *d, *f, ms);
+      return "";
+    };
+  }
+  server::Api api(ctx);
+  server::HttpServerOptions ho;
+  ho.bind_address = args.bind;
+  ho.port = args.port;
+  ho.web_root = args.web_root;
+  ho.threads = args.http_threads;
+  ho.workers = args.api_workers;
+  ho.max_connections = static_cast<std::size_t>(args.max_connections);
+  ho.header_timeout = millis(args.header_timeout_s);
+  ho.idle_timeout = millis(args.idle_timeout_s);
+  ho.write_timeout = millis(args.write_timeout_s);
+  ho.tls_cert = args.tls_cert;
+  ho.tls_key = args.tls_key;
+  ho.log = [&log](const std::string& level, const std::string& message) { log.log(level, message); };
+  // Each connection is a descriptor; the devices, the database and the emulators need some too.
+  const std::string limit = server::raiseOpenFileLimit(ho.max_connections + 256);
+  if (!limit.empty()) log.log("warning", limit);
+  server::HttpServer http(
+      ho, [&api](const server::HttpRequest& r) { return api.handle(r); },
+      [](const server::HttpRequest& r) { return server::Api::touchesDatabase(r); });
+  server::HttpServer::StreamEndpoint endpoint;
+  endpoint.open = [&api, &hub](const server::HttpRequest& r, server::HttpResponse& refusal) -> std::shared_ptr<server::StreamSubscriber> {
+    // Browsers cannot set headers on a WebSocket: the key may come as ?key=KEY too.
+    server::HttpRequest auth = r;
+    std::string topics;
+    const auto q = r.target.find('?');
+    if (q != std::string::npos) {
+      std::string rest = r.target.substr(q + 1);
+      std::size_t start = 0;
+      while (start <= rest.size()) {
+        const auto amp = rest.find('&', start);
+        const std::string item = rest.substr(start, amp == std::string::npos ? std::string::npos : amp - start);
+        if (item.rfind("key=", 0) == 0 && !auth.headers.count("authorization")) auth.headers["authorization"] = "Bearer " + item.substr(4);
+        if (item.rfind("topics=", 0) == 0) topics = item.substr(7);
+        if (amp == std::string::npos) break;
+        start = amp + 1;
+      }
+    }
+    const auto caller = api.authenticate(auth);
+    if (caller.retry_after.count() > 0) {
+      refusal = server::problemJson(429, "Too Many Requests", "too many failed authentications; try again later", "Authorization");
+      refusal.headers.emplace_back("Retry-After", std::to_string((caller.retry_after.count() + 999) / 1000));
+      return nullptr;
+    }
+    if (caller.role.empty()) {
+      refusal.status = 401;
+      refusal.content_type = "application/problem+json";
+      refusal.body = R"({"type":"about:blank","title":"Unauthorized","status":401,"detail":"send an API key: Authorization: Bearer KEY or ?key=KEY"})";
+      return nullptr;
+    }
+    auto sub = hub.subscribe();
+    if (!topics.empty()) {
+      std::string list = "[";
+      std::size_t start = 0;
+      while (start <= topics.size()) {
+        const auto comma = topics.find(',', start);
+        if (list.size() > 1) list += ',';
+        list += '"';
+        list += topics.substr(start, comma == std::string::npos ? std::string::npos : comma - start);
+        list += '"';
+        if (comma == std::string::npos) break;
+        start = comma + 1;
+      }
+      list += "]";
+      std::string message = "{\"subscribe\":";
+      message += list;
+      message += '}';
+      if (!hub.onClientMessage(*sub, message).empty()) {
+        hub.unsubscribe(sub);
+        refusal.status = 400;
+        refusal.content_type = "application/problem+json";
+        refusal.body = R"x({"type":"about:blank","title":"Bad Request","status":400,"detail":"unknown topic in ?topics= (vehicles, paths, grid, scans, missions, events)","field":"topics"})x";
+        return nullptr;
+      }
+    }
+    return sub;
+  };
+  endpoint.message = [&hub](server::StreamSubscriber& s, const std::string& text) { return hub.onClientMessage(s, text); };
+  endpoint.close = [&hub](const std::shared_ptr<server::StreamSubscriber>& s) { hub.unsubscribe(s); };
+  http.setStream(endpoint);
+  const int port = http.start();
+  std::cout << "agvd: serving " << (http.tls() ? "https" : "http") << "://" << (args.bind == "0.0.0.0" ? std::string("localhost") : args.bind) << ":" << port
+            << "/ (UI and API, data in " << args.data_dir << ")" << std::endl;
+  log.log("info", "listening on " + args.bind + ":" + std::to_string(port));
+
+  while (!g_stop) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  log.log("info", "stopping: no new connections; WebSockets closed (1001); requests in flight get 5 s");
+  http.stop(std::chrono::milliseconds(5000));
+  hub.stop();
+  fleet.stop();
+  for (auto& v : vehicles) v->stop();
+  if (world) world->stop();
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  for (int i = 1; i < argc; ++i) {
+    if (std::string(argv[i]) == "--help" || std::string(argv[i]) == "-h") {
+      std::cout << kUsage;
+      return 0;
+    }
+  }
+  try {
+    return run(parse(argc, argv));
+  } catch (const std::invalid_argument& e) {
+    std::cerr << "agvd: error: " << e.what() << " (run 'agvd --help')\n";
+  } catch (const std::exception& e) {
+    std::cerr << "agvd: error: " << e.what() << '\n';
+  }
+  return 2;
+}

@@ -1,0 +1,414 @@
+// agv-sim: runs scenarios of the simulated world with the real navigation loop (each vehicle's
+// drivers talk to the emulators over loopback TCP; see server::runScenario) and writes what was
+// measured against ground truth; or serves a site's emulators on fixed ports for agvd to use.
+
+#include <algorithm>
+#include <csignal>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <thread>
+#include <tuple>
+#include <vector>
+
+#include "agv/planner/scenario_runner.hpp"
+#include "agv/sim/fault_trial.hpp"
+#include "agv/sim/scenario_file.hpp"
+#include "agv/sim/runner.hpp"
+#include "agv/sim/site.hpp"
+
+namespace {
+
+using json = nlohmann::ordered_json;
+using namespace agv;
+namespace fs = std::filesystem;
+
+constexpr const char* kUsage = R"(agv-sim: scenarios of the simulated world, driven by the real navigation loop
+
+Usage:
+  agv-sim run --scenario FILE.json --out DIR [--seed N] [--realtime] [--algo dstarlite|dstar]
+  agv-sim serve --site FILE.json [--bind ADDR] [--base-port N] [--seed N]
+  agv-sim faults [--realtime] [--only NAME]
+
+run: drives every vehicle of the scenario from its start to its goal. The scenario names a map (a
+Moving AI .map relative to the scenario, "generate" with kind, width, height, seed, or "random"
+for a whole seeded random scenario), the hidden boxes and moving obstacles that are not on the map,
+reflectors (default: every 4 m along the walls), the vehicles' starts and goals ([x, y, theta] in
+metres and radians) and noise levels; see docker/scenarios/ and docs/simulation.md. By default the
+world runs on a fixed-step lockstep clock, as fast as the machine allows and the same for the same
+seed; --realtime runs it on the wall clock (as agvd does). Writes DIR/summary.json (reachedGoal,
+collisions, replans, maxTrackingErrorM, rmsTrackingErrorM (from the world's truth), truth
+{maxCrossTrackM, rmsCrossTrackM, maxLocalizationErrorM, rmsLocalizationErrorM, goalErrorM,
+goalHeadingErrorRad}, pathLengthM, durationS, replanUs,
+scanToCommandUs, and per vehicle under "vehicles"), DIR/map.svg and DIR/tracking.svg. The last
+line on stdout is the summary. Exit status: 0 every goal reached without collision, 1 not, 2 bad
+usage or scenario.
+
+serve: runs the site's world in real time with the emulators of every vehicle (LMS151, NAV200,
+motor board) listening on ADDR (default 0.0.0.0): vehicle i on ports base+3i (LMS151), base+3i+1
+(NAV200, serial over TCP) and base+3i+2 (motor board, Modbus TCP); base defaults to 2111. Prints
+one JSON line per vehicle with its endpoints, then "ready", and runs until SIGINT or SIGTERM.
+
+faults: the fault policy's figures (docs/devices.md). For every device and fault (stall and
+disconnect for 2 s, garbage and corrupt telegrams for 1 s), a vehicle drives a corridor at 1 m/s;
+as it passes x = 6 m the fault begins and a box 2.4 m wide is dropped 1.2 m ahead of its bumper.
+Prints one JSON line per fault, measured in the world's truth: stopCommandedMs, standstillMs,
+drivenM and brakingM after the fault, contacts, reachedGoal, durationS, the alarms in order; then
+ten 0.1 s NAV200 blips against a run without. --only runs the faults whose name contains NAME.
+Exit status 0 when no fault ends in a contact or a missed goal.
+)";
+
+json percentileJson(const std::vector<double>& v) {
+  const auto p = planner::percentiles(v);
+  return {{"median", p.median}, {"p99", p.p99}};
+}
+
+std::string svgHeader(double w, double h, double scale) {
+  char buf[256];
+  std::snprintf(buf, sizeof buf,
+                "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"%.0f\" height=\"%.0f\" viewBox=\"0 0 %.3f %.3f\">\n", w * scale,
+                h * scale, w, h);
+  return buf;
+}
+
+json truthJson(const server::TruthFigures& f) {
+  return {{"maxCrossTrackM", f.max_cross_track_m},
+          {"rmsCrossTrackM", f.rms_cross_track_m},
+          {"maxLocalizationErrorM", f.max_localization_error_m},
+          {"rmsLocalizationErrorM", f.rms_localization_error_m},
+          {"goalErrorM", f.goal_error_m},
+          {"goalHeadingErrorRad", f.goal_heading_error_rad}};
+}
+
+json vehicleJson(const server::VehicleRunResult& r) {
+  json contacts = json::array();
+  for (const auto& c : r.contacts) {
+    contacts.push_back({{"t", c.t_s}, {"x", c.pose.x}, {"y", c.pose.y}, {"theta", c.pose.theta}, {"with", c.with}, {"collision", c.counted}});
+  }
+  return {{"name", r.name},
+          {"contacts", contacts},
+          {"reachedGoal", r.reached_goal},
+          {"failureReason", r.reached_goal ? json(nullptr) : json(r.failure_reason)},
+          {"collisions", r.collisions},
+          {"movingObstacleCollisions", r.moving_obstacle_collisions},
+          {"struckWhileStopped", r.struck_while_stopped},
+          {"stoppedAtEnd", r.stopped_at_end},
+          {"replans", r.replans},
+          {"plansFromScratch", r.plans_from_scratch},
+          {"emergencyStops", r.emergency_stops},
+          {"maxTrackingErrorM", r.max_tracking_error_m},
+          {"rmsTrackingErrorM", r.rms_tracking_error_m},
+          {"truth", truthJson(r.truth_figures)},
+          {"estimated", {{"maxTrackingErrorM", r.estimated_max_tracking_error_m}, {"rmsTrackingErrorM", r.estimated_rms_tracking_error_m}}},
+          {"metHiddenObstacle", r.met_hidden_obstacle},
+          {"replansAfterMeeting", r.replans_after_meeting},
+          {"pathLengthM", r.path_length_m},
+          {"durationS", r.duration_s},
+          {"replanUs", percentileJson(r.replan_us)},
+          {"scanToCommandUs", percentileJson(r.scan_to_command_us)}};
+}
+
+void writeMapSvg(const fs::path& file, const sim::Scenario& sc, const server::SimRunResult& run) {
+  // Grid rows run from the top (the highest y) down, as in the SVG. The map: known obstacles hatched, sensed ones hatched red, hidden boxes dashed, planned paths
+  // dotted, executed paths solid (the paper's Fig. 7/8).
+  const auto& known = sc.known;
+  const double resolution = known.resolution();
+  const double W = known.width() * resolution, H = known.height() * resolution;
+  const double scale = 40.0;
+  std::ofstream f(file);
+  f << svgHeader(W, H, scale)
+    << "<defs><pattern id=\"h\" width=\"0.1\" height=\"0.1\" patternUnits=\"userSpaceOnUse\" patternTransform=\"rotate(45)\">"
+       "<rect width=\"0.1\" height=\"0.1\" fill=\"#999\"/><rect width=\"0.04\" height=\"0.1\" fill=\"#222\"/></pattern>"
+       "<pattern id=\"s\" width=\"0.1\" height=\"0.1\" patternUnits=\"userSpaceOnUse\" patternTransform=\"rotate(-45)\">"
+       "<rect width=\"0.1\" height=\"0.1\" fill=\"#e99\"/><rect width=\"0.04\" height=\"0.1\" fill=\"#a00\"/></pattern></defs>\n"
+    << "<rect width=\"100%\" height=\"100%\" fill=\"#fff\"/>\n";
+  for (int y = 0; y < known.height(); ++y) {
+    for (int x = 0; x < known.width(); ++x) {
+      const bool fixed = known.cost({x, y}) == planner::kLethalCost;
+      bool seen = false;
+      for (const auto& v : run.vehicles) seen = seen || (v.sensed.size() == known.size() && v.sensed.cost({x, y}) == planner::kLethalCost);
+      if (!fixed && !seen) continue;
+      f << "<rect x=\"" << x * resolution << "\" y=\"" << y * resolution << "\" width=\"" << resolution
+        << "\" height=\"" << resolution << "\" fill=\"url(#" << (fixed ? "h" : "s") << ")\"/>\n";
+    }
+  }
+  for (const auto& b : sc.boxes) {
+    f << "<rect x=\"" << b.min.x << "\" y=\"" << H - b.max.y << "\" width=\"" << b.max.x - b.min.x << "\" height=\""
+      << b.max.y - b.min.y << "\" fill=\"none\" stroke=\"#a00\" stroke-width=\"0.03\" stroke-dasharray=\"0.1 0.05\"/>\n";
+  }
+  for (const auto& m : sc.moving) {
+    f << "<polyline fill=\"none\" stroke=\"#ef6c00\" stroke-width=\"0.02\" stroke-dasharray=\"0.05 0.05\" points=\"";
+    for (const auto& p : m.waypoints) f << p.x << ',' << H - p.y << ' ';
+    f << "\"/>\n";
+  }
+  auto polyline = [&](const std::vector<planner::Point2>& pts, const char* style) {
+    f << "<polyline fill=\"none\" " << style << " points=\"";
+    for (const auto& p : pts) f << p.x << ',' << H - p.y << ' ';
+    f << "\"/>\n";
+  };
+  for (std::size_t i = 0; i < run.vehicles.size(); ++i) {
+    polyline(run.vehicles[i].planned, "stroke=\"#1565c0\" stroke-width=\"0.06\" stroke-linecap=\"round\" stroke-dasharray=\"0.01 0.15\"");
+    polyline(run.vehicles[i].trail, "stroke=\"#2e7d32\" stroke-width=\"0.03\"");
+    const auto& v = sc.vehicles[i];
+    f << "<circle cx=\"" << v.start.x << "\" cy=\"" << H - v.start.y << "\" r=\"0.15\" fill=\"#2e7d32\"/>\n";
+    if (v.goal) f << "<circle cx=\"" << v.goal->x << "\" cy=\"" << H - v.goal->y << "\" r=\"0.15\" fill=\"#1565c0\"/>\n";
+  }
+  f << "</svg>\n";
+}
+
+void writeTrackingSvg(const fs::path& file, const server::SimRunResult& run) {
+  // Tracking error over time (cm) with the +-5 cm band of the paper, one line per vehicle.
+  double tw = 1.0;
+  for (const auto& v : run.vehicles) tw = std::max(tw, v.duration_s);
+  const double th = 10.0;  // 0..10 cm
+  std::ofstream f(file);
+  f << "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"800\" height=\"300\" viewBox=\"-2 -1 " << tw + 4 << ' ' << th + 2
+    << "\" preserveAspectRatio=\"none\">\n<rect x=\"0\" y=\"0\" width=\"" << tw << "\" height=\"" << th
+    << "\" fill=\"#fafafa\" stroke=\"#888\" stroke-width=\"0.02\"/>\n<line x1=\"0\" y1=\"" << th - 5 << "\" x2=\"" << tw
+    << "\" y2=\"" << th - 5 << "\" stroke=\"#c62828\" stroke-width=\"0.05\" stroke-dasharray=\"0.3 0.2\"/>\n";
+  const char* colours[] = {"#1565c0", "#2e7d32", "#6a1b9a", "#ef6c00"};
+  for (std::size_t i = 0; i < run.vehicles.size(); ++i) {
+    f << "<polyline fill=\"none\" stroke=\"" << colours[i % 4] << "\" stroke-width=\"0.05\" points=\"";
+    for (const auto& [t, e] : run.vehicles[i].tracking) f << t << ',' << th - std::min(th, e * 100.0) << ' ';
+    f << "\"/>\n";
+  }
+  f << "</svg>\n";
+}
+
+struct Args {
+  std::vector<std::pair<std::string, std::string>> values;
+  std::vector<std::string> flags;
+};
+
+Args parseArgs(int argc, char** argv, const std::vector<std::string>& with_value, const std::vector<std::string>& flags) {
+  Args a;
+  for (int i = 2; i < argc; ++i) {
+    const std::string k = argv[i];
+    if (std::find(flags.begin(), flags.end(), k) != flags.end()) {
+      a.flags.push_back(k);
+    } else if (std::find(with_value.begin(), with_value.end(), k) != with_value.end()) {
+      if (i + 1 >= argc) throw std::invalid_argument("option " + k + " needs a value");
+      a.values.emplace_back(k, argv[++i]);
+    } else {
+      throw std::invalid_argument("unknown option " + k);
+    }
+  }
+  return a;
+}
+
+std::string valueOr(const Args& a, const std::string& key, const std::string& fallback) {
+  for (const auto& [k, v] : a.values) {
+    if (k == key) return v;
+  }
+  return fallback;
+}
+
+std::uint32_t unsignedArg(const Args& a, const std::string& key, std::uint32_t fallback, std::uint32_t max) {
+  const std::string v = valueOr(a, key, "");
+  if (v.empty()) return fallback;
+  std::size_t used = 0;
+  unsigned long n = 0;
+  try {
+    n = std::stoul(v, &used);
+  } catch (const std::exception&) {
+    used = 0;
+  }
+  if (used != v.size() || n > max) throw std::invalid_argument(key + " must be a whole number up to " + std::to_string(max) + ", got '" + v + "'");
+  return static_cast<std::uint32_t>(n);
+}
+
+int run(int argc, char** argv) {
+  const Args args = parseArgs(argc, argv, {"--scenario", "--out", "--seed", "--algo"}, {"--realtime"});
+  const std::string scenario_file = valueOr(args, "--scenario", ""), out_dir = valueOr(args, "--out", "");
+  const std::string algo = valueOr(args, "--algo", "dstarlite");
+  const std::uint32_t seed = unsignedArg(args, "--seed", 1, 0xFFFFFFFFu);
+  const bool realtime = std::find(args.flags.begin(), args.flags.end(), "--realtime") != args.flags.end();
+  if (scenario_file.empty() || out_dir.empty()) throw std::invalid_argument("run needs --scenario FILE and --out DIR");
+  planner::Algorithm algorithm{};
+  if (!planner::parseAlgorithm(algo, algorithm) || algorithm == planner::Algorithm::AStar) {
+    throw std::invalid_argument("--algo must be dstarlite or dstar");
+  }
+  sim::Scenario sc = server::loadScenario(scenario_file, seed);
+  for (std::size_t i = 0; i < sc.vehicles.size(); ++i) {
+    if (!sc.vehicles[i].goal) throw sim::ScenarioError(scenario_file + ": vehicle '" + sc.vehicles[i].name + "' has no goal");
+  }
+
+  server::SimRunOptions o;
+  o.realtime = realtime;
+  o.algorithm = algorithm;
+  o.seed = seed;
+  o.progress = [](double t, const std::string& status) { std::fprintf(stderr, "agv-sim: t=%.0f s %s\n", t, status.c_str()); };
+  o.log = [&sc](std::size_t vehicle, double t, const std::string& line) {
+    std::fprintf(stderr, "agv-sim: t=%.2f s %s: %s\n", t, sc.vehicles.at(vehicle).name.c_str(), line.c_str());
+  };
+  const server::SimRunResult result = server::runScenario(sc, o);
+
+  bool reached = true, stopped = true;
+  std::size_t collisions = 0, struck = 0;
+  std::uint64_t replans = 0, scratch = 0, estops = 0;
+  double max_err = 0, rms = 0, length = 0, duration = 0;
+  server::TruthFigures truth;  // the worst of the vehicles
+  std::vector<double> replan_us, s2c_us;
+  std::string reason;
+  json vehicles = json::array();
+  for (const auto& v : result.vehicles) {
+    reached = reached && v.reached_goal;
+    stopped = stopped && v.stopped_at_end;
+    if (!v.reached_goal && reason.empty()) reason = v.name + ": " + v.failure_reason;
+    collisions += v.collisions;
+    struck += v.struck_while_stopped;
+    replans += v.replans;
+    scratch += v.plans_from_scratch;
+    estops += v.emergency_stops;
+    max_err = std::max(max_err, v.max_tracking_error_m);
+    rms = std::max(rms, v.rms_tracking_error_m);
+    const server::TruthFigures& f = v.truth_figures;
+    truth.max_cross_track_m = std::max(truth.max_cross_track_m, f.max_cross_track_m);
+    truth.rms_cross_track_m = std::max(truth.rms_cross_track_m, f.rms_cross_track_m);
+    truth.max_localization_error_m = std::max(truth.max_localization_error_m, f.max_localization_error_m);
+    truth.rms_localization_error_m = std::max(truth.rms_localization_error_m, f.rms_localization_error_m);
+    truth.goal_error_m = std::max(truth.goal_error_m, f.goal_error_m);
+    truth.goal_heading_error_rad = std::max(truth.goal_heading_error_rad, f.goal_heading_error_rad);
+    length += v.path_length_m;
+    duration = std::max(duration, v.duration_s);
+    replan_us.insert(replan_us.end(), v.replan_us.begin(), v.replan_us.end());
+    s2c_us.insert(s2c_us.end(), v.scan_to_command_us.begin(), v.scan_to_command_us.end());
+    vehicles.push_back(vehicleJson(v));
+  }
+  json summary = {{"scenario", scenario_file},
+                  {"algo", algo},
+                  {"seed", seed},
+                  {"reachedGoal", reached},
+                  {"failureReason", reached ? json(nullptr) : json(reason)},
+                  {"collisions", collisions},
+                  {"struckWhileStopped", struck},
+                  {"stoppedAtEnd", stopped},
+                  {"replans", replans},
+                  {"plansFromScratch", scratch},
+                  {"emergencyStops", estops},
+                  {"maxTrackingErrorM", max_err},
+                  {"rmsTrackingErrorM", rms},
+                  {"truth", truthJson(truth)},
+                  {"pathLengthM", length},
+                  {"durationS", duration},
+                  {"replanUs", percentileJson(replan_us)},
+                  {"scanToCommandUs", percentileJson(s2c_us)},
+                  {"realtime", realtime},
+                  {"wallTimeS", result.wall_time_s},
+                  {"vehicles", vehicles}};
+  if (sc.expect_reachable) summary["expectReachable"] = *sc.expect_reachable;
+
+  fs::create_directories(out_dir);
+  {
+    std::ofstream f(fs::path(out_dir) / "summary.json");
+    f << summary.dump(2) << '\n';
+  }
+  writeMapSvg(fs::path(out_dir) / "map.svg", sc, result);
+  writeTrackingSvg(fs::path(out_dir) / "tracking.svg", result);
+  std::cout << summary.dump() << std::endl;
+  return reached && collisions == 0 ? 0 : 1;
+}
+
+volatile std::sig_atomic_t g_stop = 0;
+extern "C" void onSignal(int) { g_stop = 1; }
+
+int serve(int argc, char** argv) {
+  const Args args = parseArgs(argc, argv, {"--site", "--bind", "--base-port", "--seed"}, {});
+  const std::string site_file = valueOr(args, "--site", "");
+  if (site_file.empty()) throw std::invalid_argument("serve needs --site FILE");
+  const std::uint32_t seed = unsignedArg(args, "--seed", 1, 0xFFFFFFFFu);
+  const std::uint32_t base = unsignedArg(args, "--base-port", 2111, 65000);
+  const sim::Scenario sc = server::loadScenario(site_file, seed);
+  if (base + 3 * sc.vehicles.size() > 65535) throw std::invalid_argument("--base-port too high for " + std::to_string(sc.vehicles.size()) + " vehicles");
+  sim::SiteOptions so;
+  so.bind_address = valueOr(args, "--bind", "0.0.0.0");
+  so.base_port = static_cast<int>(base);
+  so.nav200.position_noise_m = sc.noise.nav200_position_m;
+  so.nav200.heading_noise_rad = sc.noise.nav200_heading_rad;
+  so.nav200.dropout_probability = sc.noise.nav200_dropout;
+  so.nav200.seed = seed;
+  sim::Site site(sim::buildWorld(sc), so);
+  std::signal(SIGINT, onSignal);
+  std::signal(SIGTERM, onSignal);
+  const auto& endpoints = site.start();
+  for (std::size_t i = 0; i < endpoints.size(); ++i) {
+    std::cout << json{{"vehicle", sc.vehicles[i].name},
+                      {"lms151", endpoints[i].lms151},
+                      {"nav200", endpoints[i].nav200},
+                      {"motor", endpoints[i].motor}}
+                     .dump()
+              << '\n';
+  }
+  std::cout << "ready" << std::endl;
+  while (!g_stop) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  std::cerr << "agv-sim: stopping\n";
+  site.stop();
+  return 0;
+}
+
+}  // namespace
+
+int faults(int argc, char** argv) {
+  const Args args = parseArgs(argc, argv, {"--only"}, {"--realtime"});
+  const bool realtime = std::find(args.flags.begin(), args.flags.end(), "--realtime") != args.flags.end();
+  const std::string only = valueOr(args, "--only", "");
+  bool all_good = true;
+  const auto line = [&](const std::string& name, const server::FaultTrial& r) {
+    const json j = {{"fault", name},
+                    {"realtime", realtime},
+                    {"stopCommandedMs", std::lround(r.stop_commanded_s * 1000.0)},
+                    {"standstillMs", std::lround(r.standstill_s * 1000.0)},
+                    {"drivenM", std::round(r.driven_m * 1000.0) / 1000.0},
+                    {"brakingM", std::round(r.braking_m * 1000.0) / 1000.0},
+                    {"speedAtFaultMS", std::round(r.speed_at_fault_m_s * 1000.0) / 1000.0},
+                    {"contacts", r.run.contacts.size()},
+                    {"reachedGoal", r.run.reached_goal},
+                    {"failureReason", r.run.failure_reason.empty() ? json(nullptr) : json(r.run.failure_reason)},
+                    {"durationS", std::round(r.run.duration_s * 100.0) / 100.0},
+                    {"alarms", r.alarm_order}};
+    std::cout << j.dump() << std::endl;
+    all_good = all_good && r.run.contacts.empty() && r.run.reached_goal;
+  };
+  for (const auto& f : server::standardFaults()) {
+    if (!only.empty() && f.name.find(only) == std::string::npos) continue;
+    server::FaultTrialOptions o;
+    o.fault = f;
+    o.realtime = realtime;
+    o.log = [](std::size_t, double t, const std::string& text) { std::fprintf(stderr, "agv-sim: t=%.2f s %s\n", t, text.c_str()); };
+    line(f.name, server::runFaultTrial(o));
+  }
+  if (only.empty() || std::string("nav200 blips").find(only) != std::string::npos) {
+    server::FaultTrialOptions o;
+    o.realtime = realtime;
+    o.drop_box = false;
+    line("none", server::runFaultTrial(o));
+    for (int i = 0; i < 10; ++i) o.nav200_blips_s.push_back(2.0 + 1.5 * i);
+    line("nav200 blips 10 x 0.1 s", server::runFaultTrial(o));
+  }
+  return all_good ? 0 : 1;
+}
+
+int main(int argc, char** argv) {
+  if (argc < 2 || std::string(argv[1]) == "--help" || std::string(argv[1]) == "-h") {
+    std::cout << kUsage;
+    return argc < 2 ? 2 : 0;
+  }
+  try {
+    if (std::string(argv[1]) == "run") return run(argc, argv);
+    if (std::string(argv[1]) == "serve") return serve(argc, argv);
+    if (std::string(argv[1]) == "faults") return faults(argc, argv);
+    std::cerr << "agv-sim: error: unknown subcommand '" << argv[1] << "' (run 'agv-sim --help')\n";
+  } catch (const sim::ScenarioError& e) {
+    std::cerr << "agv-sim: error: " << e.what() << '\n';
+  } catch (const std::invalid_argument& e) {
+    std::cerr << "agv-sim: error: " << e.what() << " (run 'agv-sim --help')\n";
+  } catch (const std::exception& e) {
+    std::cerr << "agv-sim: error: " << e.what() << '\n';
+  }
+  return 2;
+}

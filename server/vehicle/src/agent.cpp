@@ -1,0 +1,748 @@
+#include "agv/vehicle/agent.hpp"
+
+#include <cmath>
+#include <algorithm>
+#include <cstdio>
+#include <limits>
+
+namespace agv::server {
+
+using WallClock = std::chrono::steady_clock;
+using planner::PlanStatus;
+
+std::string_view toString(AgentState s) {
+  switch (s) {
+    case AgentState::Idle: return "idle";
+    case AgentState::Localizing: return "localizing";
+    case AgentState::Moving: return "moving";
+    case AgentState::Blocked: return "blocked";
+    case AgentState::Arrived: return "arrived";
+    case AgentState::Failed: return "failed";
+  }
+  return "unknown";
+}
+
+VehicleAgent::VehicleAgent(AgentConfig config)
+    : config_(std::move(config)),
+      io_(config_.lms151, config_.nav200, config_.motor, config_.threaded_io),
+      localization_(config_.localization),
+      mapper_(config_.map, config_.mapper),
+      follower_(config_.follower) {
+  started_ = WallClock::now();
+  restart();
+}
+
+VehicleAgent::~VehicleAgent() { shutdown(); }
+
+double VehicleAgent::now() const {
+  if (config_.clock) return config_.clock();
+  return std::chrono::duration<double>(WallClock::now() - started_).count();
+}
+
+void VehicleAgent::restart() {
+  localization_ = planner::Localization(config_.localization);
+  mapper_ = planner::ScanMapper(config_.map, config_.mapper);
+  resetPlanner();
+  follower_ = planner::PathFollower(config_.follower);
+  goal_.reset();
+  state_ = AgentState::Idle;
+  failure_.clear();
+  have_odometry_ = false;
+  last_step_s_ = -1.0;
+  blocked_since_s_ = -1.0;
+  forgot_ = false;
+  replans_ = plans_from_scratch_ = emergency_stops_ = 0;
+  replan_us_.clear();
+  scan_to_command_us_.clear();
+  clearTracking();
+  last_scan_s_ = last_feedback_s_ = last_fix_s_ = -1.0;
+  had_feedback_ = false;
+  dead_reckoned_m_ = dead_reckoned_s_ = longest_dead_reckoning_m_ = 0.0;
+  alarms_.clear();
+  held_by_.clear();
+  motor_error_.clear();
+  progress_since_s_ = -1.0;
+}
+
+void VehicleAgent::resetPlanner() {
+  planner::PlannerOptions po;
+  po.cost.cost_weight = config_.cost_weight;
+  po.cost.unknown_is_free = true;
+  planner_ = planner::makePlanner(config_.algorithm, mapper_.costs(), po);
+}
+
+void VehicleAgent::clearTracking() {
+  tracking_error_m_.clear();
+  tracking_max_m_ = tracking_sum2_ = 0.0;
+}
+
+double VehicleAgent::trackingRmsM() const {
+  return tracking_error_m_.empty() ? 0.0 : std::sqrt(tracking_sum2_ / static_cast<double>(tracking_error_m_.size()));
+}
+
+bool VehicleAgent::linksUp() const {
+  return lms151Link() == devices::LinkState::Up && nav200Link() == devices::LinkState::Up &&
+         motorLink() == devices::LinkState::Up && scans_received_ > 0;
+}
+
+void VehicleAgent::command(double left_m_s, double right_m_s) {
+  io_.command(left_m_s, right_m_s);
+  if (left_m_s != 0.0 || right_m_s != 0.0) last_drive_command_s_ = now();
+}
+
+void VehicleAgent::log(const std::string& line) const {
+  if (config_.log) config_.log(line);
+}
+
+void VehicleAgent::setGoal(const planner::Pose2& goal) {
+  goal_ = goal;
+  clearTracking();
+  failure_.clear();
+  state_ = AgentState::Localizing;
+  const auto cell = mapper_.costs().worldToCell({goal.x, goal.y});
+  if (!cell) {
+    state_ = AgentState::Failed;
+    failure_ = "goal outside the map";
+    return;
+  }
+  planner_->setGoal(*cell);
+  follower_ = planner::PathFollower(config_.follower);
+  planned_since_goal_ = false;
+  blocked_episodes_ = 0;
+  backing_ = false;
+  backoffs_ = 0;
+  last_turn_back_s_ = -1.0;
+  estop_since_s_ = -1.0;
+  blocked_since_s_ = -1.0;
+  goal_set_s_ = now();
+  progress_since_s_ = -1.0;
+  escapes_ = 0;
+  escape_wait_until_s_ = -1.0;
+}
+
+void VehicleAgent::clearGoal() {
+  goal_.reset();
+  follower_ = planner::PathFollower(config_.follower);
+  state_ = AgentState::Idle;
+  failure_.clear();
+  backing_ = false;
+  progress_since_s_ = -1.0;
+  command(0.0, 0.0);
+}
+
+double VehicleAgent::obstacleAhead(const devices::sick::LaserScan& scan, const planner::Pose2& pose) const {
+  // The nearest echo in the corridor the vehicle sweeps, measured from the scanner at its front:
+  // along the planned path (so that a wall beside a bend ahead does not stop the vehicle in an
+  // aisle), and straight ahead within 0.2 m of the scanner, the bumper (whatever the path says).
+  const double half = config_.vehicle_half_width_m + 0.02;
+  const double mount = config_.mapper.mount_x_m;
+  const double c = std::cos(pose.theta), s = std::sin(pose.theta);
+  const auto& path = follower_.path();
+  const planner::PathProjection here = projectOnPath(path, {pose.x, pose.y});
+  const double horizon = config_.follower.slow_distance_m + 1.0;
+  double nearest = std::numeric_limits<double>::infinity();
+  for (std::size_t i = 0; i < scan.ranges_m.size(); ++i) {
+    const double r = scan.ranges_m[i];
+    if (!std::isfinite(r) || r <= 0.0 || r > horizon) continue;
+    const double a = scan.angle_min_rad + static_cast<double>(i) * scan.angle_increment_rad;
+    const double x = r * std::cos(a), y = r * std::sin(a);  // scanner frame
+    if (x > 0 && std::abs(y) < half && x < 0.2) nearest = std::min(nearest, x);
+    if (path.size() < 2) {
+      if (x > 0 && std::abs(y) < half) nearest = std::min(nearest, x);
+      continue;
+    }
+    const planner::Point2 w{pose.x + c * (x + mount) - s * y, pose.y + s * (x + mount) + c * y};
+    const planner::PathProjection p = projectOnPath(path, w, here.segment, 80);
+    if (p.distance_m < half && p.along_m > here.along_m) nearest = std::min(nearest, std::max(0.0, p.along_m - here.along_m - mount));
+  }
+  return nearest;
+}
+
+bool VehicleAgent::rearIsClear(const planner::Pose2& p) const {
+  // Nothing in the map within the strip the footprint sweeps when reversing 0.35 m.
+  const auto& g = mapper_.obstacles();
+  const double c = std::cos(p.theta), s = std::sin(p.theta);
+  for (double bx = -config_.vehicle_half_length_m - 0.35; bx <= -config_.vehicle_half_length_m + 1e-9; bx += 0.05) {
+    for (double by = -config_.vehicle_half_width_m - 0.05; by <= config_.vehicle_half_width_m + 0.05 + 1e-9; by += 0.05) {
+      const auto cell = g.worldToCell({p.x + c * bx - s * by, p.y + s * bx + c * by});
+      if (!cell || g.cost(*cell) == planner::kLethalCost) return false;
+    }
+  }
+  return true;
+}
+
+bool VehicleAgent::turnIsClear(const devices::sick::LaserScan& scan) const {
+  // The footprint sweeps a circle of its half diagonal when turning on the spot; the scan (from
+  // the front, 270 degrees) must show nothing inside it, with a margin.
+  const double radius = std::hypot(config_.vehicle_half_length_m, config_.vehicle_half_width_m) + 0.1;
+  const double mount = config_.mapper.mount_x_m;
+  for (std::size_t i = 0; i < scan.ranges_m.size(); ++i) {
+    const double r = scan.ranges_m[i];
+    if (!std::isfinite(r) || r <= 0.0 || r > radius + mount) continue;
+    const double a = scan.angle_min_rad + static_cast<double>(i) * scan.angle_increment_rad;
+    if (std::hypot(mount + r * std::cos(a), r * std::sin(a)) < radius) return false;
+  }
+  // Behind the scanner's field of view: the map (static obstacles and what was sensed before).
+  const auto& g = mapper_.obstacles();
+  const planner::Pose2 p = pose();
+  const int n = static_cast<int>(std::ceil(radius / g.resolution())) + 1;
+  const auto centre = g.worldToCellClamped({p.x, p.y});
+  const double half = g.resolution() / 2;
+  for (int dy = -n; dy <= n; ++dy) {
+    for (int dx = -n; dx <= n; ++dx) {
+      const planner::Cell c{centre.x + dx, centre.y + dy};
+      if (!g.inBounds(c) || g.cost(c) != planner::kLethalCost) continue;
+      const planner::Point2 m = g.cellCenter(c);
+      const double ex = std::max(0.0, std::abs(m.x - p.x) - half), ey = std::max(0.0, std::abs(m.y - p.y) - half);
+      if (std::hypot(ex, ey) < radius) return false;
+    }
+  }
+  return true;
+}
+
+void VehicleAgent::replacePlan(const planner::PlanResult& r, bool first) {
+  blocked_since_s_ = -1.0;
+  forgot_ = false;
+  // A path still clear of what was found since is kept: swapping the path under a moving
+  // vehicle for an equally good one makes it swerve. (D* Lite has re-planned all the same; its
+  // path is taken as soon as the one being driven comes near an obstacle.)
+  const planner::Pose2 p = pose();
+  double blocked_ahead_m = 0.0;  // how far along the driven path its first blocked cell lies
+  if (!first && follower_.hasPath() && !follower_.braking()) {
+    const auto& old = follower_.path();
+    const planner::PathProjection here = projectOnPath(old, {p.x, p.y});
+    bool clear = here.distance_m < 0.15;
+    double along = 0.0;
+    for (std::size_t i = here.segment + 1; clear && i < old.size(); ++i) {
+      along += std::hypot(old[i].x - old[i - 1].x, old[i].y - old[i - 1].y);
+      const auto cell = mapper_.costs().worldToCell(old[i]);
+      clear = cell && mapper_.costs().cost(*cell) < config_.keep_path_below_cost;
+    }
+    if (here.distance_m < 0.15) blocked_ahead_m = along;
+    if (clear) {
+      state_ = AgentState::Moving;
+      return;
+    }
+  }
+  // The grid path runs between cell centres; it starts where the vehicle is and ends at the goal
+  // itself. Corners within the vehicle's own cell are dropped (they would make a kink of up to
+  // half a cell right in front of it); a re-planned path leaves along the vehicle's heading when
+  // it heads roughly that way, so that the new path does not start with a sideways step.
+  std::vector<planner::Point2> corners{{p.x, p.y}};
+  const double skip = mapper_.costs().resolution() * 1.2;
+  for (std::size_t i = 1; i + 1 < r.world_path.size(); ++i) {
+    const auto& c = r.world_path[i];
+    if (corners.size() == 1 && std::hypot(c.x - p.x, c.y - p.y) < skip) continue;
+    corners.push_back(c);
+  }
+  corners.push_back({goal_->x, goal_->y});
+  auto path = planner::smoothPath(corners, 0.4, 0.05);
+  const double v = follower_.speed();
+  if (!first && v > 0.1 && path.size() >= 2) {
+    // A moving vehicle cannot leave sideways: it joins the new path along a curve from its
+    // heading that it can drive at its speed and that keeps clear of obstacles, or, if there is
+    // none (the new path turns back or sharply), it brakes along the path it is on and takes the
+    // new one from where it stops.
+    const planner::Point2 toward = path[std::min<std::size_t>(path.size() - 1, 6)];  // 0.3 m along
+    const double dir = std::atan2(toward.y - p.y, toward.x - p.x);
+    if (std::abs(planner::wrapAngle(dir - p.theta)) > 0.08) {
+      const double k_max = std::min(config_.follower.max_yaw_rate_rad_s / v,
+                                    2.0 * config_.follower.max_lateral_accel_m_s2 / (v * v));
+      std::vector<planner::Point2> joined;
+      for (double merge : {0.5, 0.8, 1.2, 1.7}) {
+        auto candidate = planner::blendInto(p, path, merge, 0.05);
+        if (candidate.empty() || planner::maxCurvature(candidate, merge) > k_max) continue;
+        bool clear = true;
+        for (std::size_t i = 0; clear && i < candidate.size(); i += 2) {
+          const auto cell = mapper_.costs().worldToCell(candidate[i]);
+          clear = cell && mapper_.costs().cost(*cell) < planner::kInscribedCost;
+        }
+        if (clear) {
+          joined = std::move(candidate);
+          break;
+        }
+      }
+      if (joined.empty()) {
+        // Having just turned back, turning back again for a blockage far ahead (a person
+        // crossing there, who will have walked on) makes a vehicle swing between two ways
+        // round: for a while the path is kept until the blockage comes within
+        // `turn_back_horizon_m`.
+        const double t = now();
+        if (blocked_ahead_m > config_.turn_back_horizon_m && last_turn_back_s_ >= 0 &&
+            t - last_turn_back_s_ < config_.turn_back_hold_s) {
+          state_ = AgentState::Moving;
+          return;
+        }
+        last_turn_back_s_ = t;
+        follower_.brake();
+        state_ = AgentState::Moving;
+        return;
+      }
+      path = std::move(joined);
+    }
+  }
+  if (first) {
+    follower_.setPath(std::move(path), goal_->theta);
+  } else {
+    follower_.replacePath(std::move(path));
+  }
+  state_ = AgentState::Moving;
+}
+
+void VehicleAgent::plan(bool changed) {
+  const auto here = mapper_.costs().worldToCellClamped({pose().x, pose().y});
+  planner_->setStart(here);
+  const bool first = !planned_since_goal_;
+  planned_since_goal_ = true;
+  if (!changed && follower_.hasPath() && state_ == AgentState::Moving) return;
+  const auto t0 = WallClock::now();
+  planner::PlanResult r = planner_->plan();
+  last_status_ = r.status;
+  if (r.status == PlanStatus::StartBlocked && blocked_since_s_ >= 0 && now() - blocked_since_s_ > 1.0 &&
+      !rearIsClear(pose())) {
+    // Its own cell inside an obstacle's zone and no room to reverse: leave forwards, by the
+    // cheapest passable cell ahead (within 35 degrees of the heading, so without turning first).
+    const auto& g = mapper_.costs();
+    const planner::Pose2 p = pose();
+    std::optional<planner::Cell> best;
+    int best_cost = planner::kInscribedCost;
+    for (int dy = -2; dy <= 2; ++dy) {
+      for (int dx = -2; dx <= 2; ++dx) {
+        const planner::Cell c{here.x + dx, here.y + dy};
+        if (!g.inBounds(c) || g.cost(c) >= best_cost || g.cost(c) == planner::kUnknownCost) continue;
+        const planner::Point2 m = g.cellCenter(c);
+        if (std::abs(std::remainder(std::atan2(m.y - p.y, m.x - p.x) - p.theta, 2.0 * M_PI)) > 0.6) continue;
+        best = c;
+        best_cost = g.cost(c);
+      }
+    }
+    if (best) {
+      planner_->setStart(*best);
+      r = planner_->plan();
+      last_status_ = r.status;
+    }
+  }
+  const double us = std::chrono::duration<double, std::micro>(WallClock::now() - t0).count();
+  if (first) {
+    ++plans_from_scratch_;
+  } else {
+    ++replans_;
+    replan_us_.push_back(us);
+  }
+  if (r.found()) {
+    replacePlan(r, !follower_.hasPath());
+    return;
+  }
+  // No path now: stop and wait (a moving obstacle may clear), give up after the timeout.
+  const double t = now();
+  if (blocked_since_s_ < 0) {
+    blocked_since_s_ = t;
+    ++blocked_episodes_;
+  }
+  // Blocked again and again with paths in between that lead nowhere (obstacles forgotten out of
+  // view and found again, e.g. a goal walled in): the goal is unreachable all the same.
+  if (blocked_episodes_ > config_.max_blocked_episodes) {
+    state_ = AgentState::Failed;
+    follower_.stop();
+    failure_ = "goal unreachable: blocked " + std::to_string(blocked_episodes_) + " times on the way (" +
+               std::string(planner::toString(r.status)) + ")";
+    return;
+  }
+  // Obstacles seen earlier but out of view now (a person who crossed) may be gone: after a while
+  // forget those not seen for a second and try again.
+  if (t - blocked_since_s_ > 2.0 && !forgot_) {
+    forgot_ = true;
+    const auto changes = mapper_.forgetStale(25);
+    if (!changes.empty()) {
+      planner_->updateCells(changes);
+      const planner::PlanResult retry = planner_->plan();
+      ++replans_;
+      if (retry.found()) {
+        replacePlan(retry, !follower_.hasPath());
+        return;
+      }
+    }
+  }
+  state_ = AgentState::Blocked;
+  follower_.stop();
+  if (t - blocked_since_s_ > config_.blocked_timeout_s) {
+    state_ = AgentState::Failed;
+    failure_ = "goal unreachable: " + std::string(planner::toString(r.status)) + " for " +
+               std::to_string(static_cast<int>(config_.blocked_timeout_s)) + " s";
+  }
+}
+
+void VehicleAgent::readMotor(double t) {
+  const auto m = io_.takeFeedback();
+  if (!m) return;
+  // A wheel that moved further than it can since the last reading: the board's encoder counts
+  // were reset (a power cycle, a restarted emulator) or wrapped; that reading starts the
+  // odometry again instead of moving the estimate.
+  const double dl = m->left_distance_m - last_left_, dr = m->right_distance_m - last_right_;
+  const double plausible = 2.0 * config_.follower.max_speed_m_s * std::max(0.1, t - last_odometry_s_) + 0.05;
+  if (have_odometry_ && (std::abs(dl) > plausible || std::abs(dr) > plausible)) have_odometry_ = false;
+  if (m->connection != motor_connection_) have_odometry_ = false;  // a reconnect starts the distances again
+  motor_connection_ = m->connection;
+  if (have_odometry_) {
+    localization_.predict(dl, dr, t);
+    // Odometry drifts with the wheels' travel (slip, turning), not with time standing: the
+    // bridging bounds count distance, and time while moving.
+    dead_reckoned_m_ += std::abs(dl + dr) / 2.0;
+    if (std::abs(dl) + std::abs(dr) > 1e-4) dead_reckoned_s_ += std::max(0.0, t - last_odometry_s_);
+  }
+  last_odometry_s_ = t;
+  last_left_ = m->left_distance_m;
+  last_right_ = m->right_distance_m;
+  have_odometry_ = true;
+  // When the board answered, on the loop's clock (threaded: the reading's own time stamp).
+  last_feedback_s_ = config_.threaded_io && !config_.clock
+                         ? std::chrono::duration<double>(m->received - started_).count()
+                         : t;
+  had_feedback_ = true;
+  if (!m->faults.empty() && motor_fault_.empty()) {
+    for (const auto& f : m->faults) motor_fault_ += (motor_fault_.empty() ? "" : ", ") + f;
+    log("motor: the board reports " + motor_fault_ + ": stop; error until resetError");
+  }
+}
+
+void VehicleAgent::readFix(double t, bool scan_arrived, std::chrono::milliseconds fix_wait) {
+  // Threaded: whatever fix came. Synchronous (lockstep): every N-th scan, waited for.
+  const bool due = config_.threaded_io || config_.fix_every_n_scans <= 0 ||
+                   (scan_arrived && scans_received_ % static_cast<std::uint64_t>(config_.fix_every_n_scans) == 0);
+  if (!due) return;
+  const auto fix = io_.takeFix(config_.threaded_io ? std::chrono::milliseconds(0) : fix_wait);
+  if (!fix || !fix->valid) return;
+  localization_.correct({fix->x_m, fix->y_m, fix->heading_rad}, t);
+  if (last_fix_s_ >= 0 && t - last_fix_s_ > config_.faults.dead_reckoning_slow_after_s) {
+    char buf[128];
+    std::snprintf(buf, sizeof buf, "nav200: fix back after %.1f s (%.2f m dead reckoned, %.1f s of it moving)", t - last_fix_s_,
+                  dead_reckoned_m_, dead_reckoned_s_);
+    log(buf);
+  }
+  longest_dead_reckoning_m_ = std::max(longest_dead_reckoning_m_, dead_reckoned_m_);
+  last_fix_s_ = t;
+  dead_reckoned_m_ = 0.0;
+  dead_reckoned_s_ = 0.0;
+}
+
+void VehicleAgent::watchLinks() {
+  // Every link change, with the device and the driver's reason.
+  const LinkReport now_links[3] = {io_.lms151(), io_.nav200(), io_.motor()};
+  static constexpr const char* kNames[3] = {"lms151", "nav200", "motor"};
+  for (int i = 0; i < 3; ++i) {
+    if (now_links[i].state == last_links_[i]) continue;
+    std::string line = std::string(kNames[i]) + ": link " + std::string(devices::toString(last_links_[i])) + " -> " +
+                       std::string(devices::toString(now_links[i].state));
+    if (now_links[i].state != devices::LinkState::Up && !now_links[i].error.empty()) line += ": " + now_links[i].error;
+    log(line);
+    last_links_[i] = now_links[i].state;
+  }
+}
+
+bool VehicleAgent::applyFaultPolicy(double t) {
+  std::vector<Alarm> alarms;
+  const auto since = [&](const std::string& code) {
+    for (const auto& a : alarms_) {
+      if (a.code == code) return a.since_s;
+    }
+    return t;
+  };
+  const auto raise = [&](const char* code, const char* device, std::string message) {
+    alarms.push_back({code, device, std::move(message), since(code)});
+  };
+  const auto ms = [](double s) { return std::to_string(static_cast<long>(std::lround(s * 1000.0))) + " ms"; };
+  const double period = scanPeriodS();
+  const bool driving = goal_ && (state_ == AgentState::Moving || state_ == AgentState::Blocked || state_ == AgentState::Localizing);
+
+  // Laser: no scan for two periods (none yet is not a fault: the link is coming up).
+  const double laser_gap = last_scan_s_ < 0 ? -1.0 : t - last_scan_s_;
+  if (last_scan_s_ >= 0 && laser_gap >= config_.faults.laser_stale_periods * period - 1e-6) {
+    const LinkReport l = io_.lms151();
+    raise("laserLost", "lms151", "no scan for " + ms(laser_gap) + (l.error.empty() ? "" : " (" + l.error + ")"));
+  }
+  // Motor board: silent for two periods (uncontrolled), or reporting a fault (latched).
+  motor_error_.clear();
+  if (had_feedback_ && t - last_feedback_s_ >= config_.faults.motor_stale_periods * period - 1e-6) {
+    const LinkReport l = io_.motor();
+    motor_error_ = "motor board: no feedback for " + ms(t - last_feedback_s_) + (l.error.empty() ? "" : " (" + l.error + ")");
+    raise("motorSilent", "motor", motor_error_);
+  }
+  if (!motor_fault_.empty()) {
+    const std::string fault = "motor board fault: " + motor_fault_;
+    motor_error_ = motor_error_.empty() ? fault : motor_error_ + "; " + fault;
+    raise("motorFault", "motor", fault);
+  }
+  // Positioning: a gap bridged by odometry within bounds, slower after a while; beyond, stop.
+  const auto loc = localization_.status(t);
+  const double fix_gap = last_fix_s_ < 0 ? 0.0 : t - last_fix_s_;
+  follower_.setSpeedLimit(std::numeric_limits<double>::infinity());
+  if (loc.initialised && last_fix_s_ >= 0 && driving) {
+    if (dead_reckoned_s_ > config_.faults.dead_reckoning_max_s || dead_reckoned_m_ > config_.faults.dead_reckoning_max_m) {
+      const LinkReport l = io_.nav200();
+      char buf[96];
+      std::snprintf(buf, sizeof buf, "no position fix for %.1f s, %.2f m dead reckoned (%.1f s moving)", fix_gap, dead_reckoned_m_,
+                    dead_reckoned_s_);
+      raise("positionLost", "nav200", std::string(buf) + (l.error.empty() ? "" : " (" + l.error + ")"));
+    } else if (fix_gap > config_.faults.dead_reckoning_slow_after_s && dead_reckoned_m_ > 0.0) {
+      follower_.setSpeedLimit(config_.faults.dead_reckoning_speed_m_s);
+      char buf[96];
+      std::snprintf(buf, sizeof buf, "dead reckoning for %.1f s (%.2f m), at most %.1f m/s", fix_gap, dead_reckoned_m_,
+                    config_.faults.dead_reckoning_speed_m_s);
+      raise("deadReckoning", "nav200", buf);
+    }
+  }
+  // The progress watchdog's alarm is kept by watchProgress().
+  for (const auto& a : alarms_) {
+    if (a.code == "noProgress") alarms.push_back(a);
+  }
+  alarms_ = std::move(alarms);
+
+  std::string held;
+  for (const auto& a : alarms_) {
+    if (a.code != "deadReckoning" && a.code != "noProgress" && held.empty()) held = a.code;
+  }
+  if (held != held_by_) {
+    if (!held.empty()) {
+      for (const auto& a : alarms_) {
+        if (a.code == held) log(a.device + ": " + a.message + ": stop");
+      }
+    } else {
+      log(held_by_ + " cleared: " + (goal_ ? "resuming" : "ready"));
+    }
+    held_by_ = held;
+  }
+  if (held.empty()) return false;
+  if (held == "positionLost" && io_.nav200().state == devices::LinkState::Up) {
+    const double lost_for = t - since("positionLost");
+    if (lost_for > config_.faults.position_lost_fail_s && state_ != AgentState::Failed) {
+      state_ = AgentState::Failed;
+      char buf[128];
+      std::snprintf(buf, sizeof buf, "goal unreachable: no position fix for %.0f s with the NAV200 answering (too few reflectors in view?)",
+                    fix_gap);
+      failure_ = buf;
+      log(failure_);
+    }
+  }
+  // Held: zero at once (the board brakes at its deceleration limit), the goal kept.
+  follower_.stop();
+  command(0.0, 0.0);
+  progress_since_s_ = -1.0;  // a device fault is not the vehicle's lack of progress
+  return true;
+}
+
+bool VehicleAgent::watchProgress(double t, const planner::Pose2& p) {
+  const FaultPolicy& f = config_.faults;
+  if (progress_since_s_ < 0 || std::hypot(p.x - progress_anchor_.x, p.y - progress_anchor_.y) >= f.progress_radius_m) {
+    progress_anchor_ = p;
+    progress_since_s_ = t;
+    replans_at_anchor_ = replans_;
+    escapes_ = 0;
+    std::erase_if(alarms_, [](const Alarm& a) { return a.code == "noProgress"; });
+    return false;
+  }
+  const double stuck = t - progress_since_s_;
+  if (stuck < f.progress_alarm_s) return false;
+  char why[160];
+  std::snprintf(why, sizeof why, "no progress for %.0f s (within %.1f m, %llu re-plans, state %s)", stuck, f.progress_radius_m,
+                static_cast<unsigned long long>(replans_ - replans_at_anchor_), std::string(toString(state_)).c_str());
+  if (stuck >= f.progress_fail_s) {
+    state_ = AgentState::Failed;
+    follower_.stop();
+    command(0.0, 0.0);
+    failure_ = std::string("goal unreachable: ") + why;
+    log(failure_);
+    std::erase_if(alarms_, [](const Alarm& a) { return a.code == "noProgress"; });
+    return true;
+  }
+  bool found = false;
+  for (auto& a : alarms_) {
+    if (a.code == "noProgress") {
+      a.message = why;
+      found = true;
+    }
+  }
+  if (!found) {
+    alarms_.push_back({"noProgress", "", why, t});
+    log(std::string("blocked: ") + why + ": escaping");
+  }
+  // A bounded escape, one stage every escape_stage_s: wait standing (what crosses may pass),
+  // back off, re-plan from scratch with what was sensed long ago forgotten; then drive on (or
+  // stand) until the limit.
+  if (t < escape_wait_until_s_) {
+    if (escapes_ == 1) {
+      follower_.stop();
+      command(0.0, 0.0);
+      return true;
+    }
+    return false;
+  }
+  const int stage = escapes_++;
+  escape_wait_until_s_ = t + f.escape_stage_s;
+  if (stage == 0) {
+    follower_.stop();
+    command(0.0, 0.0);
+    return true;
+  }
+  if (stage == 1 && rearIsClear(p)) {
+    backing_ = true;
+    backing_from_ = p;
+    backing_since_s_ = t;
+    follower_.stop();
+    command(-0.1, -0.1);
+    return true;
+  }
+  if (stage == 2) {
+    mapper_.forgetStale(25);  // the fresh planner reads the whole grid: no changes to hand on
+    resetPlanner();
+    if (const auto cell = mapper_.costs().worldToCell({goal_->x, goal_->y})) planner_->setGoal(*cell);
+    planned_since_goal_ = false;
+    follower_ = planner::PathFollower(config_.follower);
+    log("escape: re-planned from scratch");
+  }
+  return false;
+}
+
+void VehicleAgent::step(std::chrono::milliseconds timeout, std::chrono::milliseconds fix_wait) {
+  // Wait for the next scan, but never past the laser watchdog's deadline (threaded: the wait is
+  // on the scan mailbox, not on the device). Then odometry and the fix up to that moment, so
+  // that the scan is placed with the pose it was taken from.
+  auto wait = timeout;
+  if (config_.threaded_io && held_by_.empty()) {
+    // Wake for the watchdogs too: two periods after the last scan, and after the last reading
+    // of the board (which comes every 20 ms, not with the scans).
+    double due = 1e9;
+    if (last_scan_s_ >= 0) due = last_scan_s_ + config_.faults.laser_stale_periods * scanPeriodS();
+    if (had_feedback_) due = std::min(due, last_feedback_s_ + config_.faults.motor_stale_periods * scanPeriodS());
+    const double left_ms = std::ceil((due - now()) * 1000.0);
+    if (left_ms < 1e8) wait = std::clamp(std::chrono::milliseconds(static_cast<long>(left_ms)), std::chrono::milliseconds(0), timeout);
+  }
+  const auto scan = io_.nextScan(wait);
+  last_changes_.clear();
+  const double now_s = now();
+  if (scan) {
+    ++scans_received_;
+    last_scan_s_ = now_s;
+  }
+  readMotor(now_s);
+  readFix(now_s, scan.has_value(), fix_wait);
+  watchLinks();
+  io_.setVehicleSpeed(follower_.speed(), 0.0);
+  const bool held = applyFaultPolicy(now_s);
+  if (!localization_.status(now_s).initialised) {
+    if (state_ == AgentState::Localizing && now_s - goal_set_s_ > 10.0) {
+      state_ = AgentState::Failed;
+      const LinkReport nav = io_.nav200();
+      failure_ = "no position fix from the NAV200 within 10 s (" +
+                 (nav.error.empty() ? std::string("too few reflectors in view?") : nav.error) + ")";
+    }
+    if (!held) command(0.0, 0.0);
+    return;
+  }
+  if (!scan) return;  // the last command stands: within the watchdog's two periods
+  const auto scan_received = scan->received;
+  const planner::Pose2 pose_now = localization_.poseAt(now_s).value_or(pose());
+
+  // Map: the scan into the grid; only cells whose cost changed go to the planner.
+  const auto changes = mapper_.integrate(pose_now, scan->ranges_m, scan->angle_min_rad, scan->angle_increment_rad);
+  if (!changes.empty()) planner_->updateCells(changes);
+  last_changes_ = changes;
+  last_scan_ = *scan;
+  last_scan_pose_ = pose_now;
+
+  if (held) return;
+  if (!goal_ || state_ == AgentState::Idle || state_ == AgentState::Arrived || state_ == AgentState::Failed) {
+    command(0.0, 0.0);
+    return;
+  }
+  if (watchProgress(now_s, pose_now)) return;
+  // Backing off: the vehicle stood with its own cell inside an obstacle's zone, or an obstacle
+  // right in front held it; it reverses a little along where it came from, then plans again.
+  if (backing_) {
+    const double moved = std::hypot(pose_now.x - backing_from_.x, pose_now.y - backing_from_.y);
+    if (moved >= 0.3 || now_s - backing_since_s_ > 5.0 || !rearIsClear(pose_now)) {
+      backing_ = false;
+      ++backoffs_;
+      command(0.0, 0.0);
+      plan(true);
+      return;
+    }
+    command(-0.1, -0.1);
+    return;
+  }
+  const bool stuck = (state_ == AgentState::Blocked && last_status_ == PlanStatus::StartBlocked && blocked_since_s_ >= 0 &&
+                      now_s - blocked_since_s_ > 1.0) ||
+                     (estop_since_s_ >= 0 && now_s - estop_since_s_ > 2.0);
+  if (stuck && backoffs_ < 6 && rearIsClear(pose_now)) {
+    backing_ = true;
+    backing_from_ = pose_now;
+    backing_since_s_ = now_s;
+    estop_since_s_ = -1.0;
+    follower_.stop();
+    command(-0.1, -0.1);
+    return;
+  }
+  // A path crossed by newly seen obstacles is re-planned; the start is always the vehicle's cell.
+  // (and when the vehicle has braked to take a new path that it could not join at speed).
+  plan(!changes.empty() || state_ == AgentState::Blocked || (follower_.braking() && follower_.speed() < 0.05));
+  if (state_ != AgentState::Moving) {
+    command(0.0, 0.0);
+    return;
+  }
+  const double dt = last_step_s_ < 0 ? 0.04 : std::clamp(now_s - last_step_s_, 0.0, 0.2);
+  last_step_s_ = now_s;
+  const planner::DriveCommand c = follower_.update(pose_now, dt, obstacleAhead(*scan, pose_now), turnIsClear(*scan));
+  if (c.emergency_stop) {
+    ++emergency_stops_;
+    if (estop_since_s_ < 0) estop_since_s_ = now_s;
+    // Held by something in the way that the map does not block (so no re-plan goes round it)
+    // and with no room left to back off: as unreachable as a goal without a path.
+    if (now_s - estop_since_s_ > config_.blocked_timeout_s) {
+      state_ = AgentState::Failed;
+      follower_.stop();
+      command(0.0, 0.0);
+      failure_ = "goal unreachable: an obstacle in the way held the vehicle for " +
+                 std::to_string(static_cast<int>(config_.blocked_timeout_s)) + " s (backed off " +
+                 std::to_string(backoffs_) + " times)";
+      return;
+    }
+  } else {
+    estop_since_s_ = -1.0;
+  }
+  command(c.left_m_s, c.right_m_s);
+  scan_to_command_us_.push_back(std::chrono::duration<double, std::micro>(WallClock::now() - scan_received).count());
+  tracking_error_m_.push_back(c.cross_track_m);
+  tracking_max_m_ = std::max(tracking_max_m_, c.cross_track_m);
+  tracking_sum2_ += c.cross_track_m * c.cross_track_m;
+  if (c.arrived) {
+    state_ = AgentState::Arrived;
+    command(0.0, 0.0);
+  } else if (c.goal_missed) {
+    state_ = AgentState::Failed;
+    command(0.0, 0.0);
+    failure_ = "could not stop within " + std::to_string(static_cast<int>(config_.follower.goal_tolerance_m * 200)) +
+               " cm of the goal (" + std::to_string(std::hypot(pose_now.x - goal_->x, pose_now.y - goal_->y)) + " m off)";
+  }
+}
+
+planner::LocalizationStatus VehicleAgent::localizationStatus() const { return localization_.status(now()); }
+
+void VehicleAgent::shutdown() { io_.shutdown(); }
+
+std::optional<std::string> VehicleAgent::resetError() {
+  if (motor_fault_.empty()) return std::nullopt;
+  const auto board = io_.clearMotorAlarm();
+  if (!board) {
+    const LinkReport l = io_.motor();
+    return "the motor board did not take the alarm reset" + (l.error.empty() ? std::string() : ": " + l.error);
+  }
+  if (!board->faults.empty()) {
+    std::string names;
+    for (const auto& f : board->faults) names += (names.empty() ? "" : ", ") + f;
+    return "the motor board still reports " + names;
+  }
+  log("motor: fault " + motor_fault_ + " cleared by resetError");
+  motor_fault_.clear();
+  return std::nullopt;
+}
+
+}  // namespace agv::server

@@ -1,0 +1,254 @@
+#include "agv/vehicle/runtime.hpp"
+
+#include <algorithm>
+#include <climits>
+#include <cmath>
+#include <cstdio>
+#include <nlohmann/json.hpp>
+
+#include "agv/planner/inflation.hpp"
+#include "agv/planner/planner.hpp"
+
+namespace agv::server {
+
+using json = nlohmann::json;
+
+// --- VehicleRuntime --------------------------------------------------------------------------------
+
+VehicleRuntime::VehicleRuntime(std::string id, AgentConfig config) : id_(std::move(id)), config_(std::move(config)) {
+  known_costs_ = planner::Inflator(config_.mapper.inflation, config_.map.resolution()).inflate(config_.map);
+  snapshot_.id = id_;
+  snapshot_.length_m = 2.0 * config_.vehicle_half_length_m;
+  snapshot_.width_m = 2.0 * config_.vehicle_half_width_m;
+}
+
+VehicleRuntime::~VehicleRuntime() { stop(); }
+
+void VehicleRuntime::start() {
+  stopping_ = false;
+  agent_ = std::make_unique<VehicleAgent>(config_);
+  thread_ = std::thread([this] { run(); });
+}
+
+void VehicleRuntime::stop() {
+  {
+    std::lock_guard lock(mutex_);
+    stopping_ = true;
+    reset_answered_.notify_all();
+  }
+  if (thread_.joinable()) thread_.join();
+  if (agent_) agent_->shutdown();
+}
+
+std::uint64_t VehicleRuntime::goTo(const planner::Pose2& goal) {
+  std::lock_guard lock(mutex_);
+  pending_goal_ = goal;
+  pending_halt_ = false;
+  result_ = GoalResult{++goal_seq_, false, false, {}};
+  return goal_seq_;
+}
+
+void VehicleRuntime::halt() {
+  std::lock_guard lock(mutex_);
+  pending_goal_.reset();
+  pending_halt_ = true;
+  result_ = GoalResult{++goal_seq_, false, false, {}};
+}
+
+void VehicleRuntime::setPaused(bool paused) {
+  std::lock_guard lock(mutex_);
+  if (paused_ != paused) pause_changed_ = true;
+  paused_ = paused;
+}
+
+bool VehicleRuntime::paused() const {
+  std::lock_guard lock(mutex_);
+  return paused_;
+}
+
+std::optional<std::string> VehicleRuntime::resetError() {
+  std::unique_lock lock(mutex_);
+  if (!thread_.joinable()) return "the vehicle's loop is not running";
+  const int id = ++reset_requests_;
+  if (!reset_answered_.wait_for(lock, std::chrono::seconds(3), [&] { return reset_done_ >= id || stopping_; })) {
+    return "the vehicle's loop did not answer within 3 s";
+  }
+  return reset_refused_;
+}
+
+std::vector<planner::CellChange> VehicleRuntime::takeChanges() {
+  std::lock_guard lock(mutex_);
+  std::vector<planner::CellChange> out;
+  out.swap(changes_);
+  return out;
+}
+
+VehicleRuntime::GoalResult VehicleRuntime::goalResult() const {
+  std::lock_guard lock(mutex_);
+  return result_;
+}
+
+VehicleSnapshot VehicleRuntime::snapshot() const {
+  std::lock_guard lock(mutex_);
+  return snapshot_;
+}
+
+bool VehicleRuntime::online() const {
+  std::lock_guard lock(mutex_);
+  return snapshot_.state != "offline";
+}
+
+std::optional<double> VehicleRuntime::pathCostTo(const planner::Pose2& from, const planner::Pose2& goal) const {
+  const auto a = known_costs_.worldToCell({from.x, from.y}), b = known_costs_.worldToCell({goal.x, goal.y});
+  if (!a || !b) return std::nullopt;
+  planner::PlannerOptions po;
+  po.cost.cost_weight = config_.cost_weight;
+  auto p = planner::makePlanner(planner::Algorithm::AStar, known_costs_, po);
+  p->setGoal(*b);
+  p->setStart(*a);
+  const auto r = p->plan();
+  if (!r.found()) return std::nullopt;
+  double length = 0.0;
+  for (std::size_t i = 1; i < r.world_path.size(); ++i) {
+    length += std::hypot(r.world_path[i].x - r.world_path[i - 1].x, r.world_path[i].y - r.world_path[i - 1].y);
+  }
+  return length;
+}
+
+bool VehicleRuntime::freeOnMap(const planner::Pose2& p, std::string& why) const {
+  const auto c = known_costs_.worldToCell({p.x, p.y});
+  if (!c) {
+    why = "outside the map";
+    return false;
+  }
+  const auto cost = known_costs_.cost(*c);
+  if (cost == planner::kLethalCost) {
+    why = "inside an obstacle";
+    return false;
+  }
+  if (cost == planner::kInscribedCost) {
+    why = "too close to an obstacle for the vehicle";
+    return false;
+  }
+  return true;
+}
+
+void VehicleRuntime::run() {
+  VehicleAgent& agent = *agent_;
+  std::optional<planner::Pose2> goal;  // the goal being driven (kept while paused)
+  std::uint64_t seq = 0;
+  bool paused = false;
+  using WallClock = std::chrono::steady_clock;
+  auto links_up_since = WallClock::now();  // when the last link went down: offline after a while
+  bool links_ever_up = false;
+  while (!stopping_) {
+    int reset = 0;
+    {
+      std::lock_guard lock(mutex_);
+      reset = reset_requests_ != reset_done_ ? reset_requests_ : 0;
+    }
+    if (reset != 0) {
+      auto refused = agent.resetError();
+      std::lock_guard lock(mutex_);
+      if (!refused && result_.failed) result_ = GoalResult{result_.goal, false, false, {}};
+      reset_refused_ = std::move(refused);
+      reset_done_ = reset;
+      reset_answered_.notify_all();
+    }
+    {
+      std::lock_guard lock(mutex_);
+      if (pending_halt_) {
+        pending_halt_ = false;
+        goal.reset();
+        agent.clearGoal();
+      }
+      if (pending_goal_) {
+        goal = pending_goal_;
+        pending_goal_.reset();
+        seq = goal_seq_;
+        if (!paused_) agent.setGoal(*goal);
+      }
+      if (pause_changed_) {
+        pause_changed_ = false;
+        paused = paused_;
+        if (paused) {
+          agent.clearGoal();
+        } else if (goal) {
+          agent.setGoal(*goal);
+        }
+      }
+    }
+    agent.step(std::chrono::milliseconds(100));
+    const auto loc = agent.localizationStatus();
+    const std::optional<SimContacts> contacts = sim_probe_ ? std::optional(sim_probe_()) : std::nullopt;
+    std::lock_guard lock(mutex_);
+    VehicleSnapshot& s = snapshot_;
+    s.pose = agent.pose();
+    s.speed_m_s = agent.commandedSpeed();
+    s.lms151 = std::string(devices::toString(agent.lms151Link()));
+    s.nav200 = std::string(devices::toString(agent.nav200Link()));
+    s.motor = std::string(devices::toString(agent.motorLink()));
+    s.localized = loc.initialised;
+    s.dead_reckoning = loc.dead_reckoning;
+    s.position_sigma_m = loc.position_sigma_m;
+    s.path = agent.plannedPath();
+    const auto& ch = agent.lastChanges();
+    if (changes_.size() < 200000) changes_.insert(changes_.end(), ch.begin(), ch.end());
+    if (const auto& scan = agent.lastScan()) {
+      s.scan.clear();
+      const planner::Pose2 sp = agent.lastScanPose();
+      const double mx = config_.mapper.mount_x_m;
+      for (std::size_t i = 0; i < scan->ranges_m.size(); i += 4) {
+        const double r = scan->ranges_m[i];
+        if (!std::isfinite(r) || r <= 0.05) continue;
+        const double a = sp.theta + scan->angle_min_rad + static_cast<double>(i) * scan->angle_increment_rad;
+        s.scan.push_back({sp.x + mx * std::cos(sp.theta) + r * std::cos(a), sp.y + mx * std::sin(sp.theta) + r * std::sin(a)});
+      }
+    }
+    s.replans = agent.replans();
+    s.last_replan_us = agent.replanUs().empty() ? 0.0 : agent.replanUs().back();
+    s.tracking_error_m = agent.trackingErrorM().empty() ? 0.0 : agent.trackingErrorM().back();
+    s.tracking_max_m = agent.trackingMaxM();
+    s.tracking_rms_m = agent.trackingRmsM();
+    const bool links = agent.lms151Link() == devices::LinkState::Up && agent.nav200Link() == devices::LinkState::Up &&
+                       agent.motorLink() == devices::LinkState::Up;
+    const auto wall = WallClock::now();
+    if (links && agent.scansReceived() > 0) {
+      links_up_since = wall;
+      links_ever_up = true;
+    }
+    s.error = agent.motorError();
+    s.alarms = agent.alarms();
+    s.sim = contacts;
+    const bool no_progress = std::any_of(s.alarms.begin(), s.alarms.end(), [](const Alarm& a) { return a.code == "noProgress"; });
+    if (!links_ever_up || std::chrono::duration<double>(wall - links_up_since).count() > offline_after_s_) {
+      s.state = "offline";
+    } else if (!s.error.empty()) {
+      s.state = "error";
+    } else if (paused) {
+      s.state = "paused";
+    } else if (agent.state() == AgentState::Blocked || no_progress) {
+      s.state = "blocked";
+    } else if (goal && (agent.state() == AgentState::Moving || agent.state() == AgentState::Localizing)) {
+      s.state = "moving";
+    } else {
+      s.state = "idle";
+    }
+    if (goal && seq == goal_seq_ && !paused) {
+      if (agent.state() == AgentState::Arrived && !result_.arrived) {
+        result_.arrived = true;
+        goal.reset();
+        agent.clearGoal();
+        s.state = "idle";
+      } else if (agent.state() == AgentState::Failed && !result_.failed) {
+        result_.failed = true;
+        result_.reason = agent.failureReason();
+        goal.reset();
+        agent.clearGoal();
+        s.state = "idle";
+      }
+    }
+  }
+}
+
+}  // namespace agv::server
