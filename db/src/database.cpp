@@ -178,6 +178,7 @@ void Database::fail(std::string_view what) const {
 }
 
 void Database::exec(std::string_view sql) {
+  const auto held = lock();
   char* error = nullptr;
   if (sqlite3_exec(db_, std::string(sql).c_str(), nullptr, nullptr, &error) != SQLITE_OK) {
     const std::string why = error ? error : "unknown error";
@@ -187,6 +188,7 @@ void Database::exec(std::string_view sql) {
 }
 
 int Database::schemaVersion() {
+  const auto held = lock();
   Statement s(*this, "PRAGMA user_version");
   return s.step() ? static_cast<int>(s.integer(0)) : 0;
 }
@@ -194,12 +196,14 @@ int Database::schemaVersion() {
 int Database::latestSchemaVersion() { return static_cast<int>(kMigrations.size()); }
 
 std::optional<std::string> Database::setting(std::string_view key) {
+  const auto held = lock();
   Statement s(*this, "SELECT value FROM settings WHERE key = ?");
   s.bind(1, key);
   return s.step() ? std::optional(s.text(0)) : std::nullopt;
 }
 
 void Database::setSetting(std::string_view key, std::string_view value, std::int64_t now_ms) {
+  const auto held = lock();
   Statement s(*this, "INSERT INTO settings (key, value, updated_at) VALUES (?, ?, ?) "
                      "ON CONFLICT (key) DO UPDATE SET value = excluded.value, updated_at = excluded.updated_at");
   s.bind(1, key).bind(2, value).bind(3, now_ms);
@@ -223,7 +227,7 @@ void Database::migrate() {
   }
 }
 
-Database::Transaction::Transaction(Database& db) : db_(db) { db_.exec("BEGIN IMMEDIATE"); }
+Database::Transaction::Transaction(Database& db) : db_(db), lock_(db.lock()) { db_.exec("BEGIN IMMEDIATE"); }
 
 Database::Transaction::~Transaction() {
   if (!done_) {

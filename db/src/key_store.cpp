@@ -20,6 +20,7 @@ constexpr const char* kColumns = "id, name, role, key_hash, created_at, revoked_
 }  // namespace
 
 ApiKey KeyStore::add(const std::string& name, const std::string& role, const std::string& key_hash, std::int64_t now_ms) {
+  const auto held = db_.lock();
   if (role != "viewer" && role != "operator" && role != "admin") throw DbError("unknown role '" + role + "'");
   Statement s(db_, "INSERT INTO api_keys (name, role, key_hash, created_at) VALUES (?, ?, ?, ?)");
   s.bind(1, std::string_view(name)).bind(2, std::string_view(role)).bind(3, std::string_view(key_hash)).bind(4, now_ms).run();
@@ -27,6 +28,7 @@ ApiKey KeyStore::add(const std::string& name, const std::string& role, const std
 }
 
 std::optional<ApiKey> KeyStore::findActive(const std::string& key_hash) {
+  const auto held = db_.lock();
   Statement s(db_, std::string("SELECT ") + kColumns + " FROM api_keys WHERE key_hash = ? AND revoked_at IS NULL");
   s.bind(1, std::string_view(key_hash));
   if (!s.step()) return std::nullopt;
@@ -34,6 +36,7 @@ std::optional<ApiKey> KeyStore::findActive(const std::string& key_hash) {
 }
 
 std::vector<ApiKey> KeyStore::list() {
+  const auto held = db_.lock();
   Statement s(db_, std::string("SELECT ") + kColumns + " FROM api_keys ORDER BY id");
   std::vector<ApiKey> out;
   while (s.step()) out.push_back(read(s));
@@ -41,12 +44,14 @@ std::vector<ApiKey> KeyStore::list() {
 }
 
 bool KeyStore::revoke(std::int64_t id, std::int64_t now_ms) {
+  const auto held = db_.lock();
   Statement s(db_, "UPDATE api_keys SET revoked_at = ? WHERE id = ? AND revoked_at IS NULL");
   s.bind(1, now_ms).bind(2, id).run();
   return db_.changes() > 0;
 }
 
 std::int64_t KeyStore::countActiveAdmins() {
+  const auto held = db_.lock();
   Statement s(db_, "SELECT COUNT(*) FROM api_keys WHERE role = 'admin' AND revoked_at IS NULL");
   return s.step() ? s.integer(0) : 0;
 }

@@ -7,8 +7,10 @@ namespace agv::db {
 
 namespace {
 
+/// The one mapping, indexed by MissionState.
 constexpr std::array<std::string_view, 7> kStates = {"queued", "assigned", "active", "paused",
                                                       "completed", "failed", "cancelled"};
+static_assert(kStates.size() == static_cast<std::size_t>(MissionState::Cancelled) + 1);
 constexpr const char* kColumns =
     "id, state, vehicle_id, requested_vehicle, priority, deadline, steps, current_step, failure_reason, created_at, updated_at";
 
@@ -30,8 +32,27 @@ Mission readMission(const Statement& s) {
 
 }  // namespace
 
-bool isMissionState(std::string_view s) { return std::find(kStates.begin(), kStates.end(), s) != kStates.end(); }
-bool isFinalState(std::string_view s) { return s == "completed" || s == "failed" || s == "cancelled"; }
+std::string_view toString(MissionState state) {
+  const auto i = static_cast<std::size_t>(state);
+  if (i >= kStates.size()) throw DbError("mission state " + std::to_string(i) + " out of range");
+  return kStates[i];
+}
+
+std::optional<MissionState> parseMissionState(std::string_view s) {
+  const auto it = std::find(kStates.begin(), kStates.end(), s);
+  if (it == kStates.end()) return std::nullopt;
+  return static_cast<MissionState>(it - kStates.begin());
+}
+
+bool isFinal(MissionState state) {
+  return state == MissionState::Completed || state == MissionState::Failed || state == MissionState::Cancelled;
+}
+
+bool isMissionState(std::string_view s) { return parseMissionState(s).has_value(); }
+bool isFinalState(std::string_view s) {
+  const auto state = parseMissionState(s);
+  return state && isFinal(*state);
+}
 
 void MissionStore::appendEvent(std::int64_t id, std::string_view state, std::string_view reason, std::int64_t now_ms) {
   Statement e(db_, "INSERT INTO mission_events (mission_id, time, state, reason) VALUES (?, ?, ?, ?)");
@@ -40,7 +61,7 @@ void MissionStore::appendEvent(std::int64_t id, std::string_view state, std::str
 
 std::pair<Mission, CreateOutcome> MissionStore::create(Mission m, std::int64_t now_ms,
                                                        const std::optional<std::string>& key, std::string_view hash) {
-  Database::Transaction t(db_);
+  Database::Transaction t(db_);  // holds the lock
   if (key) {
     Statement q(db_, "SELECT request_hash, mission_id FROM idempotency_keys WHERE key = ?");
     q.bind(1, std::string_view(*key));
@@ -74,6 +95,7 @@ std::pair<Mission, CreateOutcome> MissionStore::create(Mission m, std::int64_t n
 }
 
 std::optional<Mission> MissionStore::get(std::int64_t id) {
+  const auto held = db_.lock();
   Statement s(db_, std::string("SELECT ") + kColumns + " FROM missions WHERE id = ?");
   s.bind(1, id);
   if (!s.step()) return std::nullopt;
@@ -81,6 +103,7 @@ std::optional<Mission> MissionStore::get(std::int64_t id) {
 }
 
 std::vector<Mission> MissionStore::list(const MissionFilter& f) {
+  const auto held = db_.lock();
   std::string sql = std::string("SELECT ") + kColumns + " FROM missions WHERE 1";
   if (f.state) sql += " AND state = ?";
   if (f.vehicle_id) sql += " AND vehicle_id = ?";
@@ -99,8 +122,15 @@ std::vector<Mission> MissionStore::list(const MissionFilter& f) {
 
 bool MissionStore::transition(std::int64_t id, std::string_view state, std::string_view reason, std::int64_t now_ms,
                               const std::optional<std::string>& vehicle_id, std::optional<std::int64_t> step) {
-  if (!isMissionState(state)) throw DbError("unknown mission state '" + std::string(state) + "'");
-  Database::Transaction t(db_);
+  const auto parsed = parseMissionState(state);
+  if (!parsed) throw DbError("unknown mission state '" + std::string(state) + "'");
+  return transition(id, *parsed, reason, now_ms, vehicle_id, step);
+}
+
+bool MissionStore::transition(std::int64_t id, MissionState to, std::string_view reason, std::int64_t now_ms,
+                              const std::optional<std::string>& vehicle_id, std::optional<std::int64_t> step) {
+  const std::string_view state = toString(to);
+  Database::Transaction t(db_);  // holds the lock
   const auto m = get(id);
   if (!m || isFinalState(m->state)) return false;
   Statement s(db_,
@@ -112,7 +142,7 @@ bool MissionStore::transition(std::int64_t id, std::string_view state, std::stri
   } else {
     s.bindNull(3);
   }
-  if (state == "failed" || state == "cancelled") {
+  if (to == MissionState::Failed || to == MissionState::Cancelled) {
     s.bind(4, reason);
   } else {
     s.bindNull(4);
@@ -124,7 +154,7 @@ bool MissionStore::transition(std::int64_t id, std::string_view state, std::stri
 }
 
 void MissionStore::note(std::int64_t id, std::string_view reason, std::int64_t now_ms) {
-  Database::Transaction t(db_);
+  Database::Transaction t(db_);  // holds the lock
   const auto m = get(id);
   if (!m) throw DbError("no mission " + std::to_string(id));
   appendEvent(id, m->state, reason, now_ms);
@@ -132,6 +162,7 @@ void MissionStore::note(std::int64_t id, std::string_view reason, std::int64_t n
 }
 
 std::vector<MissionEvent> MissionStore::events(std::int64_t mission_id) {
+  const auto held = db_.lock();
   Statement s(db_, "SELECT id, mission_id, time, state, reason FROM mission_events WHERE mission_id = ? ORDER BY id");
   s.bind(1, mission_id);
   std::vector<MissionEvent> out;
@@ -140,6 +171,7 @@ std::vector<MissionEvent> MissionStore::events(std::int64_t mission_id) {
 }
 
 std::vector<Mission> MissionStore::unfinished() {
+  const auto held = db_.lock();
   Statement s(db_, std::string("SELECT ") + kColumns +
                        " FROM missions WHERE state IN ('queued','assigned','active','paused') ORDER BY id");
   std::vector<Mission> out;
@@ -148,9 +180,12 @@ std::vector<Mission> MissionStore::unfinished() {
 }
 
 std::int64_t MissionStore::countByState(std::string_view state) {
+  const auto held = db_.lock();
   Statement s(db_, "SELECT COUNT(*) FROM missions WHERE state = ?");
   s.bind(1, state);
   return s.step() ? s.integer(0) : 0;
 }
+
+std::int64_t MissionStore::countByState(MissionState state) { return countByState(toString(state)); }
 
 }  // namespace agv::db

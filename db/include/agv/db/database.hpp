@@ -2,6 +2,7 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <mutex>
 #include <optional>
 #include <stdexcept>
 #include <string>
@@ -20,7 +21,9 @@ struct DbError : std::runtime_error {
 
 class Database;
 
-/// A prepared statement: bind by position (1-based), step, read columns (0-based).
+/// A prepared statement: bind by position (1-based), step, read columns (0-based). A statement
+/// takes no lock of its own: code that uses one outside the stores holds `db.lock()` from before
+/// it is prepared until it (and any lastInsertId()/changes() read after it) is done.
 class Statement {
  public:
   Statement(Database& db, std::string_view sql);
@@ -54,8 +57,16 @@ class Statement {
 
 /// One SQLite file: WAL journal, foreign keys on, synchronous=FULL (a committed transaction is on
 /// disk before commit returns, so what was acknowledged survives kill -9 and power loss), and the
-/// schema migrations applied in order at open (PRAGMA user_version counts them). Not thread-safe:
-/// one owner thread, or a mutex around it.
+/// schema migrations applied in order at open (PRAGMA user_version counts them).
+///
+/// Threads: the one connection is guarded by the database's own recursive mutex, lock(). Every
+/// public method of the stores (MissionStore, KeyStore, MapStore, StationStore) and exec(),
+/// schemaVersion(), setting(), setSetting() hold it for their whole duration, and a Transaction
+/// holds it from BEGIN to COMMIT or ROLLBACK; so the stores are thread-safe through it, each store
+/// call is atomic with respect to other threads, and a store call made while holding lock() or
+/// inside a Transaction on the same thread works (the mutex is recursive). Callers need no mutex
+/// of their own; they take lock() only to make several calls one unit, or around raw Statements
+/// (see Statement) and lastInsertId()/changes(), which are per connection.
 class Database {
  public:
   /// Opens or creates `file` and migrates it to the newest schema.
@@ -75,8 +86,11 @@ class Database {
   const std::filesystem::path& file() const { return file_; }
   sqlite3* handle() const { return db_; }
   [[noreturn]] void fail(std::string_view what) const;
+  /// The connection's lock (recursive): held, no other thread uses the connection.
+  [[nodiscard]] std::unique_lock<std::recursive_mutex> lock() const { return std::unique_lock(mutex_); }
 
-  /// A transaction: BEGIN IMMEDIATE now, COMMIT by commit(), ROLLBACK if destroyed before.
+  /// A transaction: BEGIN IMMEDIATE now, COMMIT by commit(), ROLLBACK if destroyed before. Holds
+  /// the database's lock for its lifetime. Transactions do not nest (SQLite refuses a second BEGIN).
   class Transaction {
    public:
     explicit Transaction(Database& db);
@@ -87,6 +101,7 @@ class Database {
 
    private:
     Database& db_;
+    std::unique_lock<std::recursive_mutex> lock_;  ///< taken before BEGIN, released after COMMIT/ROLLBACK
     bool done_ = false;
   };
 
@@ -95,6 +110,7 @@ class Database {
 
   std::filesystem::path file_;
   sqlite3* db_ = nullptr;
+  mutable std::recursive_mutex mutex_;
 };
 
 }  // namespace agv::db

@@ -19,6 +19,7 @@ struct ApiKey {
   std::optional<std::int64_t> revoked_ms;
 };
 
+/// API keys in the database. Thread-safe: every call holds the database's lock throughout.
 class KeyStore {
  public:
   explicit KeyStore(Database& db) : db_(db) {}

@@ -10,8 +10,18 @@
 
 namespace agv::db {
 
-/// Mission states (the API's strings): queued, assigned, active, paused, completed, failed,
-/// cancelled. The last three are final.
+/// The states of a mission. Completed, Failed and Cancelled are final.
+enum class MissionState { Queued, Assigned, Active, Paused, Completed, Failed, Cancelled };
+
+/// The state's one string, as stored in the database and spoken by the API: queued, assigned,
+/// active, paused, completed, failed, cancelled.
+std::string_view toString(MissionState state);
+/// The state a string names; nullopt for any other string (exact, lower case).
+std::optional<MissionState> parseMissionState(std::string_view s);
+bool isFinal(MissionState state);
+
+/// The same on strings (what the server still compares): isMissionState is true for one of the
+/// strings above, isFinalState for the string of a final state.
 bool isMissionState(std::string_view s);
 bool isFinalState(std::string_view s);
 
@@ -48,7 +58,8 @@ struct MissionFilter {
 enum class CreateOutcome { Created, Replayed, KeyConflict };
 
 /// Missions and their append-only history in the database. Every change is one transaction
-/// that also appends the event, committed (synchronous=FULL) before the call returns.
+/// that also appends the event, committed (synchronous=FULL) before the call returns. Thread-safe:
+/// every call holds the database's lock (Database::lock()) throughout.
 class MissionStore {
  public:
   explicit MissionStore(Database& db) : db_(db) {}
@@ -67,12 +78,16 @@ class MissionStore {
   bool transition(std::int64_t id, std::string_view state, std::string_view reason, std::int64_t now_ms,
                   const std::optional<std::string>& vehicle_id = std::nullopt,
                   std::optional<std::int64_t> current_step = std::nullopt);
+  bool transition(std::int64_t id, MissionState state, std::string_view reason, std::int64_t now_ms,
+                  const std::optional<std::string>& vehicle_id = std::nullopt,
+                  std::optional<std::int64_t> current_step = std::nullopt);
   /// Appends an event without changing the state (e.g. "resumed after restart").
   void note(std::int64_t id, std::string_view reason, std::int64_t now_ms);
   std::vector<MissionEvent> events(std::int64_t mission_id);
   /// Missions not final (queued, assigned, active, paused), oldest first: what a restart resumes.
   std::vector<Mission> unfinished();
   std::int64_t countByState(std::string_view state);
+  std::int64_t countByState(MissionState state);
 
  private:
   void appendEvent(std::int64_t id, std::string_view state, std::string_view reason, std::int64_t now_ms);
