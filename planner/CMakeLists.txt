@@ -21,6 +21,7 @@ target_link_libraries(agv_planner PUBLIC Eigen3::Eigen)
 
 if(AGV_BUILD_TOOLS)
   find_package(ZLIB REQUIRED)
+  find_package(CLI11 CONFIG REQUIRED)  # Debian libcli11-dev; header-only, used by agv_plan.cpp alone
   add_executable(agv-plan tools/agv_plan.cpp tools/render.cpp tools/json_writer.cpp)
-  target_link_libraries(agv-plan PRIVATE agv_planner ZLIB::ZLIB agv_warnings agv_options)
+  target_link_libraries(agv-plan PRIVATE agv_planner ZLIB::ZLIB CLI11::CLI11 agv_warnings agv_options)
 endif()

@@ -10,6 +10,7 @@ BUILD_PACKAGES=(
   catch2                                                 # unit tests (Catch2 2.x)
   libeigen3-dev                                          # planner geometry, localization
   nlohmann-json3-dev                                     # JSON in tools and tests (captures)
+  libcli11-dev                                           # argument parsing of agv-plan and agv-devtool
   zlib1g-dev                                             # PNG output of agv-plan show
   libmodbus-dev                                          # motor board: Modbus RTU/TCP
   libsqlite3-dev                                         # db/: missions, maps, keys

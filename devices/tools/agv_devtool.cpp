@@ -6,8 +6,6 @@
 #include <cmath>
 #include <filesystem>
 #include <limits>
-#include <map>
-#include <set>
 #include <fstream>
 #include <iostream>
 #include <nlohmann/json.hpp>
@@ -15,6 +13,8 @@
 
 #include <csignal>
 #include <thread>
+
+#include <CLI/CLI.hpp>
 
 #include "agv/devices/emulators/lms151_emulator.hpp"
 #include "agv/devices/emulators/motor_emulator.hpp"
@@ -32,18 +32,17 @@ namespace {
 using namespace agv::devices::sick;
 using json = nlohmann::ordered_json;
 
-constexpr const char* kUsage = R"(agv-devtool: device protocol tool of agvd
+constexpr const char* kDescription = R"(agv-devtool: device protocol tool of agvd
 
-Usage:
   agv-devtool sopas-decode FILE          decode every SOPAS telegram (CoLa A or B) of a packet capture
   agv-devtool capture-extract FILE DIR   write each payload of a capture to DIR/NNNN.bin (fuzz seeds)
   agv-devtool probe URI lms151|nav200|motor [--count N] [--dialect A|B] [--timeout S]
                                          talk to a device (or an emulator), print what it reads
   agv-devtool emulate lms151|nav200|motor [--listen URI]
                                          run a standalone emulator until interrupted
-                                         (URI tcp://HOST:PORT, or pty for nav200 and motor)
+                                         (URI tcp://HOST:PORT, or pty for nav200 and motor))";
 
-FILE is a JSON array of packets whose elements carry _source.layers.tcp["tcp.payload"] as
+constexpr const char* kFooter = R"(FILE is a JSON array of packets whose elements carry _source.layers.tcp["tcp.payload"] as
 colon-separated hex (the format of shared/data/sick). One JSON object per telegram is printed on
 its own line: {"dialect":"A"|"B","type":"sSN","name":"LMDscandata",...}, with "scan" for scan
 data; a telegram that cannot be decoded prints {"error":"...","offset":N} and decoding goes on.
@@ -54,7 +53,9 @@ device gave no reading within the timeout (default 5 s). emulate prints one JSON
 address it serves ({"emulate":"lms151","listen":"tcp://127.0.0.1:2111"}) and then serves: the
 LMS151 sees a round room of 5 m radius, the NAV200 stands at (1, 2) heading 0, the motor board
 turns its simulated wheels.
-)";
+'agv-devtool SUBCOMMAND --help' shows the arguments of one subcommand.)";
+
+constexpr int kUsageStatus = 2;
 
 std::string hex(std::span<const std::uint8_t> bytes) {
   std::string out;
@@ -171,37 +172,20 @@ struct UsageError : std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
-/// --key value options after the positional arguments.
-std::map<std::string, std::string> options(int argc, char** argv, int first, const std::set<std::string>& known) {
-  std::map<std::string, std::string> out;
-  for (int i = first; i < argc; ++i) {
-    std::string a = argv[i];
-    if (a.rfind("--", 0) != 0) throw UsageError("unexpected argument '" + a + "'");
-    a = a.substr(2);
-    if (known.count(a) == 0) throw UsageError("unknown option --" + a);
-    if (i + 1 >= argc) throw UsageError("option --" + a + " needs a value");
-    out[a] = argv[++i];
-  }
-  return out;
-}
+struct ProbeArgs {
+  std::string uri, kind, dialect = "A";
+  long count = 5, timeout = 5;
+};
 
-long number(const std::map<std::string, std::string>& o, const std::string& key, long fallback, long min, long max) {
-  const auto it = o.find(key);
-  if (it == o.end()) return fallback;
-  char* end = nullptr;
-  const long v = std::strtol(it->second.c_str(), &end, 10);
-  if (it->second.empty() || *end != '\0' || v < min || v > max) {
-    throw UsageError("--" + key + " must be an integer in " + std::to_string(min) + ".." + std::to_string(max));
-  }
-  return v;
-}
+struct EmulateArgs {
+  std::string kind, listen = "tcp://127.0.0.1:0";
+};
 
-int probe(int argc, char** argv) {
-  if (argc < 4) throw UsageError("probe takes URI and a device kind (lms151, nav200, motor)");
-  const std::string uri = argv[2], kind = argv[3];
-  const auto o = options(argc, argv, 4, {"count", "dialect", "timeout"});
-  const long count = number(o, "count", 5, 1, 1000000);
-  const auto timeout = std::chrono::seconds(number(o, "timeout", 5, 1, 3600));
+int probe(const ProbeArgs& args) {
+  const std::string& uri = args.uri;
+  const std::string& kind = args.kind;
+  const long count = args.count;
+  const auto timeout = std::chrono::seconds(args.timeout);
   agv::devices::io::parseEndpoint(uri);  // a bad URI is a usage error, said before anything else
   const auto deadline = std::chrono::steady_clock::now() + timeout;
   long got = 0;
@@ -209,7 +193,7 @@ int probe(int argc, char** argv) {
   if (kind == "lms151") {
     agv::devices::sick::Lms151Config c;
     c.endpoint = uri;
-    const std::string dialect = o.count("dialect") ? o.at("dialect") : "A";
+    const std::string& dialect = args.dialect;
     if (dialect != "A" && dialect != "B") throw UsageError("--dialect must be A or B");
     c.dialect = dialect == "A" ? Dialect::ColaA : Dialect::ColaB;
     agv::devices::sick::Lms151Driver d(c);
@@ -281,11 +265,9 @@ int probe(int argc, char** argv) {
 
 std::atomic<bool> g_stop{false};
 
-int emulate(int argc, char** argv) {
-  if (argc < 3) throw UsageError("emulate takes a device kind (lms151, nav200, motor)");
-  const std::string kind = argv[2];
-  const auto o = options(argc, argv, 3, {"listen"});
-  const std::string listen = o.count("listen") ? o.at("listen") : "tcp://127.0.0.1:0";
+int emulate(const EmulateArgs& args) {
+  const std::string& kind = args.kind;
+  const std::string& listen = args.listen;
   std::signal(SIGINT, [](int) { g_stop = true; });
   std::signal(SIGTERM, [](int) { g_stop = true; });
   std::string host = "127.0.0.1";
@@ -330,36 +312,108 @@ int emulate(int argc, char** argv) {
   return 0;
 }
 
+/// An integer in min..max, read as agv-devtool always has (strtol over the whole text, base 10);
+/// CLI11 converts the canonical decimal the check leaves.
+CLI::Validator integerCheck(long min, long max) {
+  return CLI::Validator(
+      [min, max](std::string& v) -> std::string {
+        char* end = nullptr;
+        const long n = std::strtol(v.c_str(), &end, 10);
+        if (v.empty() || *end != '\0' || n < min || n > max) {
+          return "must be an integer in " + std::to_string(min) + ".." + std::to_string(max);
+        }
+        v = std::to_string(n);
+        return {};
+      },
+      "");
+}
+
+/// The error a CLI11 parse error is reported as: an argument nothing takes is named first.
+std::string usageMessage(const CLI::App& app, const CLI::ParseError& e, const std::string& first) {
+  if (app.get_subcommands().empty() && !first.empty() && first[0] != '-') {
+    return "unknown subcommand '" + first + "'";
+  }
+  for (const std::string& a : app.remaining(true)) {
+    if (a.size() > 2 && a.rfind("--", 0) == 0) return "unknown option " + a.substr(0, a.find('='));
+    return "unexpected argument '" + a + "'";
+  }
+  std::string what = e.what();
+  const auto colon = what.find(": ");
+  if (dynamic_cast<const CLI::ValidationError*>(&e) != nullptr && colon != std::string::npos) {
+    return what.erase(colon, 1);  // "--count: must be ..." -> "--count must be ..."
+  }
+  if (dynamic_cast<const CLI::ArgumentMismatch*>(&e) != nullptr && colon != std::string::npos &&
+      what.size() > 8 && what.compare(what.size() - 8, 8, " missing") == 0) {
+    return "option " + what.substr(0, colon) + " needs a value";
+  }
+  return what;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
-  if (argc < 2 || std::string(argv[1]) == "-h" || std::string(argv[1]) == "--help") {
-    std::cout << kUsage;
-    return argc < 2 ? 2 : 0;
+  CLI::App app(kDescription, "agv-devtool");
+  app.footer(kFooter);
+  app.require_subcommand(1);
+  app.option_defaults()->multi_option_policy(CLI::MultiOptionPolicy::TakeLast);  // the last one counts
+
+  std::string decode_file;
+  CLI::App* decode = app.add_subcommand("sopas-decode", "decode every SOPAS telegram (CoLa A or B) of a packet capture");
+  decode->add_option("FILE", decode_file, "packet capture (JSON, the format of shared/data/sick)")->required();
+  decode->footer("Exit status: 0 all decoded, 1 some telegrams had errors, 2 bad usage or unreadable file.");
+
+  std::string extract_file, extract_dir;
+  CLI::App* extract =
+      app.add_subcommand("capture-extract", "write each payload of a capture to DIR/NNNN.bin (fuzz seeds)");
+  extract->add_option("FILE", extract_file, "packet capture (JSON)")->required();
+  extract->add_option("DIR", extract_dir, "directory to write (created if missing)")->required();
+
+  ProbeArgs probe_args;
+  CLI::App* probe_cmd =
+      app.add_subcommand("probe", "talk to a device (or an emulator), print one JSON object per reading");
+  probe_cmd->add_option("URI", probe_args.uri, "tcp://HOST:PORT or serial://DEVICE?baud=...")->required();
+  probe_cmd->add_option("KIND", probe_args.kind, "lms151, nav200 or motor")->required();
+  probe_cmd->add_option("--count", probe_args.count, "readings to wait for (1..1000000)")
+      ->type_name("N")->check(integerCheck(1, 1000000))->capture_default_str();
+  probe_cmd->add_option("--dialect", probe_args.dialect, "lms151: CoLa A or B")
+      ->type_name("A|B")->capture_default_str();
+  probe_cmd->add_option("--timeout", probe_args.timeout, "seconds to wait for them (1..3600)")
+      ->type_name("S")->check(integerCheck(1, 3600))->capture_default_str();
+  probe_cmd->footer("Exit status: 0 all readings came, 1 fewer within the timeout, 2 bad usage.");
+
+  EmulateArgs emulate_args;
+  CLI::App* emulate_cmd = app.add_subcommand("emulate", "run a standalone emulator until interrupted");
+  emulate_cmd->add_option("KIND", emulate_args.kind, "lms151, nav200 or motor")->required();
+  emulate_cmd->add_option("--listen", emulate_args.listen, "tcp://HOST:PORT, or pty for nav200 and motor")
+      ->type_name("URI")->capture_default_str();
+  emulate_cmd->footer(
+      "Prints one JSON line with the address it serves, then serves until SIGINT or SIGTERM: the LMS151\n"
+      "sees a round room of 5 m radius, the NAV200 stands at (1, 2) heading 0, the motor board turns\n"
+      "its simulated wheels.");
+
+  if (argc < 2) {
+    std::cout << app.help();
+    return kUsageStatus;
   }
   const std::string command = argv[1];
   try {
-    if (command == "sopas-decode") {
-      if (argc != 3) {
-        std::cerr << "agv-devtool: error: sopas-decode takes one FILE\n";
-        return 2;
-      }
-      return sopasDecode(argv[2]);
+    try {
+      app.parse(argc, argv);
+    } catch (const CLI::CallForHelp&) {
+      std::cout << app.help();  // the selected subcommand's, if there is one
+      return 0;
+    } catch (const CLI::ParseError& e) {
+      throw UsageError(usageMessage(app, e, command));
     }
-    if (command == "probe") return probe(argc, argv);
-    if (command == "emulate") return emulate(argc, argv);
-    if (command == "capture-extract") {
-      if (argc != 4) {
-        std::cerr << "agv-devtool: error: capture-extract takes FILE and DIR\n";
-        return 2;
-      }
-      return captureExtract(argv[2], argv[3]);
-    }
-    std::cerr << "agv-devtool: error: unknown subcommand '" << command << "' (run 'agv-devtool --help')\n";
+    if (decode->parsed()) return sopasDecode(decode_file);
+    if (probe_cmd->parsed()) return probe(probe_args);
+    if (emulate_cmd->parsed()) return emulate(emulate_args);
+    if (extract->parsed()) return captureExtract(extract_file, extract_dir);
+    throw UsageError("unknown subcommand '" + command + "'");
   } catch (const UsageError& e) {
     std::cerr << "agv-devtool: error: " << e.what() << " (run 'agv-devtool --help')\n";
   } catch (const std::exception& e) {
     std::cerr << "agv-devtool: error: " << e.what() << '\n';
   }
-  return 2;
+  return kUsageStatus;
 }

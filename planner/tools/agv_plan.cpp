@@ -11,10 +11,11 @@
 #include <iostream>
 #include <map>
 #include <optional>
-#include <set>
 #include <sstream>
 #include <string>
 #include <vector>
+
+#include <CLI/CLI.hpp>
 
 #include "agv/planner/inflation.hpp"
 #include "agv/planner/map_generator.hpp"
@@ -29,9 +30,10 @@ namespace {
 using namespace agv::planner;
 using agv::tools::JsonObject;
 
-constexpr const char* kUsage = R"(agv-plan: grid path planning tool of agvd (A*, D*, D* Lite)
+constexpr const char* kDescription =
+    "agv-plan: grid path planning tool of agvd (A*, D*, D* Lite)";
 
-Usage:
+constexpr const char* kFooter = R"(Synopsis:
   agv-plan bench    --map M.map --scen M.map.scen --algo astar|dstar|dstarlite [--limit N]
   agv-plan dynamic  --map BASE.map --scen DYN.scen --algo astar|dstar|dstarlite [--limit N]
   agv-plan navigate --map M.map --scen M.map.scen --algo dstarlite,dstar,astar
@@ -43,98 +45,160 @@ Usage:
                     [--density D] [--scen M.map.scen --queries N]
                     [--dynamic DYN.scen --goals G --steps K]
 
-Subcommands:
-  bench     solve every query of a Moving AI scenario, compare with the optimal length at
-            the precision the file prints it (half a unit of its last digit, plus --tolerance
-            relative); report the largest difference; exit status 1 on any mismatch
-  dynamic   run a GPPC dynamic scenario (version 2, patch file); the planner keeps its state
-            across patches, as D* is meant to
-  navigate  navigation in unknown terrain: the vehicle knows no obstacles at first, senses the
-            true map within R cells, moves one cell, re-plans when it learned something; every
-            listed algorithm runs the same queries; exit status 1 if travelled costs differ
-  convert   between map formats, chosen by extension: .map (Moving AI), .yaml (ROS map_server
-            YAML + PGM)
-  show      render a map (optionally inflated) and a planned path, the seed paper's Fig. 7 look
-  generate  make a map of agvd's own, with a scenario and a dynamic scenario if asked
-
-Options:
+Common options (where they apply):
   --limit N          use N queries spread evenly over the scenario (default: all)
   --tolerance T      relative slack beyond the printed precision (default 1e-7)
   --weight W         cost weight of graded cells (default 0 for benchmarks: plain octile; 1 for show)
   --unknown-blocked  treat unknown cells as blocked (default: free-space assumption)
   --resolution M     metres per cell for Moving AI maps (default 0.30)
   --quiet            no progress on stderr
-  -h, --help         this text
+Options take their value as the next argument or after '=' (--limit=40).
+'agv-plan SUBCOMMAND --help' lists the options of one subcommand.
 
-The last line on stdout is a JSON summary. Exit status: 0 ok, 1 check failed, 2 bad usage or input.
-)";
+The last line on stdout is a JSON summary. Exit status: 0 ok, 1 check failed, 2 bad usage or input.)";
+
+constexpr int kUsageStatus = 2;
 
 struct UsageError : std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
-/// `--key value` and `--flag` arguments.
-class Args {
- public:
-  Args(int argc, char** argv, int first, const std::set<std::string>& flags) {
-    for (int i = first; i < argc; ++i) {
-      std::string a = argv[i];
-      if (a == "-h" || a == "--help") {
-        help = true;
-        continue;
-      }
-      if (a.rfind("--", 0) != 0) throw UsageError("unexpected argument '" + a + "'");
-      a = a.substr(2);
-      if (const auto eq = a.find('='); eq != std::string::npos) {
-        values_[a.substr(0, eq)] = a.substr(eq + 1);
-      } else if (flags.count(a) != 0) {
-        values_[a] = "1";
-      } else {
-        if (i + 1 >= argc) throw UsageError("option --" + a + " needs a value");
-        values_[a] = argv[++i];
-      }
-    }
-  }
-  bool help = false;
+// Values are checked as agv-plan always has (strtod/strtol over the whole text, base 10), with its
+// messages; a check then hands CLI11 the value in a canonical spelling, so CLI11's own conversion
+// reads exactly the number the check accepted.
 
-  void allow(const std::set<std::string>& known) const {
-    for (const auto& [k, v] : values_) {
-      if (known.count(k) == 0) throw UsageError("unknown option --" + k);
-    }
-  }
-  bool has(const std::string& k) const { return values_.count(k) != 0; }
-  std::string str(const std::string& k) const {
-    const auto it = values_.find(k);
-    if (it == values_.end()) throw UsageError("missing required option --" + k);
-    return it->second;
-  }
-  std::string str(const std::string& k, const std::string& fallback) const {
-    return has(k) ? str(k) : fallback;
-  }
-  double number(const std::string& k, double fallback) const {
-    if (!has(k)) return fallback;
-    const std::string v = str(k);
-    char* end = nullptr;
-    const double d = std::strtod(v.c_str(), &end);
-    if (v.empty() || *end != '\0' || !std::isfinite(d)) {
-      throw UsageError("--" + k + " must be a number, got '" + v + "'");
-    }
-    return d;
-  }
-  long integer(const std::string& k, long fallback, long min, long max) const {
-    if (!has(k)) return fallback;
-    const std::string v = str(k);
-    char* end = nullptr;
-    const long n = std::strtol(v.c_str(), &end, 10);
-    if (v.empty() || *end != '\0' || n < min || n > max) {
-      throw UsageError("--" + k + " must be an integer in " + std::to_string(min) + ".." +
-                       std::to_string(max) + ", got '" + v + "'");
-    }
-    return n;
-  }
+/// A finite number (optionally >= 0).
+CLI::Validator numberCheck(bool non_negative = false) {
+  return CLI::Validator(
+      [non_negative](std::string& v) -> std::string {
+        char* end = nullptr;
+        const double d = std::strtod(v.c_str(), &end);
+        if (v.empty() || *end != '\0' || !std::isfinite(d)) return "must be a number, got '" + v + "'";
+        if (non_negative && d < 0) return "must not be negative";
+        char buf[64];
+        std::snprintf(buf, sizeof buf, "%a", d);  // exact
+        v = buf;
+        return {};
+      },
+      "");
+}
 
- private:
-  std::map<std::string, std::string> values_;
+/// An integer in min..max.
+CLI::Validator integerCheck(long min, long max) {
+  return CLI::Validator(
+      [min, max](std::string& v) -> std::string {
+        char* end = nullptr;
+        const long n = std::strtol(v.c_str(), &end, 10);
+        if (v.empty() || *end != '\0' || n < min || n > max) {
+          return "must be an integer in " + std::to_string(min) + ".." + std::to_string(max) + ", got '" +
+                 v + "'";
+        }
+        v = std::to_string(n);
+        return {};
+      },
+      "");
+}
+
+bool parseCell(const std::string& v, Cell& cell) {
+  int x = 0, y = 0;
+  char comma = 0;
+  std::istringstream ss(v);
+  if (!(ss >> x >> comma >> y) || comma != ',' || !ss.eof()) return false;
+  cell = {x, y};
+  return true;
+}
+
+/// X,Y (column,row).
+CLI::Validator cellCheck() {
+  return CLI::Validator(
+      [](std::string& v) -> std::string {
+        Cell c{};
+        return parseCell(v, c) ? std::string() : "must be X,Y (column,row), got '" + v + "'";
+      },
+      "");
+}
+
+/// The options every subcommand accepts (each uses some of them; the others are accepted and
+/// ignored, as they always were, and not listed in the subcommand's help).
+struct Common {
+  double weight = 0.0;
+  bool unknown_blocked = false;
+  double resolution = 0.30;
+  double tolerance = BenchOptions{}.tolerance;
+  bool quiet = false;
+  std::string ignored_value;
+  bool ignored_flag = false;
+};
+enum Uses : unsigned { kWeight = 1, kUnknown = 2, kResolution = 4, kTolerance = 8, kQuiet = 16 };
+
+void addCommon(CLI::App* sub, Common& c, unsigned uses) {
+  if (uses & kWeight) {
+    sub->add_option("--weight", c.weight, "cost weight of graded cells")
+        ->type_name("W")->check(numberCheck(true))->capture_default_str();
+  } else {
+    sub->add_option("--weight", c.ignored_value)->group("");
+  }
+  if (uses & kUnknown) {
+    sub->add_flag("--unknown-blocked", c.unknown_blocked,
+                  "treat unknown cells as blocked (default: free-space assumption)");
+  } else {
+    sub->add_flag("--unknown-blocked", c.ignored_flag)->group("");
+  }
+  if (uses & kResolution) {
+    sub->add_option("--resolution", c.resolution, "metres per cell for Moving AI maps")
+        ->type_name("M")->check(numberCheck())->capture_default_str();
+  } else {
+    sub->add_option("--resolution", c.ignored_value)->group("");
+  }
+  if (uses & kTolerance) {
+    sub->add_option("--tolerance", c.tolerance, "relative slack beyond the printed precision")
+        ->type_name("T")->check(numberCheck())->capture_default_str();
+  } else {
+    sub->add_option("--tolerance", c.ignored_value)->group("");
+  }
+  if (uses & kQuiet) {
+    sub->add_flag("--quiet", c.quiet, "no progress on stderr");
+  } else {
+    sub->add_flag("--quiet", c.ignored_flag)->group("");
+  }
+}
+
+struct BenchArgs {
+  std::string map, scen, algo;
+  long limit = 0;
+  Common common;
+};
+
+struct NavigateArgs {
+  std::string map, scen, algo = "dstarlite,dstar,astar";
+  long sense_radius = 10;
+  long limit = 0;
+  Common common;
+};
+
+struct ConvertArgs {
+  std::string in, out;
+  Common common;
+};
+
+struct ShowArgs {
+  std::string map, out, start, goal, algo = "dstarlite";
+  bool inflate = false;
+  double inscribed_radius = InflationOptions{}.inscribed_radius_m;
+  double inflation_radius = InflationOptions{}.inflation_radius_m;
+  double scaling = InflationOptions{}.cost_scaling_factor;
+  long scale = 4;
+  bool has_path = false;  // --start or --goal given
+  Common common;
+};
+
+struct GenerateArgs {
+  std::string out, kind = "warehouse", scen, dynamic;
+  long width = 256, height = 256, seed = 1;
+  double density = 0.2;
+  long queries = 200, goals = 20, steps = 10;
+  bool has_scen = false, has_dynamic = false;
+  Common common;
 };
 
 /// Throttled progress on stderr: at most one line a second.
@@ -176,22 +240,16 @@ Algorithm algorithmArg(const std::string& name) {
   return a;
 }
 
-Cell cellArg(const Args& args, const std::string& key) {
-  const std::string v = args.str(key);
-  int x = 0, y = 0;
-  char comma = 0;
-  std::istringstream ss(v);
-  if (!(ss >> x >> comma >> y) || comma != ',' || !ss.eof()) {
-    throw UsageError("--" + key + " must be X,Y (column,row), got '" + v + "'");
-  }
-  return {x, y};
+Cell cellArg(const std::string& v) {
+  Cell c{};
+  parseCell(v, c);  // checked by cellCheck() while parsing
+  return c;
 }
 
-CostOptions costArgs(const Args& args, double default_weight) {
+CostOptions costArgs(const Common& common) {
   CostOptions c;
-  c.cost_weight = args.number("weight", default_weight);
-  if (c.cost_weight < 0) throw UsageError("--weight must not be negative");
-  c.unknown_is_free = !args.has("unknown-blocked");
+  c.cost_weight = common.weight;
+  c.unknown_is_free = !common.unknown_blocked;
   return c;
 }
 
@@ -218,22 +276,16 @@ JsonObject benchJson(const std::string& command, const std::string& algo, const 
   return o;
 }
 
-const std::set<std::string> kCommon = {"quiet", "weight", "unknown-blocked", "resolution", "tolerance"};
-std::set<std::string> with(std::set<std::string> extra) {
-  extra.insert(kCommon.begin(), kCommon.end());
-  return extra;
-}
-
-int cmdBench(const Args& args, bool dynamic) {
-  args.allow(with({"map", "scen", "algo", "limit"}));
-  const std::string map_file = args.str("map"), scen_file = args.str("scen");
+int cmdBench(const BenchArgs& args, bool dynamic) {
+  const std::string& map_file = args.map;
+  const std::string& scen_file = args.scen;
   BenchOptions o;
-  o.algorithm = algorithmArg(args.str("algo"));
-  o.planner.cost = costArgs(args, 0.0);
-  o.limit = static_cast<std::size_t>(args.integer("limit", 0, 0, 1L << 40));
-  o.tolerance = args.number("tolerance", BenchOptions{}.tolerance);
-  const OccupancyGrid grid = loadMap(map_file, args.number("resolution", 0.30));
-  Progress progress(dynamic ? "dynamic" : "bench", args.has("quiet"));
+  o.algorithm = algorithmArg(args.algo);
+  o.planner.cost = costArgs(args.common);
+  o.limit = static_cast<std::size_t>(args.limit);
+  o.tolerance = args.common.tolerance;
+  const OccupancyGrid grid = loadMap(map_file, args.common.resolution);
+  Progress progress(dynamic ? "dynamic" : "bench", args.common.quiet);
   o.progress = progress.fn();
   BenchSummary s;
   if (dynamic) {
@@ -248,30 +300,30 @@ int cmdBench(const Args& args, bool dynamic) {
                  scen_file.c_str(), m.line, m.start.x, m.start.y, m.goal.x, m.goal.y, m.expected,
                  m.got, std::string(toString(m.status)).c_str());
   }
-  JsonObject o2 = benchJson(dynamic ? "dynamic" : "bench", args.str("algo"), s);
+  JsonObject o2 = benchJson(dynamic ? "dynamic" : "bench", args.algo, s);
   o2.add("map", map_file).add("scen", scen_file);
   std::cout << o2.str() << std::endl;
   return s.mismatches == 0 ? 0 : 1;
 }
 
-int cmdNavigate(const Args& args) {
-  args.allow(with({"map", "scen", "algo", "limit", "sense-radius"}));
-  const std::string map_file = args.str("map"), scen_file = args.str("scen");
+int cmdNavigate(const NavigateArgs& args) {
+  const std::string& map_file = args.map;
+  const std::string& scen_file = args.scen;
   NavigateOptions o;
   o.algorithms.clear();
-  std::stringstream list(args.str("algo", "dstarlite,dstar,astar"));
+  std::stringstream list(args.algo);
   std::string name;
   while (std::getline(list, name, ',')) {
     if (!name.empty()) o.algorithms.push_back(algorithmArg(name));
   }
   if (o.algorithms.empty()) throw UsageError("--algo needs at least one algorithm");
-  o.sense_radius = static_cast<int>(args.integer("sense-radius", 10, 1, 10000));
-  o.limit = static_cast<std::size_t>(args.integer("limit", 0, 0, 1L << 40));
-  o.cost = costArgs(args, 0.0);
-  const OccupancyGrid grid = loadMap(map_file, args.number("resolution", 0.30));
+  o.sense_radius = static_cast<int>(args.sense_radius);
+  o.limit = static_cast<std::size_t>(args.limit);
+  o.cost = costArgs(args.common);
+  const OccupancyGrid grid = loadMap(map_file, args.common.resolution);
   auto queries = loadScenario(scen_file);
   checkScenarioFits(grid, queries, scen_file);
-  Progress progress("navigate", args.has("quiet"));
+  Progress progress("navigate", args.common.quiet);
   o.progress = progress.fn();
   const NavigateReport report = runNavigate(grid, queries, o);
   JsonObject algos;
@@ -295,10 +347,10 @@ int cmdNavigate(const Args& args) {
   return report.travel_mismatches == 0 && all_reached ? 0 : 1;
 }
 
-int cmdConvert(const Args& args) {
-  args.allow(with({"in", "out"}));
-  const std::string in = args.str("in"), out = args.str("out");
-  const OccupancyGrid grid = loadMap(in, args.number("resolution", 0.30));
+int cmdConvert(const ConvertArgs& args) {
+  const std::string& in = args.in;
+  const std::string& out = args.out;
+  const OccupancyGrid grid = loadMap(in, args.common.resolution);
   if (endsWith(out, ".map")) {
     saveMovingAiMap(out, grid);
   } else if (endsWith(out, ".yaml") || endsWith(out, ".yml")) {
@@ -313,28 +365,27 @@ int cmdConvert(const Args& args) {
   return 0;
 }
 
-int cmdShow(const Args& args) {
-  args.allow(with({"map", "out", "start", "goal", "algo", "inflate", "scale", "inscribed-radius",
-                   "inflation-radius", "scaling"}));
-  const std::string map_file = args.str("map"), out = args.str("out");
-  OccupancyGrid grid = loadMap(map_file, args.number("resolution", 0.30));
-  if (args.has("inflate")) {
+int cmdShow(const ShowArgs& args) {
+  const std::string& map_file = args.map;
+  const std::string& out = args.out;
+  OccupancyGrid grid = loadMap(map_file, args.common.resolution);
+  if (args.inflate) {
     InflationOptions io;
-    io.inscribed_radius_m = args.number("inscribed-radius", io.inscribed_radius_m);
-    io.inflation_radius_m = args.number("inflation-radius", io.inflation_radius_m);
-    io.cost_scaling_factor = args.number("scaling", io.cost_scaling_factor);
+    io.inscribed_radius_m = args.inscribed_radius;
+    io.inflation_radius_m = args.inflation_radius;
+    io.cost_scaling_factor = args.scaling;
     grid = Inflator(io, grid.resolution()).inflate(grid);
   }
   agv::tools::RenderOptions ro;
-  ro.pixels_per_cell = static_cast<int>(args.integer("scale", 4, 1, 64));
+  ro.pixels_per_cell = static_cast<int>(args.scale);
   JsonObject o;
   o.add("command", "show").add("map", map_file).add("out", out);
-  if (args.has("start") || args.has("goal")) {
+  if (args.has_path) {
     PlannerOptions po;
-    po.cost = costArgs(args, 1.0);
-    auto planner = makePlanner(algorithmArg(args.str("algo", "dstarlite")), grid, po);
-    planner->setGoal(cellArg(args, "goal"));
-    planner->setStart(cellArg(args, "start"));
+    po.cost = costArgs(args.common);
+    auto planner = makePlanner(algorithmArg(args.algo), grid, po);
+    planner->setGoal(cellArg(args.goal));
+    planner->setStart(cellArg(args.start));
     const PlanResult r = planner->plan();
     o.add("status", toString(r.status)).add("pathCells", r.path.size()).add("cost", r.costCells())
         .add("lengthM", r.costCells() * grid.resolution()).add("expansions", r.expansions);
@@ -345,11 +396,9 @@ int cmdShow(const Args& args) {
   return 0;
 }
 
-int cmdGenerate(const Args& args) {
-  args.allow(with({"out", "kind", "width", "height", "seed", "density", "scen", "queries", "dynamic",
-                   "goals", "steps"}));
+int cmdGenerate(const GenerateArgs& args) {
   MapGeneratorOptions g;
-  const std::string kind = args.str("kind", "warehouse");
+  const std::string& kind = args.kind;
   if (kind == "warehouse") {
     g.kind = MapKind::Warehouse;
   } else if (kind == "random") {
@@ -357,31 +406,31 @@ int cmdGenerate(const Args& args) {
   } else {
     throw UsageError("--kind must be warehouse or random, got '" + kind + "'");
   }
-  g.width = static_cast<int>(args.integer("width", 256, 8, 1 << 14));
-  g.height = static_cast<int>(args.integer("height", 256, 8, 1 << 14));
-  g.seed = static_cast<std::uint32_t>(args.integer("seed", 1, 0, 0xFFFFFFFFL));
-  g.density = args.number("density", 0.2);
-  g.resolution_m = args.number("resolution", 0.30);
-  const std::string out = args.str("out");
+  g.width = static_cast<int>(args.width);
+  g.height = static_cast<int>(args.height);
+  g.seed = static_cast<std::uint32_t>(args.seed);
+  g.density = args.density;
+  g.resolution_m = args.common.resolution;
+  const std::string& out = args.out;
   const OccupancyGrid grid = generateMap(g);
   saveMovingAiMap(out, grid);
   JsonObject o;
   o.add("command", "generate").add("map", out).add("width", g.width).add("height", g.height);
   const std::string map_name = std::filesystem::path(out).filename().string();
-  if (args.has("scen")) {
-    const auto n = static_cast<std::size_t>(args.integer("queries", 200, 1, 1000000));
+  if (args.has_scen) {
+    const auto n = static_cast<std::size_t>(args.queries);
     const auto queries = generateQueries(grid, map_name, n, g.seed + 1);
-    std::ofstream f(args.str("scen"), std::ios::trunc);
-    if (!f) throw MapFormatError(args.str("scen"), 0, "cannot open file for writing");
+    std::ofstream f(args.scen, std::ios::trunc);
+    if (!f) throw MapFormatError(args.scen, 0, "cannot open file for writing");
     writeScenario(f, queries);
-    o.add("scen", args.str("scen")).add("queries", queries.size());
+    o.add("scen", args.scen).add("queries", queries.size());
   }
-  if (args.has("dynamic")) {
-    const std::filesystem::path dyn_path = args.str("dynamic");
+  if (args.has_dynamic) {
+    const std::filesystem::path dyn_path = args.dynamic;
     std::filesystem::path patch_path = dyn_path;
     patch_path.replace_extension(".patch");
-    const auto goals = static_cast<std::size_t>(args.integer("goals", 20, 1, 100000));
-    const auto steps = static_cast<std::size_t>(args.integer("steps", 10, 1, 100000));
+    const auto goals = static_cast<std::size_t>(args.goals);
+    const auto steps = static_cast<std::size_t>(args.steps);
     const DynamicScenario dyn =
         generateDynamicScenario(grid, patch_path.filename().string(), goals, steps, g.seed + 2);
     std::ofstream fs(dyn_path, std::ios::trunc), fp(patch_path, std::ios::trunc);
@@ -396,35 +445,187 @@ int cmdGenerate(const Args& args) {
   return 0;
 }
 
+
+/// The error a CLI11 parse error is reported as: an argument no option takes is named first
+/// (as agv-plan always did), then the flag and what is wrong with its value.
+std::string usageMessage(const CLI::App& app, const CLI::ParseError& e, const std::string& first) {
+  if (app.get_subcommands().empty() && !first.empty() && first[0] != '-') {
+    return "unknown subcommand '" + first + "'";
+  }
+  for (const std::string& a : app.remaining(true)) {
+    char* end = nullptr;
+    const bool is_number = (std::strtod(a.c_str(), &end), end != a.c_str() && *end == '\0');
+    if (a.size() > 1 && a[0] == '-' && !is_number) {
+      return "unknown option " + a.substr(0, a.find('='));
+    }
+    return "unexpected argument '" + a + "'";
+  }
+  std::string what = e.what();
+  const auto colon = what.find(": ");
+  if (dynamic_cast<const CLI::ValidationError*>(&e) != nullptr && colon != std::string::npos) {
+    return what.erase(colon, 1);  // "--limit: must be ..." -> "--limit must be ..."
+  }
+  if (dynamic_cast<const CLI::ArgumentMismatch*>(&e) != nullptr && colon != std::string::npos &&
+      what.size() > 8 && what.compare(what.size() - 8, 8, " missing") == 0) {
+    return "option " + what.substr(0, colon) + " needs a value";
+  }
+  return what;
+}
+
+CLI::Option* mapOption(CLI::App* sub, std::string& var, const std::string& what) {
+  return sub->add_option("--map", var, what)->type_name("FILE")->required();
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
-  if (argc < 2 || std::string(argv[1]) == "-h" || std::string(argv[1]) == "--help") {
-    std::cout << kUsage;
-    return argc < 2 ? 2 : 0;
+  CLI::App app(kDescription, "agv-plan");
+  app.footer(kFooter);
+  app.require_subcommand(1);
+  app.option_defaults()->multi_option_policy(CLI::MultiOptionPolicy::TakeLast);  // the last one counts
+  app.get_formatter()->column_width(28);
+
+  BenchArgs bench_args, dynamic_args;
+  CLI::App* bench = app.add_subcommand(
+      "bench",
+      "solve every query of a Moving AI scenario, compare with the optimal length at the precision\n"
+      "the file prints it (half a unit of its last digit, plus --tolerance relative); report the\n"
+      "largest difference; exit status 1 on any mismatch");
+  CLI::App* dynamic = app.add_subcommand(
+      "dynamic",
+      "run a GPPC dynamic scenario (version 2, patch file); the planner keeps its state across\n"
+      "patches, as D* is meant to; exit status 1 on any mismatch");
+  for (auto [sub, args] : {std::pair{bench, &bench_args}, std::pair{dynamic, &dynamic_args}}) {
+    const bool dyn = sub == dynamic;
+    mapOption(sub, args->map, dyn ? "base map (Moving AI .map or ROS .yaml)" : "map (Moving AI .map or ROS .yaml)");
+    sub->add_option("--scen", args->scen, dyn ? "GPPC dynamic scenario (version 2)" : "Moving AI scenario")
+        ->type_name("FILE")->required();
+    sub->add_option("--algo", args->algo, "astar, dstar or dstarlite")->type_name("ALGO")->required();
+    sub->add_option("--limit", args->limit, "use N queries spread evenly over the scenario (0: all)")
+        ->type_name("N")->check(integerCheck(0, 1L << 40))->capture_default_str();
+    addCommon(sub, args->common, kWeight | kUnknown | kResolution | kTolerance | kQuiet);
+  }
+
+  NavigateArgs navigate_args;
+  CLI::App* navigate = app.add_subcommand(
+      "navigate",
+      "navigation in unknown terrain: the vehicle knows no obstacles at first, senses the true map\n"
+      "within R cells, moves one cell, re-plans when it learned something; every listed algorithm\n"
+      "runs the same queries; exit status 1 if travelled costs differ");
+  mapOption(navigate, navigate_args.map, "true map (Moving AI .map or ROS .yaml)");
+  navigate->add_option("--scen", navigate_args.scen, "Moving AI scenario")->type_name("FILE")->required();
+  navigate->add_option("--algo", navigate_args.algo, "comma-separated list of astar, dstar, dstarlite")
+      ->type_name("A,B,..")->capture_default_str();
+  navigate->add_option("--sense-radius", navigate_args.sense_radius, "cells the vehicle senses around it (1..10000)")
+      ->type_name("R")->check(integerCheck(1, 10000))->capture_default_str();
+  navigate->add_option("--limit", navigate_args.limit, "use N queries spread evenly over the scenario (0: all)")
+      ->type_name("N")->check(integerCheck(0, 1L << 40))->capture_default_str();
+  addCommon(navigate, navigate_args.common, kWeight | kUnknown | kResolution | kQuiet);
+
+  ConvertArgs convert_args;
+  CLI::App* convert = app.add_subcommand(
+      "convert", "between map formats, chosen by extension: .map (Moving AI), .yaml (ROS map_server YAML + PGM)");
+  convert->add_option("--in", convert_args.in, "map to read (.map or .yaml)")->type_name("FILE")->required();
+  convert->add_option("--out", convert_args.out, "map to write (.map or .yaml)")->type_name("FILE")->required();
+  addCommon(convert, convert_args.common, kResolution);
+
+  ShowArgs show_args;
+  show_args.common.weight = 1.0;
+  CLI::App* show = app.add_subcommand(
+      "show", "render a map (optionally inflated) and a planned path, the seed paper's Fig. 7 look");
+  mapOption(show, show_args.map, "map (Moving AI .map or ROS .yaml)");
+  show->add_option("--out", show_args.out, "picture to write (.png or .svg)")->type_name("FILE")->required();
+  CLI::Option* start = show->add_option("--start", show_args.start, "plan a path from this cell (column,row)")
+                           ->type_name("X,Y")->check(cellCheck());
+  CLI::Option* goal = show->add_option("--goal", show_args.goal, "to this cell (column,row)")
+                          ->type_name("X,Y")->check(cellCheck());
+  start->needs(goal);
+  goal->needs(start);
+  show->add_option("--algo", show_args.algo, "astar, dstar or dstarlite")->type_name("ALGO")->capture_default_str();
+  show->add_flag("--inflate", show_args.inflate, "inflate the obstacles first (costmap_2d style)");
+  show->add_option("--inscribed-radius", show_args.inscribed_radius, "with --inflate: inscribed radius, m")
+      ->type_name("M")->check(numberCheck())->capture_default_str();
+  show->add_option("--inflation-radius", show_args.inflation_radius, "with --inflate: inflation radius, m")
+      ->type_name("M")->check(numberCheck())->capture_default_str();
+  show->add_option("--scaling", show_args.scaling, "with --inflate: cost scaling factor")
+      ->type_name("F")->check(numberCheck())->capture_default_str();
+  show->add_option("--scale", show_args.scale, "pixels per cell (1..64)")
+      ->type_name("PX")->check(integerCheck(1, 64))->capture_default_str();
+  addCommon(show, show_args.common, kWeight | kUnknown | kResolution);
+
+  GenerateArgs generate_args;
+  CLI::App* generate =
+      app.add_subcommand("generate", "make a map of agvd's own, with a scenario and a dynamic scenario if asked");
+  generate->add_option("--out", generate_args.out, "map to write (Moving AI .map)")->type_name("FILE")->required();
+  generate->add_option("--kind", generate_args.kind, "warehouse or random")
+      ->type_name("KIND")
+      ->check(CLI::Validator(
+          [](std::string& v) -> std::string {
+            return v == "warehouse" || v == "random" ? std::string() : "must be warehouse or random, got '" + v + "'";
+          },
+          ""))
+      ->capture_default_str();
+  generate->add_option("--width", generate_args.width, "cells (8..16384)")
+      ->type_name("W")->check(integerCheck(8, 1 << 14))->capture_default_str();
+  generate->add_option("--height", generate_args.height, "cells (8..16384)")
+      ->type_name("H")->check(integerCheck(8, 1 << 14))->capture_default_str();
+  generate->add_option("--seed", generate_args.seed, "random seed (0..4294967295)")
+      ->type_name("N")->check(integerCheck(0, 0xFFFFFFFFL))->capture_default_str();
+  generate->add_option("--density", generate_args.density, "obstacle density")
+      ->type_name("D")->check(numberCheck())->capture_default_str();
+  CLI::Option* scen = generate->add_option("--scen", generate_args.scen, "also write a Moving AI scenario")
+                          ->type_name("FILE");
+  generate->add_option("--queries", generate_args.queries, "with --scen: queries (1..1000000)")
+      ->type_name("N")->check(integerCheck(1, 1000000))->capture_default_str();
+  CLI::Option* dyn = generate->add_option("--dynamic", generate_args.dynamic,
+                                          "also write a GPPC dynamic scenario (and its .patch file)")
+                         ->type_name("FILE");
+  generate->add_option("--goals", generate_args.goals, "with --dynamic: goals (1..100000)")
+      ->type_name("G")->check(integerCheck(1, 100000))->capture_default_str();
+  generate->add_option("--steps", generate_args.steps, "with --dynamic: steps between patches (1..100000)")
+      ->type_name("K")->check(integerCheck(1, 100000))->capture_default_str();
+  addCommon(generate, generate_args.common, kResolution);
+
+  for (CLI::App* sub : {bench, dynamic, navigate, convert, show, generate}) {
+    sub->footer("The last line on stdout is a JSON summary. Exit status: 0 ok, 1 check failed, 2 bad usage or input.");
+  }
+  if (argc < 2) {
+    std::cout << app.help();
+    return kUsageStatus;
   }
   const std::string command = argv[1];
+  std::string help_command = "agv-plan";
   try {
-    const std::set<std::string> flags = {"quiet", "inflate", "unknown-blocked"};
-    const Args args(argc, argv, 2, flags);
-    if (args.help) {
-      std::cout << kUsage;
+    try {
+      app.parse(argc, argv);
+    } catch (const CLI::CallForHelp&) {
+      std::cout << app.help();  // the selected subcommand's, if there is one
       return 0;
+    } catch (const CLI::ParseError& e) {
+      if (!app.get_subcommands().empty()) help_command += " " + app.get_subcommands().front()->get_name();
+      throw UsageError(usageMessage(app, e, command));
     }
-    if (command == "bench") return cmdBench(args, false);
-    if (command == "dynamic") return cmdBench(args, true);
-    if (command == "navigate") return cmdNavigate(args);
-    if (command == "convert") return cmdConvert(args);
-    if (command == "show") return cmdShow(args);
-    if (command == "generate") return cmdGenerate(args);
+    if (bench->parsed()) return cmdBench(bench_args, false);
+    if (dynamic->parsed()) return cmdBench(dynamic_args, true);
+    if (navigate->parsed()) return cmdNavigate(navigate_args);
+    if (convert->parsed()) return cmdConvert(convert_args);
+    if (show->parsed()) {
+      show_args.has_path = start->count() > 0 || goal->count() > 0;
+      return cmdShow(show_args);
+    }
+    if (generate->parsed()) {
+      generate_args.has_scen = scen->count() > 0;
+      generate_args.has_dynamic = dyn->count() > 0;
+      return cmdGenerate(generate_args);
+    }
     throw UsageError("unknown subcommand '" + command + "'");
   } catch (const UsageError& e) {
-    std::fprintf(stderr, "agv-plan: error: %s\n(run 'agv-plan --help' for usage)\n", e.what());
+    std::fprintf(stderr, "agv-plan: error: %s\n(run '%s --help' for usage)\n", e.what(), help_command.c_str());
   } catch (const std::exception& e) {
     std::fprintf(stderr, "agv-plan: error: %s\n", e.what());
   }
   JsonObject err;
   err.add("command", command).add("error", true);
   std::cout << err.str() << std::endl;
-  return 2;
+  return kUsageStatus;
 }
