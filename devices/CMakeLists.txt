@@ -36,10 +36,8 @@ if(AGV_BUILD_TOOLS)
   target_link_libraries(agv_capture PRIVATE nlohmann_json::nlohmann_json agv_warnings agv_options)
 
   find_package(CLI11 CONFIG REQUIRED)  # Debian libcli11-dev; header-only, used by agv_devtool.cpp alone
-  find_package(CLI11 CONFIG REQUIRED)  # Debian libcli11-dev; header-only, used by agv_devtool.cpp alone
   add_executable(agv-devtool tools/agv_devtool.cpp)
   target_link_libraries(agv-devtool PRIVATE agv_devices agv_emulators agv_device_codecs agv_capture nlohmann_json::nlohmann_json
-                                            CLI11::CLI11
                                             CLI11::CLI11
                                             agv_warnings agv_options)
 endif()
