@@ -24,11 +24,12 @@
 #include "agv/server/auth.hpp"
 #include "agv/server/fleet.hpp"
 #include "agv/server/http_server.hpp"
-#include "agv/sim/scenario_file.hpp"
-#include "agv/sim/runner.hpp"
+#include "agv/server/log.hpp"
+#include "agv/server/site.hpp"
 #include "agv/server/static_files.hpp"
 #include "agv/server/stream.hpp"
-#include "agv/sim/site.hpp"
+#include "agv/sim/scenario_file.hpp"
+#include "agv/sim/sim_control.hpp"
 
 #ifndef AGV_SOURCE_DIR
 #define AGV_SOURCE_DIR "."
@@ -71,29 +72,9 @@ a key: Authorization: Bearer KEY. The API is described at /api/v1/openapi.json.
 volatile std::sig_atomic_t g_stop = 0;
 extern "C" void onSignal(int) { g_stop = 1; }
 
-std::int64_t nowMs() {
-  return std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::system_clock::now().time_since_epoch()).count();
-}
+std::int64_t nowMs() { return server::wallClockMs(); }
 
-struct Logger {
-  bool json = false;
-  std::mutex mutex;
-  void log(const std::string& level, const std::string& message) {
-    std::lock_guard lock(mutex);
-    if (json) {
-      std::string escaped;
-      for (char c : message) {
-        if (c == '"' || c == '\\') escaped += '\\';
-        if (static_cast<unsigned char>(c) >= 0x20) escaped += c;
-      }
-      std::fprintf(stderr, "{\"timeMs\":%lld,\"level\":\"%s\",\"message\":\"%s\"}\n", static_cast<long long>(nowMs()),
-                   level.c_str(), escaped.c_str());
-    } else {
-      std::fprintf(stderr, "agvd: %s%s\n", level == "info" ? "" : (level + ": ").c_str(), message.c_str());
-    }
-    std::fflush(stderr);
-  }
-};
+using server::Logger;
 
 struct Args {
   bool sim = true;
@@ -219,7 +200,8 @@ void ensureAdminKey(db::KeyStore& keys, const fs::path& data_dir, Logger& log) {
 }
 
 /// The site's map and stations in the database (once per map name).
-std::int64_t storeSite(db::Database& d, const sim::Scenario& site, const std::string& name) {
+std::int64_t storeSite(db::Database& d, const server::SiteDescription& site) {
+  const std::string& name = site.name;
   std::int64_t map_id = 0;
   {
     db::Statement q(d, "SELECT id FROM maps WHERE name = ? ORDER BY version DESC LIMIT 1");
@@ -232,12 +214,12 @@ std::int64_t storeSite(db::Database& d, const sim::Scenario& site, const std::st
                     "INSERT INTO maps (name, version, width, height, resolution, origin_x, origin_y, grid, source, created_at) "
                     "VALUES (?, 1, ?, ?, ?, ?, ?, ?, ?, ?)");
     s.bind(1, std::string_view(name))
-        .bind(2, static_cast<std::int64_t>(site.known.width()))
-        .bind(3, static_cast<std::int64_t>(site.known.height()))
-        .bind(4, site.known.resolution())
-        .bind(5, site.known.origin().x)
-        .bind(6, site.known.origin().y)
-        .bindBlob(7, site.known.costs())
+        .bind(2, static_cast<std::int64_t>(site.map.width()))
+        .bind(3, static_cast<std::int64_t>(site.map.height()))
+        .bind(4, site.map.resolution())
+        .bind(5, site.map.origin().x)
+        .bind(6, site.map.origin().y)
+        .bindBlob(7, site.map.costs())
         .bind(8, std::string_view("site file"))
         .bind(9, nowMs())
         .run();
@@ -252,21 +234,27 @@ std::int64_t storeSite(db::Database& d, const sim::Scenario& site, const std::st
 }
 
 int run(const Args& args) {
-  Logger log;
-  log.json = args.log_format == "json";
+  Logger log(args.log_format == "json");
   std::signal(SIGINT, onSignal);
   std::signal(SIGTERM, onSignal);
   std::signal(SIGPIPE, SIG_IGN);
 
-  // The site: simulated (world and emulators in this process) or real devices.
-  server::SiteConfig config;
-  std::string site_file = args.sim ? args.site : args.config;
+  // The site: simulated (world and emulators in this process, reached through SimControl) or
+  // real devices (the site file's device URIs).
+  const std::string site_file = args.sim ? args.site : args.config;
+  server::SiteDescription site;
+  std::unique_ptr<server::SimControl> sim;
   if (args.sim) {
-    config.site = server::loadScenario(site_file, args.seed);
+    const sim::Scenario scenario = server::loadScenario(site_file, args.seed);
+    sim::SimulatedSite simulated = sim::startSimulatedSite(scenario, fs::path(site_file).stem().string(), args.seed);
+    sim = std::move(simulated.control);
+    site = std::move(simulated.site);
+    log.log("info", "simulated site " + site_file + ": " + std::to_string(site.vehicles.size()) +
+                        " vehicles, their LMS151, NAV200 and motor board emulators on loopback");
   } else {
-    config = server::loadSiteConfig(site_file);
+    site = server::loadSiteFile(site_file);
   }
-  if (config.site.vehicles.empty()) throw sim::ScenarioError(site_file + ": no vehicles");
+  if (site.vehicles.empty()) throw server::SiteError(site_file + ": no vehicles");
 
   fs::create_directories(args.data_dir);
   {
@@ -284,40 +272,16 @@ int run(const Args& args) {
   db::MissionStore missions(database);
   db::KeyStore keys(database);
   ensureAdminKey(keys, args.data_dir, log);
-  const std::int64_t map_id = storeSite(database, config.site, fs::path(site_file).stem().string());
+  const std::int64_t map_id = storeSite(database, site);
 
-  std::unique_ptr<sim::Site> world;
-  std::vector<server::DeviceUris> uris = config.devices;
-  if (args.sim) {
-    sim::SiteOptions so;
-    so.nav200.position_noise_m = config.site.noise.nav200_position_m;
-    so.nav200.heading_noise_rad = config.site.noise.nav200_heading_rad;
-    so.nav200.dropout_probability = config.site.noise.nav200_dropout;
-    so.nav200.seed = args.seed;
-    world = std::make_unique<sim::Site>(sim::buildWorld(config.site), so);
-    for (const auto& e : world->start()) uris.push_back({e.lms151, e.nav200, e.motor});
-    log.log("info", "simulated site " + site_file + ": " + std::to_string(config.site.vehicles.size()) +
-                        " vehicles, their LMS151, NAV200 and motor board emulators on loopback");
-  }
   std::vector<std::unique_ptr<server::VehicleRuntime>> vehicles;
   std::vector<server::VehicleRuntime*> raw;
-  for (std::size_t i = 0; i < config.site.vehicles.size(); ++i) {
-    server::AgentConfig c = server::simAgentConfig(config.site, i, planner::Algorithm::DStarLite);
-    c.lms151.endpoint = uris[i].lms151;
-    c.nav200.endpoint = uris[i].nav200;
-    c.motor.endpoint = uris[i].motor;
-    c.log = [&log, name = config.site.vehicles[i].name](const std::string& line) { log.log("warning", name + ": " + line); };
-    vehicles.push_back(std::make_unique<server::VehicleRuntime>(config.site.vehicles[i].name, c));
+  for (std::size_t i = 0; i < site.vehicles.size(); ++i) {
+    server::AgentConfig c = server::agentConfig(site, i, planner::Algorithm::DStarLite);
+    c.log = [&log, name = site.vehicles[i].name](const std::string& line) { log.log("warning", name + ": " + line); };
+    vehicles.push_back(std::make_unique<server::VehicleRuntime>(site.vehicles[i].name, c));
     raw.push_back(vehicles.back().get());
-  }
-  if (world) {
-    for (std::size_t i = 0; i < vehicles.size(); ++i) {
-      vehicles[i]->setSimProbe([&world, i] {
-        const sim::ContactCounts c = world->contacts(i);
-        const sim::SimPose p = world->withWorld([i](const sim::World& w) { return w.vehicles()[i].pose; });
-        return server::SimContacts{c.static_objects, c.people, c.vehicles, c.while_driving, {p.x, p.y, p.theta}};
-      });
-    }
+    if (sim) vehicles.back()->setSimProbe([control = sim.get(), i] { return control->truth(i); });
   }
   for (auto& v : vehicles) v->start();
   server::FleetManager fleet(missions, db_mutex, raw, nowMs);
@@ -340,35 +304,14 @@ int run(const Args& args) {
   ctx.fleet = &fleet;
   ctx.map_id = map_id;
   ctx.simulation = args.sim;
-  if (world) {
-    ctx.drop_box = [&world](double x, double y, double size) {
-      world->withWorld([&](sim::World& w) { w.addBox({{x - size / 2, y - size / 2}, {x + size / 2, y + size / 2}}); });
+  if (sim) {  // until the API takes the SimControl itself
+    ctx.drop_box = [control = sim.get()](double x, double y, double size) { control->dropBox(x, y, size); };
+    ctx.add_walker = [control = sim.get()](const std::vector<std::pair<double, double>>& waypoints, double radius, double speed) {
+      control->addWalker(waypoints, radius, speed);
     };
-    ctx.add_walker = [&world](const std::vector<std::pair<double, double>>& waypoints, double radius, double speed) {
-      sim::MovingObstacle o;
-      o.radius_m = radius;
-      o.speed_m_s = speed;
-      for (const auto& [x, y] : waypoints) o.waypoints.push_back({x, y});
-      world->withWorld([&](sim::World& w) { w.addMovingObstacle(std::move(o)); });
-    };
-  }
-  if (world) {
-    ctx.inject_fault = [&world, &config](const std::string& vid, const std::string& device, const std::string& fault,
-                                         double seconds) -> std::string {
-      std::size_t i = 0;
-      while (i < config.site.vehicles.size() && config.site.vehicles[i].name != vid) ++i;
-      if (i == config.site.vehicles.size()) return "no vehicle '" + vid + "'";
-      const auto d = sim::parseDevice(device);
-      if (!d) return "unknown device '" + device + "' (lms151, nav200, motor)";
-      const auto ms = std::chrono::milliseconds(static_cast<long>(seconds * 1000));
-      if (fault == "overcurrent" && *d == sim::Device::Motor) {
-        world->overcurrent(i, ms);
-        return "";
-      }
-      const auto f = devices::emulators::parseFault(fault);
-      if (!f) return "unknown fault '" + fault + "' (disconnect, stall, garbage, corrupt; overcurrent for the motor)";
-      world->inject(i, *d, *f, ms);
-      return "";
+    ctx.inject_fault = [control = sim.get()](const std::string& vid, const std::string& device, const std::string& fault,
+                                             double seconds) -> std::string {
+      return control->injectFault(vid, device, fault, seconds).value_or("");
     };
   }
   server::Api api(ctx);
@@ -455,6 +398,11 @@ int run(const Args& args) {
   std::cout << "agvd: serving " << (http.tls() ? "https" : "http") << "://" << (args.bind == "0.0.0.0" ? std::string("localhost") : args.bind) << ":" << port
             << "/ (UI and API, data in " << args.data_dir << ")" << std::endl;
   log.log("info", "listening on " + args.bind + ":" + std::to_string(port));
+  if (log.json()) {
+    const std::string url = std::string(http.tls() ? "https" : "http") + "://" + (args.bind == "0.0.0.0" ? std::string("127.0.0.1") : args.bind) +
+                            ":" + std::to_string(port) + "/";
+    log.log("info", "ready", {{"event", "ready"}, {"url", url}, {"port", port}, {"tls", http.tls()}});
+  }
 
   while (!g_stop) std::this_thread::sleep_for(std::chrono::milliseconds(100));
   log.log("info", "stopping: no new connections; WebSockets closed (1001); requests in flight get 5 s");
@@ -462,7 +410,7 @@ int run(const Args& args) {
   hub.stop();
   fleet.stop();
   for (auto& v : vehicles) v->stop();
-  if (world) world->stop();
+  if (sim) sim->stop();
   return 0;
 }
 

@@ -6,11 +6,12 @@ agv_add_library(agv_sim
   src/runner.cpp
   src/scenario.cpp
   src/scenario_file.cpp
+  src/sim_control.cpp
   src/site.cpp
   src/world.cpp
 )
 find_package(nlohmann_json 3 REQUIRED)
-target_link_libraries(agv_sim PUBLIC agv_planner agv_emulators agv_vehicle PRIVATE nlohmann_json::nlohmann_json)
+target_link_libraries(agv_sim PUBLIC agv_planner agv_emulators agv_vehicle agv_server_site PRIVATE nlohmann_json::nlohmann_json)
 
 if(AGV_BUILD_TOOLS)
   add_executable(agv-sim tools/agv_sim.cpp)

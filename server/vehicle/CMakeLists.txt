@@ -3,6 +3,7 @@
 agv_add_library(agv_vehicle
   src/agent.cpp
   src/runtime.cpp
+  src/vehicle_config.cpp
   src/vehicle_io.cpp
 )
 find_package(Threads REQUIRED)

@@ -13,6 +13,7 @@
 #include "agv/planner/inflation.hpp"
 #include "agv/planner/planner.hpp"
 #include "agv/sim/site.hpp"
+#include "agv/vehicle/vehicle_config.hpp"
 
 namespace agv::server {
 
@@ -195,24 +196,7 @@ std::string status(const std::vector<std::unique_ptr<VehicleAgent>>& agents) {
 }  // namespace
 
 AgentConfig simAgentConfig(const sim::Scenario& sc, std::size_t i, planner::Algorithm algorithm) {
-  const sim::VehicleSpec& v = sc.vehicles.at(i);
-  AgentConfig c;
-  c.motor.geometry.wheel_radius_m = v.params.wheel_radius_m;
-  c.motor.geometry.gear_ratio = v.params.gear_ratio;
-  c.motor.accel_ms = 200;
-  c.motor.decel_ms = 200;
-  c.map = sc.known;
-  c.algorithm = algorithm;
-  c.mapper.mount_x_m = v.params.scanner_x_m;
-  c.mapper.inflation.inscribed_radius_m = 0.55;  // >= half width + half a cell diagonal
-  c.mapper.inflation.inflation_radius_m = 1.2;
-  c.follower.max_speed_m_s = v.max_speed_m_s;
-  c.follower.wheel_base_m = v.params.wheel_base_m;
-  c.localization.wheel_base_m = v.params.wheel_base_m;
-  c.vehicle_half_width_m = v.params.width_m / 2;
-  c.vehicle_half_length_m = v.params.length_m / 2;
-  c.blocked_timeout_s = sc.blocked_timeout_s;
-  return c;
+  return agentConfigFor(sim::vehicleBody(sc.vehicles.at(i)), sc.known, algorithm, sc.blocked_timeout_s);
 }
 
 SimRunResult runScenario(const sim::Scenario& sc, const SimRunOptions& o) {

@@ -46,6 +46,18 @@ World buildWorld(const Scenario& s) {
   return world;
 }
 
+server::VehicleBody vehicleBody(const VehicleSpec& v) {
+  server::VehicleBody b;
+  b.length_m = v.params.length_m;
+  b.width_m = v.params.width_m;
+  b.wheel_base_m = v.params.wheel_base_m;
+  b.wheel_radius_m = v.params.wheel_radius_m;
+  b.gear_ratio = v.params.gear_ratio;
+  b.scanner_x_m = v.params.scanner_x_m;
+  b.max_speed_m_s = v.max_speed_m_s;
+  return b;
+}
+
 // --- random scenarios ----------------------------------------------------------------------------
 
 namespace {

@@ -9,6 +9,7 @@
 
 #include "agv/planner/occupancy_grid.hpp"
 #include "agv/sim/world.hpp"
+#include "agv/vehicle/vehicle_config.hpp"
 
 namespace agv::sim {
 
@@ -72,6 +73,9 @@ struct RandomScenarioOptions {
 /// vehicle with a start and a goal at least 5 m apart, hidden boxes on its path and a person
 /// crossing it, reflectors along the walls. `expect_reachable` says whether a path exists.
 Scenario randomScenario(std::uint32_t seed, const RandomScenarioOptions& options = {});
+
+/// The body and drive of a simulated vehicle, as its loop is configured (server::agentConfigFor).
+server::VehicleBody vehicleBody(const VehicleSpec& vehicle);
 
 /// The ground truth of a scenario with its vehicles at their start poses.
 World buildWorld(const Scenario& scenario);

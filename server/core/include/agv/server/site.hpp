@@ -1,0 +1,67 @@
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <filesystem>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "agv/planner/localization.hpp"
+#include "agv/planner/occupancy_grid.hpp"
+#include "agv/planner/planner.hpp"
+#include "agv/vehicle/agent.hpp"
+#include "agv/vehicle/vehicle_config.hpp"
+
+namespace agv::server {
+
+/// A bad site file; the message names the file and the key.
+struct SiteError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+/// Where a vehicle's devices are (URIs as the drivers take them: tcp://HOST:PORT, serial:///dev/...).
+struct DeviceUris {
+  std::string lms151, nav200, motor;
+};
+
+/// A named pose on the site (where missions go).
+struct SiteStation {
+  std::string name;
+  planner::Pose2 pose;
+};
+
+struct SiteVehicle {
+  std::string name;
+  planner::Pose2 start;
+  VehicleBody body;
+  DeviceUris devices;  ///< empty until known (a real site's file, a simulation's emulators)
+};
+
+/// The description of a site, real or simulated, as the server uses it: the known map, the
+/// stations and the vehicles with their devices. No simulator types.
+struct SiteDescription {
+  std::string name;  ///< the site's map name in the database (the site file's stem)
+  std::string description;
+  planner::OccupancyGrid map;
+  std::vector<SiteStation> stations;
+  std::vector<SiteVehicle> vehicles;
+  double blocked_timeout_s = 10.0;  ///< no path this long: a vehicle gives up
+};
+
+/// The site keys of a site or scenario file (docs/simulation.md): "map" (a Moving AI file
+/// relative to `base_dir`) or "generate", "resolution", "description", "vehicle"/"vehicles"
+/// (name, start, maxSpeed), "stations", "blockedTimeoutS"; other keys are left to the simulator.
+/// `where` names the text in errors; `seed` feeds a "generate" without its own. Devices are not read.
+SiteDescription parseSite(const std::string& json_text, const std::string& where, const std::filesystem::path& base_dir,
+                          std::uint32_t seed = 1);
+
+/// A site file for real devices (agvd --config): the site format, each vehicle with
+/// "devices": {"lms151": URI, "nav200": URI, "motor": URI}. Refused with the key when one is
+/// missing or not a URI the drivers know.
+SiteDescription loadSiteFile(const std::filesystem::path& file);
+
+/// The loop's configuration for vehicle `vehicle` of `site`, its device endpoints filled in.
+AgentConfig agentConfig(const SiteDescription& site, std::size_t vehicle, planner::Algorithm algorithm);
+
+}  // namespace agv::server
