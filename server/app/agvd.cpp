@@ -2,6 +2,7 @@
 // the missions (SQLite), and serves the REST API and the browser UI on one port.
 #include <sys/stat.h>
 
+#include <CLI/CLI.hpp>
 #include <algorithm>
 #include <atomic>
 #include <chrono>
@@ -11,6 +12,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -123,52 +125,53 @@ int parseInt(const std::string& flag, const std::string& v, int lo, int hi) {
 
 Args parse(int argc, char** argv) {
   Args a;
-  for (int i = 1; i < argc; ++i) {
-    const std::string k = argv[i];
-    auto value = [&]() -> std::string {
-      if (i + 1 >= argc) throw std::invalid_argument("option " + k + " needs a value");
-      return argv[++i];
-    };
-    if (k == "--sim") {
-      a.sim = true;
-    } else if (k == "--config") {
-      a.config = value();
-      a.sim = false;
-    } else if (k == "--site") {
-      a.site = value();
-    } else if (k == "--port") {
-      a.port = parseInt(k, value(), 0, 65535);
-    } else if (k == "--bind") {
-      a.bind = value();
-    } else if (k == "--data-dir") {
-      a.data_dir = value();
-    } else if (k == "--web-root") {
-      a.web_root = value();
-    } else if (k == "--seed") {
-      a.seed = static_cast<std::uint32_t>(parseInt(k, value(), 0, 2147483647));
-    } else if (k == "--tls-cert") {
-      a.tls_cert = value();
-    } else if (k == "--tls-key") {
-      a.tls_key = value();
-    } else if (k == "--http-threads") {
-      a.http_threads = parseInt(k, value(), 1, 256);
-    } else if (k == "--api-workers") {
-      a.api_workers = parseInt(k, value(), 1, 64);
-    } else if (k == "--max-connections") {
-      a.max_connections = parseInt(k, value(), 1, 1000000);
-    } else if (k == "--header-timeout") {
-      a.header_timeout_s = parseSeconds(k, value());
-    } else if (k == "--idle-timeout") {
-      a.idle_timeout_s = parseSeconds(k, value());
-    } else if (k == "--write-timeout") {
-      a.write_timeout_s = parseSeconds(k, value());
-    } else if (k == "--log-format") {
-      a.log_format = value();
-      if (a.log_format != "text" && a.log_format != "json") throw std::invalid_argument("--log-format must be text or json");
-    } else {
-      throw std::invalid_argument("unknown option " + k);
-    }
+  CLI::App app("agvd: navigation and fleet server for automatic guided vehicles", "agvd");
+  app.set_help_flag();  // --help prints kUsage (main)
+  app.allow_extras(false);
+  app.option_defaults()->multi_option_policy(CLI::MultiOptionPolicy::TakeLast);  // the last one counts
+  // --sim and --config choose the site; the later of them counts, as the arguments are read.
+  app.add_flag_callback("--sim", [&a] { a.sim = true; })->trigger_on_parse();
+  app.add_option_function<std::string>("--config", [&a](const std::string& v) {
+    a.config = v;
+    a.sim = false;
+  })->trigger_on_parse();
+  app.add_option("--site", a.site);
+  app.add_option("--bind", a.bind);
+  app.add_option("--data-dir", a.data_dir);
+  app.add_option("--web-root", a.web_root);
+  app.add_option("--tls-cert", a.tls_cert);
+  app.add_option("--tls-key", a.tls_key);
+  app.add_option("--log-format", a.log_format);
+  // Numbers as text, checked below with agvd's own messages.
+  std::map<std::string, std::string> numbers;
+  for (const char* flag : {"--port", "--seed", "--http-threads", "--api-workers", "--max-connections", "--header-timeout",
+                           "--idle-timeout", "--write-timeout"}) {
+    app.add_option(flag, numbers[flag]);
   }
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ExtrasError&) {
+    const auto extra = app.remaining();
+    throw std::invalid_argument("unknown option " + (extra.empty() ? std::string() : extra.front()));
+  } catch (const CLI::ParseError& e) {
+    // "--port: 1 required TEXT missing": the option without its value.
+    const std::string what = e.what();
+    const auto colon = what.find(':');
+    if (dynamic_cast<const CLI::ArgumentMismatch*>(&e) != nullptr && colon != std::string::npos) {
+      throw std::invalid_argument("option " + what.substr(0, colon) + " needs a value");
+    }
+    throw std::invalid_argument(what);
+  }
+  const auto given = [&](const char* flag) { return app.count(flag) > 0; };
+  if (given("--port")) a.port = parseInt("--port", numbers["--port"], 0, 65535);
+  if (given("--seed")) a.seed = static_cast<std::uint32_t>(parseInt("--seed", numbers["--seed"], 0, 2147483647));
+  if (given("--http-threads")) a.http_threads = parseInt("--http-threads", numbers["--http-threads"], 1, 256);
+  if (given("--api-workers")) a.api_workers = parseInt("--api-workers", numbers["--api-workers"], 1, 64);
+  if (given("--max-connections")) a.max_connections = parseInt("--max-connections", numbers["--max-connections"], 1, 1000000);
+  if (given("--header-timeout")) a.header_timeout_s = parseSeconds("--header-timeout", numbers["--header-timeout"]);
+  if (given("--idle-timeout")) a.idle_timeout_s = parseSeconds("--idle-timeout", numbers["--idle-timeout"]);
+  if (given("--write-timeout")) a.write_timeout_s = parseSeconds("--write-timeout", numbers["--write-timeout"]);
+  if (a.log_format != "text" && a.log_format != "json") throw std::invalid_argument("--log-format must be text or json");
   if (a.tls_cert.empty() != a.tls_key.empty()) throw std::invalid_argument("--tls-cert and --tls-key go together");
   return a;
 }
