@@ -17,6 +17,7 @@ agv_add_library(agv_devices
   src/io/memory_stream.cpp
   src/io/serial_stream.cpp
   src/io/tcp_stream.cpp
+  src/io/worker.cpp
   src/link.cpp
   src/sick/lms151_driver.cpp
 )

@@ -82,6 +82,7 @@ add_executable(devices_tests
   devices/nav200_codec_test.cpp
   devices/nav200_driver_test.cpp
   devices/sopas_test.cpp
+  devices/worker_test.cpp
 )
 target_link_libraries(devices_tests PRIVATE agv_devices agv_emulators agv_device_codecs agv_capture agv_catch_main agv_warnings agv_options)
 target_compile_definitions(devices_tests PRIVATE AGV_SHARED_DATA="${AGV_SHARED_DATA}")
@@ -106,6 +107,14 @@ add_executable(db_tests
 target_link_libraries(db_tests PRIVATE agv_db agv_catch_main agv_warnings agv_options)
 target_compile_definitions(db_tests PRIVATE AGV_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 catch_discover_tests(db_tests TEST_PREFIX "db: " PROPERTIES TIMEOUT 300)
+
+# The server core without sockets: the fleet manager with fake vehicles, the site map.
+add_executable(core_tests
+  server/fleet_test.cpp
+  server/site_map_test.cpp
+)
+target_link_libraries(core_tests PRIVATE agv_server_core agv_catch_main agv_warnings agv_options)
+catch_discover_tests(core_tests TEST_PREFIX "core: " PROPERTIES TIMEOUT 120)
 
 add_executable(server_tests
   server/auth_test.cpp

@@ -5,5 +5,14 @@ find_package(OpenSSL REQUIRED)
 agv_add_library(agv_server_api
   src/api.cpp
   src/auth.cpp
+  src/keys.cpp
+  src/maps.cpp
+  src/missions.cpp
+  src/problem.cpp
+  src/router.cpp
+  src/sim.cpp
+  src/stations.cpp
+  src/system.cpp
+  src/vehicles.cpp
 )
 target_link_libraries(agv_server_api PUBLIC agv_server_core PRIVATE OpenSSL::Crypto nlohmann_json::nlohmann_json)

@@ -24,7 +24,9 @@
 #include "agv/db/mission_store.hpp"
 #include "agv/server/api.hpp"
 #include "agv/server/auth.hpp"
+#include "agv/planner/inflation.hpp"
 #include "agv/server/fleet.hpp"
+#include "agv/server/site_map.hpp"
 #include "agv/server/http_server.hpp"
 #include "agv/server/log.hpp"
 #include "agv/server/site.hpp"
@@ -271,29 +273,38 @@ int run(const Args& args) {
     }
   }
   db::Database database(fs::path(args.data_dir) / "agvd.db");
-  std::mutex db_mutex;
   db::MissionStore missions(database);
+  db::MapStore maps(database);
+  db::StationStore stations(database);
   db::KeyStore keys(database);
   ensureAdminKey(keys, args.data_dir, log);
   const std::int64_t map_id = storeSite(database, site);
 
   std::vector<std::unique_ptr<server::VehicleRuntime>> vehicles;
-  std::vector<server::VehicleRuntime*> raw;
+  std::vector<server::FleetVehicle*> raw;
+  std::unique_ptr<server::SiteMap> site_map;
   for (std::size_t i = 0; i < site.vehicles.size(); ++i) {
     server::AgentConfig c = server::agentConfig(site, i, planner::Algorithm::DStarLite);
+    if (!site_map) {
+      // The site's one map, inflated as the vehicles inflate theirs.
+      planner::CostOptions cost;
+      cost.cost_weight = c.cost_weight;
+      site_map = std::make_unique<server::SiteMap>(planner::Inflator(c.mapper.inflation, c.map.resolution()).inflate(c.map), cost);
+    }
     c.log = [&log, name = site.vehicles[i].name](const std::string& line) { log.log("warning", name + ": " + line); };
     vehicles.push_back(std::make_unique<server::VehicleRuntime>(site.vehicles[i].name, c));
     raw.push_back(vehicles.back().get());
     if (sim) vehicles.back()->setSimProbe([control = sim.get(), i] { return control->truth(i); });
   }
   for (auto& v : vehicles) v->start();
-  server::FleetManager fleet(missions, db_mutex, raw, nowMs);
+  server::FleetManager fleet(missions, *site_map, raw, nowMs);
+  fleet.onError([&log](const std::string& line) { log.log("error", line); });
   fleet.onEvent([&log](const db::MissionEvent& e, const db::Mission& m) {
     log.log("info", "mission " + std::to_string(m.id) + " " + e.state + ": " + e.reason);
   });
   fleet.start();
 
-  server::StreamHub hub(fleet, missions, db_mutex, map_id);
+  server::StreamHub hub(fleet, missions, map_id);
   fleet.onEvent([&hub](const db::MissionEvent& e, const db::Mission& m) { hub.missionEvent(e, m); });
   hub.start();
 
@@ -301,22 +312,14 @@ int run(const Args& args) {
   ctx.stream = &hub;
   ctx.log = [&log](const std::string& level, const std::string& line) { log.log(level, line); };
   ctx.db = &database;
-  ctx.db_mutex = &db_mutex;
   ctx.missions = &missions;
   ctx.keys = &keys;
+  ctx.maps = &maps;
+  ctx.stations = &stations;
   ctx.fleet = &fleet;
   ctx.map_id = map_id;
   ctx.simulation = args.sim;
-  if (sim) {  // until the API takes the SimControl itself
-    ctx.drop_box = [control = sim.get()](double x, double y, double size) { control->dropBox(x, y, size); };
-    ctx.add_walker = [control = sim.get()](const std::vector<std::pair<double, double>>& waypoints, double radius, double speed) {
-      control->addWalker(waypoints, radius, speed);
-    };
-    ctx.inject_fault = [control = sim.get()](const std::string& vid, const std::string& device, const std::string& fault,
-                                             double seconds) -> std::string {
-      return control->injectFault(vid, device, fault, seconds).value_or("");
-    };
-  }
+  ctx.sim = sim.get();
   server::Api api(ctx);
   server::HttpServerOptions ho;
   ho.bind_address = args.bind;

@@ -12,6 +12,7 @@ agv_add_library(agv_server_core
   src/fleet.cpp
   src/json_codec.cpp
   src/log.cpp
+  src/site_map.cpp
   src/stream.cpp
 )
 find_package(nlohmann_json 3 REQUIRED)

@@ -49,22 +49,22 @@ void FaultSchedule::start(Fault fault, std::chrono::milliseconds duration) {
 }
 
 void EmulatorHost::start(Acceptor acceptor, Session session, Listening listening) {
-  stopping_ = false;
-  thread_ = std::thread([this, acceptor = std::move(acceptor), session = std::move(session),
-                         listening = std::move(listening)] {
+  worker_ = io::Worker(name_, [this, acceptor = std::move(acceptor), session = std::move(session),
+                               listening = std::move(listening)](std::stop_token stop) {
+    stop_ = stop;
     bool open = true;
-    while (!stopping_) {
+    while (!stop.stop_requested()) {
       if (schedule_.down()) {  // switched off: connecting is refused until the fault ends
         if (open && listening) listening(false);
         open = false;
-        std::this_thread::sleep_for(std::chrono::milliseconds(5));
+        io::sleepFor(stop, std::chrono::milliseconds(5));
         continue;
       }
       if (!open && listening) {
         try {
           listening(true);
         } catch (const io::DeviceError&) {  // the port is taken meanwhile: try again shortly
-          std::this_thread::sleep_for(std::chrono::milliseconds(50));
+          io::sleepFor(stop, std::chrono::milliseconds(50));
           continue;
         }
       }
@@ -86,10 +86,7 @@ void EmulatorHost::start(Acceptor acceptor, Session session, Listening listening
   });
 }
 
-void EmulatorHost::stop() {
-  stopping_ = true;
-  if (thread_.joinable()) thread_.join();
-}
+void EmulatorHost::stop() { worker_.stop(); }
 
 void EmulatorHost::inject(Fault fault, std::chrono::milliseconds duration) {
   schedule_.start(fault, duration);

@@ -76,8 +76,7 @@ int MotorEmulator::startTcp(const std::string& bind_address, int port) {
   ctx_ = ctx;
   modbus_set_slave(ctx, config_.slave_id);
   if (mapping_ == nullptr) mapping_ = newMapping();
-  stopping_ = false;
-  thread_ = std::thread([this] { run(true, -1); });
+  worker_ = io::Worker("motor emulator", [this](std::stop_token stop) { run(stop, true, -1); });
   return listener_->port();
 }
 
@@ -92,15 +91,13 @@ std::string MotorEmulator::startRtuPty() {
   ctx_ = ctx;
   rtu_ = true;
   if (mapping_ == nullptr) mapping_ = newMapping();
-  stopping_ = false;
   const int fd = pty_master_;
-  thread_ = std::thread([this, fd] { run(false, fd); });
+  worker_ = io::Worker("motor emulator", [this, fd](std::stop_token stop) { run(stop, false, fd); });
   return path;
 }
 
 void MotorEmulator::stop() {
-  stopping_ = true;
-  if (thread_.joinable()) thread_.join();
+  worker_.stop();
   if (ctx_ != nullptr) {
     if (!rtu_) modbus_close(asCtx(ctx_));  // an RTU context never opened a device of its own
     modbus_free(asCtx(ctx_));
@@ -235,7 +232,7 @@ void MotorEmulator::advance(double dt_s) {
   if (mapping_ != nullptr) step(mapping_, dt_s);
 }
 
-void MotorEmulator::run(bool tcp, int serial_fd) {
+void MotorEmulator::run(const std::stop_token& stop, bool tcp, int serial_fd) {
   modbus_t* ctx = asCtx(ctx_);
   modbus_mapping_t* mapping = asMap(mapping_);
   const int hl = modbus_get_header_length(ctx);
@@ -253,7 +250,7 @@ void MotorEmulator::run(bool tcp, int serial_fd) {
       modbus_set_socket(ctx, -1);  // so that modbus_close() later does not close a reused number
     }
   };
-  while (!stopping_) {
+  while (!stop.stop_requested()) {
     const auto now = Clock::now();
     if (!config_.external_clock) {
       std::lock_guard lock(map_mutex_);
@@ -304,7 +301,7 @@ void MotorEmulator::run(bool tcp, int serial_fd) {
     }
     timeval tv{0, 5000};
     if (max_fd < 0) {
-      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+      io::sleepFor(stop, std::chrono::milliseconds(5));
       continue;
     }
     if (::select(max_fd + 1, &readable, nullptr, nullptr, &tv) <= 0) continue;
@@ -326,7 +323,7 @@ void MotorEmulator::run(bool tcp, int serial_fd) {
       } else {
         // RTU: a garbled frame, or no process has the line open yet (EIO); the line stays.
         modbus_flush(ctx);
-        std::this_thread::sleep_for(std::chrono::milliseconds(5));
+        io::sleepFor(stop, std::chrono::milliseconds(5));
       }
       continue;
     }

@@ -6,8 +6,6 @@
 #include <cstdio>
 #include <nlohmann/json.hpp>
 
-#include "agv/planner/inflation.hpp"
-#include "agv/planner/planner.hpp"
 
 namespace agv::server {
 
@@ -41,17 +39,27 @@ std::vector<MissionStep> FleetManager::decodeSteps(const std::string& text) {
   return out;
 }
 
-FleetManager::FleetManager(db::MissionStore& store, std::mutex& db_mutex, std::vector<VehicleRuntime*> vehicles, Clock now)
-    : store_(store), db_mutex_(db_mutex), vehicles_(std::move(vehicles)), now_(std::move(now)) {}
+FleetManager::FleetManager(db::MissionStore& store, SiteMap& site, std::vector<FleetVehicle*> vehicles, Clock now)
+    : store_(store), site_(site), vehicles_(std::move(vehicles)), now_(std::move(now)) {
+  for (auto* v : vehicles_) v->setListener([this] { wake(); });
+}
 
-FleetManager::~FleetManager() { stop(); }
+FleetManager::~FleetManager() {
+  stop();
+  for (auto* v : vehicles_) v->setListener({});
+}
 
 void FleetManager::onEvent(EventSink sink) {
   std::lock_guard lock(mutex_);
   sinks_.push_back(std::move(sink));
 }
 
-VehicleRuntime* FleetManager::vehicle(const std::string& id) const {
+void FleetManager::onError(std::function<void(const std::string&)> log) {
+  std::lock_guard lock(mutex_);
+  error_log_ = std::move(log);
+}
+
+FleetVehicle* FleetManager::vehicle(const std::string& id) const {
   for (auto* v : vehicles_) {
     if (v->id() == id) return v;
   }
@@ -65,99 +73,161 @@ std::optional<std::int64_t> FleetManager::missionOf(const std::string& vehicle_i
   return it->second.mission;
 }
 
-void FleetManager::transition(std::int64_t id, const std::string& state, const std::string& reason,
-                              const std::optional<std::string>& vehicle, std::optional<std::int64_t> step) {
-  std::optional<db::Mission> m;
-  std::optional<db::MissionEvent> e;
+std::size_t FleetManager::queued() const {
+  std::lock_guard lock(mutex_);
+  return queue_.size();
+}
+
+std::uint64_t FleetManager::rounds() const {
+  std::lock_guard lock(mutex_);
+  return rounds_;
+}
+
+std::uint64_t FleetManager::failedRounds() const {
+  std::lock_guard lock(mutex_);
+  return failed_rounds_;
+}
+
+void FleetManager::wake() {
   {
-    std::lock_guard lock(db_mutex_);
-    if (!store_.transition(id, state, reason, now_(), vehicle, step)) return;
-    m = store_.get(id);
-    const auto events = store_.events(id);
-    if (!events.empty()) e = events.back();
+    std::lock_guard lock(wake_mutex_);
+    woken_ = true;
   }
-  if (!m || !e) return;
+  wake_cv_.notify_one();
+}
+
+bool FleetManager::transition(std::int64_t id, db::MissionState state, const std::string& reason,
+                              const std::optional<std::string>& vehicle, std::optional<std::int64_t> step) {
+  if (!store_.transition(id, state, reason, now_(), vehicle, step)) return false;
+  const auto m = store_.get(id);
+  const auto events = store_.events(id);
+  if (!m || events.empty()) return true;
   std::vector<EventSink> sinks;
   {
     std::lock_guard lock(mutex_);
     sinks = sinks_;
   }
-  for (const auto& s : sinks) s(*e, *m);
+  for (const auto& s : sinks) s(events.back(), *m);
+  return true;
+}
+
+void FleetManager::enqueue(const db::Mission& m) {
+  Queued q;
+  q.mission = m.id;
+  q.priority = m.priority;
+  q.deadline_ms = m.deadline_ms;
+  q.requested_vehicle = m.requested_vehicle;
+  q.steps = decodeSteps(m.steps);
+  if (!q.steps.empty()) {
+    q.step = static_cast<std::size_t>(std::clamp<std::int64_t>(m.current_step, 0, static_cast<std::int64_t>(q.steps.size()) - 1));
+  }
+  std::lock_guard lock(mutex_);
+  // The order of service: priority, then deadline, then age (ids grow with age).
+  const auto before = [](const Queued& a, const Queued& b) {
+    if (a.priority != b.priority) return a.priority > b.priority;
+    const auto da = a.deadline_ms.value_or(INT64_MAX), db = b.deadline_ms.value_or(INT64_MAX);
+    if (da != db) return da < db;
+    return a.mission < b.mission;
+  };
+  queue_.insert(std::upper_bound(queue_.begin(), queue_.end(), q, before), std::move(q));
+}
+
+std::pair<db::Mission, db::CreateOutcome> FleetManager::submit(db::Mission m, const std::optional<std::string>& idempotency_key,
+                                                                std::string_view request_hash) {
+  auto created = store_.create(std::move(m), now_(), idempotency_key, request_hash);
+  if (created.second == db::CreateOutcome::Created) {
+    enqueue(created.first);
+    wake();
+  }
+  return created;
+}
+
+void FleetManager::recover() {
+  // Interrupted missions: queued again, keeping their vehicle and step, with an event saying so.
+  for (const auto& m : store_.unfinished()) {
+    if (m.state != "queued") {
+      transition(m.id, db::MissionState::Queued,
+                 "agvd restarted: interrupted at step " + std::to_string(m.current_step + 1) + ", queued again");
+    } else {
+      store_.note(m.id, "agvd restarted: still queued", now_());
+    }
+    enqueue(m);
+  }
 }
 
 void FleetManager::start() {
-  // Interrupted missions: queued again, keeping their vehicle and step, with an event saying so.
-  std::vector<db::Mission> open;
-  {
-    std::lock_guard lock(db_mutex_);
-    open = store_.unfinished();
-  }
-  for (const auto& m : open) {
-    if (m.state != "queued") {
-      transition(m.id, "queued", "agvd restarted: interrupted at step " + std::to_string(m.current_step + 1) + ", queued again");
-    } else {
-      std::lock_guard lock(db_mutex_);
-      store_.note(m.id, "agvd restarted: still queued", now_());
-    }
-  }
-  stopping_ = false;
-  thread_ = std::thread([this] {
-    while (!stopping_) {
-      try {
-        tick();
-      } catch (const std::exception&) {
-        // A database error in one round (disk full, locked): the next round tries again.
-      }
-      std::this_thread::sleep_for(std::chrono::milliseconds(100));
-    }
-  });
+  recover();
+  worker_ = std::jthread([this](std::stop_token stop) { run(stop); });
 }
 
 void FleetManager::stop() {
-  stopping_ = true;
-  if (thread_.joinable()) thread_.join();
+  if (!worker_.joinable()) return;
+  worker_.request_stop();
+  wake_cv_.notify_all();
+  worker_.join();
 }
 
-void FleetManager::sendStep(VehicleRuntime& v, Active& a, const std::vector<MissionStep>& steps) {
-  const MissionStep& s = steps.at(a.step);
-  a.goal = v.goTo({s.x, s.y, s.theta});
+void FleetManager::run(std::stop_token stop) {
+  while (!stop.stop_requested()) {
+    try {
+      tick();
+    } catch (const std::exception& e) {
+      // A database that refused a write (a full disk): this round's change is not made (the
+      // database is written first) and the next round tries again. Logged and counted.
+      std::function<void(const std::string&)> log;
+      {
+        std::lock_guard lock(mutex_);
+        ++failed_rounds_;
+        log = error_log_;
+      }
+      const std::string line = std::string("fleet: a round failed: ") + e.what();
+      if (log) {
+        log(line);
+      } else {
+        std::fprintf(stderr, "agvd: %s\n", line.c_str());
+      }
+    }
+    std::unique_lock lock(wake_mutex_);
+    wake_cv_.wait_for(lock, stop, std::chrono::milliseconds(100), [this] { return woken_; });
+    woken_ = false;
+  }
 }
 
 void FleetManager::tick() {
-  // 1. Missions being driven.
+  std::lock_guard round(round_mutex_);
+  {
+    std::lock_guard lock(mutex_);
+    ++rounds_;
+  }
+  driveActive();
+  assign();
+}
+
+void FleetManager::driveActive() {
   std::vector<std::pair<std::string, Active>> active;
   {
     std::lock_guard lock(mutex_);
     active.assign(active_.begin(), active_.end());
   }
   for (auto& [vid, a] : active) {
-    VehicleRuntime* v = vehicle(vid);
-    std::optional<db::Mission> m;
-    {
-      std::lock_guard lock(db_mutex_);
-      m = store_.get(a.mission);
-    }
-    if (!v || !m || db::isFinalState(m->state)) {  // cancelled meanwhile
-      std::lock_guard lock(mutex_);
-      active_.erase(vid);
-      continue;
-    }
-    const auto steps = decodeSteps(m->steps);
+    FleetVehicle* v = vehicle(vid);
+    if (!v) continue;
     const bool online = v->online();
     bool finished = false;
     // A goal goes out only while the mission is still this vehicle's, checked and sent under the
-    // fleet's lock: a cancel between this round's read and the send erases it first (and halts
+    // fleet's lock: a cancel between this round's copy and the send erases it first (and halts
     // after), so a cancelled mission's next step never sets a vehicle moving without a mission.
     const auto sendIfStillActive = [&] {
       std::lock_guard lock(mutex_);
       const auto it = active_.find(vid);
       if (it == active_.end() || it->second.mission != a.mission) return false;
-      sendStep(*v, a, steps);
+      const MissionStep& s = a.steps.at(a.step);
+      a.goal = v->goTo({s.x, s.y, s.theta});
+      it->second.goal = a.goal;
+      it->second.step = a.step;
       return true;
     };
     if (!online && !a.paused_offline) {
-      a.paused_offline = true;
-      v->halt();
       // Name the links that are not up, and what the loop says of them.
       const auto snap = v->snapshot();
       std::string which;
@@ -168,36 +238,39 @@ void FleetManager::tick() {
       for (const auto& al : snap.alarms) {
         if (!al.device.empty()) why += std::string(why.empty() ? "" : "; ") + al.device + ": " + al.message;
       }
-      transition(a.mission, "paused",
+      v->halt();
+      a.paused_offline = true;
+      transition(a.mission, db::MissionState::Paused,
                  "device link of " + vid + " lost" + (which.empty() ? "" : " (" + which + ")") + (why.empty() ? "" : ": " + why));
     } else if (online && a.paused_offline && !v->paused()) {
       a.paused_offline = false;
       if (!sendIfStillActive()) continue;  // cancelled meanwhile
-      transition(a.mission, "active", "device link of " + vid + " back; resuming step " + std::to_string(a.step + 1));
+      transition(a.mission, db::MissionState::Active, "device link of " + vid + " back; resuming step " + std::to_string(a.step + 1));
     } else if (const auto snap = v->snapshot(); online && !a.paused_offline && (snap.state == "error") != a.paused_error) {
       // The vehicle stands in error (its loop keeps the goal): the mission says so, and goes on
       // once the error is cleared.
       a.paused_error = snap.state == "error";
       if (a.paused_error) {
-        transition(a.mission, "paused", "vehicle " + vid + " in error: " + snap.error);
+        transition(a.mission, db::MissionState::Paused, "vehicle " + vid + " in error: " + snap.error);
       } else {
-        transition(a.mission, "active", "vehicle " + vid + " error cleared; resuming step " + std::to_string(a.step + 1));
+        transition(a.mission, db::MissionState::Active, "vehicle " + vid + " error cleared; resuming step " + std::to_string(a.step + 1));
       }
     } else if (!a.paused_offline && !a.paused_operator && !a.paused_error) {
       const auto r = v->goalResult();
       if (r.goal == a.goal && r.arrived) {
-        if (a.step + 1 < steps.size()) {
+        if (a.step + 1 < a.steps.size()) {
+          // Written first: a database that refuses it leaves the step as it was, to be tried again.
+          transition(a.mission, db::MissionState::Active,
+                     "step " + std::to_string(a.step + 1) + " reached; driving to step " + std::to_string(a.step + 2),
+                     std::nullopt, static_cast<std::int64_t>(a.step + 1));
           ++a.step;
           if (!sendIfStillActive()) continue;  // cancelled meanwhile
-          transition(a.mission, "active",
-                     "step " + std::to_string(a.step) + " reached; driving to step " + std::to_string(a.step + 1),
-                     std::nullopt, static_cast<std::int64_t>(a.step));
         } else {
-          transition(a.mission, "completed", "goal reached");
+          transition(a.mission, db::MissionState::Completed, "goal reached");
           finished = true;
         }
       } else if (r.goal == a.goal && r.failed) {
-        transition(a.mission, "failed", r.reason.empty() ? "unreachable" : r.reason);
+        transition(a.mission, db::MissionState::Failed, r.reason.empty() ? "unreachable" : r.reason);
         finished = true;
       }
     }
@@ -213,73 +286,87 @@ void FleetManager::tick() {
       it->second.paused_error = a.paused_error;
     }
   }
+}
 
-  // 2. Assignments: the queue by priority, deadline, age; the cheapest idle vehicle.
-  std::vector<db::Mission> queued;
+void FleetManager::assign() {
+  std::vector<Queued> queue;
+  std::vector<FleetVehicle*> idle;
   {
-    std::lock_guard lock(db_mutex_);
-    queued = store_.list({std::string("queued"), std::nullopt, 1000, std::nullopt});
+    std::lock_guard lock(mutex_);
+    if (queue_.empty()) return;
+    queue = queue_;
+    for (auto* v : vehicles_) {
+      if (!active_.count(v->id())) idle.push_back(v);
+    }
   }
-  std::sort(queued.begin(), queued.end(), [](const db::Mission& a, const db::Mission& b) {
-    if (a.priority != b.priority) return a.priority > b.priority;
-    const auto da = a.deadline_ms.value_or(INT64_MAX), dl = b.deadline_ms.value_or(INT64_MAX);
-    if (da != dl) return da < dl;
-    return a.id < b.id;
-  });
-  for (const auto& m : queued) {
-    const auto steps = decodeSteps(m.steps);
-    if (steps.empty()) {
-      transition(m.id, "failed", "the mission has no steps");
+  std::vector<std::pair<FleetVehicle*, VehicleSnapshot>> ready;
+  for (auto* v : idle) {
+    auto snap = v->snapshot();
+    if (snap.state == "idle" && snap.localized) ready.emplace_back(v, std::move(snap));
+  }
+  const auto dequeue = [this](std::int64_t id) {
+    std::lock_guard lock(mutex_);
+    queue_.erase(std::remove_if(queue_.begin(), queue_.end(), [id](const Queued& q) { return q.mission == id; }), queue_.end());
+  };
+  for (auto& q : queue) {
+    if (q.steps.empty()) {
+      transition(q.mission, db::MissionState::Failed, "the mission has no steps");
+      dequeue(q.mission);
       continue;
     }
-    const auto step = static_cast<std::size_t>(
-        std::clamp<std::int64_t>(m.current_step, 0, static_cast<std::int64_t>(steps.size()) - 1));
-    VehicleRuntime* best = nullptr;
-    double best_cost = 0.0;
-    for (auto* v : vehicles_) {
-      if (m.requested_vehicle && *m.requested_vehicle != v->id()) continue;
-      {
-        std::lock_guard lock(mutex_);
-        if (active_.count(v->id())) continue;
-      }
-      const auto snap = v->snapshot();
-      if (snap.state != "idle" || !snap.localized) continue;
-      const auto cost = v->pathCostTo(snap.pose, {steps[step].x, steps[step].y, steps[step].theta});
-      if (!cost) continue;
-      if (!best || *cost < best_cost) {
-        best = v;
-        best_cost = *cost;
+    if (ready.empty()) break;  // no idle vehicle now: the rest stay queued
+    const MissionStep& target = q.steps[q.step];
+    const planner::Pose2 goal{target.x, target.y, target.theta};
+    std::size_t best = ready.size();
+    double best_length = 0.0;
+    bool by_path = false;
+    for (std::size_t i = 0; i < ready.size(); ++i) {
+      if (q.requested_vehicle && *q.requested_vehicle != ready[i].first->id()) continue;
+      const planner::Pose2& at = ready[i].second.pose;
+      const auto length = site_.pathLength(at, goal);
+      // A vehicle with a path beats one without; without any, the nearest as the crow flies
+      // (what its scanners saw may be clutter that its own planner will find a way around).
+      const double l = length ? *length : std::hypot(goal.x - at.x, goal.y - at.y);
+      if (best == ready.size() || (length && !by_path) || ((length.has_value() == by_path) && l < best_length)) {
+        best = i;
+        best_length = l;
+        by_path = length.has_value();
       }
     }
-    if (!best) continue;  // no idle vehicle now: stays queued
-    Active a;
-    a.mission = m.id;
-    a.step = step;
+    if (best == ready.size()) continue;  // the vehicle it names is busy
+    FleetVehicle* v = ready[best].first;
     char why[160];
-    std::snprintf(why, sizeof why, "assigned to %s (planned path %.1f m)", best->id().c_str(), best_cost);
-    transition(m.id, "assigned", why, best->id());
-    sendStep(*best, a, steps);
+    std::snprintf(why, sizeof why, "assigned to %s (%s %.1f m)", v->id().c_str(), by_path ? "planned path" : "straight line", best_length);
+    if (!transition(q.mission, db::MissionState::Assigned, why, v->id())) {  // cancelled meanwhile
+      dequeue(q.mission);
+      continue;
+    }
+    Active a;
+    a.mission = q.mission;
+    a.steps = q.steps;
+    a.step = q.step;
     {
       std::lock_guard lock(mutex_);
-      active_[best->id()] = a;
+      queue_.erase(std::remove_if(queue_.begin(), queue_.end(), [&](const Queued& x) { return x.mission == q.mission; }), queue_.end());
+      const MissionStep& s = a.steps[a.step];
+      a.goal = v->goTo({s.x, s.y, s.theta});
+      active_[v->id()] = a;
     }
-    transition(m.id, "active", "driving to step " + std::to_string(step + 1) + " of " + std::to_string(steps.size()));
+    ready.erase(ready.begin() + static_cast<std::ptrdiff_t>(best));
+    transition(q.mission, db::MissionState::Active, "driving to step " + std::to_string(q.step + 1) + " of " + std::to_string(q.steps.size()));
   }
 }
 
 bool FleetManager::cancel(std::int64_t id, const std::string& reason) {
-  std::optional<db::Mission> m;
-  {
-    std::lock_guard lock(db_mutex_);
-    m = store_.get(id);
-  }
+  const auto m = store_.get(id);
   if (!m || db::isFinalState(m->state)) return false;
   // Written first: a database that refuses the write (a full disk) throws here, and the mission
   // stays what it was, driven on, instead of dropped by the fleet while the database keeps it.
-  transition(id, "cancelled", reason);
+  if (!transition(id, db::MissionState::Cancelled, reason)) return false;
   std::string driving;
   {
     std::lock_guard lock(mutex_);
+    queue_.erase(std::remove_if(queue_.begin(), queue_.end(), [id](const Queued& q) { return q.mission == id; }), queue_.end());
     for (const auto& [vid, a] : active_) {
       if (a.mission == id) driving = vid;
     }
@@ -288,34 +375,33 @@ bool FleetManager::cancel(std::int64_t id, const std::string& reason) {
   if (!driving.empty()) {
     if (auto* v = vehicle(driving)) v->halt();
   }
+  wake();
   return true;
 }
 
 std::string FleetManager::vehicleAction(const std::string& vid, const std::string& action, const std::string& who) {
-  VehicleRuntime* v = vehicle(vid);
+  FleetVehicle* v = vehicle(vid);
   if (!v) return "unknown vehicle";
   std::optional<std::int64_t> mission;
   {
     std::lock_guard lock(mutex_);
-    if (active_.count(vid)) mission = active_[vid].mission;
+    if (const auto it = active_.find(vid); it != active_.end()) mission = it->second.mission;
   }
+  const auto setOperatorPause = [&](bool paused) {
+    std::lock_guard lock(mutex_);
+    if (const auto it = active_.find(vid); it != active_.end()) it->second.paused_operator = paused;
+  };
   if (action == "pause") {
     v->setPaused(true);
     if (mission) {
-      {
-        std::lock_guard lock(mutex_);
-        active_[vid].paused_operator = true;
-      }
-      transition(*mission, "paused", "paused by " + who);
+      setOperatorPause(true);
+      transition(*mission, db::MissionState::Paused, "paused by " + who);
     }
   } else if (action == "resume") {
     v->setPaused(false);
     if (mission) {
-      {
-        std::lock_guard lock(mutex_);
-        active_[vid].paused_operator = false;
-      }
-      transition(*mission, "active", "resumed by " + who);
+      setOperatorPause(false);
+      transition(*mission, db::MissionState::Active, "resumed by " + who);
     }
   } else if (action == "stop") {
     v->setPaused(false);
@@ -326,6 +412,7 @@ std::string FleetManager::vehicleAction(const std::string& vid, const std::strin
   } else {
     return "unknown action '" + action + "' (pause, resume, stop, resetError)";
   }
+  wake();
   return "";
 }
 

@@ -101,10 +101,9 @@ bool StreamSubscriber::closed() const {
   return closed_;
 }
 
-StreamHub::StreamHub(FleetManager& fleet, db::MissionStore& missions, std::mutex& db_mutex, std::int64_t map_id,
-                     std::size_t capacity)
-    : fleet_(fleet), missions_(missions), db_mutex_(db_mutex), map_id_(map_id), capacity_(capacity) {
-  if (!fleet_.vehicles().empty()) grid_ = fleet_.vehicles().front()->knownCosts();
+StreamHub::StreamHub(FleetManager& fleet, db::MissionStore& missions, std::int64_t map_id, std::size_t capacity)
+    : fleet_(fleet), missions_(missions), map_id_(map_id), capacity_(capacity) {
+  grid_ = fleet_.siteMap().grid();
   last_paths_.resize(fleet_.vehicles().size());
   last_states_.resize(fleet_.vehicles().size());
 }
@@ -259,11 +258,7 @@ void StreamHub::sendSnapshot(StreamSubscriber& s, const std::string& topic) {
     }
     s.push({false, textFrame("scans", "snapshot", scans), "scans", true}, dropped);
   } else if (topic == "missions") {
-    std::vector<db::Mission> list;
-    {
-      std::lock_guard lock(db_mutex_);
-      list = missions_.list({std::nullopt, std::nullopt, 50, std::nullopt});
-    }
+    const std::vector<db::Mission> list = missions_.list({std::nullopt, std::nullopt, 50, std::nullopt});
     json items = json::array();
     for (const auto& m : list) items.push_back(missionJson(m, nullptr));
     s.push({false, textFrame("missions", "snapshot", items), "missions", false}, dropped);
@@ -366,9 +361,11 @@ void StreamHub::tick(std::uint64_t n) {
   std::vector<std::string> frames;
   {
     std::lock_guard lock(mutex_);
+    // The site map takes what the scanners found (its path costs follow); the stream sends the
+    // cells that were news to it.
     for (auto* v : vehicles) {
-      for (const auto& c : v->takeChanges()) {
-        if (!grid_.inBounds(c.cell) || grid_.cost(c.cell) == c.cost) continue;
+      for (const auto& c : fleet_.siteMap().apply(v->takeChanges())) {
+        if (!grid_.inBounds(c.cell)) continue;
         grid_.setCost(c.cell, c.cost);
         auto [it, fresh] = tiles.try_emplace({c.cell.x / 32, c.cell.y / 32}, std::array<int, 4>{c.cell.x, c.cell.y, c.cell.x, c.cell.y});
         auto& b = it->second;

@@ -1,7 +1,6 @@
 #include "agv/sim/runner.hpp"
 
 #include <algorithm>
-#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <limits>
@@ -11,6 +10,7 @@
 #include <thread>
 
 #include "agv/planner/inflation.hpp"
+#include "agv/devices/io/worker.hpp"
 #include "agv/planner/planner.hpp"
 #include "agv/planner/running_stats.hpp"
 #include "agv/sim/site.hpp"
@@ -342,12 +342,11 @@ SimRunResult runScenario(const sim::Scenario& sc, const SimRunOptions& o) {
     }
   } else {
     setGoals();
-    std::atomic<bool> stop{false};
     std::mutex results_mutex;
-    std::vector<std::thread> loops;
+    std::vector<devices::io::Worker> loops;  // one per vehicle, until it finishes or the run ends
     for (std::size_t i = 0; i < agents.size(); ++i) {
-      loops.emplace_back([&, i] {
-        while (!stop && !finished(agents[i]->state())) {
+      loops.emplace_back("sim vehicle " + std::to_string(i), [&, i](std::stop_token stop) {
+        while (!stop.stop_requested() && !finished(agents[i]->state())) {
           agents[i]->step(std::chrono::milliseconds(100));
           const double t = std::chrono::duration<double>(WallClock::now() - wall0).count();
           if (i == 0 && o.on_step) o.on_step(t, site);
@@ -367,8 +366,8 @@ SimRunResult runScenario(const sim::Scenario& sc, const SimRunOptions& o) {
       }
       if (all || sim_time > sc.timeout_s) break;
     }
-    stop = true;
-    for (auto& t : loops) t.join();
+    for (auto& loop : loops) loop.requestStop();
+    loops.clear();  // joins them
   }
   for (std::size_t i = 0; i < agents.size(); ++i) {
     finish(site, i, *agents[i], sim_time, sc, result.vehicles[i], watch[i]);

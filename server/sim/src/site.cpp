@@ -1,5 +1,6 @@
 #include "agv/sim/site.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 
@@ -66,20 +67,19 @@ const std::vector<VehicleEndpoints>& Site::start() {
       motor_.back()->setFaultClock(clock);
     }
   }
-  stopping_ = false;
   if (options_.lockstep) return endpoints_;
-  stepper_ = std::thread([this] {
-    auto last = std::chrono::steady_clock::now();
-    while (!stopping_) {
-      std::this_thread::sleep_for(std::chrono::duration<double>(options_.step_s));
-      const auto now = std::chrono::steady_clock::now();
-      const double dt = std::chrono::duration<double>(now - last).count();
-      last = now;
-      std::lock_guard lock(mutex_);
-      world_.stepObstacles(dt);  // vehicles are moved by their motor emulators
-      countContacts();
-    }
-  });
+  const auto period = std::max<std::chrono::steady_clock::duration>(  // at most 1 kHz
+      std::chrono::milliseconds(1), std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                                        std::chrono::duration<double>(options_.step_s)));
+  stepper_ = devices::io::Worker::periodic(
+      "world stepper", period, [this, last = std::chrono::steady_clock::now()]() mutable {
+        const auto now = std::chrono::steady_clock::now();
+        const double dt = std::chrono::duration<double>(now - last).count();
+        last = now;
+        std::lock_guard lock(mutex_);
+        world_.stepObstacles(dt);  // vehicles are moved by their motor emulators
+        countContacts();
+      });
   return endpoints_;
 }
 
@@ -147,8 +147,7 @@ double Site::time() {
 }
 
 void Site::stop() {
-  stopping_ = true;
-  if (stepper_.joinable()) stepper_.join();
+  stepper_.stop();
   for (auto& e : lms_) e->stop();
   for (auto& e : nav_) e->stop();
   for (auto& e : motor_) e->stop();

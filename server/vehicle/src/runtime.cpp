@@ -4,6 +4,7 @@
 #include <climits>
 #include <cmath>
 #include <cstdio>
+#include <exception>
 #include <nlohmann/json.hpp>
 
 #include "agv/planner/inflation.hpp"
@@ -25,18 +26,22 @@ VehicleRuntime::VehicleRuntime(std::string id, AgentConfig config) : id_(std::mo
 VehicleRuntime::~VehicleRuntime() { stop(); }
 
 void VehicleRuntime::start() {
-  stopping_ = false;
+  loop_.stop();
   agent_ = std::make_unique<VehicleAgent>(config_);
-  thread_ = std::thread([this] { run(); });
+  loop_ = devices::io::Worker("vehicle " + id_, [this](std::stop_token stop) {
+    try {
+      run(stop);
+    } catch (const std::exception& e) {  // the worker logs and counts it; the vehicle shows it
+      std::lock_guard lock(mutex_);
+      snapshot_.state = "offline";
+      snapshot_.error = std::string("the vehicle's loop failed: ") + e.what();
+      throw;
+    }
+  });
 }
 
 void VehicleRuntime::stop() {
-  {
-    std::lock_guard lock(mutex_);
-    stopping_ = true;
-    reset_answered_.notify_all();
-  }
-  if (thread_.joinable()) thread_.join();
+  loop_.stop();  // also ends a resetError() waiting for the loop
   if (agent_) agent_->shutdown();
 }
 
@@ -68,12 +73,23 @@ bool VehicleRuntime::paused() const {
 
 std::optional<std::string> VehicleRuntime::resetError() {
   std::unique_lock lock(mutex_);
-  if (!thread_.joinable()) return "the vehicle's loop is not running";
+  if (!loop_.running()) return "the vehicle's loop is not running";
   const int id = ++reset_requests_;
-  if (!reset_answered_.wait_for(lock, std::chrono::seconds(3), [&] { return reset_done_ >= id || stopping_; })) {
+  const std::stop_token stop = loop_.stopToken();
+  if (!reset_answered_.wait_for(lock, stop, std::chrono::seconds(3), [&] { return reset_done_ >= id; })) {
+    if (stop.stop_requested()) return "the vehicle's loop stopped";
     return "the vehicle's loop did not answer within 3 s";
   }
   return reset_refused_;
+}
+
+void VehicleRuntime::setListener(std::function<void()> listener) {
+  std::lock_guard lock(mutex_);
+  listener_ = std::move(listener);
+}
+
+void VehicleRuntime::notifyLocked() {
+  if (listener_) listener_();
 }
 
 std::vector<planner::CellChange> VehicleRuntime::takeChanges() {
@@ -83,7 +99,7 @@ std::vector<planner::CellChange> VehicleRuntime::takeChanges() {
   return out;
 }
 
-VehicleRuntime::GoalResult VehicleRuntime::goalResult() const {
+GoalResult VehicleRuntime::goalResult() const {
   std::lock_guard lock(mutex_);
   return result_;
 }
@@ -133,7 +149,7 @@ bool VehicleRuntime::freeOnMap(const planner::Pose2& p, std::string& why) const 
   return true;
 }
 
-void VehicleRuntime::run() {
+void VehicleRuntime::run(const std::stop_token& stop) {
   VehicleAgent& agent = *agent_;
   std::optional<planner::Pose2> goal;  // the goal being driven (kept while paused)
   std::uint64_t seq = 0;
@@ -141,7 +157,7 @@ void VehicleRuntime::run() {
   using WallClock = std::chrono::steady_clock;
   auto links_up_since = WallClock::now();  // when the last link went down: offline after a while
   bool links_ever_up = false;
-  while (!stopping_) {
+  while (!stop.stop_requested()) {
     int reset = 0;
     {
       std::lock_guard lock(mutex_);
@@ -183,6 +199,8 @@ void VehicleRuntime::run() {
     const std::optional<SimContacts> contacts = sim_probe_ ? std::optional(sim_probe_()) : std::nullopt;
     std::lock_guard lock(mutex_);
     VehicleSnapshot& s = snapshot_;
+    const std::string state_before = s.state;
+    const bool ended_before = result_.arrived || result_.failed;
     s.pose = agent.pose();
     s.speed_m_s = agent.commandedSpeed();
     s.lms151 = std::string(devices::toString(agent.lms151Link()));
@@ -248,6 +266,7 @@ void VehicleRuntime::run() {
         s.state = "idle";
       }
     }
+    if (s.state != state_before || (result_.arrived || result_.failed) != ended_before) notifyLocked();
   }
 }
 

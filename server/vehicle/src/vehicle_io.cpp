@@ -25,16 +25,26 @@ VehicleIo::VehicleIo(devices::sick::Lms151Config lms151, devices::nav200::Nav200
                      devices::motor::MotorConfig motor, bool threaded)
     : lms_(std::move(lms151)), nav_(std::move(nav200)), motor_(std::move(motor)), threaded_(threaded) {
   if (!threaded_) return;
-  laser_thread_ = std::thread([this] { runLaser(); });
-  positioning_thread_ = std::thread([this] { runPositioning(); });
-  motor_thread_ = std::thread([this] { runMotor(); });
+  laser_worker_ = devices::io::Worker("lms151 io", [this](std::stop_token stop) { runLaser(stop); });
+  positioning_worker_ = devices::io::Worker("nav200 io", [this](std::stop_token stop) { runPositioning(stop); });
+  motor_worker_ = devices::io::Worker("motor io", [this](std::stop_token stop) {
+    try {
+      runMotor(stop);
+    } catch (...) {  // the worker logs and counts it; the wheels must not keep the last command
+      try {
+        motor_.setWheelSpeeds(0.0, 0.0);
+      } catch (...) {  // the first exception is the one reported
+      }
+      throw;
+    }
+  });
 }
 
 VehicleIo::~VehicleIo() { shutdown(); }
 
-void VehicleIo::runLaser() {
+void VehicleIo::runLaser(const std::stop_token& stop) {
   std::unique_lock lock(mutex_);
-  while (!stopping_) {
+  while (!stop.stop_requested()) {
     lock.unlock();
     auto scan = lms_.poll(milliseconds(100));
     const LinkReport link = report(lms_);
@@ -47,9 +57,9 @@ void VehicleIo::runLaser() {
   }
 }
 
-void VehicleIo::runPositioning() {
+void VehicleIo::runPositioning(const std::stop_token& stop) {
   std::unique_lock lock(mutex_);
-  while (!stopping_) {
+  while (!stop.stop_requested()) {
     nav_.setVehicleSpeed(vx_, 0.0, omega_);
     lock.unlock();
     auto fix = nav_.poll(milliseconds(50));
@@ -60,15 +70,14 @@ void VehicleIo::runPositioning() {
   }
 }
 
-void VehicleIo::runMotor() {
+void VehicleIo::runMotor(const std::stop_token& stop) {
   std::unique_lock lock(mutex_);
   auto next_read = Clock::now();
   bool quiet_stop_sent = false;
-  while (!stopping_) {
-    motor_wake_.wait_until(lock, next_read, [this] {
-      return stopping_ || wheel_command_ || clear_alarm_requests_ != clear_alarm_done_;
-    });
-    if (stopping_) break;
+  while (!stop.stop_requested()) {
+    motor_wake_.wait_until(lock, stop, next_read,
+                           [this] { return wheel_command_ || clear_alarm_requests_ != clear_alarm_done_; });
+    if (stop.stop_requested()) break;
     const auto now = Clock::now();
     std::optional<std::pair<double, double>> cmd = std::exchange(wheel_command_, std::nullopt);
     if (cmd) quiet_stop_sent = false;
@@ -188,15 +197,13 @@ LinkReport VehicleIo::motor() const {
 void VehicleIo::shutdown() {
   {
     std::lock_guard lock(mutex_);
-    if (stopping_ && !laser_thread_.joinable()) return;
+    if (stopping_ && !laser_worker_.running()) return;
     stopping_ = true;
     scan_ready_.notify_all();
-    motor_wake_.notify_all();
     alarm_cleared_.notify_all();
   }
-  for (std::thread* t : {&laser_thread_, &positioning_thread_, &motor_thread_}) {
-    if (t->joinable()) t->join();
-  }
+  for (auto* w : {&laser_worker_, &positioning_worker_, &motor_worker_}) w->requestStop();  // all at once
+  for (auto* w : {&laser_worker_, &positioning_worker_, &motor_worker_}) w->stop();
   motor_.shutdown();
   lms_.shutdown();
   nav_.shutdown();

@@ -5,7 +5,7 @@
 #include <cstdint>
 #include <functional>
 #include <map>
-#include <mutex>
+#include <memory>
 #include <optional>
 #include <string>
 #include <utility>
@@ -13,9 +13,12 @@
 
 #include "agv/db/database.hpp"
 #include "agv/db/key_store.hpp"
+#include "agv/db/map_store.hpp"
 #include "agv/db/mission_store.hpp"
+#include "agv/db/station_store.hpp"
 #include "agv/server/auth.hpp"
 #include "agv/server/fleet.hpp"
+#include "agv/server/sim_control.hpp"
 #include "agv/server/stream.hpp"
 
 namespace agv::server {
@@ -40,37 +43,39 @@ struct HttpResponse {
 /// the request field that was wrong.
 HttpResponse problemJson(int status, const std::string& title, const std::string& detail, const std::string& field = {});
 
-/// What the API serves from.
+/// What the API serves from. The stores are thread-safe (the database's own lock): the API holds
+/// no mutex of its own around them.
 struct ApiContext {
   db::Database* db = nullptr;
-  std::mutex* db_mutex = nullptr;
   db::MissionStore* missions = nullptr;
   db::KeyStore* keys = nullptr;
+  db::MapStore* maps = nullptr;
+  db::StationStore* stations = nullptr;
   FleetManager* fleet = nullptr;
   std::int64_t map_id = 0;          ///< the site's map in the database
   bool simulation = false;
   std::string version = "0.1.0";
-  /// Simulation only: drops a hidden box into the world (not the map). Empty without --sim.
-  std::function<void(double x, double y, double size)> drop_box;
-  /// Simulation only: a moving obstacle (a person) walking the closed loop `waypoints` (x, y).
-  std::function<void(const std::vector<std::pair<double, double>>& waypoints, double radius, double speed)> add_walker;
+  /// The simulated site (obstacles dropped into the world, device faults); nullptr without --sim.
+  SimControl* sim = nullptr;
   StreamHub* stream = nullptr;
-  /// Simulation only: a link fault on one vehicle's emulated device ("stall" answers nothing for
-  /// `seconds`, "disconnect" drops the connection). Returns an error or "".
-  std::function<std::string(const std::string& vehicle, const std::string& device, const std::string& fault, double seconds)>
-      inject_fault;
   /// Where the API reports what it could not do (a database that refused a write, a 500):
   /// `level` is "error" or "warning".
   std::function<void(const std::string& level, const std::string& line)> log;
 };
 
+struct ApiState;
+
 /// REST API v1 (JSON, camelCase), /healthz, /readyz, /metrics. Every route but /healthz needs a
 /// key (Authorization: Bearer KEY); writes need operator, keys admin. Errors are
 /// application/problem+json naming the field that was wrong; none of them changes any state.
+/// One route table (server/api/src/router.hpp) drives dispatch, OpenAPI and the metrics labels.
 /// Thread-safe.
 class Api {
  public:
   explicit Api(ApiContext context);
+  ~Api();
+  Api(const Api&) = delete;
+  Api& operator=(const Api&) = delete;
   HttpResponse handle(const HttpRequest& request);
   /// Every route the API answers, "METHOD /path/{param}" (the OpenAPI test checks them).
   static std::vector<std::string> routes();
@@ -89,15 +94,7 @@ class Api {
  private:
   HttpResponse dispatch(const HttpRequest& request, std::string& route);
   ApiContext ctx_;
-  KeyRing keys_;
-  AuthThrottle throttle_;
-  std::mutex metrics_mutex_;
-  /// The last write the database refused (a full disk, a read-only file system) and when:
-  /// /readyz answers 503 with it for 10 s after each one, or until a write succeeds.
-  std::string write_error_;
-  std::chrono::steady_clock::time_point write_error_at_{};
-  std::map<std::string, std::uint64_t> requests_;  ///< "route status" -> count
-  std::map<std::string, std::pair<double, std::uint64_t>> latency_;  ///< route -> (sum s, count)
+  std::unique_ptr<ApiState> state_;
 };
 
 }  // namespace agv::server

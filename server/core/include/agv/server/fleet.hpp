@@ -1,21 +1,21 @@
 #pragma once
 
-#include <atomic>
-#include <chrono>
 #include <condition_variable>
 #include <cstdint>
 #include <functional>
 #include <map>
-#include <memory>
 #include <mutex>
 #include <optional>
+#include <stop_token>
 #include <string>
+#include <string_view>
 #include <thread>
+#include <utility>
 #include <vector>
 
 #include "agv/db/mission_store.hpp"
-#include "agv/planner/occupancy_grid.hpp"
-#include "agv/vehicle/runtime.hpp"
+#include "agv/server/site_map.hpp"
+#include "agv/vehicle/fleet_vehicle.hpp"
 
 namespace agv::server {
 
@@ -25,60 +25,105 @@ struct MissionStep {
   std::optional<std::string> station;
 };
 
-/// Missions from the database driven by the vehicles: a queue by priority, then deadline, then
-/// age; assignment to the idle vehicle with the cheapest planned path to the first step (or the
-/// vehicle named); each step through the vehicle's loop; completion, failure with the reason,
-/// pause while the vehicle is offline or paused; on start, interrupted missions are resumed.
+/// The missions of a site driven by its vehicles. The fleet is told, not polled: submit() stores a
+/// mission and wakes the fleet's worker; a vehicle's listener wakes it when a goal ends or its state
+/// changes; cancel() and the operator's actions act at once. The database is written (every change
+/// of a mission one transaction, before anyone hears of it), never read as a mailbox: the queue
+/// lives here, loaded from the database only when the fleet starts (interrupted missions queued
+/// again). The queue goes by priority, then deadline, then age; a mission goes to the idle vehicle
+/// with the shortest path to its step on the site map (one cost field per vehicle, cached), or the
+/// vehicle named. A mission pauses while its vehicle is offline, paused or in error.
 class FleetManager {
  public:
   using Clock = std::function<std::int64_t()>;  ///< Unix time in ms
   using EventSink = std::function<void(const db::MissionEvent&, const db::Mission&)>;
 
-  FleetManager(db::MissionStore& store, std::mutex& db_mutex, std::vector<VehicleRuntime*> vehicles, Clock now);
+  FleetManager(db::MissionStore& store, SiteMap& site, std::vector<FleetVehicle*> vehicles, Clock now);
   ~FleetManager();
+  FleetManager(const FleetManager&) = delete;
+  FleetManager& operator=(const FleetManager&) = delete;
 
-  /// Resumes what the database holds unfinished, then ticks in a thread every 100 ms.
+  /// Loads what the database holds unfinished (queued again, with an event saying so), then runs
+  /// rounds in a worker: at once when told, and every 100 ms for the vehicles' links.
   void start();
   void stop();
-  /// One round: results of the active missions, then assignments. Public for tests.
+  /// One round: the vehicles' news for the missions they drive, then assignments. Public for
+  /// tests, which drive the fleet round by round without the worker.
   void tick();
+  /// Loads the unfinished missions as start() does, without starting the worker (tests).
+  void recover();
 
-  /// Cancels a mission; false if it is final already.
+  /// Stores a new mission (queued) and queues it. With an idempotency key, a replay or a
+  /// conflicting reuse returns the first mission and queues nothing (see MissionStore::create).
+  /// Throws db::DbError when the database refuses the write (nothing is queued then).
+  std::pair<db::Mission, db::CreateOutcome> submit(db::Mission m, const std::optional<std::string>& idempotency_key = std::nullopt,
+                                                   std::string_view request_hash = {});
+  /// Cancels a mission; false if it is unknown or final already.
   bool cancel(std::int64_t id, const std::string& reason);
   /// Operator actions on a vehicle: pause, resume, stop, resetError. Returns an error or "".
   std::string vehicleAction(const std::string& vehicle_id, const std::string& action, const std::string& who);
   void onEvent(EventSink sink);
-  VehicleRuntime* vehicle(const std::string& id) const;
-  const std::vector<VehicleRuntime*>& vehicles() const { return vehicles_; }
+  FleetVehicle* vehicle(const std::string& id) const;
+  const std::vector<FleetVehicle*>& vehicles() const { return vehicles_; }
   /// The mission a vehicle is driving, if any.
   std::optional<std::int64_t> missionOf(const std::string& vehicle_id) const;
+  SiteMap& siteMap() { return site_; }
+  const SiteMap& siteMap() const { return site_; }
+  /// Missions waiting for a vehicle.
+  std::size_t queued() const;
+  /// Rounds run so far, and rounds whose work threw (logged, counted; the next round retries).
+  std::uint64_t rounds() const;
+  std::uint64_t failedRounds() const;
+  /// Where a round that threw is reported (default: stderr).
+  void onError(std::function<void(const std::string&)> log);
+  /// Wakes the worker for a round now.
+  void wake();
 
   static std::string encodeSteps(const std::vector<MissionStep>& steps);
   static std::vector<MissionStep> decodeSteps(const std::string& text);
 
  private:
+  struct Queued {
+    std::int64_t mission = 0;
+    std::int64_t priority = 0;
+    std::optional<std::int64_t> deadline_ms;
+    std::optional<std::string> requested_vehicle;
+    std::vector<MissionStep> steps;
+    std::size_t step = 0;
+  };
   struct Active {
     std::int64_t mission = 0;
+    std::vector<MissionStep> steps;
     std::size_t step = 0;
     std::uint64_t goal = 0;
     bool paused_offline = false;
     bool paused_operator = false;
     bool paused_error = false;
   };
-  void transition(std::int64_t id, const std::string& state, const std::string& reason,
+  /// Writes a transition and tells the sinks; false when the mission was final already.
+  bool transition(std::int64_t id, db::MissionState state, const std::string& reason,
                   const std::optional<std::string>& vehicle = std::nullopt,
                   std::optional<std::int64_t> step = std::nullopt);
-  void sendStep(VehicleRuntime& v, Active& a, const std::vector<MissionStep>& steps);
+  void enqueue(const db::Mission& m);
+  void driveActive();
+  void assign();
+  void run(std::stop_token stop);
 
   db::MissionStore& store_;
-  std::mutex& db_mutex_;
-  std::vector<VehicleRuntime*> vehicles_;
+  SiteMap& site_;
+  std::vector<FleetVehicle*> vehicles_;
   Clock now_;
-  mutable std::mutex mutex_;  // guards active_ and sinks_
+  mutable std::mutex mutex_;  // queue_, active_, sinks_, counters
+  std::vector<Queued> queue_;              ///< in the order of service
   std::map<std::string, Active> active_;  ///< by vehicle
   std::vector<EventSink> sinks_;
-  std::thread thread_;
-  std::atomic<bool> stopping_{false};
+  std::function<void(const std::string&)> error_log_;
+  std::uint64_t rounds_ = 0, failed_rounds_ = 0;
+  std::mutex round_mutex_;  ///< one round at a time (worker, tests)
+  std::mutex wake_mutex_;
+  std::condition_variable_any wake_cv_;
+  bool woken_ = false;
+  std::jthread worker_;
 };
 
 }  // namespace agv::server

@@ -66,8 +66,7 @@ class StreamHub {
  public:
   static constexpr const char* kTopics[] = {"vehicles", "paths", "grid", "scans", "missions", "events"};
 
-  StreamHub(FleetManager& fleet, db::MissionStore& missions, std::mutex& db_mutex, std::int64_t map_id,
-            std::size_t queue_capacity = 512);
+  StreamHub(FleetManager& fleet, db::MissionStore& missions, std::int64_t map_id, std::size_t queue_capacity = 512);
   ~StreamHub();
   void start();
   void stop();
@@ -95,12 +94,11 @@ class StreamHub {
 
   FleetManager& fleet_;
   db::MissionStore& missions_;
-  std::mutex& db_mutex_;
   std::int64_t map_id_;
   std::size_t capacity_;
   mutable std::mutex mutex_;  // subscribers_, grid_, last_*
   std::vector<std::shared_ptr<StreamSubscriber>> subscribers_;
-  planner::OccupancyGrid grid_;  ///< the fleet's cost grid: the known map plus what was sensed
+  planner::OccupancyGrid grid_;  ///< the site map's grid as the clients have it
   std::vector<std::string> last_paths_, last_states_;
   std::shared_ptr<const std::string> vehicles_items_;
   std::atomic<std::uint64_t> dropped_{0};

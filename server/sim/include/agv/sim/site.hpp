@@ -7,12 +7,12 @@
 #include <string_view>
 #include <chrono>
 #include <string>
-#include <thread>
 #include <vector>
 
 #include "agv/devices/emulators/lms151_emulator.hpp"
 #include "agv/devices/emulators/motor_emulator.hpp"
 #include "agv/devices/emulators/nav200_emulator.hpp"
+#include "agv/devices/io/worker.hpp"
 #include "agv/sim/world.hpp"
 
 namespace agv::sim {
@@ -102,12 +102,11 @@ class Site {
   std::vector<std::unique_ptr<devices::emulators::Nav200Emulator>> nav_;
   std::vector<std::unique_ptr<devices::emulators::MotorEmulator>> motor_;
   std::vector<VehicleEndpoints> endpoints_;
-  std::thread stepper_;
-  std::atomic<bool> stopping_{false};
   std::atomic<double> lockstep_time_s_{0.0};  ///< the world's time, readable without its lock
   void countContacts();  ///< under mutex_
   std::vector<ContactCounts> contacts_;
   std::vector<World::Contact> touching_;
+  devices::io::Worker stepper_;  ///< steps the moving obstacles on the wall clock; last, so it stops first
 };
 
 }  // namespace agv::sim

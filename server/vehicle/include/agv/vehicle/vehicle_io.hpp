@@ -7,8 +7,8 @@
 #include <mutex>
 #include <optional>
 #include <string>
-#include <thread>
 
+#include "agv/devices/io/worker.hpp"
 #include "agv/devices/motor/motor_driver.hpp"
 #include "agv/devices/nav200/nav200_driver.hpp"
 #include "agv/devices/sick/lms151_driver.hpp"
@@ -57,9 +57,9 @@ class VehicleIo {
   void shutdown();
 
  private:
-  void runLaser();
-  void runPositioning();
-  void runMotor();
+  void runLaser(const std::stop_token& stop);
+  void runPositioning(const std::stop_token& stop);
+  void runMotor(const std::stop_token& stop);
 
   devices::sick::Lms151Driver lms_;
   devices::nav200::Nav200Driver nav_;
@@ -67,8 +67,9 @@ class VehicleIo {
   const bool threaded_;
 
   mutable std::mutex mutex_;
-  std::condition_variable scan_ready_, motor_wake_;
-  bool stopping_ = false;
+  std::condition_variable scan_ready_;
+  std::condition_variable_any motor_wake_;  ///< the motor worker's wait; it ends on stop too
+  bool stopping_ = false;                   ///< ends the callers' waits (nextScan, clearMotorAlarm)
   std::optional<devices::sick::LaserScan> scan_;
   std::optional<devices::nav200::Nav200Pose> fix_;
   std::optional<devices::motor::MotorState> feedback_;
@@ -79,7 +80,8 @@ class VehicleIo {
   int clear_alarm_requests_ = 0, clear_alarm_done_ = 0;
   std::optional<devices::motor::MotorState> clear_alarm_result_;
   std::condition_variable alarm_cleared_;
-  std::thread laser_thread_, positioning_thread_, motor_thread_;
+  /// "lms151 io", "nav200 io", "motor io"; last, so they stop before the state they use goes.
+  devices::io::Worker laser_worker_, positioning_worker_, motor_worker_;
 };
 
 }  // namespace agv::server

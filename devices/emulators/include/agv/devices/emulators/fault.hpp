@@ -6,12 +6,13 @@
 #include <memory>
 #include <mutex>
 #include <optional>
+#include <string>
 #include <string_view>
-#include <thread>
 #include <utility>
 #include <vector>
 
 #include "agv/devices/io/byte_stream.hpp"
+#include "agv/devices/io/worker.hpp"
 
 namespace agv::devices::emulators {
 
@@ -62,14 +63,18 @@ class EmulatorHost {
   /// Closes (false) or reopens (true) the listening socket; empty for a serial line.
   using Listening = std::function<void(bool)>;
 
-  EmulatorHost() = default;
+  /// `name` names the serving worker in logs and metrics.
+  explicit EmulatorHost(std::string name = "emulator host") : name_(std::move(name)) {}
   ~EmulatorHost() { stop(); }
   EmulatorHost(const EmulatorHost&) = delete;
   EmulatorHost& operator=(const EmulatorHost&) = delete;
 
+  /// Starts the serving worker. An exception escaping the acceptor or a session, other than the
+  /// client's DeviceError, ends it (logged and counted under the host's name).
   void start(Acceptor acceptor, Session session, Listening listening = {});
   void stop();
-  bool stopping() const { return stopping_; }
+  /// Stop was requested: the session returns. From the session (the serving thread) only.
+  bool stopping() const { return stop_.stop_requested(); }
 
   void inject(Fault fault, std::chrono::milliseconds duration);
   /// One-shot faults queued since the last call (the session polls this).
@@ -82,12 +87,13 @@ class EmulatorHost {
   static std::vector<std::uint8_t> garbage(std::size_t n, std::uint64_t& seed);
 
  private:
-  std::thread thread_;
-  std::atomic<bool> stopping_{false};
+  std::string name_;
   std::atomic<std::uint64_t> connections_{0};
   std::mutex mutex_;
   std::vector<std::pair<Fault, std::chrono::milliseconds>> faults_;
   FaultSchedule schedule_;
+  std::stop_token stop_;  ///< the serving worker's, set and read on its thread
+  io::Worker worker_;  ///< last: it stops before the state it uses goes
 };
 
 }  // namespace agv::devices::emulators

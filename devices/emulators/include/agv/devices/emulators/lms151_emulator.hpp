@@ -81,7 +81,7 @@ class Lms151Emulator {
   Lms151EmulatorConfig config_;
   ScanSource source_;
   std::unique_ptr<io::TcpListener> listener_;
-  EmulatorHost host_;
+  EmulatorHost host_{"lms151 emulator"};
   std::atomic<int> port_{0};
   std::atomic<std::uint64_t> scans_sent_{0};
   std::atomic<bool> streaming_{false};

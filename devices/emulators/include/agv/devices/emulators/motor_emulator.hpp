@@ -7,12 +7,12 @@
 #include <memory>
 #include <mutex>
 #include <string>
-#include <thread>
 #include <utility>
 #include <vector>
 
 #include "agv/devices/emulators/fault.hpp"
 #include "agv/devices/io/tcp_stream.hpp"
+#include "agv/devices/io/worker.hpp"
 
 namespace agv::devices::emulators {
 
@@ -70,13 +70,11 @@ class MotorEmulator {
   void advance(double dt_s);
 
  private:
-  void run(bool tcp, int serial_fd);
+  void run(const std::stop_token& stop, bool tcp, int serial_fd);
   void step(void* mapping, double dt_s);
   void applyWrite(void* mapping, const std::uint8_t* query, int header_length);
 
   MotorEmulatorConfig config_;
-  std::thread thread_;
-  std::atomic<bool> stopping_{false};
   std::unique_ptr<io::TcpListener> listener_;
   FaultSchedule schedule_;
   void* ctx_ = nullptr;
@@ -100,6 +98,7 @@ class MotorEmulator {
   double pos_left_ = 0.0, pos_right_ = 0.0;  ///< fractional counts
   double now_s_ = 0.0;           ///< the emulator's time: the sum of its steps
   double last_command_s_ = 0.0;  ///< when the wheels were last commanded, on that time
+  io::Worker worker_;            ///< serves the master; last, so it stops before the state it uses goes
 };
 
 }  // namespace agv::devices::emulators

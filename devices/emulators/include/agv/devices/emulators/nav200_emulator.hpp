@@ -77,7 +77,7 @@ class Nav200Emulator {
 
   Nav200EmulatorConfig config_;
   PoseSource source_;
-  EmulatorHost host_;
+  EmulatorHost host_{"nav200 emulator"};
   std::atomic<bool> in_session_{false};
   std::unique_ptr<io::TcpListener> listener_;
   std::unique_ptr<io::ByteStream> pty_master_;

@@ -1,0 +1,128 @@
+// System routes: liveness, readiness, Prometheus metrics, the OpenAPI document, the session.
+#include <algorithm>
+#include <cctype>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "problem.hpp"
+#include "routes.hpp"
+
+namespace agv::server {
+
+json openApi(const RouteTable& table, const std::string& version) {
+  json paths = json::object();
+  for (const auto& r : table.routes()) {
+    std::string method = r.method;
+    std::transform(method.begin(), method.end(), method.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+    json op = {{"summary", r.summary},
+               {"responses", {{"200", {{"description", "OK"}}}, {"default", {{"description", "application/problem+json"}}}}}};
+    if (r.access != Access::Public) op["security"] = json::array({{{"bearer", json::array()}}});
+    paths[r.path][method] = op;
+  }
+  return {{"openapi", "3.0.3"},
+          {"info", {{"title", "agvd"}, {"version", version}}},
+          {"components", {{"securitySchemes", {{"bearer", {{"type", "http"}, {"scheme", "bearer"}}}}}}},
+          {"paths", paths}};
+}
+
+namespace {
+
+HttpResponse healthz(Call&) { return ok({{"status", "ok"}}); }
+
+HttpResponse readyz(Call& c) {
+  json links = json::object();
+  bool ready = true;
+  for (auto* v : c.ctx.fleet->vehicles()) {
+    const auto s = v->snapshot();
+    links[v->id()] = s.state == "offline" ? "offline" : "up";
+    ready = ready && s.state != "offline";
+  }
+  c.ctx.db->schemaVersion();  // throws when the database is gone
+  json database = "ok";
+  {
+    std::lock_guard lock(c.state.metrics_mutex);
+    if (!c.state.write_error.empty() && std::chrono::steady_clock::now() - c.state.write_error_at < std::chrono::seconds(10)) {
+      // It reads, but the last write failed: not ready for a WMS that must write missions.
+      const json e = json::parse(c.state.write_error, nullptr, false);
+      database = "writes failing: " + (e.is_object() && e.contains("detail") && e["detail"].is_string()
+                                           ? e["detail"].get<std::string>()
+                                           : c.state.write_error);
+      ready = false;
+    }
+  }
+  return ok({{"ready", ready}, {"database", database}, {"vehicles", links}}, ready ? 200 : 503);
+}
+
+HttpResponse metrics(Call& c) {
+  std::ostringstream out;
+  out << "# HELP agvd_http_requests_total HTTP requests by route and status.\n# TYPE agvd_http_requests_total counter\n";
+  {
+    std::lock_guard lock(c.state.metrics_mutex);
+    for (const auto& [k, n] : c.state.requests) {
+      const auto sp = k.rfind(' ');
+      out << "agvd_http_requests_total{route=\"" << k.substr(0, sp) << "\",status=\"" << k.substr(sp + 1) << "\"} " << n << '\n';
+    }
+    out << "# HELP agvd_http_request_seconds Time to answer, by route.\n# TYPE agvd_http_request_seconds summary\n";
+    for (const auto& [k, l] : c.state.latency) {
+      out << "agvd_http_request_seconds_sum{route=\"" << k << "\"} " << l.first << '\n';
+      out << "agvd_http_request_seconds_count{route=\"" << k << "\"} " << l.second << '\n';
+    }
+  }
+  out << "# HELP agvd_missions Missions by state.\n# TYPE agvd_missions gauge\n";
+  for (const auto s : {db::MissionState::Queued, db::MissionState::Assigned, db::MissionState::Active, db::MissionState::Paused,
+                       db::MissionState::Completed, db::MissionState::Failed, db::MissionState::Cancelled}) {
+    out << "agvd_missions{state=\"" << db::toString(s) << "\"} " << c.ctx.missions->countByState(s) << '\n';
+  }
+  out << "# HELP agvd_replans_total Re-plans by vehicle.\n# TYPE agvd_replans_total counter\n";
+  out << "# HELP agvd_last_replan_seconds The last re-plan's time by vehicle.\n# TYPE agvd_last_replan_seconds gauge\n";
+  for (auto* v : c.ctx.fleet->vehicles()) {
+    const auto s = v->snapshot();
+    out << "agvd_replans_total{vehicle=\"" << v->id() << "\"} " << s.replans << '\n';
+    out << "agvd_last_replan_seconds{vehicle=\"" << v->id() << "\"} " << s.last_replan_us / 1e6 << '\n';
+  }
+  if (c.ctx.simulation) {
+    out << "# HELP agvd_sim_contacts_total Simulation: contacts of a vehicle's footprint with the world, by what.\n"
+           "# TYPE agvd_sim_contacts_total counter\n"
+           "# HELP agvd_sim_contacts_while_driving_total Simulation: those begun while the wheels turned.\n"
+           "# TYPE agvd_sim_contacts_while_driving_total counter\n";
+    for (auto* v : c.ctx.fleet->vehicles()) {
+      const auto s = v->snapshot();
+      if (!s.sim) continue;
+      for (const auto& [with, n] : {std::pair{"static", s.sim->static_objects}, std::pair{"person", s.sim->people},
+                                    std::pair{"vehicle", s.sim->vehicles}}) {
+        out << "agvd_sim_contacts_total{vehicle=\"" << v->id() << "\",with=\"" << with << "\"} " << n << '\n';
+      }
+      out << "agvd_sim_contacts_while_driving_total{vehicle=\"" << v->id() << "\"} " << s.sim->while_driving << '\n';
+    }
+  }
+  out << "# HELP agvd_stream_clients WebSocket clients.\n# TYPE agvd_stream_clients gauge\nagvd_stream_clients "
+      << (c.ctx.stream ? c.ctx.stream->clients() : 0) << '\n';
+  out << "# HELP agvd_stream_dropped_frames_total Frames dropped for slow clients.\n"
+         "# TYPE agvd_stream_dropped_frames_total counter\nagvd_stream_dropped_frames_total "
+      << (c.ctx.stream ? c.ctx.stream->droppedFrames() : std::uint64_t{0}) << '\n';
+  HttpResponse r;
+  r.content_type = "text/plain; version=0.0.4";
+  r.body = out.str();
+  return r;
+}
+
+HttpResponse openapiDocument(Call& c) { return ok(openApi(c.table, c.ctx.version)); }
+
+// Who the key is: what a client (the browser UI) shows and which controls it offers.
+HttpResponse session(Call& c) {
+  return ok({{"name", c.caller.name}, {"role", c.caller.role}, {"simulation", c.ctx.simulation}, {"version", c.ctx.version},
+             {"mapId", c.ctx.map_id}});
+}
+
+}  // namespace
+
+void addSystemRoutes(RouteTable& t) {
+  t.add("GET", "/healthz", Access::Public, "liveness: the process answers (no key)", healthz).from_memory = true;
+  t.add("GET", "/readyz", Access::Viewer, "readiness: database open, vehicles' links", readyz);
+  t.add("GET", "/metrics", Access::Viewer, "Prometheus text format", metrics);
+  t.add("GET", "/api/v1/openapi.json", Access::Viewer, "this document", openapiDocument).from_memory = true;
+  t.add("GET", "/api/v1/session", Access::Viewer, "the caller: key name, role; whether the site is simulated", session)
+      .from_memory = true;
+}
+
+}  // namespace agv::server

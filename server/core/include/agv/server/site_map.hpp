@@ -1,0 +1,73 @@
+#pragma once
+
+#include <cstdint>
+#include <list>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "agv/planner/grid_graph.hpp"
+#include "agv/planner/localization.hpp"
+#include "agv/planner/occupancy_grid.hpp"
+
+namespace agv::server {
+
+/// The site's one inflated map: the known map inflated for the vehicles' footprint, plus what
+/// their scanners found since (the cells they report). It answers the site-wide questions that
+/// were once asked of one vehicle: "may a vehicle stand at this pose" (the API's checks of goals
+/// and stations) and "what does the way from A to B cost" (fleet assignment). Path costs come
+/// from a cost field (Dijkstra over the planner's 8-connected graph) from the start cell, cached
+/// per start cell and dropped when the grid changes; an idle vehicle asked about every queued
+/// mission costs one field, not one A* per mission. Thread-safe.
+class SiteMap {
+ public:
+  /// `inflated`: the known map inflated as the vehicles inflate it; `cost`: how cell costs
+  /// weigh moves (the vehicles' planner options).
+  /// `clearance_m`: around a path's start and end only the known map counts (the vehicle there
+  /// is what the others' scanners report).
+  explicit SiteMap(planner::OccupancyGrid inflated, planner::CostOptions cost = {}, double clearance_m = 0.6,
+                   std::size_t cached_fields = 32);
+
+  /// Why a vehicle may not stand at `p` ("outside the map", "inside an obstacle", "too close to
+  /// an obstacle for the vehicle"), or nullopt when it may. Judged on the known map: what a
+  /// scanner saw for a moment does not make a station unusable.
+  std::optional<std::string> blocked(const planner::Pose2& p) const;
+  /// The length (metres) of the cheapest path from `from` to `to` on the current grid, nullopt
+  /// when there is none (or either end is off the map or not passable).
+  std::optional<double> pathLength(const planner::Pose2& from, const planner::Pose2& to);
+  /// Cells that changed (a vehicle's scanner): the grid takes them and the cached fields go.
+  /// Returns the changes that were news (cost different from the grid's).
+  std::vector<planner::CellChange> apply(const std::vector<planner::CellChange>& changes);
+  /// A new known map (an activated map): the grid starts again from it.
+  void reset(planner::OccupancyGrid inflated);
+
+  /// The current grid (a copy) and its version (bumped by every change).
+  planner::OccupancyGrid grid() const;
+  std::uint64_t version() const;
+  /// Cost fields computed so far (the fleet's figure of how often assignment planned).
+  std::uint64_t fieldsComputed() const;
+
+ private:
+  struct Field {
+    planner::GridGraph::Node start = 0;
+    std::uint64_t version = 0;
+    std::vector<float> metres;  ///< per graph node: length of the cheapest path from start; <0 unreachable
+  };
+  const Field& fieldFrom(planner::GridGraph::Node start);
+  bool knownPassable(planner::Cell c) const;
+  int clearanceCells() const;
+
+  mutable std::mutex mutex_;
+  planner::OccupancyGrid known_;  ///< the inflated known map (placement)
+  planner::OccupancyGrid grid_;   ///< known + sensed (path costs, the stream's grid)
+  planner::CostOptions cost_;
+  double clearance_m_;
+  planner::GridGraph graph_;      ///< over grid_, kept in step with it
+  std::uint64_t version_ = 0;
+  std::size_t cached_fields_;
+  std::list<Field> fields_;        ///< most recently used first
+  std::uint64_t fields_computed_ = 0;
+};
+
+}  // namespace agv::server

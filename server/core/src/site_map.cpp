@@ -1,0 +1,159 @@
+#include "agv/server/site_map.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <functional>
+#include <queue>
+#include <utility>
+
+namespace agv::server {
+
+using planner::Cost;
+using planner::GridGraph;
+
+SiteMap::SiteMap(planner::OccupancyGrid inflated, planner::CostOptions cost, double clearance_m, std::size_t cached_fields)
+    : cost_(cost), clearance_m_(clearance_m), cached_fields_(std::max<std::size_t>(1, cached_fields)) {
+  reset(std::move(inflated));
+}
+
+void SiteMap::reset(planner::OccupancyGrid inflated) {
+  std::lock_guard lock(mutex_);
+  known_ = inflated;
+  grid_ = std::move(inflated);
+  graph_ = GridGraph(grid_, cost_);
+  ++version_;
+  fields_.clear();
+}
+
+std::optional<std::string> SiteMap::blocked(const planner::Pose2& p) const {
+  std::lock_guard lock(mutex_);
+  const auto c = known_.worldToCell({p.x, p.y});
+  if (!c) return "outside the map";
+  const auto cost = known_.cost(*c);
+  if (cost == planner::kLethalCost) return "inside an obstacle";
+  if (cost == planner::kInscribedCost) return "too close to an obstacle for the vehicle";
+  return std::nullopt;
+}
+
+std::vector<planner::CellChange> SiteMap::apply(const std::vector<planner::CellChange>& changes) {
+  std::vector<planner::CellChange> news;
+  std::lock_guard lock(mutex_);
+  for (const auto& c : changes) {
+    if (!grid_.inBounds(c.cell) || grid_.cost(c.cell) == c.cost) continue;
+    grid_.setCost(c.cell, c.cost);
+    graph_.setCost(c.cell, c.cost);
+    news.push_back(c);
+  }
+  if (!news.empty()) {
+    ++version_;
+    fields_.clear();
+  }
+  return news;
+}
+
+planner::OccupancyGrid SiteMap::grid() const {
+  std::lock_guard lock(mutex_);
+  return grid_;
+}
+
+std::uint64_t SiteMap::version() const {
+  std::lock_guard lock(mutex_);
+  return version_;
+}
+
+std::uint64_t SiteMap::fieldsComputed() const {
+  std::lock_guard lock(mutex_);
+  return fields_computed_;
+}
+
+bool SiteMap::knownPassable(planner::Cell c) const {
+  if (!known_.inBounds(c)) return false;
+  const auto cost = known_.cost(c);
+  if (cost == planner::kUnknownCost) return cost_.unknown_is_free;
+  return cost < planner::kInscribedCost;
+}
+
+int SiteMap::clearanceCells() const {
+  return static_cast<int>(std::ceil(clearance_m_ / grid_.resolution()));
+}
+
+const SiteMap::Field& SiteMap::fieldFrom(GridGraph::Node start) {
+  for (auto it = fields_.begin(); it != fields_.end(); ++it) {
+    if (it->start == start && it->version == version_) {
+      fields_.splice(fields_.begin(), fields_, it);
+      return fields_.front();
+    }
+  }
+  // Dijkstra from the start over the planner's graph (its move costs, no corner cutting), the
+  // metres of the cheapest path riding along. Around the start only the known map counts: what
+  // the scanners saw there is the vehicle itself (the others see it as an obstacle).
+  Field f;
+  f.start = start;
+  f.version = version_;
+  std::vector<Cost> g(graph_.nodeCount(), planner::kInfiniteCost);
+  f.metres.assign(graph_.nodeCount(), -1.0f);
+  using Item = std::pair<Cost, GridGraph::Node>;
+  std::priority_queue<Item, std::vector<Item>, std::greater<>> open;
+  g[start] = 0;
+  f.metres[start] = 0.0f;
+  open.push({0, start});
+  const planner::Cell sc = graph_.cell(start);
+  const int near = clearanceCells();
+  const auto nearStart = [&](planner::Cell c) { return std::abs(c.x - sc.x) <= near && std::abs(c.y - sc.y) <= near; };
+  const auto allowed = [&](GridGraph::Node n) {
+    if (graph_.passable(n)) return true;
+    const planner::Cell c = graph_.cell(n);
+    return nearStart(c) && knownPassable(c);
+  };
+  const float straight = static_cast<float>(grid_.resolution());
+  const float diagonal = static_cast<float>(grid_.resolution() * std::sqrt(2.0));
+  const double worst = 1.0 + cost_.cost_weight;
+  const Cost worst_move[2] = {static_cast<Cost>(static_cast<double>(planner::kCostScale) * worst),
+                              static_cast<Cost>(static_cast<double>(planner::kCostScale) * std::sqrt(2.0) * worst)};
+  while (!open.empty()) {
+    const auto [gu, u] = open.top();
+    open.pop();
+    if (gu != g[u]) continue;
+    for (int d = 0; d < GridGraph::kDirections; ++d) {
+      const GridGraph::Node v = graph_.neighbour(u, d);
+      if (!allowed(v)) continue;
+      const bool diag = (d & 1) != 0;
+      if (diag && !(allowed(graph_.neighbour(u, (d + 7) & 7)) && allowed(graph_.neighbour(u, (d + 1) & 7)))) continue;
+      const Cost step = graph_.passable(v) ? graph_.enterCost(v, d) : worst_move[diag ? 1 : 0];
+      const Cost gv = gu + step;
+      if (gv < g[v]) {
+        g[v] = gv;
+        f.metres[v] = f.metres[u] + (diag ? diagonal : straight);
+        open.push({gv, v});
+      }
+    }
+  }
+  ++fields_computed_;
+  fields_.push_front(std::move(f));
+  while (fields_.size() > cached_fields_) fields_.pop_back();
+  return fields_.front();
+}
+
+std::optional<double> SiteMap::pathLength(const planner::Pose2& from, const planner::Pose2& to) {
+  std::lock_guard lock(mutex_);
+  const auto a = grid_.worldToCell({from.x, from.y}), b = grid_.worldToCell({to.x, to.y});
+  if (!a || !b || !knownPassable(*a) || !knownPassable(*b)) return std::nullopt;
+  const Field& f = fieldFrom(graph_.node(*a));
+  // At the goal, too, what was sensed may be a vehicle standing there: the nearest reached cell
+  // within the clearance, plus the straight way from it.
+  const int near = clearanceCells();
+  std::optional<double> best;
+  for (int dy = -near; dy <= near; ++dy) {
+    for (int dx = -near; dx <= near; ++dx) {
+      const planner::Cell c{b->x + dx, b->y + dy};
+      if (!grid_.inBounds(c)) continue;
+      const float m = f.metres[graph_.node(c)];
+      if (m < 0.0f) continue;
+      const double total = static_cast<double>(m) + std::hypot(dx, dy) * grid_.resolution();
+      if (!best || total < *best) best = total;
+    }
+  }
+  return best;
+}
+
+}  // namespace agv::server

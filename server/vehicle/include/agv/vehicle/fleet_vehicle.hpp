@@ -1,0 +1,77 @@
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "agv/planner/occupancy_grid.hpp"
+#include "agv/vehicle/agent.hpp"
+
+namespace agv::server {
+
+/// In a simulation: the vehicle as the world has it (its truth): the contacts of its footprint
+/// with the world, counted at every world step, and its true pose.
+struct SimContacts {
+  std::uint64_t static_objects = 0, people = 0, vehicles = 0, while_driving = 0;
+  planner::Pose2 true_pose;
+};
+
+/// What the API shows of a vehicle, copied out of its loop after every cycle.
+struct VehicleSnapshot {  // NOLINT: a plain record
+  std::string id;
+  std::string state = "offline";  ///< idle, moving, paused, blocked, error, offline
+  planner::Pose2 pose;
+  double speed_m_s = 0.0;
+  std::optional<std::int64_t> mission_id;
+  std::string lms151 = "down", nav200 = "down", motor = "down";
+  bool localized = false;
+  bool dead_reckoning = false;
+  double position_sigma_m = 0.0;
+  std::string error;  ///< why the vehicle is in `error` (the motor board faulted or silent)
+  std::vector<Alarm> alarms;  ///< what holds or slows it now (the loop's fault policy)
+  std::vector<planner::Point2> path;
+  std::vector<planner::Point2> scan;  ///< the last scan's echoes in the map frame (every 4th beam)
+  std::uint64_t replans = 0;
+  double last_replan_us = 0.0;
+  /// Distance from the path being driven: now, and the largest and RMS since the goal was set.
+  double tracking_error_m = 0.0, tracking_max_m = 0.0, tracking_rms_m = 0.0;
+  double length_m = 0.8, width_m = 0.6;  ///< the footprint
+  std::optional<SimContacts> sim;  ///< in a simulation only
+};
+
+/// How a goal sent with goTo() ended: `goal` is its number; neither flag while it is driven.
+struct GoalResult {
+  std::uint64_t goal = 0;
+  bool arrived = false;
+  bool failed = false;
+  std::string reason;
+};
+
+/// What the fleet drives a vehicle through: the local navigation loop (VehicleRuntime), a fake in
+/// the fleet's tests, a VDA 5050 vehicle behind a broker. Thread-safe.
+class FleetVehicle {
+ public:
+  virtual ~FleetVehicle() = default;
+  virtual const std::string& id() const = 0;
+  /// Drives to `goal`; returns the goal's number, which goalResult() reports on.
+  virtual std::uint64_t goTo(const planner::Pose2& goal) = 0;
+  /// Stops and forgets the goal.
+  virtual void halt() = 0;
+  virtual void setPaused(bool paused) = 0;
+  virtual bool paused() const = 0;
+  /// Clears a latched fault once the vehicle reports healthy: nullopt when accepted (or nothing
+  /// to clear), else why not.
+  virtual std::optional<std::string> resetError() = 0;
+  virtual GoalResult goalResult() const = 0;
+  virtual VehicleSnapshot snapshot() const = 0;
+  virtual bool online() const = 0;
+  /// Cost cells changed since the last call (what its scanner found).
+  virtual std::vector<planner::CellChange> takeChanges() = 0;
+  /// Called (from the vehicle's own thread) when a goal ends and when its state changes, so that
+  /// the fleet need not poll. The listener must return at once (it wakes the fleet, no more).
+  virtual void setListener(std::function<void()> listener) = 0;
+};
+
+}  // namespace agv::server

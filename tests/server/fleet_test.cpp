@@ -1,0 +1,311 @@
+// The fleet manager with fake vehicles: round by round (tick), no threads of its own, a real
+// SQLite file. Priority, deadline and age; assignment by path length on the site map; step
+// completion and failure; pause while offline; cancel; a restart requeues what was interrupted.
+#include <catch2/catch.hpp>
+
+#include <atomic>
+#include <filesystem>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <vector>
+
+#include "agv/db/database.hpp"
+#include "agv/db/mission_store.hpp"
+#include "agv/server/fleet.hpp"
+#include "agv/server/site_map.hpp"
+
+namespace fs = std::filesystem;
+using namespace agv;
+using server::FleetManager;
+using server::MissionStep;
+
+namespace {
+
+/// A vehicle that does what the test says: it stands where it is put, takes goals, and reports
+/// a goal's end when told to.
+class FakeVehicle final : public server::FleetVehicle {
+ public:
+  FakeVehicle(std::string id, planner::Pose2 pose) : id_(std::move(id)) {
+    snap_.id = id_;
+    snap_.state = "idle";
+    snap_.localized = true;
+    snap_.pose = pose;
+    snap_.lms151 = snap_.nav200 = snap_.motor = "up";
+  }
+  const std::string& id() const override { return id_; }
+  std::uint64_t goTo(const planner::Pose2& goal) override {
+    std::lock_guard lock(mutex_);
+    goals.push_back(goal);
+    result_ = {++seq_, false, false, {}};
+    snap_.state = "moving";
+    return seq_;
+  }
+  void halt() override {
+    std::lock_guard lock(mutex_);
+    ++halts;
+    result_ = {++seq_, false, false, {}};
+    snap_.state = "idle";
+  }
+  void setPaused(bool p) override {
+    std::lock_guard lock(mutex_);
+    paused_ = p;
+  }
+  bool paused() const override {
+    std::lock_guard lock(mutex_);
+    return paused_;
+  }
+  std::optional<std::string> resetError() override { return std::nullopt; }
+  server::GoalResult goalResult() const override {
+    std::lock_guard lock(mutex_);
+    return result_;
+  }
+  server::VehicleSnapshot snapshot() const override {
+    std::lock_guard lock(mutex_);
+    return snap_;
+  }
+  bool online() const override {
+    std::lock_guard lock(mutex_);
+    return snap_.state != "offline";
+  }
+  std::vector<planner::CellChange> takeChanges() override { return {}; }
+  void setListener(std::function<void()> l) override {
+    std::lock_guard lock(mutex_);
+    listener_ = std::move(l);
+  }
+
+  /// The test's hands: the goal ends (arrived at its pose, or failed), the links go down or up.
+  void arrive() {
+    std::function<void()> l;
+    {
+      std::lock_guard lock(mutex_);
+      result_.arrived = true;
+      snap_.state = "idle";
+      if (!goals.empty()) snap_.pose = goals.back();
+      l = listener_;
+    }
+    if (l) l();
+  }
+  void fail(const std::string& why) {
+    std::lock_guard lock(mutex_);
+    result_.failed = true;
+    result_.reason = why;
+    snap_.state = "idle";
+  }
+  void setState(const std::string& s) {
+    std::lock_guard lock(mutex_);
+    snap_.state = s;
+  }
+
+  std::vector<planner::Pose2> goals;
+  int halts = 0;
+
+ private:
+  std::string id_;
+  mutable std::mutex mutex_;
+  server::VehicleSnapshot snap_;
+  server::GoalResult result_;
+  std::uint64_t seq_ = 0;
+  bool paused_ = false;
+  std::function<void()> listener_;
+};
+
+struct Site {
+  fs::path dir;
+  std::unique_ptr<db::Database> database;
+  std::unique_ptr<db::MissionStore> store;
+  server::SiteMap map{planner::OccupancyGrid(100, 40, 0.3), {1.0, true}};  // 30 m x 12 m, open
+  std::int64_t clock = 1'700'000'000'000;
+
+  Site() {
+    dir = fs::temp_directory_path() / ("agv-fleet-test-" + std::to_string(::getpid()) + "-" + std::to_string(counter()++));
+    fs::remove_all(dir);
+    fs::create_directories(dir);
+    open();
+  }
+  ~Site() { fs::remove_all(dir); }
+  void open() {
+    store.reset();
+    database = std::make_unique<db::Database>(dir / "agvd.db");
+    store = std::make_unique<db::MissionStore>(*database);
+  }
+  static int& counter() {
+    static int n = 0;
+    return n;
+  }
+  FleetManager::Clock now() {
+    return [this] { return clock += 10; };
+  }
+};
+
+db::Mission mission(std::vector<MissionStep> steps, std::int64_t priority = 0, std::optional<std::int64_t> deadline = std::nullopt,
+                    std::optional<std::string> vehicle = std::nullopt) {
+  db::Mission m;
+  m.steps = FleetManager::encodeSteps(steps);
+  m.priority = priority;
+  m.deadline_ms = deadline;
+  m.requested_vehicle = std::move(vehicle);
+  return m;
+}
+
+std::string stateOf(Site& s, std::int64_t id) { return s.store->get(id)->state; }
+
+}  // namespace
+
+TEST_CASE("fleet: a submitted mission goes to the idle vehicle with the shortest path, step by step to completion") {
+  Site site;
+  FakeVehicle near("agv-1", {3, 3, 0}), far("agv-2", {27, 9, 0});
+  FleetManager fleet(*site.store, site.map, {&far, &near}, site.now());
+  std::vector<std::string> events;
+  fleet.onEvent([&](const db::MissionEvent& e, const db::Mission&) { events.push_back(e.state); });
+
+  const auto [m, outcome] = fleet.submit(mission({{6, 3, 0, std::string("A")}, {9, 6, 1.5, std::nullopt}}));
+  CHECK(outcome == db::CreateOutcome::Created);
+  CHECK(stateOf(site, m.id) == "queued");
+  CHECK(fleet.queued() == 1);
+  fleet.tick();
+  CHECK(stateOf(site, m.id) == "active");
+  CHECK(fleet.missionOf("agv-1") == m.id);
+  CHECK_FALSE(fleet.missionOf("agv-2"));
+  REQUIRE(near.goals.size() == 1);
+  CHECK(near.goals[0].x == 6.0);
+  CHECK(far.goals.empty());
+  const auto assigned = site.store->events(m.id);
+  CHECK(assigned[1].reason.find("assigned to agv-1 (planned path 3.0 m)") == 0);
+
+  near.arrive();  // step 1 reached
+  fleet.tick();
+  REQUIRE(near.goals.size() == 2);
+  CHECK(near.goals[1].theta == 1.5);
+  CHECK(site.store->get(m.id)->current_step == 1);
+  near.arrive();
+  fleet.tick();
+  CHECK(stateOf(site, m.id) == "completed");
+  CHECK_FALSE(fleet.missionOf("agv-1"));
+  CHECK(events == std::vector<std::string>{"assigned", "active", "active", "completed"});
+}
+
+TEST_CASE("fleet: the queue goes by priority, then deadline, then age, and a named vehicle waits for that vehicle") {
+  Site site;
+  FakeVehicle v("agv-1", {3, 3, 0}), w("agv-2", {20, 3, 0});
+  w.setState("moving");  // busy with something else: not idle
+  FleetManager fleet(*site.store, site.map, {&v, &w}, site.now());
+  const auto old_low = fleet.submit(mission({{5, 5, 0, {}}}, 0)).first;
+  const auto late_high = fleet.submit(mission({{6, 5, 0, {}}}, 5, site.clock + 90'000)).first;
+  const auto soon_high = fleet.submit(mission({{7, 5, 0, {}}}, 5, site.clock + 60'000)).first;
+  const auto for_w = fleet.submit(mission({{8, 5, 0, {}}}, 9, std::nullopt, std::string("agv-2"))).first;
+  fleet.tick();
+  // agv-2 is busy: its mission waits; agv-1 takes the most urgent of the rest.
+  CHECK(stateOf(site, for_w.id) == "queued");
+  CHECK(fleet.missionOf("agv-1") == soon_high.id);
+  v.arrive();
+  fleet.tick();
+  CHECK(fleet.missionOf("agv-1") == late_high.id);
+  v.arrive();
+  fleet.tick();
+  CHECK(fleet.missionOf("agv-1") == old_low.id);
+  w.setState("idle");
+  fleet.tick();
+  CHECK(fleet.missionOf("agv-2") == for_w.id);
+}
+
+TEST_CASE("fleet: a failed step fails the mission with the vehicle's reason, and offline pauses while back resumes") {
+  Site site;
+  FakeVehicle v("agv-1", {3, 3, 0});
+  FleetManager fleet(*site.store, site.map, {&v}, site.now());
+  const auto a = fleet.submit(mission({{10, 3, 0, {}}})).first;
+  fleet.tick();
+  v.setState("offline");
+  fleet.tick();
+  CHECK(stateOf(site, a.id) == "paused");
+  CHECK(v.halts == 1);
+  CHECK(site.store->events(a.id).back().reason.find("device link of agv-1 lost") == 0);
+  v.setState("idle");
+  fleet.tick();
+  CHECK(stateOf(site, a.id) == "active");
+  CHECK(v.goals.size() == 2);  // the step sent again
+  v.fail("goal unreachable: blocked");
+  fleet.tick();
+  CHECK(stateOf(site, a.id) == "failed");
+  CHECK(site.store->get(a.id)->failure_reason == std::optional<std::string>("goal unreachable: blocked"));
+  CHECK_FALSE(fleet.missionOf("agv-1"));
+}
+
+TEST_CASE("fleet: cancel takes a mission out of the queue or off its vehicle, and never twice") {
+  Site site;
+  FakeVehicle v("agv-1", {3, 3, 0});
+  FleetManager fleet(*site.store, site.map, {&v}, site.now());
+  const auto driving = fleet.submit(mission({{10, 3, 0, {}}})).first;
+  fleet.tick();
+  const auto waiting = fleet.submit(mission({{12, 3, 0, {}}})).first;
+  CHECK(fleet.cancel(waiting.id, "not needed"));
+  CHECK(fleet.queued() == 0);
+  CHECK(fleet.cancel(driving.id, "cancelled by the test"));
+  CHECK(v.halts == 1);
+  CHECK_FALSE(fleet.missionOf("agv-1"));
+  CHECK_FALSE(fleet.cancel(driving.id, "again"));
+  CHECK_FALSE(fleet.cancel(9999, "unknown"));
+  // The vehicle's late arrival changes nothing.
+  v.arrive();
+  fleet.tick();
+  CHECK(stateOf(site, driving.id) == "cancelled");
+  CHECK(stateOf(site, waiting.id) == "cancelled");
+}
+
+TEST_CASE("fleet: an idempotent replay queues nothing twice") {
+  Site site;
+  FakeVehicle v("agv-1", {3, 3, 0});
+  FleetManager fleet(*site.store, site.map, {&v}, site.now());
+  const auto first = fleet.submit(mission({{10, 3, 0, {}}}), std::string("key-1"), "hash-a");
+  const auto again = fleet.submit(mission({{10, 3, 0, {}}}), std::string("key-1"), "hash-a");
+  const auto other = fleet.submit(mission({{11, 3, 0, {}}}), std::string("key-1"), "hash-b");
+  CHECK(again.second == db::CreateOutcome::Replayed);
+  CHECK(other.second == db::CreateOutcome::KeyConflict);
+  CHECK(again.first.id == first.first.id);
+  CHECK(fleet.queued() == 1);
+}
+
+TEST_CASE("fleet: after a restart, interrupted missions are queued again at their step and driven on") {
+  Site site;
+  std::int64_t id = 0;
+  {
+    FakeVehicle v("agv-1", {3, 3, 0});
+    FleetManager fleet(*site.store, site.map, {&v}, site.now());
+    id = fleet.submit(mission({{6, 3, 0, {}}, {9, 3, 0, {}}, {12, 3, 0, {}}})).first.id;
+    fleet.tick();
+    v.arrive();
+    fleet.tick();  // at step 2 of 3
+    REQUIRE(site.store->get(id)->current_step == 1);
+  }
+  site.open();  // agvd killed and started again on the same file
+  FakeVehicle v("agv-1", {6, 3, 0});
+  FleetManager fleet(*site.store, site.map, {&v}, site.now());
+  fleet.recover();
+  CHECK(stateOf(site, id) == "queued");
+  CHECK(site.store->events(id).back().reason == "agvd restarted: interrupted at step 2, queued again");
+  fleet.tick();
+  REQUIRE(v.goals.size() == 1);
+  CHECK(v.goals[0].x == 9.0);  // step 2, not step 1 again
+  v.arrive();
+  fleet.tick();
+  v.arrive();
+  fleet.tick();
+  CHECK(stateOf(site, id) == "completed");
+}
+
+TEST_CASE("fleet: the worker is woken by a submit and by a vehicle's news, and a round that throws is counted") {
+  Site site;
+  FakeVehicle v("agv-1", {3, 3, 0});
+  FleetManager fleet(*site.store, site.map, {&v}, site.now());
+  fleet.start();
+  const auto m = fleet.submit(mission({{10, 3, 0, {}}})).first;
+  for (int i = 0; i < 200 && !fleet.missionOf("agv-1"); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  CHECK(fleet.missionOf("agv-1") == m.id);
+  v.arrive();
+  for (int i = 0; i < 200 && stateOf(site, m.id) != "completed"; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  CHECK(stateOf(site, m.id) == "completed");
+  fleet.stop();
+  CHECK(fleet.rounds() > 0);
+  CHECK(fleet.failedRounds() == 0);
+}

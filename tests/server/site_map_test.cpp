@@ -1,0 +1,102 @@
+// The site map: placement answers, path lengths from cost fields, and their invalidation.
+#include <catch2/catch.hpp>
+
+#include <cmath>
+
+#include "agv/server/site_map.hpp"
+
+using agv::planner::CellChange;
+using agv::planner::kInscribedCost;
+using agv::planner::kLethalCost;
+using agv::planner::OccupancyGrid;
+using agv::planner::Pose2;
+using agv::server::SiteMap;
+
+namespace {
+
+/// 20 x 10 cells of 0.5 m, a wall across x = 10 with a gap at the top rows (y cells 0..1).
+OccupancyGrid walled() {
+  OccupancyGrid g(20, 10, 0.5);
+  for (int y = 2; y < 10; ++y) g.setCost({10, y}, kLethalCost);
+  g.setCost({3, 3}, kInscribedCost);
+  return g;
+}
+
+/// The centre of cell (cx, cy) in the map frame (rows may run against y: ask the grid).
+Pose2 at(int cx, int cy) {
+  const auto p = OccupancyGrid(20, 10, 0.5).cellCenter({cx, cy});
+  return {p.x, p.y, 0.0};
+}
+
+}  // namespace
+
+TEST_CASE("site map: a pose is placed only inside the map, off obstacles and their inscribed ring") {
+  SiteMap site(walled(), {}, 0.0);
+  CHECK_FALSE(site.blocked(at(1, 1)));
+  CHECK(site.blocked({-0.1, 1.0, 0}) == std::optional<std::string>("outside the map"));
+  CHECK(site.blocked({10.1, 1.0, 0}) == std::optional<std::string>("outside the map"));
+  CHECK(site.blocked(at(10, 5)) == std::optional<std::string>("inside an obstacle"));
+  CHECK(site.blocked(at(3, 3)) == std::optional<std::string>("too close to an obstacle for the vehicle"));
+}
+
+TEST_CASE("site map: path length goes round the wall through the gap, and none without a gap") {
+  SiteMap site(walled(), {0.0, true}, 0.0);
+  // Straight along row 0 when both ends are in it: 10 cells.
+  const auto along = site.pathLength(at(5, 0), at(15, 0));
+  REQUIRE(along);
+  CHECK(*along == Approx(5.0).margin(1e-4));
+  // From the bottom left to the bottom right: up to the gap, through, down again, longer than
+  // the 10 cells as the crow flies.
+  const auto round = site.pathLength(at(5, 9), at(15, 9));
+  REQUIRE(round);
+  CHECK(*round > 6.0);
+  CHECK(*round < 12.0);
+  // Off the map or into the wall: no path.
+  CHECK_FALSE(site.pathLength(at(5, 9), {-1.0, 0.0, 0}));
+  CHECK_FALSE(site.pathLength(at(5, 9), at(10, 5)));
+
+  OccupancyGrid closed = walled();
+  closed.setCost({10, 0}, kLethalCost);
+  closed.setCost({10, 1}, kLethalCost);
+  SiteMap sealed(closed, {0.0, true}, 0.0);
+  CHECK_FALSE(sealed.pathLength(at(5, 9), at(15, 9)));
+}
+
+TEST_CASE("site map: a cost field serves every goal from one start until the grid changes") {
+  SiteMap site(walled(), {0.0, true}, 0.0);
+  REQUIRE(site.pathLength(at(2, 8), at(15, 9)));
+  REQUIRE(site.pathLength(at(2, 8), at(18, 2)));
+  REQUIRE(site.pathLength(at(2, 8), at(4, 4)));
+  CHECK(site.fieldsComputed() == 1);
+  // The gap closes (a scanner found a box in it): the field is dropped, the way is gone.
+  const auto version = site.version();
+  const auto news = site.apply({CellChange{{10, 0}, kLethalCost}, CellChange{{10, 1}, kLethalCost}, CellChange{{10, 5}, kLethalCost}});
+  CHECK(news.size() == 2);  // (10, 5) was lethal already: no news
+  CHECK(site.version() > version);
+  CHECK_FALSE(site.pathLength(at(2, 8), at(15, 9)));
+  CHECK(site.fieldsComputed() == 2);
+  // The box is gone again: the way is back.
+  site.apply({CellChange{{10, 0}, 0}, CellChange{{10, 1}, 0}});
+  CHECK(site.pathLength(at(2, 8), at(15, 9)));
+  // Placement is judged on the known map: what was sensed does not make a station unusable.
+  site.apply({CellChange{{1, 1}, kLethalCost}});
+  CHECK_FALSE(site.blocked(at(1, 1)));
+  CHECK(site.grid().cost({1, 1}) == kLethalCost);
+}
+
+TEST_CASE("site map: what the others' scanners see at a vehicle's own place does not wall it in") {
+  SiteMap site(OccupancyGrid(20, 10, 0.5), {0.0, true}, 0.6);
+  // The vehicle at (5, 5), seen by another as an obstacle with its inflation around it.
+  std::vector<CellChange> seen;
+  for (int y = 4; y <= 6; ++y) {
+    for (int x = 4; x <= 6; ++x) seen.push_back({{x, y}, kLethalCost});
+  }
+  site.apply(seen);
+  const auto l = site.pathLength(at(5, 5), at(15, 5));
+  REQUIRE(l);
+  CHECK(*l == Approx(5.0).margin(0.01));
+  // And a station with a vehicle parked on it can still be reached.
+  const auto back = site.pathLength(at(15, 5), at(5, 5));
+  REQUIRE(back);
+  CHECK(*back == Approx(5.0).margin(0.6));
+}
