@@ -157,14 +157,13 @@ void FleetManager::recover() {
 
 void FleetManager::start() {
   recover();
-  worker_ = std::jthread([this](std::stop_token stop) { run(stop); });
+  worker_ = devices::io::Worker("fleet", [this](std::stop_token stop) { run(stop); });
 }
 
 void FleetManager::stop() {
-  if (!worker_.joinable()) return;
-  worker_.request_stop();
-  wake_cv_.notify_all();
-  worker_.join();
+  if (!worker_.running()) return;
+  worker_.requestStop();  // the wait below ends on the token
+  worker_.stop();
 }
 
 void FleetManager::run(std::stop_token stop) {

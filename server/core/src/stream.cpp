@@ -111,29 +111,14 @@ StreamHub::StreamHub(FleetManager& fleet, db::MissionStore& missions, std::int64
 StreamHub::~StreamHub() { stop(); }
 
 void StreamHub::start() {
-  stopping_ = false;
-  thread_ = std::thread([this] {
-    std::uint64_t n = 0;
-    // A fixed rate (10 Hz), whatever a tick costs: with a thousand clients a tick takes
-    // milliseconds, and sleeping 100 ms after it would give them 9 Hz.
-    auto next = std::chrono::steady_clock::now();
-    while (!stopping_) {
-      try {
-        tick(n++);
-      } catch (const std::exception&) {
-        // a database hiccup: the next tick tries again
-      }
-      next += std::chrono::milliseconds(100);
-      const auto now = std::chrono::steady_clock::now();
-      if (next < now) next = now;  // late (a stalled machine): no burst of ticks to catch up
-      std::this_thread::sleep_until(next);
-    }
-  });
+  // A fixed rate (10 Hz), whatever a tick costs: with a thousand clients a tick takes
+  // milliseconds, and sleeping 100 ms after it would give them 9 Hz. A tick that throws is
+  // logged and counted by the worker, and the next one runs.
+  worker_ = devices::io::Worker::periodic("stream hub", std::chrono::milliseconds(100), [this] { tick(ticks_++); });
 }
 
 void StreamHub::stop() {
-  stopping_ = true;
-  if (thread_.joinable()) thread_.join();
+  worker_.stop();
   std::lock_guard lock(mutex_);
   for (auto& s : subscribers_) s->close();
 }

@@ -9,11 +9,11 @@
 #include <stop_token>
 #include <string>
 #include <string_view>
-#include <thread>
 #include <utility>
 #include <vector>
 
 #include "agv/db/mission_store.hpp"
+#include "agv/devices/io/worker.hpp"
 #include "agv/server/site_map.hpp"
 #include "agv/vehicle/fleet_vehicle.hpp"
 
@@ -123,7 +123,7 @@ class FleetManager {
   std::mutex wake_mutex_;
   std::condition_variable_any wake_cv_;
   bool woken_ = false;
-  std::jthread worker_;
+  devices::io::Worker worker_;
 };
 
 }  // namespace agv::server

@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "agv/db/mission_store.hpp"
+#include "agv/devices/io/worker.hpp"
 #include "agv/planner/occupancy_grid.hpp"
 #include "agv/server/fleet.hpp"
 
@@ -102,8 +103,8 @@ class StreamHub {
   std::vector<std::string> last_paths_, last_states_;
   std::shared_ptr<const std::string> vehicles_items_;
   std::atomic<std::uint64_t> dropped_{0};
-  std::thread thread_;
-  std::atomic<bool> stopping_{false};
+  std::uint64_t ticks_ = 0;  ///< the worker's
+  devices::io::Worker worker_;
 };
 
 }  // namespace agv::server
