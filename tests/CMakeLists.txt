@@ -117,6 +117,7 @@ target_link_libraries(core_tests PRIVATE agv_server_core agv_catch_main agv_warn
 catch_discover_tests(core_tests TEST_PREFIX "core: " PROPERTIES TIMEOUT 120)
 
 add_executable(server_tests
+  server/api_routes_test.cpp
   server/auth_test.cpp
   server/static_files_test.cpp
   server/stream_test.cpp

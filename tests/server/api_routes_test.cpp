@@ -7,7 +7,6 @@
 #include <atomic>
 #include <filesystem>
 #include <map>
-#include <mutex>
 #include <nlohmann/json.hpp>
 #include <set>
 #include <string>
@@ -21,6 +20,7 @@
 #include "agv/server/api.hpp"
 #include "agv/server/auth.hpp"
 #include "agv/server/fleet.hpp"
+#include "agv/server/site_map.hpp"
 
 namespace fs = std::filesystem;
 using agv::server::Api;
@@ -67,8 +67,9 @@ struct Fixture {
   agv::db::StationStore stations{db};
   Secrets secret = seed(keys);
   std::int64_t map_id = siteMap(maps);
-  std::mutex fleet_mutex;
-  agv::server::FleetManager fleet{missions, fleet_mutex, {}, [] { return std::int64_t{1'800'000'000'000}; }};
+  /// 10 m x 6 m, open: goals and stations inside are free, outside are refused.
+  agv::server::SiteMap site{agv::planner::OccupancyGrid(20, 12, 0.5)};
+  agv::server::FleetManager fleet{missions, site, {}, [] { return std::int64_t{1'800'000'000'000}; }};
   Api api{context()};
 
   ~Fixture() {
@@ -117,7 +118,7 @@ void isProblem(const HttpResponse& r, int status, const std::string& field) {
   if (field.empty()) {
     CHECK_FALSE(j.contains("field"));
   } else {
-    CHECK(j.value("field", "") == field);
+    CHECK(j["field"] == field);
   }
 }
 
@@ -255,8 +256,12 @@ TEST_CASE("api: missions: bad input is 400/422 naming the field, and stores noth
   isProblem(f.call("POST", "/api/v1/missions", f.secret.op, R"({"station": "A", "priority": 1.5})"), 422, "priority");
   isProblem(f.call("POST", "/api/v1/missions", f.secret.op, R"({"station": "A", "priority": 5000})"), 422, "priority");
   isProblem(f.call("POST", "/api/v1/missions", f.secret.op, R"({"station": "A", "deadline": "soon"})"), 422, "deadline");
+  isProblem(f.call("POST", "/api/v1/missions", f.secret.op, R"({"goal": {"x": 50, "y": 1}})"), 422, "goal.x");
+  isProblem(f.call("POST", "/api/v1/missions", f.secret.op, R"({"steps": [{"x": 1, "y": 1}, {"x": -3, "y": 1}]})"), 422,
+            "steps[1].x");
   isProblem(f.call("POST", "/api/v1/missions", f.secret.viewer, R"({"station": "A"})"), 403, "");
   CHECK(count() == 0);
+  CHECK(f.missions.list({}).empty());
 
   isProblem(f.call("GET", "/api/v1/missions?state=bogus", f.secret.viewer), 400, "state");
   isProblem(f.call("GET", "/api/v1/missions?limit=0", f.secret.viewer), 400, "limit");
@@ -328,6 +333,7 @@ TEST_CASE("api: stations: list, add, refuse a duplicate or bad pose unchanged, r
   isProblem(f.call("POST", "/api/v1/stations", f.secret.op, R"({"name": "D", "pose": {"x": 1.0}})"), 422, "pose.y");
   isProblem(f.call("POST", "/api/v1/stations", f.secret.op, R"({"name": "D", "pose": {"x": 1, "y": 1, "theta": "n"}})"), 422,
             "pose.theta");
+  isProblem(f.call("POST", "/api/v1/stations", f.secret.op, R"({"name": "D", "pose": {"x": 40, "y": 1}})"), 422, "pose.x");
   isProblem(f.call("DELETE", "/api/v1/stations/C", f.secret.viewer), 403, "");
   CHECK(names() == std::set<std::string>{"A", "B", "C"});
 
