@@ -21,7 +21,9 @@
 
 #include "agv/db/database.hpp"
 #include "agv/db/key_store.hpp"
+#include "agv/db/map_store.hpp"
 #include "agv/db/mission_store.hpp"
+#include "agv/db/station_store.hpp"
 #include "agv/server/api.hpp"
 #include "agv/server/auth.hpp"
 #include "agv/planner/inflation.hpp"
@@ -205,37 +207,11 @@ void ensureAdminKey(db::KeyStore& keys, const fs::path& data_dir, Logger& log) {
 }
 
 /// The site's map and stations in the database (once per map name).
-std::int64_t storeSite(db::Database& d, const server::SiteDescription& site) {
-  const std::string& name = site.name;
-  std::int64_t map_id = 0;
-  {
-    db::Statement q(d, "SELECT id FROM maps WHERE name = ? ORDER BY version DESC LIMIT 1");
-    q.bind(1, std::string_view(name));
-    if (q.step()) map_id = q.integer(0);
-  }
-  db::Database::Transaction t(d);
-  if (map_id == 0) {
-    db::Statement s(d,
-                    "INSERT INTO maps (name, version, width, height, resolution, origin_x, origin_y, grid, source, created_at) "
-                    "VALUES (?, 1, ?, ?, ?, ?, ?, ?, ?, ?)");
-    s.bind(1, std::string_view(name))
-        .bind(2, static_cast<std::int64_t>(site.map.width()))
-        .bind(3, static_cast<std::int64_t>(site.map.height()))
-        .bind(4, site.map.resolution())
-        .bind(5, site.map.origin().x)
-        .bind(6, site.map.origin().y)
-        .bindBlob(7, site.map.costs())
-        .bind(8, std::string_view("site file"))
-        .bind(9, nowMs())
-        .run();
-    map_id = d.lastInsertId();
-  }
-  for (const auto& st : site.stations) {
-    db::Statement s(d, "INSERT OR IGNORE INTO stations (map_id, name, x, y, theta) VALUES (?, ?, ?, ?, ?)");
-    s.bind(1, map_id).bind(2, std::string_view(st.name)).bind(3, st.pose.x).bind(4, st.pose.y).bind(5, st.pose.theta).run();
-  }
-  t.commit();
-  return map_id;
+std::int64_t storeSite(db::MapStore& maps, const server::SiteDescription& site) {
+  std::vector<db::Station> stations;
+  for (const auto& st : site.stations) stations.push_back({st.name, st.pose.x, st.pose.y, st.pose.theta, 0});
+  return maps.ensureSiteMap(site.name, site.map.width(), site.map.height(), site.map.resolution(), site.map.origin().x,
+                            site.map.origin().y, site.map.costs(), stations, nowMs());
 }
 
 int run(const Args& args) {
@@ -278,7 +254,7 @@ int run(const Args& args) {
   db::StationStore stations(database);
   db::KeyStore keys(database);
   ensureAdminKey(keys, args.data_dir, log);
-  const std::int64_t map_id = storeSite(database, site);
+  const std::int64_t map_id = storeSite(maps, site);
 
   std::vector<std::unique_ptr<server::VehicleRuntime>> vehicles;
   std::vector<server::FleetVehicle*> raw;

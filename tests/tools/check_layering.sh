@@ -43,5 +43,13 @@ if hits=$(grep -rnE '#include *[<"]boost/(beast|asio)' "$root/server" --include=
 else
   passes=$((passes + 1))
 fi
+# SQL only in db/: no statement, transaction or SQL text anywhere in the server.
+if hits=$(grep -rnE 'db::Statement|Database::Transaction|sqlite3|"(SELECT|INSERT|UPDATE|DELETE|CREATE|PRAGMA|BEGIN) ' "$root/server" --include='*.hpp' --include='*.cpp'); then
+  echo "layering violation in server/ (SQL only in db/: use a store):"
+  echo "$hits"
+  status=1 failures=$((failures + 1))
+else
+  passes=$((passes + 1))
+fi
 echo "$passes passed, $failures failed"
 exit $status
