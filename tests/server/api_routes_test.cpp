@@ -168,7 +168,7 @@ std::string concrete(const std::string& pattern) {
 
 }  // namespace
 
-TEST_CASE("api: a key is needed everywhere but /healthz; 401 says why, 429 after many failures", "[api][auth]") {
+TEST_CASE("api: a key is needed everywhere but /healthz, 401 says why, 429 after many failures", "[api][auth]") {
   Fixture f;
   CHECK(f.call("GET", "/healthz").status == 200);
   CHECK(body(f.call("GET", "/healthz"))["status"] == "ok");
@@ -343,7 +343,7 @@ TEST_CASE("api: stations: list, add, refuse a duplicate or bad pose unchanged, r
   CHECK(f.stations.list().size() == 2);
 }
 
-TEST_CASE("api: maps: list, import a Moving AI map as a new version, metadata and grid; bad maps refused", "[api][maps]") {
+TEST_CASE("api: maps: list, import a Moving AI map as a new version, metadata and grid, bad maps refused", "[api][maps]") {
   Fixture f;
   auto r = f.call("GET", "/api/v1/maps", f.secret.viewer);
   REQUIRE(r.status == 200);
@@ -387,7 +387,7 @@ TEST_CASE("api: maps: list, import a Moving AI map as a new version, metadata an
   isProblem(f.call("GET", "/api/v1/maps/x/grid", f.secret.viewer), 404, "");
 }
 
-TEST_CASE("api: keys: create (secret once), it authenticates; revoke, it is refused", "[api][keys]") {
+TEST_CASE("api: keys: create (secret once), it authenticates, revoke, it is refused", "[api][keys]") {
   Fixture f;
   isProblem(f.call("GET", "/api/v1/keys", f.secret.op), 403, "");
   const auto n = body(f.call("GET", "/api/v1/keys", f.secret.admin))["items"].size();
@@ -425,7 +425,7 @@ TEST_CASE("api: vehicles and sim routes without vehicles or a world: 404, 422, 4
   isProblem(f.call("POST", "/api/v1/sim/faults", f.secret.op, R"({"vehicleId": "agv-1"})"), 409, "");
 }
 
-TEST_CASE("api: readyz and metrics; the metrics count each request under its route's label", "[api][system]") {
+TEST_CASE("api: readyz and metrics, the metrics count each request under its route's label", "[api][system]") {
   Fixture f;
   auto r = f.call("GET", "/readyz", f.secret.viewer);
   REQUIRE(r.status == 200);
