@@ -2,6 +2,7 @@
 // drivers talk to the emulators over loopback TCP; see server::runScenario) and writes what was
 // measured against ground truth; or serves a site's emulators on fixed ports for agvd to use.
 
+#include <CLI/CLI.hpp>
 #include <algorithm>
 #include <csignal>
 #include <chrono>
@@ -28,14 +29,18 @@ using json = nlohmann::ordered_json;
 using namespace agv;
 namespace fs = std::filesystem;
 
-constexpr const char* kUsage = R"(agv-sim: scenarios of the simulated world, driven by the real navigation loop
+// The text of --help: the synopsis, then one paragraph per subcommand (each also the footer of
+// that subcommand's --help).
+constexpr const char* kSynopsis = R"(agv-sim: scenarios of the simulated world, driven by the real navigation loop
 
 Usage:
   agv-sim run --scenario FILE.json --out DIR [--seed N] [--realtime] [--algo dstarlite|dstar]
   agv-sim serve --site FILE.json [--bind ADDR] [--base-port N] [--seed N]
   agv-sim faults [--realtime] [--only NAME]
 
-run: drives every vehicle of the scenario from its start to its goal. The scenario names a map (a
+)";
+
+constexpr const char* kRunText = R"(run: drives every vehicle of the scenario from its start to its goal. The scenario names a map (a
 Moving AI .map relative to the scenario, "generate" with kind, width, height, seed, or "random"
 for a whole seeded random scenario), the hidden boxes and moving obstacles that are not on the map,
 reflectors (default: every 4 m along the walls), the vehicles' starts and goals ([x, y, theta] in
@@ -47,21 +52,22 @@ collisions, replans, maxTrackingErrorM, rmsTrackingErrorM (from the world's trut
 goalHeadingErrorRad}, pathLengthM, durationS, replanUs,
 scanToCommandUs, and per vehicle under "vehicles"), DIR/map.svg and DIR/tracking.svg. The last
 line on stdout is the summary. Exit status: 0 every goal reached without collision, 1 not, 2 bad
-usage or scenario.
+usage or scenario.)";
 
-serve: runs the site's world in real time with the emulators of every vehicle (LMS151, NAV200,
+constexpr const char* kServeText = R"(serve: runs the site's world in real time with the emulators of every vehicle (LMS151, NAV200,
 motor board) listening on ADDR (default 0.0.0.0): vehicle i on ports base+3i (LMS151), base+3i+1
 (NAV200, serial over TCP) and base+3i+2 (motor board, Modbus TCP); base defaults to 2111. Prints
-one JSON line per vehicle with its endpoints, then "ready", and runs until SIGINT or SIGTERM.
+one JSON line per vehicle with its endpoints, then "ready", and runs until SIGINT or SIGTERM.)";
 
-faults: the fault policy's figures (docs/devices.md). For every device and fault (stall and
+constexpr const char* kFaultsText = R"(faults: the fault policy's figures (docs/devices.md). For every device and fault (stall and
 disconnect for 2 s, garbage and corrupt telegrams for 1 s), a vehicle drives a corridor at 1 m/s;
 as it passes x = 6 m the fault begins and a box 2.4 m wide is dropped 1.2 m ahead of its bumper.
 Prints one JSON line per fault, measured in the world's truth: stopCommandedMs, standstillMs,
 drivenM and brakingM after the fault, contacts, reachedGoal, durationS, the alarms in order; then
 ten 0.1 s NAV200 blips against a run without. --only runs the faults whose name contains NAME.
-Exit status 0 when no fault ends in a contact or a missed goal.
-)";
+Exit status 0 when no fault ends in a contact or a missed goal.)";
+
+std::string usage() { return std::string(kSynopsis) + kRunText + "\n\n" + kServeText + "\n\n" + kFaultsText + "\n"; }
 
 json percentileJson(const std::vector<double>& v) {
   const auto p = planner::percentiles(v);
@@ -180,36 +186,23 @@ void writeTrackingSvg(const fs::path& file, const server::SimRunResult& run) {
   f << "</svg>\n";
 }
 
-struct Args {
-  std::vector<std::pair<std::string, std::string>> values;
-  std::vector<std::string> flags;
+/// The arguments as given (numbers as text, checked where they are used, with agv-sim's messages).
+struct RunArgs {
+  std::string scenario, out, seed, algo = "dstarlite";
+  bool realtime = false;
 };
 
-Args parseArgs(int argc, char** argv, const std::vector<std::string>& with_value, const std::vector<std::string>& flags) {
-  Args a;
-  for (int i = 2; i < argc; ++i) {
-    const std::string k = argv[i];
-    if (std::find(flags.begin(), flags.end(), k) != flags.end()) {
-      a.flags.push_back(k);
-    } else if (std::find(with_value.begin(), with_value.end(), k) != with_value.end()) {
-      if (i + 1 >= argc) throw std::invalid_argument("option " + k + " needs a value");
-      a.values.emplace_back(k, argv[++i]);
-    } else {
-      throw std::invalid_argument("unknown option " + k);
-    }
-  }
-  return a;
-}
+struct ServeArgs {
+  std::string site, bind = "0.0.0.0", base_port, seed;
+};
 
-std::string valueOr(const Args& a, const std::string& key, const std::string& fallback) {
-  for (const auto& [k, v] : a.values) {
-    if (k == key) return v;
-  }
-  return fallback;
-}
+struct FaultsArgs {
+  std::string only;
+  bool realtime = false;
+};
 
-std::uint32_t unsignedArg(const Args& a, const std::string& key, std::uint32_t fallback, std::uint32_t max) {
-  const std::string v = valueOr(a, key, "");
+/// A whole number up to max, or the fallback when the option is not given (or given empty).
+std::uint32_t unsignedArg(const std::string& key, const std::string& v, std::uint32_t fallback, std::uint32_t max) {
   if (v.empty()) return fallback;
   std::size_t used = 0;
   unsigned long n = 0;
@@ -222,12 +215,12 @@ std::uint32_t unsignedArg(const Args& a, const std::string& key, std::uint32_t f
   return static_cast<std::uint32_t>(n);
 }
 
-int run(int argc, char** argv) {
-  const Args args = parseArgs(argc, argv, {"--scenario", "--out", "--seed", "--algo"}, {"--realtime"});
-  const std::string scenario_file = valueOr(args, "--scenario", ""), out_dir = valueOr(args, "--out", "");
-  const std::string algo = valueOr(args, "--algo", "dstarlite");
-  const std::uint32_t seed = unsignedArg(args, "--seed", 1, 0xFFFFFFFFu);
-  const bool realtime = std::find(args.flags.begin(), args.flags.end(), "--realtime") != args.flags.end();
+int run(const RunArgs& args) {
+  const std::string& scenario_file = args.scenario;
+  const std::string& out_dir = args.out;
+  const std::string& algo = args.algo;
+  const std::uint32_t seed = unsignedArg("--seed", args.seed, 1, 0xFFFFFFFFu);
+  const bool realtime = args.realtime;
   if (scenario_file.empty() || out_dir.empty()) throw std::invalid_argument("run needs --scenario FILE and --out DIR");
   planner::Algorithm algorithm{};
   if (!planner::parseAlgorithm(algo, algorithm) || algorithm == planner::Algorithm::AStar) {
@@ -317,16 +310,15 @@ int run(int argc, char** argv) {
 volatile std::sig_atomic_t g_stop = 0;
 extern "C" void onSignal(int) { g_stop = 1; }
 
-int serve(int argc, char** argv) {
-  const Args args = parseArgs(argc, argv, {"--site", "--bind", "--base-port", "--seed"}, {});
-  const std::string site_file = valueOr(args, "--site", "");
+int serve(const ServeArgs& args) {
+  const std::string& site_file = args.site;
   if (site_file.empty()) throw std::invalid_argument("serve needs --site FILE");
-  const std::uint32_t seed = unsignedArg(args, "--seed", 1, 0xFFFFFFFFu);
-  const std::uint32_t base = unsignedArg(args, "--base-port", 2111, 65000);
+  const std::uint32_t seed = unsignedArg("--seed", args.seed, 1, 0xFFFFFFFFu);
+  const std::uint32_t base = unsignedArg("--base-port", args.base_port, 2111, 65000);
   const sim::Scenario sc = server::loadScenario(site_file, seed);
   if (base + 3 * sc.vehicles.size() > 65535) throw std::invalid_argument("--base-port too high for " + std::to_string(sc.vehicles.size()) + " vehicles");
   sim::SiteOptions so;
-  so.bind_address = valueOr(args, "--bind", "0.0.0.0");
+  so.bind_address = args.bind;
   so.base_port = static_cast<int>(base);
   so.nav200.position_noise_m = sc.noise.nav200_position_m;
   so.nav200.heading_noise_rad = sc.noise.nav200_heading_rad;
@@ -351,12 +343,9 @@ int serve(int argc, char** argv) {
   return 0;
 }
 
-}  // namespace
-
-int faults(int argc, char** argv) {
-  const Args args = parseArgs(argc, argv, {"--only"}, {"--realtime"});
-  const bool realtime = std::find(args.flags.begin(), args.flags.end(), "--realtime") != args.flags.end();
-  const std::string only = valueOr(args, "--only", "");
+int faults(const FaultsArgs& args) {
+  const bool realtime = args.realtime;
+  const std::string& only = args.only;
   bool all_good = true;
   const auto line = [&](const std::string& name, const server::FaultTrial& r) {
     const json j = {{"fault", name},
@@ -393,16 +382,75 @@ int faults(int argc, char** argv) {
   return all_good ? 0 : 1;
 }
 
+/// The error a CLI11 parse error is reported as, in agv-sim's words: an argument nothing takes is
+/// named first (as it comes, "unknown option X"), then an option without its value.
+std::string usageMessage(const CLI::App& app, const CLI::ParseError& e) {
+  for (const std::string& a : app.remaining(true)) return "unknown option " + a;
+  const std::string what = e.what();
+  const auto colon = what.find(": ");
+  if (dynamic_cast<const CLI::ArgumentMismatch*>(&e) != nullptr && colon != std::string::npos && what.size() > 8 &&
+      what.compare(what.size() - 8, 8, " missing") == 0) {
+    return "option " + what.substr(0, colon) + " needs a value";  // "--seed: 1 required N missing"
+  }
+  return what;
+}
+
+}  // namespace
+
 int main(int argc, char** argv) {
+  CLI::App app("agv-sim: scenarios of the simulated world, driven by the real navigation loop", "agv-sim");
+  app.set_help_flag();  // agv-sim --help prints usage() (below)
+  app.require_subcommand(1);
+  app.option_defaults()->multi_option_policy(CLI::MultiOptionPolicy::TakeFirst);  // the first one counts
+  const auto subcommand = [&app](const char* name, const char* description, const char* footer) {
+    CLI::App* sub = app.add_subcommand(name, description);
+    sub->set_help_flag("-h,--help", "this text");
+    sub->footer(footer);
+    return sub;
+  };
+
+  RunArgs run_args;
+  CLI::App* run_cmd = subcommand("run", "drives every vehicle of a scenario from its start to its goal", kRunText);
+  run_cmd->add_option("--scenario", run_args.scenario, "the scenario (JSON)")->type_name("FILE.json");
+  run_cmd->add_option("--out", run_args.out, "directory for summary.json, map.svg and tracking.svg")->type_name("DIR");
+  run_cmd->add_option("--seed", run_args.seed, "seed of the noise and of a random scenario (default 1)")->type_name("N");
+  run_cmd->add_flag("--realtime", run_args.realtime, "run on the wall clock (default: lockstep, as fast as it goes)");
+  run_cmd->add_option("--algo", run_args.algo, "the planner (default dstarlite)")->type_name("dstarlite|dstar");
+
+  ServeArgs serve_args;
+  CLI::App* serve_cmd = subcommand("serve", "serves a site's emulators on fixed ports until SIGINT or SIGTERM", kServeText);
+  serve_cmd->add_option("--site", serve_args.site, "the site (a scenario file)")->type_name("FILE.json");
+  serve_cmd->add_option("--bind", serve_args.bind, "address to listen on (default 0.0.0.0)")->type_name("ADDR");
+  serve_cmd->add_option("--base-port", serve_args.base_port, "port of vehicle 0's LMS151 (default 2111)")->type_name("N");
+  serve_cmd->add_option("--seed", serve_args.seed, "noise seed of the NAV200s (default 1)")->type_name("N");
+
+  FaultsArgs faults_args;
+  CLI::App* faults_cmd = subcommand("faults", "the fault policy's figures: one JSON line per fault", kFaultsText);
+  faults_cmd->add_flag("--realtime", faults_args.realtime, "run on the wall clock (default: lockstep)");
+  faults_cmd->add_option("--only", faults_args.only, "only the faults whose name contains NAME")->type_name("NAME");
+
   if (argc < 2 || std::string(argv[1]) == "--help" || std::string(argv[1]) == "-h") {
-    std::cout << kUsage;
+    std::cout << usage();
     return argc < 2 ? 2 : 0;
   }
+  const std::string command = argv[1];
   try {
-    if (std::string(argv[1]) == "run") return run(argc, argv);
-    if (std::string(argv[1]) == "serve") return serve(argc, argv);
-    if (std::string(argv[1]) == "faults") return faults(argc, argv);
-    std::cerr << "agv-sim: error: unknown subcommand '" << argv[1] << "' (run 'agv-sim --help')\n";
+    if (command != "run" && command != "serve" && command != "faults") {
+      std::cerr << "agv-sim: error: unknown subcommand '" << command << "' (run 'agv-sim --help')\n";
+      return 2;
+    }
+    try {
+      app.parse(argc, argv);
+    } catch (const CLI::CallForHelp&) {
+      std::cout << app.help();  // the subcommand's
+      return 0;
+    } catch (const CLI::ParseError& e) {
+      throw std::invalid_argument(usageMessage(app, e));
+    }
+    if (run_cmd->parsed()) return run(run_args);
+    if (serve_cmd->parsed()) return serve(serve_args);
+    if (faults_cmd->parsed()) return faults(faults_args);
+    std::cerr << "agv-sim: error: unknown subcommand '" << command << "' (run 'agv-sim --help')\n";
   } catch (const sim::ScenarioError& e) {
     std::cerr << "agv-sim: error: " << e.what() << '\n';
   } catch (const std::invalid_argument& e) {
