@@ -11,6 +11,7 @@ agv_add_library(agv_server_api
   src/problem.cpp
   src/router.cpp
   src/sim.cpp
+  src/stream.cpp
   src/stations.cpp
   src/system.cpp
   src/vehicles.cpp

@@ -311,68 +311,13 @@ int run(const Args& args) {
   ho.tls_key = args.tls_key;
   ho.log = [&log](const std::string& level, const std::string& message) { log.log(level, message); };
   // Each connection is a descriptor; the devices, the database and the emulators need some too.
-  const std::string limit = server::raiseOpenFileLimit(ho.max_connections + 256);
-  if (!limit.empty()) log.log("warning", limit);
+  const auto limit = server::raiseOpenFileLimit(ho.max_connections + 256);
+  if (limit) log.log("warning", *limit);
   server::HttpServer http(
       ho, [&api](const server::HttpRequest& r) { return api.handle(r); },
       [](const server::HttpRequest& r) { return server::Api::touchesDatabase(r); });
   server::HttpServer::StreamEndpoint endpoint;
-  endpoint.open = [&api, &hub](const server::HttpRequest& r, server::HttpResponse& refusal) -> std::shared_ptr<server::StreamSubscriber> {
-    // Browsers cannot set headers on a WebSocket: the key may come as ?key=KEY too.
-    server::HttpRequest auth = r;
-    std::string topics;
-    const auto q = r.target.find('?');
-    if (q != std::string::npos) {
-      std::string rest = r.target.substr(q + 1);
-      std::size_t start = 0;
-      while (start <= rest.size()) {
-        const auto amp = rest.find('&', start);
-        const std::string item = rest.substr(start, amp == std::string::npos ? std::string::npos : amp - start);
-        if (item.rfind("key=", 0) == 0 && !auth.headers.count("authorization")) auth.headers["authorization"] = "Bearer " + item.substr(4);
-        if (item.rfind("topics=", 0) == 0) topics = item.substr(7);
-        if (amp == std::string::npos) break;
-        start = amp + 1;
-      }
-    }
-    const auto caller = api.authenticate(auth);
-    if (caller.retry_after.count() > 0) {
-      refusal = server::problemJson(429, "Too Many Requests", "too many failed authentications; try again later", "Authorization");
-      refusal.headers.emplace_back("Retry-After", std::to_string((caller.retry_after.count() + 999) / 1000));
-      return nullptr;
-    }
-    if (caller.role.empty()) {
-      refusal.status = 401;
-      refusal.content_type = "application/problem+json";
-      refusal.body = R"({"type":"about:blank","title":"Unauthorized","status":401,"detail":"send an API key: Authorization: Bearer KEY or ?key=KEY"})";
-      return nullptr;
-    }
-    auto sub = hub.subscribe();
-    if (!topics.empty()) {
-      std::string list = "[";
-      std::size_t start = 0;
-      while (start <= topics.size()) {
-        const auto comma = topics.find(',', start);
-        if (list.size() > 1) list += ',';
-        list += '"';
-        list += topics.substr(start, comma == std::string::npos ? std::string::npos : comma - start);
-        list += '"';
-        if (comma == std::string::npos) break;
-        start = comma + 1;
-      }
-      list += "]";
-      std::string message = "{\"subscribe\":";
-      message += list;
-      message += '}';
-      if (!hub.onClientMessage(*sub, message).empty()) {
-        hub.unsubscribe(sub);
-        refusal.status = 400;
-        refusal.content_type = "application/problem+json";
-        refusal.body = R"x({"type":"about:blank","title":"Bad Request","status":400,"detail":"unknown topic in ?topics= (vehicles, paths, grid, scans, missions, events)","field":"topics"})x";
-        return nullptr;
-      }
-    }
-    return sub;
-  };
+  endpoint.open = [&api](const server::HttpRequest& r, server::HttpResponse& refusal) { return api.openStream(r, refusal); };
   endpoint.message = [&hub](server::StreamSubscriber& s, const std::string& text) { return hub.onClientMessage(s, text); };
   endpoint.close = [&hub](const std::shared_ptr<server::StreamSubscriber>& s) { hub.unsubscribe(s); };
   http.setStream(endpoint);

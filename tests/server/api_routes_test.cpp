@@ -21,6 +21,7 @@
 #include "agv/server/auth.hpp"
 #include "agv/server/fleet.hpp"
 #include "agv/server/site_map.hpp"
+#include "agv/server/stream.hpp"
 
 namespace fs = std::filesystem;
 using agv::server::Api;
@@ -486,4 +487,48 @@ TEST_CASE("api: what is answered from memory is said by the table", "[api][route
   CHECK(Api::touchesDatabase(req("GET", "/metrics")));
   CHECK(Api::touchesDatabase(req("GET", "/readyz")));
   CHECK(Api::touchesDatabase(req("GET", "/api/v1/nothing")));
+}
+
+TEST_CASE("api: stream: opened with a key in the header or ?key=, topics from ?topics=, refused in problem+json", "[api][stream]") {
+  Fixture f;
+  agv::server::StreamHub hub(f.fleet, f.missions, f.map_id);
+  agv::server::ApiContext c = f.context();
+  c.stream = &hub;
+  Api api(c);
+  const auto open = [&](const std::string& target, const std::string& bearer, HttpResponse& refusal) {
+    HttpRequest r;
+    r.method = "GET";
+    r.target = target;
+    r.remote_address = "10.0.0.2";
+    if (!bearer.empty()) r.headers["authorization"] = "Bearer " + bearer;
+    return api.openStream(r, refusal);
+  };
+  HttpResponse refusal;
+  CHECK_FALSE(open("/api/v1/stream", "", refusal));
+  isProblem(refusal, 401, "");
+  CHECK(body(refusal)["detail"].get<std::string>().find("?key=KEY") != std::string::npos);
+  refusal = {};
+  CHECK_FALSE(open("/api/v1/stream?key=wrong", "", refusal));
+  isProblem(refusal, 401, "");
+  CHECK(hub.clients() == 0);
+
+  refusal = {};
+  auto s = open("/api/v1/stream?key=" + f.secret.viewer + "&topics=missions,events", "", refusal);
+  REQUIRE(s);
+  CHECK(s->wants("missions"));
+  CHECK(s->wants("events"));
+  CHECK_FALSE(s->wants("scans"));
+  CHECK(hub.clients() == 1);
+  hub.unsubscribe(s);
+
+  refusal = {};
+  CHECK_FALSE(open("/api/v1/stream?topics=missions,bogus", f.secret.op, refusal));
+  isProblem(refusal, 400, "topics");
+  CHECK(hub.clients() == 0);  // the refused one is not left subscribed
+
+  refusal = {};
+  auto header_only = open("/api/v1/stream", f.secret.op, refusal);
+  REQUIRE(header_only);
+  CHECK(header_only->wants("vehicles") == false);  // nothing until it subscribes
+  hub.unsubscribe(header_only);
 }

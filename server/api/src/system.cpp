@@ -101,10 +101,11 @@ HttpResponse metrics(Call& c) {
   out << "# HELP agvd_stream_dropped_frames_total Frames dropped for slow clients.\n"
          "# TYPE agvd_stream_dropped_frames_total counter\nagvd_stream_dropped_frames_total "
       << (c.ctx.stream ? c.ctx.stream->droppedFrames() : std::uint64_t{0}) << '\n';
-  out << "# HELP agvd_fleet_rounds_total Rounds of the fleet's worker, and those whose work threw (logged; the next retries).\n"
-         "# TYPE agvd_fleet_rounds_total counter\n"
+  out << "# HELP agvd_fleet_rounds_total Rounds of the fleet's worker.\n# TYPE agvd_fleet_rounds_total counter\n"
       << "agvd_fleet_rounds_total " << c.ctx.fleet->rounds() << '\n'
-      << "agvd_fleet_rounds_total{outcome=\"failed\"} " << c.ctx.fleet->failedRounds() << '\n';
+      << "# HELP agvd_fleet_failed_rounds_total Rounds whose work threw (logged; the next round retries).\n"
+         "# TYPE agvd_fleet_failed_rounds_total counter\n"
+      << "agvd_fleet_failed_rounds_total " << c.ctx.fleet->failedRounds() << '\n';
   out << "# HELP agvd_fleet_queued Missions waiting for a vehicle.\n# TYPE agvd_fleet_queued gauge\nagvd_fleet_queued "
       << c.ctx.fleet->queued() << '\n';
   out << "# HELP agvd_worker_exceptions_total Exceptions that escaped a worker (logged with its name), by worker.\n"

@@ -41,8 +41,7 @@ HttpResponse action(Call& c) {
     if (const auto refused = v.resetError()) throw conflict("resetError refused: " + *refused, "action");
     return ok({{"vehicleId", v.id()}, {"action", action}, {"accepted", true}}, 202);
   }
-  const std::string err = c.ctx.fleet->vehicleAction(v.id(), action, c.caller.name);
-  if (!err.empty()) throw invalid(err, "action");
+  if (const auto err = c.ctx.fleet->vehicleAction(v.id(), action, c.caller.name)) throw invalid(*err, "action");
   return ok({{"vehicleId", v.id()}, {"action", action}, {"accepted", true}}, 202);
 }
 

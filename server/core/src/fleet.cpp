@@ -378,7 +378,7 @@ bool FleetManager::cancel(std::int64_t id, const std::string& reason) {
   return true;
 }
 
-std::string FleetManager::vehicleAction(const std::string& vid, const std::string& action, const std::string& who) {
+std::optional<std::string> FleetManager::vehicleAction(const std::string& vid, const std::string& action, const std::string& who) {
   FleetVehicle* v = vehicle(vid);
   if (!v) return "unknown vehicle";
   std::optional<std::int64_t> mission;
@@ -412,7 +412,7 @@ std::string FleetManager::vehicleAction(const std::string& vid, const std::strin
     return "unknown action '" + action + "' (pause, resume, stop, resetError)";
   }
   wake();
-  return "";
+  return std::nullopt;
 }
 
 }  // namespace agv::server

@@ -253,10 +253,10 @@ void StreamHub::sendSnapshot(StreamSubscriber& s, const std::string& topic) {
   dropped_ += dropped;
 }
 
-std::string StreamHub::onClientMessage(StreamSubscriber& s, const std::string& text) {
+std::optional<std::string> StreamHub::onClientMessage(StreamSubscriber& s, const std::string& text) {
   const json j = json::parse(text, nullptr, false);
   if (!j.is_object()) return "expected a JSON object: {\"subscribe\": [topics]} or {\"snapshot\": [topics]}";
-  const auto topicsOf = [&](const json& a, std::set<std::string>& out) -> std::string {
+  const auto topicsOf = [&](const json& a, std::set<std::string>& out) -> std::optional<std::string> {
     if (!a.is_array()) return "topics must be an array";
     for (const auto& t : a) {
       const std::string name = t.is_string() ? t.get<std::string>() : t.dump();
@@ -265,21 +265,21 @@ std::string StreamHub::onClientMessage(StreamSubscriber& s, const std::string& t
       }
       out.insert(name);
     }
-    return "";
+    return std::nullopt;
   };
   std::set<std::string> topics;
   if (j.contains("subscribe")) {
-    if (auto e = topicsOf(j["subscribe"], topics); !e.empty()) return e;
+    if (auto e = topicsOf(j["subscribe"], topics)) return e;
     s.setTopics(topics);
   } else if (j.contains("snapshot")) {
-    if (auto e = topicsOf(j["snapshot"], topics); !e.empty()) return e;
+    if (auto e = topicsOf(j["snapshot"], topics)) return e;
   } else {
     return "expected {\"subscribe\": [topics]} or {\"snapshot\": [topics]}";
   }
   for (const auto& t : topics) {
     if (s.wants(t)) sendSnapshot(s, t);
   }
-  return "";
+  return std::nullopt;
 }
 
 void StreamHub::missionEvent(const db::MissionEvent& e, const db::Mission& m) {

@@ -272,7 +272,7 @@ void HttpServer::stop(std::chrono::milliseconds grace) {
   s.workers.reset();  // queued jobs (and the sessions they hold) go while the io_context exists
 }
 
-std::string raiseOpenFileLimit(std::size_t needed) {
+std::optional<std::string> raiseOpenFileLimit(std::size_t needed) {
   rlimit lim{};
   if (::getrlimit(RLIMIT_NOFILE, &lim) != 0) return "cannot read the open-file limit";
   if (lim.rlim_cur < lim.rlim_max) {
@@ -285,7 +285,7 @@ std::string raiseOpenFileLimit(std::size_t needed) {
            "), below the " + std::to_string(needed) +
            " that --max-connections and the devices and database need; connections past it are refused by the kernel";
   }
-  return "";
+  return std::nullopt;
 }
 
 }  // namespace agv::server

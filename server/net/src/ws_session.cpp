@@ -108,7 +108,7 @@ class WsSession : public Session, public std::enable_shared_from_this<WsSession<
         asio::post(*self->state_.workers, [self, text] {
           std::string error;
           try {
-            error = self->state_.stream.message(*self->sub_, *text);
+            error = self->state_.stream.message(*self->sub_, *text).value_or(std::string());
           } catch (const std::exception& e) {
             error = e.what();
           }

@@ -90,6 +90,11 @@ class Api {
   /// False for the requests answered from memory alone (health, vehicles, session, OpenAPI):
   /// the network layer runs those on its I/O threads and the rest on its workers.
   static bool touchesDatabase(const HttpRequest& request);
+  /// GET /api/v1/stream: a subscriber for a client allowed to open the stream, with the topics of
+  /// ?topics=a,b subscribed (the key in the Authorization header or ?key=KEY, as browsers cannot
+  /// set headers on a WebSocket); nullptr and `refusal` (401, 429 with Retry-After, 400 for an
+  /// unknown topic: problem+json) otherwise.
+  std::shared_ptr<StreamSubscriber> openStream(const HttpRequest& request, HttpResponse& refusal);
 
  private:
   HttpResponse dispatch(const HttpRequest& request, std::string& route);

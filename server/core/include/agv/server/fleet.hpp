@@ -60,8 +60,9 @@ class FleetManager {
                                                    std::string_view request_hash = {});
   /// Cancels a mission; false if it is unknown or final already.
   bool cancel(std::int64_t id, const std::string& reason);
-  /// Operator actions on a vehicle: pause, resume, stop, resetError. Returns an error or "".
-  std::string vehicleAction(const std::string& vehicle_id, const std::string& action, const std::string& who);
+  /// Operator actions on a vehicle: pause, resume, stop, resetError. Returns what was wrong, or
+  /// nullopt when done.
+  std::optional<std::string> vehicleAction(const std::string& vehicle_id, const std::string& action, const std::string& who);
   void onEvent(EventSink sink);
   FleetVehicle* vehicle(const std::string& id) const;
   const std::vector<FleetVehicle*>& vehicles() const { return vehicles_; }

@@ -75,8 +75,8 @@ class StreamHub {
   std::shared_ptr<StreamSubscriber> subscribe();
   void unsubscribe(const std::shared_ptr<StreamSubscriber>& s);
   /// A client's message: {"subscribe": [topics]} (answered with a snapshot of each) or
-  /// {"snapshot": [topics]}. Returns an error for the client, or "".
-  std::string onClientMessage(StreamSubscriber& s, const std::string& text);
+  /// {"snapshot": [topics]}. Returns what was wrong with it (for the client), or nullopt.
+  std::optional<std::string> onClientMessage(StreamSubscriber& s, const std::string& text);
   int clients() const;
   /// The vehicles as the last tick serialized them (a JSON array), shared with GET
   /// /api/v1/vehicles; null before the first tick.

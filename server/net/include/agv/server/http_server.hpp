@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <functional>
+#include <optional>
 #include <memory>
 #include <string>
 
@@ -56,7 +57,7 @@ class HttpServer {
   /// (returns an error to send back, or ""), `close` is called when the client goes.
   struct StreamEndpoint {
     std::function<std::shared_ptr<StreamSubscriber>(const HttpRequest&, HttpResponse& refusal)> open;
-    std::function<std::string(StreamSubscriber&, const std::string&)> message;
+    std::function<std::optional<std::string>(StreamSubscriber&, const std::string&)> message;  ///< an error for the client, or nullopt
     std::function<void(const std::shared_ptr<StreamSubscriber>&)> close;
   };
   void setStream(StreamEndpoint endpoint);
@@ -76,6 +77,6 @@ class HttpServer {
 };
 
 /// Raises the open-file limit to the hard limit; returns a warning when that is below `needed`, else "".
-std::string raiseOpenFileLimit(std::size_t needed);
+std::optional<std::string> raiseOpenFileLimit(std::size_t needed);
 
 }  // namespace agv::server
