@@ -39,7 +39,7 @@ if(AGV_BUILD_TOOLS)
   find_package(CLI11 CONFIG REQUIRED)  # Debian libcli11-dev; header-only, used by agv_devtool.cpp alone
   add_executable(agv-devtool tools/agv_devtool.cpp)
   target_link_libraries(agv-devtool PRIVATE agv_devices agv_emulators agv_device_codecs agv_capture nlohmann_json::nlohmann_json
-                                            CLI11::CLI11
+                                            agv_cli CLI11::CLI11
                                             agv_warnings agv_options)
 endif()
 add_subdirectory(emulators)

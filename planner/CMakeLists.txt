@@ -22,9 +22,17 @@ agv_add_library(agv_planner
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 target_link_libraries(agv_planner PUBLIC Eigen3::Eigen)
 
+# agv_cli: how the tools (agv-plan, agv-devtool, agv-sim, agvd) word a command-line error;
+# header-only on CLI11 (Debian libcli11-dev). Consumers find CLI11 themselves too (its imported
+# target is seen only where it was found).
+find_package(CLI11 CONFIG REQUIRED)
+add_library(agv_cli INTERFACE)
+target_include_directories(agv_cli INTERFACE ${CMAKE_CURRENT_SOURCE_DIR}/tools/cli)
+target_link_libraries(agv_cli INTERFACE CLI11::CLI11)
+
 if(AGV_BUILD_TOOLS)
   find_package(ZLIB REQUIRED)
   find_package(CLI11 CONFIG REQUIRED)  # Debian libcli11-dev; header-only, used by agv_plan.cpp alone
   add_executable(agv-plan tools/agv_plan.cpp tools/render.cpp tools/json_writer.cpp)
-  target_link_libraries(agv-plan PRIVATE agv_planner ZLIB::ZLIB CLI11::CLI11 agv_warnings agv_options)
+  target_link_libraries(agv-plan PRIVATE agv_planner ZLIB::ZLIB agv_cli CLI11::CLI11 agv_warnings agv_options)
 endif()

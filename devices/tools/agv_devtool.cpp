@@ -16,6 +16,8 @@
 
 #include <CLI/CLI.hpp>
 
+#include "agv/cli/usage.hpp"
+
 #include "agv/devices/emulators/lms151_emulator.hpp"
 #include "agv/devices/emulators/motor_emulator.hpp"
 #include "agv/devices/emulators/nav200_emulator.hpp"
@@ -328,26 +330,6 @@ CLI::Validator integerCheck(long min, long max) {
       "");
 }
 
-/// The error a CLI11 parse error is reported as: an argument nothing takes is named first.
-std::string usageMessage(const CLI::App& app, const CLI::ParseError& e, const std::string& first) {
-  if (app.get_subcommands().empty() && !first.empty() && first[0] != '-') {
-    return "unknown subcommand '" + first + "'";
-  }
-  for (const std::string& a : app.remaining(true)) {
-    if (a.size() > 2 && a.rfind("--", 0) == 0) return "unknown option " + a.substr(0, a.find('='));
-    return "unexpected argument '" + a + "'";
-  }
-  std::string what = e.what();
-  const auto colon = what.find(": ");
-  if (dynamic_cast<const CLI::ValidationError*>(&e) != nullptr && colon != std::string::npos) {
-    return what.erase(colon, 1);  // "--count: must be ..." -> "--count must be ..."
-  }
-  if (dynamic_cast<const CLI::ArgumentMismatch*>(&e) != nullptr && colon != std::string::npos &&
-      what.size() > 8 && what.compare(what.size() - 8, 8, " missing") == 0) {
-    return "option " + what.substr(0, colon) + " needs a value";
-  }
-  return what;
-}
 
 }  // namespace
 
@@ -403,7 +385,7 @@ int main(int argc, char** argv) {
       std::cout << app.help();  // the selected subcommand's, if there is one
       return 0;
     } catch (const CLI::ParseError& e) {
-      throw UsageError(usageMessage(app, e, command));
+      throw UsageError(agv::cli::usageMessage(app, e, command, {.subcommands = true, .short_options = false}));
     }
     if (decode->parsed()) return sopasDecode(decode_file);
     if (probe_cmd->parsed()) return probe(probe_args);

@@ -17,6 +17,8 @@
 
 #include <CLI/CLI.hpp>
 
+#include "agv/cli/usage.hpp"
+
 #include "agv/planner/inflation.hpp"
 #include "agv/planner/map_generator.hpp"
 #include "agv/planner/map_io.hpp"
@@ -446,31 +448,6 @@ int cmdGenerate(const GenerateArgs& args) {
 }
 
 
-/// The error a CLI11 parse error is reported as: an argument no option takes is named first
-/// (as agv-plan always did), then the flag and what is wrong with its value.
-std::string usageMessage(const CLI::App& app, const CLI::ParseError& e, const std::string& first) {
-  if (app.get_subcommands().empty() && !first.empty() && first[0] != '-') {
-    return "unknown subcommand '" + first + "'";
-  }
-  for (const std::string& a : app.remaining(true)) {
-    char* end = nullptr;
-    const bool is_number = (std::strtod(a.c_str(), &end), end != a.c_str() && *end == '\0');
-    if (a.size() > 1 && a[0] == '-' && !is_number) {
-      return "unknown option " + a.substr(0, a.find('='));
-    }
-    return "unexpected argument '" + a + "'";
-  }
-  std::string what = e.what();
-  const auto colon = what.find(": ");
-  if (dynamic_cast<const CLI::ValidationError*>(&e) != nullptr && colon != std::string::npos) {
-    return what.erase(colon, 1);  // "--limit: must be ..." -> "--limit must be ..."
-  }
-  if (dynamic_cast<const CLI::ArgumentMismatch*>(&e) != nullptr && colon != std::string::npos &&
-      what.size() > 8 && what.compare(what.size() - 8, 8, " missing") == 0) {
-    return "option " + what.substr(0, colon) + " needs a value";
-  }
-  return what;
-}
 
 CLI::Option* mapOption(CLI::App* sub, std::string& var, const std::string& what) {
   return sub->add_option("--map", var, what)->type_name("FILE")->required();
@@ -603,7 +580,7 @@ int main(int argc, char** argv) {
       return 0;
     } catch (const CLI::ParseError& e) {
       if (!app.get_subcommands().empty()) help_command += " " + app.get_subcommands().front()->get_name();
-      throw UsageError(usageMessage(app, e, command));
+      throw UsageError(agv::cli::usageMessage(app, e, command, {.subcommands = true, .negative_numbers = true}));
     }
     if (bench->parsed()) return cmdBench(bench_args, false);
     if (dynamic->parsed()) return cmdBench(dynamic_args, true);

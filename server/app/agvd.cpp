@@ -3,6 +3,8 @@
 #include <sys/stat.h>
 
 #include <CLI/CLI.hpp>
+
+#include "agv/cli/usage.hpp"
 #include <algorithm>
 #include <atomic>
 #include <chrono>
@@ -154,17 +156,8 @@ Args parse(int argc, char** argv) {
   }
   try {
     app.parse(argc, argv);
-  } catch (const CLI::ExtrasError&) {
-    const auto extra = app.remaining();
-    throw std::invalid_argument("unknown option " + (extra.empty() ? std::string() : extra.front()));
   } catch (const CLI::ParseError& e) {
-    // "--port: 1 required TEXT missing": the option without its value.
-    const std::string what = e.what();
-    const auto colon = what.find(':');
-    if (dynamic_cast<const CLI::ArgumentMismatch*>(&e) != nullptr && colon != std::string::npos) {
-      throw std::invalid_argument("option " + what.substr(0, colon) + " needs a value");
-    }
-    throw std::invalid_argument(what);
+    throw std::invalid_argument(cli::usageMessage(app, e, {}, {.stray_is_option = true}));
   }
   const auto given = [&](const char* flag) { return app.count(flag) > 0; };
   if (given("--port")) a.port = parseInt("--port", numbers["--port"], 0, 65535);

@@ -3,6 +3,8 @@
 // measured against ground truth; or serves a site's emulators on fixed ports for agvd to use.
 
 #include <CLI/CLI.hpp>
+
+#include "agv/cli/usage.hpp"
 #include <algorithm>
 #include <csignal>
 #include <chrono>
@@ -382,18 +384,6 @@ int faults(const FaultsArgs& args) {
   return all_good ? 0 : 1;
 }
 
-/// The error a CLI11 parse error is reported as, in agv-sim's words: an argument nothing takes is
-/// named first (as it comes, "unknown option X"), then an option without its value.
-std::string usageMessage(const CLI::App& app, const CLI::ParseError& e) {
-  for (const std::string& a : app.remaining(true)) return "unknown option " + a;
-  const std::string what = e.what();
-  const auto colon = what.find(": ");
-  if (dynamic_cast<const CLI::ArgumentMismatch*>(&e) != nullptr && colon != std::string::npos && what.size() > 8 &&
-      what.compare(what.size() - 8, 8, " missing") == 0) {
-    return "option " + what.substr(0, colon) + " needs a value";  // "--seed: 1 required N missing"
-  }
-  return what;
-}
 
 }  // namespace
 
@@ -445,7 +435,7 @@ int main(int argc, char** argv) {
       std::cout << app.help();  // the subcommand's
       return 0;
     } catch (const CLI::ParseError& e) {
-      throw std::invalid_argument(usageMessage(app, e));
+      throw std::invalid_argument(agv::cli::usageMessage(app, e, {}, {.stray_is_option = true}));
     }
     if (run_cmd->parsed()) return run(run_args);
     if (serve_cmd->parsed()) return serve(serve_args);
