@@ -314,21 +314,6 @@ int emulate(const EmulateArgs& args) {
   return 0;
 }
 
-/// An integer in min..max, read as agv-devtool always has (strtol over the whole text, base 10);
-/// CLI11 converts the canonical decimal the check leaves.
-CLI::Validator integerCheck(long min, long max) {
-  return CLI::Validator(
-      [min, max](std::string& v) -> std::string {
-        char* end = nullptr;
-        const long n = std::strtol(v.c_str(), &end, 10);
-        if (v.empty() || *end != '\0' || n < min || n > max) {
-          return "must be an integer in " + std::to_string(min) + ".." + std::to_string(max);
-        }
-        v = std::to_string(n);
-        return {};
-      },
-      "");
-}
 
 
 }  // namespace
@@ -356,11 +341,11 @@ int main(int argc, char** argv) {
   probe_cmd->add_option("URI", probe_args.uri, "tcp://HOST:PORT or serial://DEVICE?baud=...")->required();
   probe_cmd->add_option("KIND", probe_args.kind, "lms151, nav200 or motor")->required();
   probe_cmd->add_option("--count", probe_args.count, "readings to wait for (1..1000000)")
-      ->type_name("N")->check(integerCheck(1, 1000000))->capture_default_str();
+      ->type_name("N")->check(agv::cli::integerIn(1, 1000000))->capture_default_str();
   probe_cmd->add_option("--dialect", probe_args.dialect, "lms151: CoLa A or B")
       ->type_name("A|B")->capture_default_str();
   probe_cmd->add_option("--timeout", probe_args.timeout, "seconds to wait for them (1..3600)")
-      ->type_name("S")->check(integerCheck(1, 3600))->capture_default_str();
+      ->type_name("S")->check(agv::cli::integerIn(1, 3600))->capture_default_str();
   probe_cmd->footer("Exit status: 0 all readings came, 1 fewer within the timeout, 2 bad usage.");
 
   EmulateArgs emulate_args;

@@ -85,21 +85,6 @@ CLI::Validator numberCheck(bool non_negative = false) {
       "");
 }
 
-/// An integer in min..max.
-CLI::Validator integerCheck(long min, long max) {
-  return CLI::Validator(
-      [min, max](std::string& v) -> std::string {
-        char* end = nullptr;
-        const long n = std::strtol(v.c_str(), &end, 10);
-        if (v.empty() || *end != '\0' || n < min || n > max) {
-          return "must be an integer in " + std::to_string(min) + ".." + std::to_string(max) + ", got '" +
-                 v + "'";
-        }
-        v = std::to_string(n);
-        return {};
-      },
-      "");
-}
 
 bool parseCell(const std::string& v, Cell& cell) {
   int x = 0, y = 0;
@@ -479,7 +464,7 @@ int main(int argc, char** argv) {
         ->type_name("FILE")->required();
     sub->add_option("--algo", args->algo, "astar, dstar or dstarlite")->type_name("ALGO")->required();
     sub->add_option("--limit", args->limit, "use N queries spread evenly over the scenario (0: all)")
-        ->type_name("N")->check(integerCheck(0, 1L << 40))->capture_default_str();
+        ->type_name("N")->check(agv::cli::integerIn(0, 1L << 40, true))->capture_default_str();
     addCommon(sub, args->common, kWeight | kUnknown | kResolution | kTolerance | kQuiet);
   }
 
@@ -494,9 +479,9 @@ int main(int argc, char** argv) {
   navigate->add_option("--algo", navigate_args.algo, "comma-separated list of astar, dstar, dstarlite")
       ->type_name("A,B,..")->capture_default_str();
   navigate->add_option("--sense-radius", navigate_args.sense_radius, "cells the vehicle senses around it (1..10000)")
-      ->type_name("R")->check(integerCheck(1, 10000))->capture_default_str();
+      ->type_name("R")->check(agv::cli::integerIn(1, 10000, true))->capture_default_str();
   navigate->add_option("--limit", navigate_args.limit, "use N queries spread evenly over the scenario (0: all)")
-      ->type_name("N")->check(integerCheck(0, 1L << 40))->capture_default_str();
+      ->type_name("N")->check(agv::cli::integerIn(0, 1L << 40, true))->capture_default_str();
   addCommon(navigate, navigate_args.common, kWeight | kUnknown | kResolution | kQuiet);
 
   ConvertArgs convert_args;
@@ -527,7 +512,7 @@ int main(int argc, char** argv) {
   show->add_option("--scaling", show_args.scaling, "with --inflate: cost scaling factor")
       ->type_name("F")->check(numberCheck())->capture_default_str();
   show->add_option("--scale", show_args.scale, "pixels per cell (1..64)")
-      ->type_name("PX")->check(integerCheck(1, 64))->capture_default_str();
+      ->type_name("PX")->check(agv::cli::integerIn(1, 64, true))->capture_default_str();
   addCommon(show, show_args.common, kWeight | kUnknown | kResolution);
 
   GenerateArgs generate_args;
@@ -543,24 +528,24 @@ int main(int argc, char** argv) {
           ""))
       ->capture_default_str();
   generate->add_option("--width", generate_args.width, "cells (8..16384)")
-      ->type_name("W")->check(integerCheck(8, 1 << 14))->capture_default_str();
+      ->type_name("W")->check(agv::cli::integerIn(8, 1 << 14, true))->capture_default_str();
   generate->add_option("--height", generate_args.height, "cells (8..16384)")
-      ->type_name("H")->check(integerCheck(8, 1 << 14))->capture_default_str();
+      ->type_name("H")->check(agv::cli::integerIn(8, 1 << 14, true))->capture_default_str();
   generate->add_option("--seed", generate_args.seed, "random seed (0..4294967295)")
-      ->type_name("N")->check(integerCheck(0, 0xFFFFFFFFL))->capture_default_str();
+      ->type_name("N")->check(agv::cli::integerIn(0, 0xFFFFFFFFL, true))->capture_default_str();
   generate->add_option("--density", generate_args.density, "obstacle density")
       ->type_name("D")->check(numberCheck())->capture_default_str();
   CLI::Option* scen = generate->add_option("--scen", generate_args.scen, "also write a Moving AI scenario")
                           ->type_name("FILE");
   generate->add_option("--queries", generate_args.queries, "with --scen: queries (1..1000000)")
-      ->type_name("N")->check(integerCheck(1, 1000000))->capture_default_str();
+      ->type_name("N")->check(agv::cli::integerIn(1, 1000000, true))->capture_default_str();
   CLI::Option* dyn = generate->add_option("--dynamic", generate_args.dynamic,
                                           "also write a GPPC dynamic scenario (and its .patch file)")
                          ->type_name("FILE");
   generate->add_option("--goals", generate_args.goals, "with --dynamic: goals (1..100000)")
-      ->type_name("G")->check(integerCheck(1, 100000))->capture_default_str();
+      ->type_name("G")->check(agv::cli::integerIn(1, 100000, true))->capture_default_str();
   generate->add_option("--steps", generate_args.steps, "with --dynamic: steps between patches (1..100000)")
-      ->type_name("K")->check(integerCheck(1, 100000))->capture_default_str();
+      ->type_name("K")->check(agv::cli::integerIn(1, 100000, true))->capture_default_str();
   addCommon(generate, generate_args.common, kResolution);
 
   for (CLI::App* sub : {bench, dynamic, navigate, convert, show, generate}) {

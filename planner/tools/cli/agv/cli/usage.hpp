@@ -42,4 +42,21 @@ inline std::string usageMessage(const CLI::App& app, const CLI::ParseError& e, c
   return what;
 }
 
+/// A CLI11 check of an integer in min..max, read as strtol reads the whole text (base 10); CLI11
+/// converts the canonical decimal the check leaves. The message says "must be an integer in
+/// MIN..MAX", and with `echo` the value that was given.
+inline CLI::Validator integerIn(long min, long max, bool echo = false) {
+  return CLI::Validator(
+      [min, max, echo](std::string& v) -> std::string {
+        char* end = nullptr;
+        const long n = std::strtol(v.c_str(), &end, 10);
+        if (v.empty() || *end != '\0' || n < min || n > max) {
+          return "must be an integer in " + std::to_string(min) + ".." + std::to_string(max) + (echo ? ", got '" + v + "'" : "");
+        }
+        v = std::to_string(n);
+        return {};
+      },
+      "");
+}
+
 }  // namespace agv::cli
