@@ -271,11 +271,17 @@ int run(const Args& args) {
   fleet.onEvent([&log](const db::MissionEvent& e, const db::Mission& m) {
     log.log("info", "mission " + std::to_string(m.id) + " " + e.state + ": " + e.reason);
   });
-  fleet.start();
 
   server::StreamHub hub(fleet, missions, map_id);
   fleet.onEvent([&hub](const db::MissionEvent& e, const db::Mission& m) { hub.missionEvent(e, m); });
   hub.start();
+  fleet.start();
+  // On the way out, also when a later step throws (the port taken), the fleet stops before the
+  // hub it tells of its missions goes.
+  struct FleetStop {
+    server::FleetManager& fleet;
+    ~FleetStop() { fleet.stop(); }
+  } fleet_stop{fleet};
 
   server::ApiContext ctx;
   ctx.stream = &hub;

@@ -309,3 +309,43 @@ TEST_CASE("fleet: the worker is woken by a submit and by a vehicle's news, and a
   CHECK(fleet.rounds() > 0);
   CHECK(fleet.failedRounds() == 0);
 }
+
+TEST_CASE("fleet: a cancel while the mission is being assigned leaves the vehicle free and drives nothing") {
+  Site site;
+  FakeVehicle v("agv-1", {3, 3, 0});
+  FleetManager fleet(*site.store, site.map, {&v}, site.now());
+  // The cancel lands between the fleet's write of "assigned" and its goal to the vehicle (an
+  // event sink runs right there, as the API's cancel can).
+  std::int64_t doomed = 0;
+  fleet.onEvent([&](const db::MissionEvent& e, const db::Mission& m) {
+    if (e.state == "assigned" && m.id == doomed) fleet.cancel(m.id, "cancelled by the WMS");
+  });
+  const auto m = fleet.submit(mission({{10, 3, 0, {}}, {12, 3, 0, {}}})).first;
+  doomed = m.id;
+  fleet.tick();
+  CHECK(stateOf(site, m.id) == "cancelled");
+  CHECK(v.goals.empty());
+  CHECK_FALSE(fleet.missionOf("agv-1"));
+  CHECK(fleet.queued() == 0);
+  // The vehicle takes the next mission.
+  const auto next = fleet.submit(mission({{5, 3, 0, {}}})).first;
+  fleet.tick();
+  CHECK(fleet.missionOf("agv-1") == next.id);
+}
+
+TEST_CASE("fleet: an event sink that throws is logged and the fleet goes on") {
+  Site site;
+  FakeVehicle v("agv-1", {3, 3, 0});
+  FleetManager fleet(*site.store, site.map, {&v}, site.now());
+  std::vector<std::string> logged;
+  fleet.onError([&](const std::string& line) { logged.push_back(line); });
+  fleet.onEvent([](const db::MissionEvent&, const db::Mission&) { throw std::runtime_error("stream gone"); });
+  const auto m = fleet.submit(mission({{10, 3, 0, {}}})).first;
+  fleet.tick();
+  CHECK(fleet.missionOf("agv-1") == m.id);
+  REQUIRE(fleet.cancel(m.id, "cancelled by the test"));
+  CHECK(v.halts == 1);
+  CHECK_FALSE(fleet.missionOf("agv-1"));
+  REQUIRE_FALSE(logged.empty());
+  CHECK(logged.front().find("stream gone") != std::string::npos);
+}

@@ -9,7 +9,8 @@ namespace agv::server {
 namespace {
 
 // The mission and its history as one read (the fleet may move it on between two store calls).
-// Never held across a fleet call: the fleet takes its own locks, then the database's.
+// Lock order: the database's lock may be held when the fleet's is taken (submit below), never the
+// other way round (the fleet calls no store while it holds its own lock).
 std::pair<std::optional<db::Mission>, std::vector<db::MissionEvent>> withEvents(ApiContext& ctx, std::int64_t id) {
   const auto lock = ctx.db->lock();
   auto m = ctx.missions->get(id);

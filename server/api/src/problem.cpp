@@ -114,7 +114,7 @@ std::optional<std::string> base64Decode(const std::string& in) {
     } else {
       return std::nullopt;
     }
-    value = (value << 6) | d;
+    value = ((value << 6) | d) & 0xFFFFFF;  // only the bits not yet written out matter
     bits += 6;
     if (bits >= 0) {
       out.push_back(static_cast<char>((value >> bits) & 0xFF));

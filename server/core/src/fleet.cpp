@@ -98,16 +98,37 @@ void FleetManager::wake() {
 
 bool FleetManager::transition(std::int64_t id, db::MissionState state, const std::string& reason,
                               const std::optional<std::string>& vehicle, std::optional<std::int64_t> step) {
-  if (!store_.transition(id, state, reason, now_(), vehicle, step)) return false;
+  const std::int64_t at = now_();
+  if (!store_.transition(id, state, reason, at, vehicle, step)) return false;
+  // The event as written (not the store's last one, which a concurrent transition may have
+  // followed already), and the mission as it is now.
+  db::MissionEvent e;
+  e.mission_id = id;
+  e.time_ms = at;
+  e.state = std::string(db::toString(state));
+  e.reason = reason;
   const auto m = store_.get(id);
-  const auto events = store_.events(id);
-  if (!m || events.empty()) return true;
+  if (!m) return true;
   std::vector<EventSink> sinks;
+  std::function<void(const std::string&)> log;
   {
     std::lock_guard lock(mutex_);
     sinks = sinks_;
+    log = error_log_;
   }
-  for (const auto& s : sinks) s(events.back(), *m);
+  // A sink is told, no more: one that throws must not undo what the fleet does next.
+  for (const auto& sink : sinks) {
+    try {
+      sink(e, *m);
+    } catch (const std::exception& ex) {
+      const std::string line = "fleet: an event sink failed for mission " + std::to_string(id) + ": " + ex.what();
+      if (log) {
+        log(line);
+      } else {
+        std::fprintf(stderr, "agvd: %s\n", line.c_str());
+      }
+    }
+  }
   return true;
 }
 
@@ -259,9 +280,11 @@ void FleetManager::driveActive() {
       if (r.goal == a.goal && r.arrived) {
         if (a.step + 1 < a.steps.size()) {
           // Written first: a database that refuses it leaves the step as it was, to be tried again.
-          transition(a.mission, db::MissionState::Active,
-                     "step " + std::to_string(a.step + 1) + " reached; driving to step " + std::to_string(a.step + 2),
-                     std::nullopt, static_cast<std::int64_t>(a.step + 1));
+          if (!transition(a.mission, db::MissionState::Active,
+                          "step " + std::to_string(a.step + 1) + " reached; driving to step " + std::to_string(a.step + 2),
+                          std::nullopt, static_cast<std::int64_t>(a.step + 1))) {
+            continue;  // final meanwhile (cancelled): its cancel takes it off the vehicle
+          }
           ++a.step;
           if (!sendIfStillActive()) continue;  // cancelled meanwhile
         } else {
@@ -346,7 +369,10 @@ void FleetManager::assign() {
     a.step = q.step;
     {
       std::lock_guard lock(mutex_);
-      queue_.erase(std::remove_if(queue_.begin(), queue_.end(), [&](const Queued& x) { return x.mission == q.mission; }), queue_.end());
+      // A cancel between the write above and here took it out of the queue: it is not driven.
+      const auto it = std::find_if(queue_.begin(), queue_.end(), [&](const Queued& x) { return x.mission == q.mission; });
+      if (it == queue_.end()) continue;
+      queue_.erase(it);
       const MissionStep& s = a.steps[a.step];
       a.goal = v->goTo({s.x, s.y, s.theta});
       active_[v->id()] = a;
@@ -358,10 +384,10 @@ void FleetManager::assign() {
 
 bool FleetManager::cancel(std::int64_t id, const std::string& reason) {
   const auto m = store_.get(id);
-  if (!m || db::isFinalState(m->state)) return false;
   // Written first: a database that refuses the write (a full disk) throws here, and the mission
   // stays what it was, driven on, instead of dropped by the fleet while the database keeps it.
-  if (!transition(id, db::MissionState::Cancelled, reason)) return false;
+  // A mission final already is not cancelled, but nothing of it is left queued or driven.
+  const bool cancelled = m && !db::isFinalState(m->state) && transition(id, db::MissionState::Cancelled, reason);
   std::string driving;
   {
     std::lock_guard lock(mutex_);
@@ -375,7 +401,7 @@ bool FleetManager::cancel(std::int64_t id, const std::string& reason) {
     if (auto* v = vehicle(driving)) v->halt();
   }
   wake();
-  return true;
+  return cancelled;
 }
 
 std::optional<std::string> FleetManager::vehicleAction(const std::string& vid, const std::string& action, const std::string& who) {
