@@ -7,8 +7,6 @@
 #include <exception>
 #include <nlohmann/json.hpp>
 
-#include "agv/planner/inflation.hpp"
-#include "agv/planner/planner.hpp"
 
 namespace agv::server {
 
@@ -17,7 +15,6 @@ using json = nlohmann::json;
 // --- VehicleRuntime --------------------------------------------------------------------------------
 
 VehicleRuntime::VehicleRuntime(std::string id, AgentConfig config) : id_(std::move(id)), config_(std::move(config)) {
-  known_costs_ = planner::Inflator(config_.mapper.inflation, config_.map.resolution()).inflate(config_.map);
   snapshot_.id = id_;
   snapshot_.length_m = 2.0 * config_.vehicle_half_length_m;
   snapshot_.width_m = 2.0 * config_.vehicle_half_width_m;
@@ -112,41 +109,6 @@ VehicleSnapshot VehicleRuntime::snapshot() const {
 bool VehicleRuntime::online() const {
   std::lock_guard lock(mutex_);
   return snapshot_.state != "offline";
-}
-
-std::optional<double> VehicleRuntime::pathCostTo(const planner::Pose2& from, const planner::Pose2& goal) const {
-  const auto a = known_costs_.worldToCell({from.x, from.y}), b = known_costs_.worldToCell({goal.x, goal.y});
-  if (!a || !b) return std::nullopt;
-  planner::PlannerOptions po;
-  po.cost.cost_weight = config_.cost_weight;
-  auto p = planner::makePlanner(planner::Algorithm::AStar, known_costs_, po);
-  p->setGoal(*b);
-  p->setStart(*a);
-  const auto r = p->plan();
-  if (!r.found()) return std::nullopt;
-  double length = 0.0;
-  for (std::size_t i = 1; i < r.world_path.size(); ++i) {
-    length += std::hypot(r.world_path[i].x - r.world_path[i - 1].x, r.world_path[i].y - r.world_path[i - 1].y);
-  }
-  return length;
-}
-
-bool VehicleRuntime::freeOnMap(const planner::Pose2& p, std::string& why) const {
-  const auto c = known_costs_.worldToCell({p.x, p.y});
-  if (!c) {
-    why = "outside the map";
-    return false;
-  }
-  const auto cost = known_costs_.cost(*c);
-  if (cost == planner::kLethalCost) {
-    why = "inside an obstacle";
-    return false;
-  }
-  if (cost == planner::kInscribedCost) {
-    why = "too close to an obstacle for the vehicle";
-    return false;
-  }
-  return true;
 }
 
 void VehicleRuntime::run(const std::stop_token& stop) {

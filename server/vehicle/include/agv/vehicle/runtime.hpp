@@ -44,12 +44,6 @@ class VehicleRuntime final : public FleetVehicle {
   VehicleSnapshot snapshot() const override;
   const std::string& id() const override { return id_; }
   bool online() const override;
-  /// Cost of the path from the vehicle's pose to `goal` on its known map (metres); nullopt if
-  /// there is none. Runs A* on a copy of the map: callable from any thread.
-  std::optional<double> pathCostTo(const planner::Pose2& from, const planner::Pose2& goal) const;
-  /// Whether `p` is inside the map and not inside (or touching) a known obstacle.
-  bool freeOnMap(const planner::Pose2& p, std::string& why) const;
-  const planner::OccupancyGrid& knownCosts() const { return known_costs_; }
   /// Cost cells changed since the last call (the loop's view of what its scanner found).
   std::vector<planner::CellChange> takeChanges() override;
   void setListener(std::function<void()> listener) override;
@@ -63,7 +57,6 @@ class VehicleRuntime final : public FleetVehicle {
   AgentConfig config_;
   std::function<SimContacts()> sim_probe_;
   std::function<void()> listener_;  ///< under mutex_
-  planner::OccupancyGrid known_costs_;  ///< the known map inflated as the loop inflates it
   std::unique_ptr<VehicleAgent> agent_;
   mutable std::mutex mutex_;
   // Commands (under mutex_), taken by the thread:
