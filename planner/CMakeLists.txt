@@ -2,6 +2,7 @@
 # Depends on std only (no I/O beyond map files, no threads, no logging).
 agv_add_library(agv_planner
   src/astar.cpp
+  src/clearance.cpp
   src/dstar.cpp
   src/dstar_lite.cpp
   src/grid_graph.cpp
@@ -11,7 +12,9 @@ agv_add_library(agv_planner
   src/map_io.cpp
   src/occupancy_grid.cpp
   src/path_follower.cpp
+  src/path_join.cpp
   src/planner.cpp
+  src/running_stats.cpp
   src/scan_mapper.cpp
   src/scenario_runner.cpp
 )

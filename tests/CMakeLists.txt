@@ -17,6 +17,7 @@ set(AGV_SHARED_DATA "${PROJECT_SOURCE_DIR}/../shared/data" CACHE PATH "shared te
 
 add_executable(planner_tests
   planner/astar_test.cpp
+  planner/clearance_test.cpp
   planner/dstar_lite_test.cpp
   planner/dstar_test.cpp
   planner/grid_graph_test.cpp
@@ -28,7 +29,9 @@ add_executable(planner_tests
   planner/occupancy_grid_test.cpp
   planner/planner_test.cpp
   planner/path_follower_test.cpp
+  planner/path_join_test.cpp
   planner/planner_property_test.cpp
+  planner/running_stats_test.cpp
   planner/scan_mapper_test.cpp
   planner/scenario_runner_test.cpp
 )

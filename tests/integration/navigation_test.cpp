@@ -93,7 +93,7 @@ TEST_CASE("a hidden obstacle on the planned path is discovered and driven around
   INFO("state " << server::toString(agent.state()) << " " << agent.failureReason() << " at " << end.x << ", " << end.y
                 << " estimated " << agent.pose().x << ", " << agent.pose().y << " fixes " << loc.fixes_accepted
                 << " rejected " << loc.fixes_rejected << " max localization error " << max_loc_error << " steps " << steps << " slowest "
-                << slowest_ms << " ms scans " << agent.scanToCommandUs().size());
+                << slowest_ms << " ms scans " << agent.scanToCommandUs().total());
   std::string seen;
   for (double y = 3.75; y > 2.2; y -= 0.3) {
     for (double x = 5.25; x < 6.5; x += 0.3) {

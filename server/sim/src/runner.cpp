@@ -12,6 +12,7 @@
 #include "agv/planner/inflation.hpp"
 #include "agv/devices/io/worker.hpp"
 #include "agv/planner/planner.hpp"
+#include "agv/planner/running_stats.hpp"
 #include "agv/sim/site.hpp"
 #include "agv/vehicle/vehicle_config.hpp"
 
@@ -26,7 +27,9 @@ bool finished(AgentState s) { return s == AgentState::Arrived || s == AgentState
 /// Ground-truth bookkeeping of one vehicle, updated after each of its steps.
 struct Watch {
   bool colliding = false;
-  std::size_t seen_errors = 0;
+  /// How many of the agent's samples (tracking error, re-plan and scan-to-command times) the
+  /// run has taken: the agent keeps a bounded window, the run every sample of its own.
+  std::uint64_t seen_errors = 0, seen_replans = 0, seen_s2c = 0;
   bool done = false;
   double cross_track_sq = 0.0, localization_sq = 0.0;
   /// The path the vehicle would drive on its known map alone: a hidden obstacle sensed on it is
@@ -76,6 +79,20 @@ bool hiddenObstacleOn(const std::vector<planner::Point2>& path, const planner::O
   return false;
 }
 
+/// The samples of `stats` the run has not taken yet (`seen` of them taken; fewer held after a
+/// restart of the agent: from its first again), appended to `out` by `take`.
+template <typename Take>
+void takeNew(const planner::RunningStats& stats, std::uint64_t& seen, Take take) {
+  if (stats.total() < seen) seen = 0;
+  for (double x : stats.since(seen)) take(x);
+  seen = stats.total();
+}
+
+void takeLatencies(const VehicleAgent& agent, VehicleRunResult& r, Watch& w) {
+  takeNew(agent.replanUs(), w.seen_replans, [&](double us) { r.replan_us.push_back(us); });
+  takeNew(agent.scanToCommandUs(), w.seen_s2c, [&](double us) { r.scan_to_command_us.push_back(us); });
+}
+
 void observe(sim::Site& site, std::size_t i, const VehicleAgent& agent, double t, VehicleRunResult& r, Watch& w) {
   // A contact while the wheels turn is a collision, unless a moving obstacle (which does not
   // avoid the vehicle) came in from the side or from behind; contacts of a standing vehicle and
@@ -118,8 +135,8 @@ void observe(sim::Site& site, std::size_t i, const VehicleAgent& agent, double t
   if (r.trail.empty() || std::hypot(r.trail.back().x - pose.x, r.trail.back().y - pose.y) > 0.05) {
     r.trail.push_back({pose.x, pose.y});
   }
-  const auto& errors = agent.trackingErrorM();
-  while (w.seen_errors < errors.size()) r.tracking.emplace_back(t, errors[w.seen_errors++]);
+  takeNew(agent.trackingErrorM(), w.seen_errors, [&](double e) { r.tracking.emplace_back(t, e); });
+  takeLatencies(agent, r, w);
 
   // The truth's figures: the vehicle that drives against the path it drives and its estimate.
   TruthFigures& f = r.truth_figures;
@@ -156,7 +173,7 @@ void observe(sim::Site& site, std::size_t i, const VehicleAgent& agent, double t
 }
 
 void finish(sim::Site& site, std::size_t i, const VehicleAgent& agent, double t, const sim::Scenario& sc,
-            VehicleRunResult& r, const Watch& w) {
+            VehicleRunResult& r, Watch& w) {
   r.reached_goal = agent.state() == AgentState::Arrived;
   r.failure_reason = agent.failureReason();
   if (!r.reached_goal && r.failure_reason.empty()) {
@@ -170,8 +187,7 @@ void finish(sim::Site& site, std::size_t i, const VehicleAgent& agent, double t,
   r.replans = agent.replans();
   r.plans_from_scratch = agent.plansFromScratch();
   r.emergency_stops = agent.emergencyStops();
-  r.replan_us = agent.replanUs();
-  r.scan_to_command_us = agent.scanToCommandUs();
+  takeLatencies(agent, r, w);
   r.planned = agent.plannedPath();
   r.sensed = agent.mapper().obstacles();
   r.estimated_max_tracking_error_m = agent.trackingMaxM();

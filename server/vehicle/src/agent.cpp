@@ -5,6 +5,8 @@
 #include <cstdio>
 #include <limits>
 
+#include "agv/planner/path_join.hpp"
+
 namespace agv::server {
 
 using WallClock = std::chrono::steady_clock;
@@ -54,7 +56,7 @@ void VehicleAgent::restart() {
   replans_ = plans_from_scratch_ = emergency_stops_ = 0;
   replan_us_.clear();
   scan_to_command_us_.clear();
-  clearTracking();
+  tracking_error_m_.clear();
   last_scan_s_ = last_feedback_s_ = last_fix_s_ = -1.0;
   had_feedback_ = false;
   dead_reckoned_m_ = dead_reckoned_s_ = longest_dead_reckoning_m_ = 0.0;
@@ -69,15 +71,6 @@ void VehicleAgent::resetPlanner() {
   po.cost.cost_weight = config_.cost_weight;
   po.cost.unknown_is_free = true;
   planner_ = planner::makePlanner(config_.algorithm, mapper_.costs(), po);
-}
-
-void VehicleAgent::clearTracking() {
-  tracking_error_m_.clear();
-  tracking_max_m_ = tracking_sum2_ = 0.0;
-}
-
-double VehicleAgent::trackingRmsM() const {
-  return tracking_error_m_.empty() ? 0.0 : std::sqrt(tracking_sum2_ / static_cast<double>(tracking_error_m_.size()));
 }
 
 bool VehicleAgent::linksUp() const {
@@ -96,7 +89,7 @@ void VehicleAgent::log(const std::string& line) const {
 
 void VehicleAgent::setGoal(const planner::Pose2& goal) {
   goal_ = goal;
-  clearTracking();
+  tracking_error_m_.clear();
   failure_.clear();
   state_ = AgentState::Localizing;
   const auto cell = mapper_.costs().worldToCell({goal.x, goal.y});
@@ -130,74 +123,28 @@ void VehicleAgent::clearGoal() {
   command(0.0, 0.0);
 }
 
+namespace {
+
+planner::RangeScan rangeScan(const devices::sick::LaserScan& scan) {
+  return {scan.ranges_m, scan.angle_min_rad, scan.angle_increment_rad};
+}
+
+}  // namespace
+
 double VehicleAgent::obstacleAhead(const devices::sick::LaserScan& scan, const planner::Pose2& pose) const {
-  // The nearest echo in the corridor the vehicle sweeps, measured from the scanner at its front:
-  // along the planned path (so that a wall beside a bend ahead does not stop the vehicle in an
-  // aisle), and straight ahead within 0.2 m of the scanner, the bumper (whatever the path says).
-  const double half = config_.vehicle_half_width_m + 0.02;
-  const double mount = config_.mapper.mount_x_m;
-  const double c = std::cos(pose.theta), s = std::sin(pose.theta);
-  const auto& path = follower_.path();
-  const planner::PathProjection here = projectOnPath(path, {pose.x, pose.y});
-  const double horizon = config_.follower.slow_distance_m + 1.0;
-  double nearest = std::numeric_limits<double>::infinity();
-  for (std::size_t i = 0; i < scan.ranges_m.size(); ++i) {
-    const double r = scan.ranges_m[i];
-    if (!std::isfinite(r) || r <= 0.0 || r > horizon) continue;
-    const double a = scan.angle_min_rad + static_cast<double>(i) * scan.angle_increment_rad;
-    const double x = r * std::cos(a), y = r * std::sin(a);  // scanner frame
-    if (x > 0 && std::abs(y) < half && x < 0.2) nearest = std::min(nearest, x);
-    if (path.size() < 2) {
-      if (x > 0 && std::abs(y) < half) nearest = std::min(nearest, x);
-      continue;
-    }
-    const planner::Point2 w{pose.x + c * (x + mount) - s * y, pose.y + s * (x + mount) + c * y};
-    const planner::PathProjection p = projectOnPath(path, w, here.segment, 80);
-    if (p.distance_m < half && p.along_m > here.along_m) nearest = std::min(nearest, std::max(0.0, p.along_m - here.along_m - mount));
-  }
-  return nearest;
+  // The nearest echo in the corridor the vehicle sweeps, along the planned path and at the bumper.
+  return planner::obstacleAheadM(rangeScan(scan), pose, follower_.path(), footprint(), config_.mapper.mount_x_m,
+                                 config_.follower.slow_distance_m + 1.0);
 }
 
 bool VehicleAgent::rearIsClear(const planner::Pose2& p) const {
   // Nothing in the map within the strip the footprint sweeps when reversing 0.35 m.
-  const auto& g = mapper_.obstacles();
-  const double c = std::cos(p.theta), s = std::sin(p.theta);
-  for (double bx = -config_.vehicle_half_length_m - 0.35; bx <= -config_.vehicle_half_length_m + 1e-9; bx += 0.05) {
-    for (double by = -config_.vehicle_half_width_m - 0.05; by <= config_.vehicle_half_width_m + 0.05 + 1e-9; by += 0.05) {
-      const auto cell = g.worldToCell({p.x + c * bx - s * by, p.y + s * bx + c * by});
-      if (!cell || g.cost(*cell) == planner::kLethalCost) return false;
-    }
-  }
-  return true;
+  return planner::rearClear(mapper_.obstacles(), p, footprint(), 0.35);
 }
 
 bool VehicleAgent::turnIsClear(const devices::sick::LaserScan& scan) const {
-  // The footprint sweeps a circle of its half diagonal when turning on the spot; the scan (from
-  // the front, 270 degrees) must show nothing inside it, with a margin.
-  const double radius = std::hypot(config_.vehicle_half_length_m, config_.vehicle_half_width_m) + 0.1;
-  const double mount = config_.mapper.mount_x_m;
-  for (std::size_t i = 0; i < scan.ranges_m.size(); ++i) {
-    const double r = scan.ranges_m[i];
-    if (!std::isfinite(r) || r <= 0.0 || r > radius + mount) continue;
-    const double a = scan.angle_min_rad + static_cast<double>(i) * scan.angle_increment_rad;
-    if (std::hypot(mount + r * std::cos(a), r * std::sin(a)) < radius) return false;
-  }
-  // Behind the scanner's field of view: the map (static obstacles and what was sensed before).
-  const auto& g = mapper_.obstacles();
-  const planner::Pose2 p = pose();
-  const int n = static_cast<int>(std::ceil(radius / g.resolution())) + 1;
-  const auto centre = g.worldToCellClamped({p.x, p.y});
-  const double half = g.resolution() / 2;
-  for (int dy = -n; dy <= n; ++dy) {
-    for (int dx = -n; dx <= n; ++dx) {
-      const planner::Cell c{centre.x + dx, centre.y + dy};
-      if (!g.inBounds(c) || g.cost(c) != planner::kLethalCost) continue;
-      const planner::Point2 m = g.cellCenter(c);
-      const double ex = std::max(0.0, std::abs(m.x - p.x) - half), ey = std::max(0.0, std::abs(m.y - p.y) - half);
-      if (std::hypot(ex, ey) < radius) return false;
-    }
-  }
-  return true;
+  // The circle the footprint sweeps turning on the spot: the scan in front, the map behind.
+  return planner::turnSweepClear(rangeScan(scan), mapper_.obstacles(), pose(), footprint(), config_.mapper.mount_x_m);
 }
 
 void VehicleAgent::replacePlan(const planner::PlanResult& r, bool first) {
@@ -209,77 +156,43 @@ void VehicleAgent::replacePlan(const planner::PlanResult& r, bool first) {
   const planner::Pose2 p = pose();
   double blocked_ahead_m = 0.0;  // how far along the driven path its first blocked cell lies
   if (!first && follower_.hasPath() && !follower_.braking()) {
-    const auto& old = follower_.path();
-    const planner::PathProjection here = projectOnPath(old, {p.x, p.y});
-    bool clear = here.distance_m < 0.15;
-    double along = 0.0;
-    for (std::size_t i = here.segment + 1; clear && i < old.size(); ++i) {
-      along += std::hypot(old[i].x - old[i - 1].x, old[i].y - old[i - 1].y);
-      const auto cell = mapper_.costs().worldToCell(old[i]);
-      clear = cell && mapper_.costs().cost(*cell) < config_.keep_path_below_cost;
-    }
-    if (here.distance_m < 0.15) blocked_ahead_m = along;
-    if (clear) {
+    const planner::WayAhead ahead =
+        planner::wayAheadClear(mapper_.costs(), follower_.path(), {p.x, p.y}, config_.keep_path_below_cost);
+    blocked_ahead_m = ahead.blocked_ahead_m;
+    if (ahead.clear) {
       state_ = AgentState::Moving;
       return;
     }
   }
-  // The grid path runs between cell centres; it starts where the vehicle is and ends at the goal
-  // itself. Corners within the vehicle's own cell are dropped (they would make a kink of up to
-  // half a cell right in front of it); a re-planned path leaves along the vehicle's heading when
-  // it heads roughly that way, so that the new path does not start with a sideways step.
-  std::vector<planner::Point2> corners{{p.x, p.y}};
-  const double skip = mapper_.costs().resolution() * 1.2;
-  for (std::size_t i = 1; i + 1 < r.world_path.size(); ++i) {
-    const auto& c = r.world_path[i];
-    if (corners.size() == 1 && std::hypot(c.x - p.x, c.y - p.y) < skip) continue;
-    corners.push_back(c);
-  }
-  corners.push_back({goal_->x, goal_->y});
-  auto path = planner::smoothPath(corners, 0.4, 0.05);
-  const double v = follower_.speed();
-  if (!first && v > 0.1 && path.size() >= 2) {
+  // The grid path from where the vehicle is to the goal itself, without the corners within its
+  // own cell (planner::pathFromPose).
+  auto path = planner::pathFromPose(p, r.world_path, {goal_->x, goal_->y}, mapper_.costs().resolution() * 1.2);
+  if (!first) {
     // A moving vehicle cannot leave sideways: it joins the new path along a curve from its
     // heading that it can drive at its speed and that keeps clear of obstacles, or, if there is
     // none (the new path turns back or sharply), it brakes along the path it is on and takes the
     // new one from where it stops.
-    const planner::Point2 toward = path[std::min<std::size_t>(path.size() - 1, 6)];  // 0.3 m along
-    const double dir = std::atan2(toward.y - p.y, toward.x - p.x);
-    if (std::abs(planner::wrapAngle(dir - p.theta)) > 0.08) {
-      const double k_max = std::min(config_.follower.max_yaw_rate_rad_s / v,
-                                    2.0 * config_.follower.max_lateral_accel_m_s2 / (v * v));
-      std::vector<planner::Point2> joined;
-      for (double merge : {0.5, 0.8, 1.2, 1.7}) {
-        auto candidate = planner::blendInto(p, path, merge, 0.05);
-        if (candidate.empty() || planner::maxCurvature(candidate, merge) > k_max) continue;
-        bool clear = true;
-        for (std::size_t i = 0; clear && i < candidate.size(); i += 2) {
-          const auto cell = mapper_.costs().worldToCell(candidate[i]);
-          clear = cell && mapper_.costs().cost(*cell) < planner::kInscribedCost;
-        }
-        if (clear) {
-          joined = std::move(candidate);
-          break;
-        }
-      }
-      if (joined.empty()) {
-        // Having just turned back, turning back again for a blockage far ahead (a person
-        // crossing there, who will have walked on) makes a vehicle swing between two ways
-        // round: for a while the path is kept until the blockage comes within
-        // `turn_back_horizon_m`.
-        const double t = now();
-        if (blocked_ahead_m > config_.turn_back_horizon_m && last_turn_back_s_ >= 0 &&
-            t - last_turn_back_s_ < config_.turn_back_hold_s) {
-          state_ = AgentState::Moving;
-          return;
-        }
-        last_turn_back_s_ = t;
-        follower_.brake();
+    planner::JoinOptions join;
+    join.max_yaw_rate_rad_s = config_.follower.max_yaw_rate_rad_s;
+    join.max_lateral_accel_m_s2 = config_.follower.max_lateral_accel_m_s2;
+    planner::JoinResult joined = planner::joinPath(p, follower_.speed(), std::move(path), mapper_.costs(), join);
+    if (joined.kind == planner::JoinKind::None) {
+      // Having just turned back, turning back again for a blockage far ahead (a person
+      // crossing there, who will have walked on) makes a vehicle swing between two ways
+      // round: for a while the path is kept until the blockage comes within
+      // `turn_back_horizon_m`.
+      const double t = now();
+      if (blocked_ahead_m > config_.turn_back_horizon_m && last_turn_back_s_ >= 0 &&
+          t - last_turn_back_s_ < config_.turn_back_hold_s) {
         state_ = AgentState::Moving;
         return;
       }
-      path = std::move(joined);
+      last_turn_back_s_ = t;
+      follower_.brake();
+      state_ = AgentState::Moving;
+      return;
     }
+    path = std::move(joined.path);
   }
   if (first) {
     follower_.setPath(std::move(path), goal_->theta);
@@ -302,21 +215,7 @@ void VehicleAgent::plan(bool changed) {
       !rearIsClear(pose())) {
     // Its own cell inside an obstacle's zone and no room to reverse: leave forwards, by the
     // cheapest passable cell ahead (within 35 degrees of the heading, so without turning first).
-    const auto& g = mapper_.costs();
-    const planner::Pose2 p = pose();
-    std::optional<planner::Cell> best;
-    int best_cost = planner::kInscribedCost;
-    for (int dy = -2; dy <= 2; ++dy) {
-      for (int dx = -2; dx <= 2; ++dx) {
-        const planner::Cell c{here.x + dx, here.y + dy};
-        if (!g.inBounds(c) || g.cost(c) >= best_cost || g.cost(c) == planner::kUnknownCost) continue;
-        const planner::Point2 m = g.cellCenter(c);
-        if (std::abs(std::remainder(std::atan2(m.y - p.y, m.x - p.x) - p.theta, 2.0 * M_PI)) > 0.6) continue;
-        best = c;
-        best_cost = g.cost(c);
-      }
-    }
-    if (best) {
+    if (const auto best = planner::escapeCell(mapper_.costs(), here, pose(), 2, 0.6)) {
       planner_->setStart(*best);
       r = planner_->plan();
       last_status_ = r.status;
@@ -327,7 +226,7 @@ void VehicleAgent::plan(bool changed) {
     ++plans_from_scratch_;
   } else {
     ++replans_;
-    replan_us_.push_back(us);
+    replan_us_.add(us);
   }
   if (r.found()) {
     replacePlan(r, !follower_.hasPath());
@@ -709,10 +608,8 @@ void VehicleAgent::step(std::chrono::milliseconds timeout, std::chrono::millisec
     estop_since_s_ = -1.0;
   }
   command(c.left_m_s, c.right_m_s);
-  scan_to_command_us_.push_back(std::chrono::duration<double, std::micro>(WallClock::now() - scan_received).count());
-  tracking_error_m_.push_back(c.cross_track_m);
-  tracking_max_m_ = std::max(tracking_max_m_, c.cross_track_m);
-  tracking_sum2_ += c.cross_track_m * c.cross_track_m;
+  scan_to_command_us_.add(std::chrono::duration<double, std::micro>(WallClock::now() - scan_received).count());
+  tracking_error_m_.add(c.cross_track_m);
   if (c.arrived) {
     state_ = AgentState::Arrived;
     command(0.0, 0.0);

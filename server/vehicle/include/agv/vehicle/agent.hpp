@@ -13,8 +13,10 @@
 #include "agv/devices/sick/lms151_driver.hpp"
 #include "agv/vehicle/vehicle_io.hpp"
 #include "agv/planner/localization.hpp"
+#include "agv/planner/clearance.hpp"
 #include "agv/planner/path_follower.hpp"
 #include "agv/planner/planner.hpp"
+#include "agv/planner/running_stats.hpp"
 #include "agv/planner/scan_mapper.hpp"
 
 namespace agv::server {
@@ -150,13 +152,16 @@ class VehicleAgent {
   const std::vector<planner::Point2>& plannedPath() const { return follower_.path(); }
   std::uint64_t replans() const { return replans_; }
   std::uint64_t plansFromScratch() const { return plans_from_scratch_; }
-  const std::vector<double>& replanUs() const { return replan_us_; }
-  const std::vector<double>& scanToCommandUs() const { return scan_to_command_us_; }
-  /// Distance from the path being driven at each control step since the goal was set, and the
-  /// largest and RMS of them (kept as the samples come).
-  const std::vector<double>& trackingErrorM() const { return tracking_error_m_; }
-  double trackingMaxM() const { return tracking_max_m_; }
-  double trackingRmsM() const;
+  /// The wall time of each re-plan (us) and from a scan's arrival to its wheel command (us) since
+  /// restart(): the last RunningStats::kDefaultWindow samples (p50, p99, max over them; back()
+  /// the latest) and lifetime count and max, in bounded memory however long the process runs.
+  const planner::RunningStats& replanUs() const { return replan_us_; }
+  const planner::RunningStats& scanToCommandUs() const { return scan_to_command_us_; }
+  /// Distance from the path being driven at each control step since the goal was set (the last
+  /// window of them), and the largest and RMS of all of them.
+  const planner::RunningStats& trackingErrorM() const { return tracking_error_m_; }
+  double trackingMaxM() const { return tracking_error_m_.lifetimeMax(); }
+  double trackingRmsM() const { return tracking_error_m_.lifetimeRms(); }
   const planner::ScanMapper& mapper() const { return mapper_; }
   std::uint64_t emergencyStops() const { return emergency_stops_; }
 
@@ -166,6 +171,7 @@ class VehicleAgent {
   double now() const;
   bool turnIsClear(const devices::sick::LaserScan& scan) const;
   bool rearIsClear(const planner::Pose2& pose) const;
+  planner::Footprint footprint() const { return {config_.vehicle_half_length_m, config_.vehicle_half_width_m}; }
   void replacePlan(const planner::PlanResult& r, bool first);
   void readMotor(double t);
   void readFix(double t, bool scan_arrived, std::chrono::milliseconds fix_wait);
@@ -207,9 +213,7 @@ class VehicleAgent {
   double last_turn_back_s_ = -1.0;
   double last_odometry_s_ = 0.0;  ///< when the wheels were last read  ///< when the vehicle last braked to take a new path
   std::uint64_t replans_ = 0, plans_from_scratch_ = 0, emergency_stops_ = 0, scans_received_ = 0;
-  std::vector<double> replan_us_, scan_to_command_us_, tracking_error_m_;
-  double tracking_max_m_ = 0.0, tracking_sum2_ = 0.0;
-  void clearTracking();
+  planner::RunningStats replan_us_, scan_to_command_us_, tracking_error_m_;
   std::vector<planner::CellChange> last_changes_;
   std::optional<devices::sick::LaserScan> last_scan_;
   planner::Pose2 last_scan_pose_{};
