@@ -112,6 +112,7 @@ catch_discover_tests(db_tests TEST_PREFIX "db: " PROPERTIES TIMEOUT 300)
 add_executable(core_tests
   server/fleet_test.cpp
   server/site_map_test.cpp
+  server/traffic_test.cpp
 )
 target_link_libraries(core_tests PRIVATE agv_server_core agv_catch_main agv_warnings agv_options)
 catch_discover_tests(core_tests TEST_PREFIX "core: " PROPERTIES TIMEOUT 120)

@@ -14,6 +14,7 @@ agv_add_library(agv_server_core
   src/log.cpp
   src/site_map.cpp
   src/stream.cpp
+  src/traffic.cpp
 )
 find_package(nlohmann_json 3 REQUIRED)
 find_package(Threads REQUIRED)

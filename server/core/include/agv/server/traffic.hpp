@@ -1,0 +1,167 @@
+#pragma once
+
+// Traffic control for a fleet on one grid: which vehicle may use which cells next.
+//
+// Every round the fleet hands in what each vehicle reported (pose, speed, the path it drives) and
+// gets back, per vehicle, the cells it holds exclusively, how far along its path it may drive,
+// whom it waits for, and whether it must give way. The rules, in the order they are applied:
+//
+//  1. Where a vehicle is, it is: the cells under its footprint (plus a margin) are its own, online
+//     or not, moving or idle.
+//  2. A moving vehicle needs room to brake: the cells swept along its path over its braking
+//     distance are its own next (it cannot stop short of them).
+//  3. Beyond that, vehicles claim along their paths in order of priority (mission priority, then
+//     age), up to a look-ahead that covers the next decision point; a claim ends before the first
+//     sample whose cells another holds. Claims come from reported progress, not a clock, so a
+//     late vehicle keeps what it has not passed and a released cell is free for the next claimant.
+//  4. Single-vehicle zones are one token: the first vehicle to claim a cell of the zone holds all
+//     of it.
+//  5. A vehicle whose claim was cut short by another waits for it. The waits form a graph with
+//     at most one edge out of each vehicle: following it ends at a vehicle that is driving (the
+//     waiter waits), at an idle one (which yields, inheriting the waiter's priority, by moving to
+//     a free cell off the waiter's way), or in a cycle (a deadlock, found at once): the vehicle of
+//     lowest priority in the cycle yields in the same way.
+//
+// Pure and deterministic: no clock, no threads; the fleet calls it under its own lock.
+
+#include <cstddef>
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "agv/planner/localization.hpp"
+#include "agv/planner/occupancy_grid.hpp"
+
+namespace agv::server {
+
+/// Exclusive ownership of grid cells by vehicles (by their index). Claims never overlap.
+class ClaimTable {
+ public:
+  static constexpr std::uint32_t kNone = 0xffffffffu;
+  ClaimTable() = default;
+  ClaimTable(int width, int height);
+
+  int width() const { return width_; }
+  int height() const { return height_; }
+  /// The owner of `index`, or kNone.
+  std::uint32_t owner(std::size_t index) const { return owners_[index]; }
+  /// Claims `index` for `vehicle`: true when it is now the vehicle's (free before, or its own).
+  bool claim(std::size_t index, std::uint32_t vehicle);
+  /// True when every cell of `cells` is free or `vehicle`'s; then claims them all. Otherwise
+  /// claims nothing and, when `blocker` is given, says whose cell came first.
+  bool claimAll(const std::vector<std::size_t>& cells, std::uint32_t vehicle, std::uint32_t* blocker = nullptr);
+  /// Releases one cell of `vehicle` (no-op when another holds it).
+  void release(std::size_t index, std::uint32_t vehicle);
+  /// Releases every cell of `vehicle`.
+  void releaseAll(std::uint32_t vehicle);
+  void clear();
+  /// The cells `vehicle` holds, in ascending order.
+  std::vector<std::size_t> cellsOf(std::uint32_t vehicle) const;
+  std::size_t claimed() const;
+
+ private:
+  int width_ = 0, height_ = 0;
+  std::vector<std::uint32_t> owners_;
+  std::vector<std::vector<std::size_t>> held_;  ///< per vehicle, unordered (may hold stale entries)
+};
+
+/// An axis-aligned rectangle of the site (metres), e.g. a single-vehicle zone.
+struct TrafficZone {
+  std::string name;
+  double x0 = 0, y0 = 0, x1 = 0, y1 = 0;
+};
+
+struct TrafficOptions {
+  double margin_m = 0.35;        ///< around the footprint: two vehicles' claims keep 2 x this apart
+  double max_decel_m_s2 = 0.8;   ///< the vehicles' braking
+  double lookahead_m = 2.0;      ///< claimed beyond the braking distance (the next decision point)
+  double sample_m = 0.1;         ///< footprints along the path, this far apart
+  std::vector<TrafficZone> single_vehicle_zones;
+};
+
+/// What one vehicle reported, as traffic control sees it.
+struct TrafficInput {
+  std::string id;
+  planner::Pose2 pose;
+  double speed_m_s = 0.0;
+  double half_length_m = 0.4, half_width_m = 0.3;
+  /// The path it drives (from its pose on), empty when it has none. Only driving vehicles claim
+  /// along a path.
+  std::vector<planner::Point2> path;
+  bool driving = false;
+  bool online = true;
+  /// Settles conflicts: higher priority first, then lower `age` (older first). An idle vehicle
+  /// has the lowest priority of all.
+  std::int64_t priority = 0;
+  std::int64_t age = 0;
+};
+
+enum class TrafficState { Free, Waiting, Yielding, Parking };
+std::string_view toString(TrafficState s);
+
+/// The verdict for one vehicle of a round.
+struct TrafficDecision {
+  std::vector<std::size_t> cells;  ///< the cells it holds (ascending grid indices)
+  /// How far along its path (from its pose) its claim reaches; the path's length when the whole
+  /// of it is claimed. 0 without a path.
+  double claimed_ahead_m = 0.0;
+  /// The point of its path it may drive to (its reference point), nullopt without a path.
+  std::optional<planner::Point2> stop_at;
+  bool whole_path = false;  ///< the claim reaches the end of its path
+  /// Whose cell its claim stopped at (index into the inputs), if another's.
+  std::optional<std::size_t> waiting_for;
+  /// It must stop before the end of its path for another: its claim ends before the end of its
+  /// path and within its braking distance plus the look-ahead.
+  bool waiting = false;
+  /// It must get out of the way of `yield_to` (an idle vehicle in a waiter's way, or the
+  /// lowest-priority vehicle of a deadlock): `aside` is a free cell off the other's way, nullopt
+  /// when none was found (it then waits).
+  std::optional<std::size_t> yield_to;
+  std::optional<planner::Point2> aside;
+  /// Cells of the vehicle it yields to that it must keep clear of (that vehicle's remaining way).
+  bool in_deadlock = false;
+};
+
+struct TrafficRound {
+  std::vector<TrafficDecision> vehicles;  ///< in the order of the inputs
+  /// Cycles of the wait-for graph found this round (each as the vehicles in it).
+  std::vector<std::vector<std::size_t>> deadlocks;
+};
+
+/// The traffic control of one site: a claim table over its grid, settled anew every round.
+class TrafficControl {
+ public:
+  /// `grid`: the site's inflated map (passable cells for sidings: cost below kInscribedCost).
+  TrafficControl(planner::OccupancyGrid grid, TrafficOptions options = {});
+
+  /// Settles one round from what the vehicles reported.
+  TrafficRound settle(const std::vector<TrafficInput>& vehicles);
+  /// The claim table as the last round left it.
+  const ClaimTable& claims() const { return table_; }
+  const planner::OccupancyGrid& grid() const { return grid_; }
+  void setGrid(planner::OccupancyGrid grid);
+  const TrafficOptions& options() const { return options_; }
+
+  /// The cells a footprint (half length and width plus the margin) covers at `pose`.
+  std::vector<std::size_t> footprintCells(const planner::Pose2& pose, double half_length_m, double half_width_m) const;
+  /// The cells swept along `path` from its start over `length_m` (every sample_m).
+  std::vector<std::size_t> sweptCells(const std::vector<planner::Point2>& path, double length_m, double half_length_m,
+                                      double half_width_m) const;
+  /// A free cell centre for `vehicle` to stand at off `keep_clear` (cells), nearest to it by a
+  /// breadth-first walk over passable cells not held by others, nullopt when there is none
+  /// within `max_cells` cells of walk.
+  std::optional<planner::Point2> aside(const TrafficInput& vehicle, const std::vector<std::size_t>& keep_clear,
+                                       std::uint32_t self, std::size_t max_cells = 4000) const;
+
+ private:
+  std::vector<std::size_t> zoneCellsOf(std::size_t index) const;
+
+  planner::OccupancyGrid grid_;
+  TrafficOptions options_;
+  ClaimTable table_;
+  std::vector<std::int32_t> zone_of_;  ///< per cell: the single-vehicle zone it belongs to, or -1
+  std::vector<std::vector<std::size_t>> zone_cells_;
+};
+
+}  // namespace agv::server

@@ -1,0 +1,377 @@
+#include "agv/server/traffic.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <deque>
+#include <numeric>
+
+namespace agv::server {
+
+// --- ClaimTable ---------------------------------------------------------------------------------
+
+ClaimTable::ClaimTable(int width, int height)
+    : width_(width), height_(height), owners_(static_cast<std::size_t>(std::max(0, width) * std::max(0, height)), kNone) {}
+
+bool ClaimTable::claim(std::size_t index, std::uint32_t vehicle) {
+  std::uint32_t& o = owners_.at(index);
+  if (o == vehicle) return true;
+  if (o != kNone) return false;
+  o = vehicle;
+  if (held_.size() <= vehicle) held_.resize(vehicle + 1);
+  held_[vehicle].push_back(index);
+  return true;
+}
+
+bool ClaimTable::claimAll(const std::vector<std::size_t>& cells, std::uint32_t vehicle, std::uint32_t* blocker) {
+  for (const std::size_t c : cells) {
+    const std::uint32_t o = owners_.at(c);
+    if (o != kNone && o != vehicle) {
+      if (blocker) *blocker = o;
+      return false;
+    }
+  }
+  for (const std::size_t c : cells) claim(c, vehicle);
+  return true;
+}
+
+void ClaimTable::release(std::size_t index, std::uint32_t vehicle) {
+  if (owners_.at(index) == vehicle) owners_[index] = kNone;
+}
+
+void ClaimTable::releaseAll(std::uint32_t vehicle) {
+  if (vehicle >= held_.size()) return;
+  for (const std::size_t c : held_[vehicle]) release(c, vehicle);
+  held_[vehicle].clear();
+}
+
+void ClaimTable::clear() {
+  for (std::uint32_t v = 0; v < held_.size(); ++v) releaseAll(v);
+}
+
+std::vector<std::size_t> ClaimTable::cellsOf(std::uint32_t vehicle) const {
+  std::vector<std::size_t> out;
+  if (vehicle >= held_.size()) return out;
+  for (const std::size_t c : held_[vehicle]) {
+    if (owners_[c] == vehicle) out.push_back(c);
+  }
+  std::sort(out.begin(), out.end());
+  out.erase(std::unique(out.begin(), out.end()), out.end());
+  return out;
+}
+
+std::size_t ClaimTable::claimed() const {
+  return static_cast<std::size_t>(std::count_if(owners_.begin(), owners_.end(), [](std::uint32_t o) { return o != kNone; }));
+}
+
+// --- TrafficControl -------------------------------------------------------------------------------
+
+std::string_view toString(TrafficState s) {
+  switch (s) {
+    case TrafficState::Free: return "free";
+    case TrafficState::Waiting: return "waiting";
+    case TrafficState::Yielding: return "yielding";
+    case TrafficState::Parking: return "parking";
+  }
+  return "free";
+}
+
+TrafficControl::TrafficControl(planner::OccupancyGrid grid, TrafficOptions options) : options_(std::move(options)) {
+  setGrid(std::move(grid));
+}
+
+void TrafficControl::setGrid(planner::OccupancyGrid grid) {
+  grid_ = std::move(grid);
+  table_ = ClaimTable(grid_.width(), grid_.height());
+  zone_of_.assign(grid_.size(), -1);
+  zone_cells_.clear();
+  for (const auto& z : options_.single_vehicle_zones) {
+    std::vector<std::size_t> cells;
+    for (int y = 0; y < grid_.height(); ++y) {
+      for (int x = 0; x < grid_.width(); ++x) {
+        const planner::Point2 c = grid_.cellCenter({x, y});
+        if (c.x >= std::min(z.x0, z.x1) && c.x <= std::max(z.x0, z.x1) && c.y >= std::min(z.y0, z.y1) &&
+            c.y <= std::max(z.y0, z.y1)) {
+          const std::size_t i = grid_.index({x, y});
+          if (zone_of_[i] < 0) {
+            zone_of_[i] = static_cast<std::int32_t>(zone_cells_.size());
+            cells.push_back(i);
+          }
+        }
+      }
+    }
+    zone_cells_.push_back(std::move(cells));
+  }
+}
+
+std::vector<std::size_t> TrafficControl::footprintCells(const planner::Pose2& p, double half_length_m, double half_width_m) const {
+  std::vector<std::size_t> out;
+  if (grid_.width() <= 0) return out;
+  const double hl = half_length_m + options_.margin_m, hw = half_width_m + options_.margin_m;
+  const double res = grid_.resolution();
+  // A cell is covered when its square meets the rectangle, judged conservatively: its centre
+  // within the rectangle grown by half a cell's diagonal projected on each of its axes.
+  const double c = std::cos(p.theta), s = std::sin(p.theta);
+  const double grow_x = 0.5 * res * (std::abs(c) + std::abs(s));
+  const double reach = std::hypot(hl, hw) + res;
+  const planner::Cell lo = grid_.worldToCellClamped({p.x - reach, p.y - reach});
+  const planner::Cell hi = grid_.worldToCellClamped({p.x + reach, p.y + reach});
+  for (int y = std::min(lo.y, hi.y); y <= std::max(lo.y, hi.y); ++y) {
+    for (int x = std::min(lo.x, hi.x); x <= std::max(lo.x, hi.x); ++x) {
+      const planner::Point2 m = grid_.cellCenter({x, y});
+      const double dx = m.x - p.x, dy = m.y - p.y;
+      const double lx = c * dx + s * dy, ly = -s * dx + c * dy;
+      if (std::abs(lx) <= hl + grow_x && std::abs(ly) <= hw + grow_x) out.push_back(grid_.index({x, y}));
+    }
+  }
+  return out;
+}
+
+namespace {
+
+/// Arc length at each point of `path`.
+std::vector<double> arcLengths(const std::vector<planner::Point2>& path) {
+  std::vector<double> along(path.size(), 0.0);
+  for (std::size_t i = 1; i < path.size(); ++i) {
+    along[i] = along[i - 1] + std::hypot(path[i].x - path[i - 1].x, path[i].y - path[i - 1].y);
+  }
+  return along;
+}
+
+/// The pose on `path` at arc length `s` (heading along the segment there).
+planner::Pose2 poseAt(const std::vector<planner::Point2>& path, const std::vector<double>& along, double s) {
+  if (path.size() == 1) return {path[0].x, path[0].y, 0.0};
+  std::size_t i = 1;
+  while (i + 1 < path.size() && along[i] < s) ++i;
+  const auto& a = path[i - 1];
+  const auto& b = path[i];
+  const double seg = along[i] - along[i - 1];
+  const double u = seg > 1e-9 ? std::clamp((s - along[i - 1]) / seg, 0.0, 1.0) : 1.0;
+  return {a.x + u * (b.x - a.x), a.y + u * (b.y - a.y), std::atan2(b.y - a.y, b.x - a.x)};
+}
+
+void sortUnique(std::vector<std::size_t>& v) {
+  std::sort(v.begin(), v.end());
+  v.erase(std::unique(v.begin(), v.end()), v.end());
+}
+
+}  // namespace
+
+std::vector<std::size_t> TrafficControl::sweptCells(const std::vector<planner::Point2>& path, double length_m,
+                                                    double half_length_m, double half_width_m) const {
+  std::vector<std::size_t> out;
+  if (path.empty()) return out;
+  const auto along = arcLengths(path);
+  const double total = std::min(length_m, along.back());
+  for (double s = 0.0;; s += options_.sample_m) {
+    const double at = std::min(s, total);
+    const auto cells = footprintCells(poseAt(path, along, at), half_length_m, half_width_m);
+    out.insert(out.end(), cells.begin(), cells.end());
+    if (at >= total) break;
+  }
+  sortUnique(out);
+  return out;
+}
+
+std::vector<std::size_t> TrafficControl::zoneCellsOf(std::size_t index) const {
+  const std::int32_t z = zone_of_[index];
+  return z < 0 ? std::vector<std::size_t>{} : zone_cells_[static_cast<std::size_t>(z)];
+}
+
+std::optional<planner::Point2> TrafficControl::aside(const TrafficInput& v, const std::vector<std::size_t>& keep_clear,
+                                                     std::uint32_t self, std::size_t max_cells) const {
+  const auto start = grid_.worldToCell({v.pose.x, v.pose.y});
+  if (!start) return std::nullopt;
+  std::vector<char> avoid(grid_.size(), 0);
+  for (const std::size_t c : keep_clear) avoid[c] = 1;
+  // Standing there in any heading: the square of its half diagonal.
+  const double r = std::hypot(v.half_length_m, v.half_width_m);
+  std::vector<char> seen(grid_.size(), 0);
+  std::deque<planner::Cell> open{*start};
+  seen[grid_.index(*start)] = 1;
+  std::size_t walked = 0;
+  const auto passable = [&](planner::Cell c) {
+    if (!grid_.inBounds(c)) return false;
+    const std::size_t i = grid_.index(c);
+    const std::uint32_t o = table_.owner(i);
+    return grid_.cost(c) < planner::kInscribedCost && (o == ClaimTable::kNone || o == self);
+  };
+  while (!open.empty() && walked++ < max_cells) {
+    const planner::Cell c = open.front();
+    open.pop_front();
+    const planner::Point2 m = grid_.cellCenter(c);
+    bool ok = !avoid[grid_.index(c)];
+    if (ok) {
+      for (const std::size_t f : footprintCells({m.x, m.y, 0.0}, r, r)) {
+        const std::uint32_t o = table_.owner(f);
+        if (avoid[f] || (o != ClaimTable::kNone && o != self)) {
+          ok = false;
+          break;
+        }
+      }
+    }
+    if (ok) return m;
+    for (int dy = -1; dy <= 1; ++dy) {
+      for (int dx = -1; dx <= 1; ++dx) {
+        const planner::Cell n{c.x + dx, c.y + dy};
+        if ((dx == 0 && dy == 0) || !passable(n) || seen[grid_.index(n)]) continue;
+        seen[grid_.index(n)] = 1;
+        open.push_back(n);
+      }
+    }
+  }
+  return std::nullopt;
+}
+
+TrafficRound TrafficControl::settle(const std::vector<TrafficInput>& in) {
+  table_.clear();
+  const std::size_t n = in.size();
+  TrafficRound round;
+  round.vehicles.resize(n);
+  std::vector<std::size_t> order(n);
+  std::iota(order.begin(), order.end(), std::size_t{0});
+  const auto before = [&](std::size_t a, std::size_t b) {
+    if (in[a].priority != in[b].priority) return in[a].priority > in[b].priority;
+    if (in[a].age != in[b].age) return in[a].age < in[b].age;
+    return a < b;
+  };
+  std::stable_sort(order.begin(), order.end(), before);
+  const auto id = [](std::size_t i) { return static_cast<std::uint32_t>(i); };
+  const auto withZones = [&](std::vector<std::size_t> cells) {
+    const std::size_t k = cells.size();
+    for (std::size_t j = 0; j < k; ++j) {
+      const auto z = zoneCellsOf(cells[j]);
+      cells.insert(cells.end(), z.begin(), z.end());
+    }
+    if (cells.size() != k) sortUnique(cells);
+    return cells;
+  };
+
+  // 1. Where each vehicle is (its zone with it): taken cell by cell, the first claimant winning
+  //    a cell that two bodies cover (they stand closer than the margins).
+  for (const std::size_t i : order) {
+    for (const std::size_t c : withZones(footprintCells(in[i].pose, in[i].half_length_m, in[i].half_width_m))) {
+      table_.claim(c, id(i));
+    }
+  }
+
+  // 2 and 3. Along the path: the braking distance (taken as far as it is free), then the
+  //    look-ahead in order of priority; each claim ends before the first sample another holds.
+  struct Walk {
+    std::vector<double> along;
+    double braking = 0.0, limit = 0.0, reached = 0.0;
+    bool open = false;
+  };
+  std::vector<Walk> walks(n);
+  const auto walkTo = [&](std::size_t i, double upto) {
+    Walk& w = walks[i];
+    TrafficDecision& d = round.vehicles[i];
+    const double total = w.along.back();
+    for (double s = w.reached + options_.sample_m; w.open; s += options_.sample_m) {
+      const double at = std::min(s, std::min(upto, total));
+      const auto cells = withZones(footprintCells(poseAt(in[i].path, w.along, at), in[i].half_length_m, in[i].half_width_m));
+      std::uint32_t blocker = ClaimTable::kNone;
+      if (!table_.claimAll(cells, id(i), &blocker)) {
+        d.waiting_for = blocker;
+        w.open = false;
+        break;
+      }
+      w.reached = at;
+      if (at >= total) {
+        d.whole_path = true;
+        w.open = false;
+      }
+      if (at >= upto) break;
+    }
+  };
+  for (const std::size_t i : order) {
+    const TrafficInput& v = in[i];
+    if (!v.driving || v.path.size() < 2) continue;
+    Walk& w = walks[i];
+    w.along = arcLengths(v.path);
+    w.braking = v.speed_m_s * v.speed_m_s / (2.0 * options_.max_decel_m_s2) + options_.sample_m;
+    w.limit = w.braking + options_.lookahead_m;
+    w.open = true;
+    walkTo(i, w.braking);
+  }
+  for (const std::size_t i : order) {
+    if (walks[i].open) walkTo(i, walks[i].limit);
+  }
+  for (std::size_t i = 0; i < n; ++i) {
+    TrafficDecision& d = round.vehicles[i];
+    d.cells = table_.cellsOf(id(i));
+    if (walks[i].along.empty()) continue;
+    d.claimed_ahead_m = walks[i].reached;
+    const planner::Pose2 p = poseAt(in[i].path, walks[i].along, walks[i].reached);
+    d.stop_at = planner::Point2{p.x, p.y};
+    d.waiting = d.waiting_for.has_value() && !d.whole_path;
+  }
+
+  // 4. The wait-for graph: one edge out of each waiting vehicle. Each chain ends at a driving
+  //    vehicle (wait), an idle one (it yields to those waiting on it), or in a cycle (the
+  //    lowest-priority vehicle of the cycle yields to the one waiting on it).
+  std::vector<std::optional<std::size_t>> next(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    if (round.vehicles[i].waiting) next[i] = round.vehicles[i].waiting_for;
+  }
+  std::vector<int> state(n, 0);  // 0 unvisited, 1 on the current walk, 2 done
+  std::vector<std::vector<std::size_t>> waiters(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    if (next[i]) waiters[*next[i]].push_back(i);
+  }
+  std::vector<std::size_t> yielders;
+  for (std::size_t s = 0; s < n; ++s) {
+    if (state[s] != 0) continue;
+    std::vector<std::size_t> walk;
+    std::size_t v = s;
+    while (state[v] == 0) {
+      state[v] = 1;
+      walk.push_back(v);
+      if (!next[v]) break;
+      v = *next[v];
+    }
+    if (state[v] == 1 && next[v]) {
+      // v is on this walk and has an edge: the walk from v on is a cycle.
+      const auto from = std::find(walk.begin(), walk.end(), v);
+      std::vector<std::size_t> cycle(from, walk.end());
+      round.deadlocks.push_back(cycle);
+      for (const std::size_t c : cycle) round.vehicles[c].in_deadlock = true;
+      std::vector<std::size_t> by_priority = cycle;
+      std::sort(by_priority.begin(), by_priority.end(), [&](std::size_t a, std::size_t b) { return before(b, a); });
+      for (const std::size_t c : by_priority) {
+        // It yields to whoever in the cycle waits on it.
+        std::size_t waiter = c;
+        for (const std::size_t w : cycle) {
+          if (next[w] == c) waiter = w;
+        }
+        TrafficDecision& d = round.vehicles[c];
+        d.yield_to = waiter;
+        d.aside = aside(in[c], sweptCells(in[waiter].path, 1e9, in[waiter].half_length_m, in[waiter].half_width_m), id(c));
+        if (d.aside) break;
+        d.yield_to.reset();
+      }
+    } else if (!next[v] && !in[v].driving && in[v].online && !waiters[v].empty() && !round.vehicles[v].yield_to) {
+      yielders.push_back(v);
+    }
+    for (const std::size_t w : walk) state[w] = 2;
+  }
+  // Idle vehicles in a waiter's way yield to the highest-priority waiter, clear of every waiter's
+  // remaining way.
+  std::sort(yielders.begin(), yielders.end());
+  yielders.erase(std::unique(yielders.begin(), yielders.end()), yielders.end());
+  for (const std::size_t y : yielders) {
+    std::vector<std::size_t> keep;
+    std::size_t top = waiters[y].front();
+    for (const std::size_t w : waiters[y]) {
+      if (before(w, top)) top = w;
+      const auto cells = sweptCells(in[w].path, 1e9, in[w].half_length_m, in[w].half_width_m);
+      keep.insert(keep.end(), cells.begin(), cells.end());
+    }
+    sortUnique(keep);
+    TrafficDecision& d = round.vehicles[y];
+    d.aside = aside(in[y], keep, id(y));
+    if (d.aside) d.yield_to = top;  // else it stays (boxed in), and the waiter waits
+  }
+  return round;
+}
+
+}  // namespace agv::server

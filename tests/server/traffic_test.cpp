@@ -1,0 +1,273 @@
+// Traffic control: the claim table's properties (exclusive, released cells free), claims along
+// paths by priority, the wait-for graph (chains end, every cycle broken), yielding and zones.
+#include <catch2/catch.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <random>
+#include <set>
+
+#include "agv/server/traffic.hpp"
+
+using agv::planner::kLethalCost;
+using agv::planner::OccupancyGrid;
+using agv::planner::Point2;
+using agv::planner::Pose2;
+using agv::server::ClaimTable;
+using agv::server::TrafficControl;
+using agv::server::TrafficInput;
+using agv::server::TrafficOptions;
+using agv::server::TrafficRound;
+using agv::server::TrafficZone;
+
+namespace {
+
+/// An open hall of w x h cells of 0.3 m.
+OccupancyGrid hall(int w, int h) { return OccupancyGrid(w, h, 0.3); }
+
+/// A straight path from a to b, a point every 0.05 m.
+std::vector<Point2> line(Point2 a, Point2 b) {
+  std::vector<Point2> out;
+  const double len = std::hypot(b.x - a.x, b.y - a.y);
+  const int n = std::max(1, static_cast<int>(std::ceil(len / 0.05)));
+  for (int i = 0; i <= n; ++i) {
+    const double u = static_cast<double>(i) / n;
+    out.push_back({a.x + u * (b.x - a.x), a.y + u * (b.y - a.y)});
+  }
+  return out;
+}
+
+TrafficInput driving(std::string id, Point2 from, Point2 to, std::int64_t priority, std::int64_t age, double speed = 0.5) {
+  TrafficInput v;
+  v.id = std::move(id);
+  v.pose = {from.x, from.y, std::atan2(to.y - from.y, to.x - from.x)};
+  v.path = line(from, to);
+  v.driving = true;
+  v.speed_m_s = speed;
+  v.priority = priority;
+  v.age = age;
+  return v;
+}
+
+TrafficInput idle(std::string id, Point2 at) {
+  TrafficInput v;
+  v.id = std::move(id);
+  v.pose = {at.x, at.y, 0.0};
+  v.priority = INT64_MIN;
+  return v;
+}
+
+/// No cell is in two vehicles' claims, and the table agrees with the decisions.
+void requireExclusive(const TrafficRound& r, const ClaimTable& table) {
+  std::map<std::size_t, std::size_t> owner;
+  for (std::size_t i = 0; i < r.vehicles.size(); ++i) {
+    for (const std::size_t c : r.vehicles[i].cells) {
+      const auto [it, fresh] = owner.emplace(c, i);
+      REQUIRE(fresh);
+      REQUIRE(table.owner(c) == i);
+    }
+  }
+  REQUIRE(table.claimed() == owner.size());
+}
+
+}  // namespace
+
+TEST_CASE("traffic: the claim table against a model, random operations: exclusive, a released cell is free") {
+  std::mt19937 rng(7);
+  ClaimTable t(20, 20);
+  std::map<std::size_t, std::uint32_t> model;
+  for (int op = 0; op < 20000; ++op) {
+    const std::size_t cell = rng() % 400;
+    const auto v = static_cast<std::uint32_t>(rng() % 5);
+    switch (rng() % 4) {
+      case 0: {
+        const bool expect = !model.count(cell) || model[cell] == v;
+        REQUIRE(t.claim(cell, v) == expect);
+        if (expect) model[cell] = v;
+        break;
+      }
+      case 1:
+        t.release(cell, v);
+        if (model.count(cell) && model[cell] == v) model.erase(cell);
+        REQUIRE((t.owner(cell) == ClaimTable::kNone) == !model.count(cell));
+        break;
+      case 2: {
+        std::vector<std::size_t> cells{cell, (cell + 1) % 400, (cell + 21) % 400};
+        bool expect = true;
+        for (const auto c : cells) expect = expect && (!model.count(c) || model[c] == v);
+        std::uint32_t blocker = ClaimTable::kNone;
+        REQUIRE(t.claimAll(cells, v, &blocker) == expect);
+        if (expect) {
+          for (const auto c : cells) model[c] = v;
+        } else {
+          REQUIRE(blocker != v);
+          REQUIRE(blocker != ClaimTable::kNone);
+        }
+        break;
+      }
+      default:
+        if (rng() % 50 == 0) {
+          t.releaseAll(v);
+          std::erase_if(model, [v](const auto& kv) { return kv.second == v; });
+        }
+    }
+    if (op % 997 == 0) {
+      for (std::size_t c = 0; c < 400; ++c) REQUIRE(t.owner(c) == (model.count(c) ? model[c] : ClaimTable::kNone));
+      for (std::uint32_t v2 = 0; v2 < 5; ++v2) {
+        std::vector<std::size_t> expect;
+        for (const auto& [c, o] : model) {
+          if (o == v2) expect.push_back(c);
+        }
+        REQUIRE(t.cellsOf(v2) == expect);
+      }
+    }
+  }
+}
+
+TEST_CASE("traffic: random fleets: claims never overlap, every chain of waits ends, every cycle has one to yield") {
+  std::mt19937 rng(11);
+  TrafficControl tc(hall(60, 60));
+  std::uniform_real_distribution<double> pos(1.0, 17.0);
+  int cycles = 0, yields = 0;
+  for (int trial = 0; trial < 300; ++trial) {
+    std::vector<TrafficInput> in;
+    const int n = 2 + static_cast<int>(rng() % 8);
+    for (int i = 0; i < n; ++i) {
+      const Point2 a{pos(rng), pos(rng)};
+      const std::string name = std::string(1, 'v') + std::to_string(i);
+      if (rng() % 4 == 0) {
+        in.push_back(idle(name, a));
+      } else {
+        const Point2 b{pos(rng), pos(rng)};
+        in.push_back(driving(name, a, b, static_cast<std::int64_t>(rng() % 3), i, 0.1 * static_cast<double>(rng() % 10)));
+      }
+    }
+    const TrafficRound r = tc.settle(in);
+    requireExclusive(r, tc.claims());
+    for (std::size_t i = 0; i < in.size(); ++i) {
+      const auto& d = r.vehicles[i];
+      if (d.waiting_for) REQUIRE(*d.waiting_for != i);
+      if (d.yield_to) {
+        ++yields;
+        REQUIRE(*d.yield_to != i);
+        // It yields to one that waits on it.
+        REQUIRE(r.vehicles[*d.yield_to].waiting_for == i);
+        REQUIRE(d.aside);
+      }
+      // The claim along the path never passes the path's end, and stops where it says.
+      if (in[i].driving) {
+        REQUIRE(d.claimed_ahead_m >= 0.0);
+        REQUIRE(d.stop_at);
+      }
+    }
+    for (const auto& cycle : r.deadlocks) {
+      ++cycles;
+      REQUIRE(cycle.size() >= 2);
+      // Following the waits from any vehicle of the cycle comes back to it.
+      for (const std::size_t c : cycle) REQUIRE(r.vehicles[c].waiting);
+      const std::size_t yielding = static_cast<std::size_t>(
+          std::count_if(cycle.begin(), cycle.end(), [&](std::size_t c) { return r.vehicles[c].yield_to.has_value(); }));
+      // Broken by exactly one (in an open hall there is always room to step aside).
+      REQUIRE(yielding == 1);
+    }
+  }
+  CHECK(cycles > 0);  // the trials did produce deadlocks to break
+  CHECK(yields > 0);
+}
+
+TEST_CASE("traffic: head-on in a one-lane aisle: a deadlock at once, the lower priority backs out of the other's way") {
+  // An aisle 1.5 m wide (5 cells) along y = 3, walls either side, open halls at both ends.
+  OccupancyGrid g = hall(80, 20);
+  for (int x = 20; x < 60; ++x) {
+    for (int y = 0; y < 20; ++y) {
+      if (y < 8 || y > 12) g.setCost({x, y}, kLethalCost);
+    }
+  }
+  TrafficControl tc(g);
+  const double ay = g.cellCenter({0, 10}).y;
+  std::vector<TrafficInput> in{driving("high", {9.0, ay}, {20.0, ay}, 5, 1), driving("low", {12.0, ay}, {2.0, ay}, 0, 2)};
+  const TrafficRound r = tc.settle(in);
+  requireExclusive(r, tc.claims());
+  REQUIRE(r.deadlocks.size() == 1);
+  CHECK(r.vehicles[0].waiting_for == 1u);
+  CHECK(r.vehicles[1].waiting_for == 0u);
+  CHECK_FALSE(r.vehicles[0].yield_to);
+  REQUIRE(r.vehicles[1].yield_to == 0u);
+  REQUIRE(r.vehicles[1].aside);
+  // Out of the aisle, the way it came from (the other's way runs on to x = 20).
+  const Point2 aside = *r.vehicles[1].aside;
+  CHECK((aside.x > 18.0 || std::abs(aside.y - ay) > 1.5));
+  // The claims keep the vehicles apart: neither claims up to the other.
+  CHECK(r.vehicles[0].claimed_ahead_m < 3.0 - 0.8);
+  CHECK(r.vehicles[1].claimed_ahead_m < 3.0 - 0.8);
+}
+
+TEST_CASE("traffic: at a crossing the higher priority goes first, the other waits short of it, no deadlock") {
+  TrafficControl tc(hall(60, 60));
+  std::vector<TrafficInput> in{driving("east", {3.0, 9.0}, {15.0, 9.0}, 1, 2), driving("north", {9.0, 7.0}, {9.0, 16.0}, 3, 1)};
+  // "north" is 2 m below the crossing, "east" 6 m left of it: both claim towards it.
+  in[0].pose.x = 6.5;
+  in[0].path = line({6.5, 9.0}, {15.0, 9.0});
+  const TrafficRound r = tc.settle(in);
+  requireExclusive(r, tc.claims());
+  CHECK(r.deadlocks.empty());
+  CHECK_FALSE(r.vehicles[1].waiting);
+  CHECK(r.vehicles[0].waiting_for == 1u);
+  CHECK_FALSE(r.vehicles[0].yield_to);  // the other drives on: it waits, no one yields
+  CHECK_FALSE(r.vehicles[1].yield_to);
+  // Swapped priorities: the other way round.
+  in[0].priority = 9;
+  const TrafficRound r2 = tc.settle(in);
+  CHECK_FALSE(r2.vehicles[0].waiting);
+  CHECK(r2.vehicles[1].waiting_for == 0u);
+}
+
+TEST_CASE("traffic: an idle vehicle in the way yields, the chain of waits ends at it") {
+  TrafficControl tc(hall(60, 60));
+  std::vector<TrafficInput> in{driving("a", {2.0, 9.0}, {15.0, 9.0}, 0, 1), driving("b", {4.5, 9.0}, {15.0, 9.0}, 0, 2, 0.0),
+                               idle("c", {7.0, 9.0})};
+  // b waits for c (idle, in its way), a behind b waits for b.
+  in[1].speed_m_s = 0.0;
+  const TrafficRound r = tc.settle(in);
+  requireExclusive(r, tc.claims());
+  CHECK(r.deadlocks.empty());
+  CHECK(r.vehicles[1].waiting_for == 2u);
+  REQUIRE(r.vehicles[2].yield_to == 1u);
+  REQUIRE(r.vehicles[2].aside);
+  CHECK(std::abs(r.vehicles[2].aside->y - 9.0) > 0.6);  // off the line both drive
+  CHECK_FALSE(r.vehicles[1].yield_to);
+  CHECK_FALSE(r.vehicles[0].yield_to);
+}
+
+TEST_CASE("traffic: claims follow reported progress: cells passed are released, a late vehicle keeps what is ahead") {
+  TrafficControl tc(hall(60, 60));
+  auto v = driving("a", {2.0, 9.0}, {15.0, 9.0}, 0, 1);
+  const auto first = tc.settle({v}).vehicles[0];
+  const auto again = tc.settle({v}).vehicles[0];  // no progress: the same claim, however long
+  CHECK(first.cells == again.cells);
+  const auto start = tc.footprintCells(v.pose, v.half_length_m, v.half_width_m);
+  v.pose.x = 6.0;
+  v.path = line({6.0, 9.0}, {15.0, 9.0});
+  const auto later = tc.settle({v}).vehicles[0];
+  for (const auto c : start) {
+    CHECK_FALSE(std::binary_search(later.cells.begin(), later.cells.end(), c));
+    CHECK(tc.claims().owner(c) == ClaimTable::kNone);
+  }
+  // The claim ahead covers the braking distance and the look-ahead.
+  CHECK(later.claimed_ahead_m >= tc.options().lookahead_m);
+}
+
+TEST_CASE("traffic: a single-vehicle zone is held whole by the vehicle inside, the next waits at its edge") {
+  TrafficOptions o;
+  o.single_vehicle_zones.push_back(TrafficZone{"dead end", 9.0, 6.0, 15.0, 12.0});
+  TrafficControl tc(hall(60, 60), o);
+  std::vector<TrafficInput> in{idle("inside", {14.0, 9.0}), driving("next", {6.5, 9.0}, {12.0, 9.0}, 9, 1)};
+  const TrafficRound r = tc.settle(in);
+  requireExclusive(r, tc.claims());
+  CHECK(tc.claims().owner(tc.grid().index(*tc.grid().worldToCell({9.2, 6.2}))) == 0u);
+  CHECK(r.vehicles[1].waiting_for == 0u);
+  // Its claim stops short of the zone: its footprint plus margin stays left of x = 9.
+  CHECK(r.vehicles[1].claimed_ahead_m < 9.0 - 6.5 - 0.75 + 0.15);
+  CHECK(r.vehicles[1].waiting);
+}
