@@ -319,6 +319,7 @@ DriveCommand PathFollower::update(const Pose2& pose, double dt, double obstacle_
   }
   v = std::min(v, std::sqrt(options_.max_lateral_accel_m_s2 / std::max(std::abs(curvature), 1e-6)));
   v = std::min(v, std::sqrt(2.0 * options_.max_decel_m_s2 * std::max(0.0, remaining)) + 0.02);
+  if (std::isfinite(stop_ahead_m_)) v = std::min(v, std::sqrt(2.0 * options_.max_decel_m_s2 * std::max(0.0, stop_ahead_m_ - 0.02)));
   if (braking_) v = 0.0;
   if (obstacle_ahead_m < options_.stop_distance_m) {
     speed_ = 0.0;  // emergency stop: at once

@@ -86,6 +86,15 @@ void ScanMapper::trace(double x0, double y0, double x1, double y1, Visit visit) 
   }
 }
 
+bool ScanMapper::ignored(Point2 p) const {
+  for (const IgnoredBox& b : ignored_) {
+    const double dx = p.x - b.centre.x, dy = p.y - b.centre.y;
+    const double c = std::cos(b.centre.theta), s = std::sin(b.centre.theta);
+    if (std::abs(c * dx + s * dy) <= b.half_length_m && std::abs(-s * dx + c * dy) <= b.half_width_m) return true;
+  }
+  return false;
+}
+
 bool ScanMapper::nearStatic(Point2 p) const {
   const double snap = options_.static_snap_m;
   if (snap <= 0) return false;
@@ -126,7 +135,7 @@ std::vector<CellChange> ScanMapper::integrate(const Pose2& pose, std::span<const
     const double ex = sx + length * ca, ey = sy + length * sa;
     // An echo within a few centimetres of an obstacle of the static map is that obstacle (noise
     // and cell boundaries would otherwise grow every known wall by a cell into the free space).
-    const bool known = echo && nearStatic({ex, ey});
+    const bool known = echo && (nearStatic({ex, ey}) || ignored({ex, ey}));
     trace(sx, sy, ex, ey, [&](Cell cell, bool last) {
       if (!fine_.inBounds(cell)) return false;  // left the map
       const std::size_t idx = fine_.index(cell);

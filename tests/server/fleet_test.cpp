@@ -70,6 +70,11 @@ class FakeVehicle final : public server::FleetVehicle {
     return snap_.state != "offline";
   }
   std::vector<planner::CellChange> takeChanges() override { return {}; }
+  void setTraffic(std::optional<planner::Point2> stop_at, std::vector<planner::IgnoredBox> others) override {
+    std::lock_guard lock(mutex_);
+    stop_at_ = stop_at;
+    others_ = std::move(others);
+  }
   void setListener(std::function<void()> l) override {
     std::lock_guard lock(mutex_);
     listener_ = std::move(l);
@@ -100,8 +105,26 @@ class FakeVehicle final : public server::FleetVehicle {
 
   std::vector<planner::Pose2> goals;
   int halts = 0;
+  std::optional<planner::Point2> stopAt() const {
+    std::lock_guard lock(mutex_);
+    return stop_at_;
+  }
+  std::size_t othersTold() const {
+    std::lock_guard lock(mutex_);
+    return others_.size();
+  }
+  void setPath(std::vector<planner::Point2> path) {
+    std::lock_guard lock(mutex_);
+    snap_.path = std::move(path);
+  }
+  void setPose(planner::Pose2 p) {
+    std::lock_guard lock(mutex_);
+    snap_.pose = p;
+  }
 
  private:
+  std::optional<planner::Point2> stop_at_;
+  std::vector<planner::IgnoredBox> others_;
   std::string id_;
   mutable std::mutex mutex_;
   server::VehicleSnapshot snap_;
@@ -348,4 +371,83 @@ TEST_CASE("fleet: an event sink that throws is logged and the fleet goes on") {
   CHECK_FALSE(fleet.missionOf("agv-1"));
   REQUIRE_FALSE(logged.empty());
   CHECK(logged.front().find("stream gone") != std::string::npos);
+}
+
+namespace {
+
+std::vector<planner::Point2> straight(planner::Point2 a, planner::Point2 b) {
+  std::vector<planner::Point2> out;
+  for (int i = 0; i <= 100; ++i) {
+    const double u = i / 100.0;
+    out.push_back({a.x + u * (b.x - a.x), a.y + u * (b.y - a.y)});
+  }
+  return out;
+}
+
+}  // namespace
+
+TEST_CASE("fleet: traffic: head-on, the newer mission's vehicle yields out of the way and resumes once passed") {
+  Site site;
+  FakeVehicle east("agv-1", {8, 6, 0}), west("agv-2", {11, 6, 3.14159});
+  FleetManager fleet(*site.store, site.map, {&east, &west}, site.now());
+  const auto first = fleet.submit(mission({{25, 6, 0, {}}}, 0, std::nullopt, std::string("agv-1"))).first;
+  const auto second = fleet.submit(mission({{2, 6, 3.14159, {}}}, 0, std::nullopt, std::string("agv-2"))).first;
+  fleet.tick();
+  REQUIRE(fleet.missionOf("agv-1") == first.id);
+  REQUIRE(fleet.missionOf("agv-2") == second.id);
+  // Both drive towards each other on one line.
+  east.setPath(straight({8, 6}, {25, 6}));
+  west.setPath(straight({11, 6}, {2, 6}));
+  fleet.tick();
+  // Traffic control told each vehicle where to stop and where the other is.
+  REQUIRE(east.stopAt());
+  CHECK(east.stopAt()->x < 11.0 - 0.8);
+  CHECK(east.othersTold() == 1);
+  const auto te = fleet.traffic("agv-1"), tw = fleet.traffic("agv-2");
+  CHECK(te.waiting_for == std::optional<std::string>("agv-2"));
+  CHECK(tw.state == server::TrafficState::Yielding);
+  CHECK(fleet.trafficCounters().deadlocks_detected == 1);
+  CHECK(fleet.trafficCounters().yields == 1);
+  CHECK_FALSE(te.claimed_cells.empty());
+  // agv-2 was sent aside, off agv-1's way (the line y = 6).
+  REQUIRE(west.goals.size() == 2);
+  const planner::Pose2 aside = west.goals.back();
+  CHECK(std::abs(aside.y - 6.0) > 1.0);
+  const auto notes = site.store->events(second.id);
+  CHECK(notes.back().reason.find("yielding to agv-1 (deadlock)") == 0);
+  // It gets there; agv-1 drives past: the mission of agv-2 resumes towards its goal.
+  west.setPose(aside);
+  west.setPath({});
+  west.arrive();
+  east.setPose({20, 6, 0});
+  east.setPath(straight({20, 6}, {25, 6}));
+  fleet.tick();
+  REQUIRE(west.goals.size() == 3);
+  CHECK(west.goals.back().x == 2.0);
+  CHECK(fleet.traffic("agv-2").state == server::TrafficState::Free);
+  CHECK(stateOf(site, second.id) == "active");
+  CHECK(fleet.trafficCounters().deadlocks_resolved == 1);
+}
+
+TEST_CASE("fleet: traffic: an idle vehicle parks at the nearest free spot after its dwell, and serves from there") {
+  Site site;
+  FakeVehicle v("agv-1", {5, 5, 0});
+  server::FleetTrafficConfig tc;
+  tc.parking = {{20, 10, 0}, {8, 10, 0}};
+  tc.park_after_s = 1.0;
+  FleetManager fleet(*site.store, site.map, {&v}, site.now(), tc);
+  fleet.tick();
+  CHECK(v.goals.empty());  // not idle long enough yet
+  site.clock += 1500;
+  fleet.tick();
+  REQUIRE(v.goals.size() == 1);
+  CHECK(v.goals[0].x == 8.0);
+  CHECK(fleet.traffic("agv-1").state == server::TrafficState::Parking);
+  CHECK(fleet.trafficCounters().parkings == 1);
+  // On its way there it may take a mission.
+  const auto m = fleet.submit(mission({{3, 3, 0, {}}})).first;
+  fleet.tick();
+  CHECK(fleet.missionOf("agv-1") == m.id);
+  REQUIRE(v.goals.size() == 2);
+  CHECK(v.goals[1].x == 3.0);
 }

@@ -17,7 +17,7 @@ HttpResponse list(Call& c) {
     return r;
   }
   json items = json::array();
-  for (auto* v : c.ctx.fleet->vehicles()) items.push_back(vehicleJson(v->snapshot(), c.ctx.fleet->missionOf(v->id()), false));
+  for (auto* v : c.ctx.fleet->vehicles()) items.push_back(vehicleJson(*c.ctx.fleet, *v, false));
   return ok({{"items", items}});
 }
 
@@ -29,7 +29,7 @@ auto& vehicle(Call& c) {
 
 HttpResponse get(Call& c) {
   auto& v = vehicle(c);
-  return ok(vehicleJson(v.snapshot(), c.ctx.fleet->missionOf(v.id()), true));
+  return ok(vehicleJson(*c.ctx.fleet, v, true));
 }
 
 HttpResponse action(Call& c) {

@@ -39,9 +39,22 @@ std::vector<MissionStep> FleetManager::decodeSteps(const std::string& text) {
   return out;
 }
 
-FleetManager::FleetManager(db::MissionStore& store, SiteMap& site, std::vector<FleetVehicle*> vehicles, Clock now)
-    : store_(store), site_(site), vehicles_(std::move(vehicles)), now_(std::move(now)) {
+FleetManager::FleetManager(db::MissionStore& store, SiteMap& site, std::vector<FleetVehicle*> vehicles, Clock now,
+                           FleetTrafficConfig traffic)
+    : store_(store), site_(site), vehicles_(std::move(vehicles)), now_(std::move(now)), traffic_config_(std::move(traffic)) {
+  if (traffic_config_.enabled) traffic_.emplace(planner::OccupancyGrid{}, traffic_config_.options);
   for (auto* v : vehicles_) v->setListener([this] { wake(); });
+}
+
+TrafficView FleetManager::traffic(const std::string& vehicle_id) const {
+  std::lock_guard lock(mutex_);
+  const auto it = traffic_views_.find(vehicle_id);
+  return it == traffic_views_.end() ? TrafficView{} : it->second;
+}
+
+TrafficCounters FleetManager::trafficCounters() const {
+  std::lock_guard lock(mutex_);
+  return counters_;
 }
 
 FleetManager::~FleetManager() {
@@ -221,6 +234,7 @@ void FleetManager::tick() {
   }
   driveActive();
   assign();
+  settleTraffic();
 }
 
 void FleetManager::driveActive() {
@@ -243,8 +257,10 @@ void FleetManager::driveActive() {
       if (it == active_.end() || it->second.mission != a.mission) return false;
       const MissionStep& s = a.steps.at(a.step);
       a.goal = v->goTo({s.x, s.y, s.theta});
+      a.yield.reset();
       it->second.goal = a.goal;
       it->second.step = a.step;
+      it->second.yield.reset();
       return true;
     };
     if (!online && !a.paused_offline) {
@@ -275,6 +291,8 @@ void FleetManager::driveActive() {
       } else {
         transition(a.mission, db::MissionState::Active, "vehicle " + vid + " error cleared; resuming step " + std::to_string(a.step + 1));
       }
+    } else if (a.yield) {
+      // Out of another's way: its step resumes when traffic control says (settleTraffic).
     } else if (!a.paused_offline && !a.paused_operator && !a.paused_error) {
       const auto r = v->goalResult();
       if (r.goal == a.goal && r.arrived) {
@@ -324,7 +342,12 @@ void FleetManager::assign() {
   std::vector<std::pair<FleetVehicle*, VehicleSnapshot>> ready;
   for (auto* v : idle) {
     auto snap = v->snapshot();
-    if (snap.state == "idle" && snap.localized) ready.emplace_back(v, std::move(snap));
+    bool moving_aside = false;  // parking, or out of another's way without a mission: free to serve
+    {
+      std::lock_guard lock(mutex_);
+      moving_aside = moves_.count(v->id()) > 0;
+    }
+    if ((snap.state == "idle" || (moving_aside && snap.state == "moving")) && snap.localized) ready.emplace_back(v, std::move(snap));
   }
   const auto dequeue = [this](std::int64_t id) {
     std::lock_guard lock(mutex_);
@@ -365,6 +388,7 @@ void FleetManager::assign() {
     }
     Active a;
     a.mission = q.mission;
+    a.priority = q.priority;
     a.steps = q.steps;
     a.step = q.step;
     {
@@ -376,10 +400,264 @@ void FleetManager::assign() {
       const MissionStep& s = a.steps[a.step];
       a.goal = v->goTo({s.x, s.y, s.theta});
       active_[v->id()] = a;
+      moves_.erase(v->id());
     }
     ready.erase(ready.begin() + static_cast<std::ptrdiff_t>(best));
     transition(q.mission, db::MissionState::Active, "driving to step " + std::to_string(q.step + 1) + " of " + std::to_string(q.steps.size()));
   }
+}
+
+namespace {
+
+/// The part of `path` still ahead of `pose`: from the pose, on from its projection.
+std::vector<planner::Point2> aheadOf(const planner::Pose2& pose, const std::vector<planner::Point2>& path) {
+  std::vector<planner::Point2> out{{pose.x, pose.y}};
+  if (path.size() < 2) return path.empty() ? std::vector<planner::Point2>{} : out;
+  std::size_t best = 0;
+  double best_d = 1e18;
+  for (std::size_t i = 0; i < path.size(); ++i) {
+    const double d = std::hypot(path[i].x - pose.x, path[i].y - pose.y);
+    if (d < best_d) {
+      best_d = d;
+      best = i;
+    }
+  }
+  out.insert(out.end(), path.begin() + static_cast<std::ptrdiff_t>(best + 1), path.end());
+  return out;
+}
+
+bool intersects(const std::vector<std::size_t>& a, const std::vector<std::size_t>& b) {
+  std::size_t i = 0, j = 0;  // both ascending
+  while (i < a.size() && j < b.size()) {
+    if (a[i] == b[j]) return true;
+    if (a[i] < b[j]) {
+      ++i;
+    } else {
+      ++j;
+    }
+  }
+  return false;
+}
+
+}  // namespace
+
+void FleetManager::settleTraffic() {
+  if (!traffic_) return;
+  if (site_.version() != traffic_grid_version_ || traffic_->grid().width() == 0) {
+    traffic_->setGrid(site_.grid());
+    traffic_grid_version_ = site_.version();
+  }
+  const std::int64_t now = now_();
+  std::map<std::string, Active> active;
+  std::map<std::string, Move> moves;
+  {
+    std::lock_guard lock(mutex_);
+    active = active_;
+    moves = moves_;
+  }
+  const std::size_t n = vehicles_.size();
+  std::vector<VehicleSnapshot> snaps(n);
+  std::vector<TrafficInput> in(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    FleetVehicle* v = vehicles_[i];
+    snaps[i] = v->snapshot();
+    const VehicleSnapshot& s = snaps[i];
+    TrafficInput& t = in[i];
+    t.id = v->id();
+    t.pose = s.pose;
+    t.speed_m_s = std::abs(s.speed_m_s);
+    t.half_length_m = s.length_m / 2;
+    t.half_width_m = s.width_m / 2;
+    t.online = s.state != "offline";
+    t.priority = INT64_MIN;
+    t.age = INT64_MAX;
+    const auto a = active.find(t.id);
+    const auto m = moves.find(t.id);
+    const bool has_goal = a != active.end() || m != moves.end();
+    t.driving = has_goal && t.online && (s.state == "moving" || s.state == "blocked") && s.path.size() >= 2;
+    if (t.driving) t.path = aheadOf(s.pose, s.path);
+    if (a != active.end()) {
+      t.priority = a->second.yield ? a->second.yield->priority : a->second.priority;
+      t.age = a->second.mission;
+    } else if (m != moves.end()) {
+      t.priority = m->second.yield ? m->second.yield->priority : INT64_MIN + 1;
+    }
+  }
+  const TrafficRound round = traffic_->settle(in);
+  const auto index = [&](const std::string& id) -> std::optional<std::size_t> {
+    for (std::size_t i = 0; i < n; ++i) {
+      if (in[i].id == id) return i;
+    }
+    return std::nullopt;
+  };
+
+  // Limits and the others' footprints to every vehicle.
+  for (std::size_t i = 0; i < n; ++i) {
+    std::vector<planner::IgnoredBox> others;
+    for (std::size_t j = 0; j < n; ++j) {
+      if (j != i) others.push_back({in[j].pose, in[j].half_length_m + 0.2, in[j].half_width_m + 0.2});
+    }
+    vehicles_[i]->setTraffic(in[i].driving ? round.vehicles[i].stop_at : std::nullopt, std::move(others));
+  }
+
+  // Deadlocks: each cycle counted when it appears, and as resolved when it is gone.
+  std::vector<std::vector<std::string>> cycles;
+  for (const auto& c : round.deadlocks) {
+    std::vector<std::string> ids;
+    for (const std::size_t k : c) ids.push_back(in[k].id);
+    std::sort(ids.begin(), ids.end());
+    cycles.push_back(std::move(ids));
+  }
+  std::uint64_t detected = 0, resolved = 0;
+  for (const auto& c : cycles) detected += std::find(deadlocks_.begin(), deadlocks_.end(), c) == deadlocks_.end() ? 1 : 0;
+  for (const auto& c : deadlocks_) resolved += std::find(cycles.begin(), cycles.end(), c) == cycles.end() ? 1 : 0;
+  deadlocks_ = std::move(cycles);
+
+  // Yields start: a vehicle with a mission leaves it for a while; one without moves aside.
+  std::uint64_t yields = 0, parkings = 0;
+  std::vector<std::pair<std::int64_t, std::string>> notes;
+  for (std::size_t i = 0; i < n; ++i) {
+    const TrafficDecision& d = round.vehicles[i];
+    if (!d.yield_to || !d.aside || !in[i].online) continue;
+    const std::string& vid = in[i].id;
+    Yield y;
+    y.to = in[*d.yield_to].id;
+    y.priority = in[*d.yield_to].priority == INT64_MAX ? INT64_MAX : in[*d.yield_to].priority + 1;
+    y.from_cells = traffic_->footprintCells(in[i].pose, in[i].half_length_m, in[i].half_width_m);
+    std::sort(y.from_cells.begin(), y.from_cells.end());
+    y.since_ms = now;
+    const planner::Pose2 target{d.aside->x, d.aside->y, in[i].pose.theta};
+    std::lock_guard lock(mutex_);
+    if (const auto it = active_.find(vid); it != active_.end()) {
+      if (it->second.yield || it->second.paused_offline || it->second.paused_operator || it->second.paused_error) continue;
+      y.goal = vehicles_[i]->goTo(target);
+      it->second.yield = y;
+      notes.emplace_back(it->second.mission, "yielding to " + y.to + (d.in_deadlock ? " (deadlock)" : "") + ": out of its way");
+    } else {
+      const auto m = moves_.find(vid);
+      if (m != moves_.end() && m->second.yield) continue;
+      Move mv;
+      mv.target = target;
+      y.goal = vehicles_[i]->goTo(target);
+      mv.goal = y.goal;
+      mv.yield = y;
+      moves_[vid] = mv;
+    }
+    ++yields;
+  }
+
+  // Yields end: the one yielded to no longer needs the place (its way ahead clear of it), has
+  // no goal any more, or the wait ran out. A move ends when its goal does.
+  {
+    std::lock_guard lock(mutex_);
+    for (auto& [vid, a] : active_) {
+      if (!a.yield) continue;
+      const auto to = index(a.yield->to);
+      bool done = !to || !in[*to].driving || now - a.yield->since_ms > static_cast<std::int64_t>(traffic_config_.yield_timeout_s * 1000);
+      if (!done) {
+        const auto way = traffic_->sweptCells(in[*to].path, 1e9, in[*to].half_length_m, in[*to].half_width_m);
+        done = !intersects(way, a.yield->from_cells);
+      }
+      FleetVehicle* v = vehicle(vid);
+      if (!done || !v || a.paused_offline || a.paused_operator || a.paused_error) continue;
+      const MissionStep& st = a.steps.at(a.step);
+      a.goal = v->goTo({st.x, st.y, st.theta});
+      notes.emplace_back(a.mission, "resuming step " + std::to_string(a.step + 1) + " after yielding to " + a.yield->to);
+      a.yield.reset();
+    }
+    for (auto it = moves_.begin(); it != moves_.end();) {
+      FleetVehicle* v = vehicle(it->first);
+      const auto r = v ? v->goalResult() : GoalResult{};
+      if (!v || (r.goal == it->second.goal && (r.arrived || r.failed))) {
+        it = moves_.erase(it);
+      } else {
+        ++it;
+      }
+    }
+  }
+
+  // Parking: a vehicle idle for a while goes to the nearest free spot.
+  if (!traffic_config_.parking.empty()) {
+    for (std::size_t i = 0; i < n; ++i) {
+      const std::string& vid = in[i].id;
+      bool busy = false;
+      {
+        std::lock_guard lock(mutex_);
+        busy = active_.count(vid) > 0 || moves_.count(vid) > 0;
+      }
+      if (busy || snaps[i].state != "idle" || !snaps[i].localized) {
+        idle_since_ms_.erase(vid);
+        continue;
+      }
+      const auto since = idle_since_ms_.emplace(vid, now).first->second;
+      if (now - since < static_cast<std::int64_t>(traffic_config_.park_after_s * 1000)) continue;
+      // At a spot already: stays. Else the nearest spot no vehicle stands at or drives to.
+      const auto at = [&](const planner::Pose2& p, const planner::Pose2& q) { return std::hypot(p.x - q.x, p.y - q.y) < 0.5; };
+      const auto& spots = traffic_config_.parking;
+      if (std::any_of(spots.begin(), spots.end(), [&](const planner::Pose2& p) { return at(p, in[i].pose); })) continue;
+      std::optional<planner::Pose2> best;
+      double best_len = 0.0;
+      for (const auto& p : spots) {
+        bool taken = false;
+        for (std::size_t j = 0; j < n && !taken; ++j) taken = j != i && at(p, in[j].pose);
+        {
+          std::lock_guard lock(mutex_);
+          for (const auto& [other, mv] : moves_) taken = taken || at(mv.target, p);
+        }
+        if (taken) continue;
+        const auto len = site_.pathLength(in[i].pose, p);
+        if (len && (!best || *len < best_len)) {
+          best = p;
+          best_len = *len;
+        }
+      }
+      if (!best) continue;
+      std::lock_guard lock(mutex_);
+      Move mv;
+      mv.parking = true;
+      mv.target = *best;
+      mv.goal = vehicles_[i]->goTo(*best);
+      moves_[vid] = mv;
+      idle_since_ms_.erase(vid);
+      ++parkings;
+    }
+  }
+
+  // What the API shows, and the counters.
+  {
+  std::lock_guard lock(mutex_);
+  counters_.deadlocks_detected += detected;
+  counters_.deadlocks_resolved += resolved;
+  counters_.yields += yields;
+  counters_.parkings += parkings;
+  for (std::size_t i = 0; i < n; ++i) {
+    const TrafficDecision& d = round.vehicles[i];
+    const std::string& vid = in[i].id;
+    TrafficView view;
+    for (const std::size_t c : d.cells) view.claimed_cells.push_back(traffic_->grid().cellAt(c));
+    const auto a = active_.find(vid);
+    const auto m = moves_.find(vid);
+    const bool yielding = (a != active_.end() && a->second.yield) || (m != moves_.end() && m->second.yield);
+    const bool waiting = in[i].driving && d.waiting && d.claimed_ahead_m < 0.5;
+    if (yielding) {
+      view.state = TrafficState::Yielding;
+    } else if (waiting) {
+      view.state = TrafficState::Waiting;
+    } else if (m != moves_.end() && m->second.parking) {
+      view.state = TrafficState::Parking;
+    }
+    if (d.waiting_for && d.waiting) view.waiting_for = in[*d.waiting_for].id;
+    if (waiting) {
+      if (waiting_since_ms_.emplace(vid, now).second) ++counters_.waits;
+      counters_.max_wait_s = std::max(counters_.max_wait_s, static_cast<double>(now - waiting_since_ms_[vid]) / 1000.0);
+    } else {
+      waiting_since_ms_.erase(vid);
+    }
+    traffic_views_[vid] = std::move(view);
+  }
+  }
+  // Written outside the fleet's lock (the database's lock comes first).
+  for (const auto& [id, text] : notes) store_.note(id, text, now);
 }
 
 bool FleetManager::cancel(std::int64_t id, const std::string& reason) {

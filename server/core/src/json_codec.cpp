@@ -60,7 +60,11 @@ json missionJson(const db::Mission& m, const std::vector<db::MissionEvent>* even
   return j;
 }
 
-json vehicleJson(const VehicleSnapshot& s, const std::optional<std::int64_t>& mission, bool detail) {
+json vehicleJson(const FleetManager& fleet, const FleetVehicle& v, bool detail) {
+  return vehicleJson(v.snapshot(), fleet.missionOf(v.id()), fleet.traffic(v.id()), detail);
+}
+
+json vehicleJson(const VehicleSnapshot& s, const std::optional<std::int64_t>& mission, const TrafficView& traffic, bool detail) {
   json j = {{"id", s.id},
             {"state", s.state},
             {"pose", {{"x", s.pose.x}, {"y", s.pose.y}, {"theta", s.pose.theta}}},
@@ -73,6 +77,11 @@ json vehicleJson(const VehicleSnapshot& s, const std::optional<std::int64_t>& mi
             {"lastReplanUs", s.last_replan_us},
             {"size", {{"lengthM", s.length_m}, {"widthM", s.width_m}}},
             {"tracking", {{"errorM", s.tracking_error_m}, {"maxM", s.tracking_max_m}, {"rmsM", s.tracking_rms_m}}}};
+  json cells = json::array();
+  for (const auto& c : traffic.claimed_cells) cells.push_back({c.x, c.y});
+  j["traffic"] = {{"state", std::string(toString(traffic.state))},
+                  {"waitingFor", traffic.waiting_for ? json(*traffic.waiting_for) : json(nullptr)},
+                  {"claimedCells", cells}};
   if (!s.error.empty()) j["error"] = s.error;
   json alarms = json::array();
   for (const auto& a : s.alarms) {

@@ -188,7 +188,7 @@ namespace {
 
 json vehiclesJson(FleetManager& fleet) {
   json items = json::array();
-  for (auto* v : fleet.vehicles()) items.push_back(vehicleJson(v->snapshot(), fleet.missionOf(v->id()), false));
+  for (auto* v : fleet.vehicles()) items.push_back(vehicleJson(fleet, *v, false));
   return items;
 }
 

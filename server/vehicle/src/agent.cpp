@@ -137,6 +137,19 @@ double VehicleAgent::obstacleAhead(const devices::sick::LaserScan& scan, const p
                                  config_.follower.slow_distance_m + 1.0);
 }
 
+double VehicleAgent::trafficRoom(const planner::Pose2& p) const {
+  if (!traffic_stop_) return std::numeric_limits<double>::infinity();
+  const auto& path = follower_.path();
+  const planner::Point2 at{p.x, p.y};
+  if (path.size() < 2) return 0.0;
+  const planner::PathProjection here = projectOnPath(path, at);
+  const planner::PathProjection stop = projectOnPath(path, *traffic_stop_, here.segment);
+  // A stop point off the path being driven (re-planned since traffic control saw it): no
+  // further than the straight line to it, until the next round places it on the new path.
+  if (stop.distance_m > 0.3) return std::hypot(traffic_stop_->x - p.x, traffic_stop_->y - p.y) * 0.5;
+  return std::max(0.0, stop.along_m - here.along_m);
+}
+
 bool VehicleAgent::rearIsClear(const planner::Pose2& p) const {
   // Nothing in the map within the strip the footprint sweeps when reversing 0.35 m.
   return planner::rearClear(mapper_.obstacles(), p, footprint(), 0.35);
@@ -553,6 +566,9 @@ void VehicleAgent::step(std::chrono::milliseconds timeout, std::chrono::millisec
     command(0.0, 0.0);
     return;
   }
+  const double traffic_room = trafficRoom(pose_now);
+  traffic_held_ = traffic_room < 0.1 && follower_.speed() < 0.05;
+  if (traffic_held_) progress_since_s_ = -1.0;  // waiting for another vehicle is not being stuck
   if (watchProgress(now_s, pose_now)) return;
   // Backing off: the vehicle stood with its own cell inside an obstacle's zone, or an obstacle
   // right in front held it; it reverses a little along where it came from, then plans again.
@@ -589,6 +605,7 @@ void VehicleAgent::step(std::chrono::milliseconds timeout, std::chrono::millisec
   }
   const double dt = last_step_s_ < 0 ? 0.04 : std::clamp(now_s - last_step_s_, 0.0, 0.2);
   last_step_s_ = now_s;
+  follower_.setStopAhead(traffic_room);
   const planner::DriveCommand c = follower_.update(pose_now, dt, obstacleAhead(*scan, pose_now), turnIsClear(*scan));
   if (c.emergency_stop) {
     ++emergency_stops_;

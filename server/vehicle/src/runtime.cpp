@@ -111,15 +111,33 @@ bool VehicleRuntime::online() const {
   return snapshot_.state != "offline";
 }
 
+void VehicleRuntime::startStepped() {
+  loop_.stop();
+  agent_ = std::make_unique<VehicleAgent>(config_);
+  stepped_ = true;
+}
+
+double VehicleRuntime::loopSeconds() const {
+  if (config_.clock) return config_.clock();
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
+void VehicleRuntime::setTraffic(std::optional<planner::Point2> stop_at, std::vector<planner::IgnoredBox> others) {
+  std::lock_guard lock(mutex_);
+  traffic_stop_ = stop_at;
+  fleet_bodies_ = std::move(others);
+  traffic_changed_ = true;
+}
+
 void VehicleRuntime::run(const std::stop_token& stop) {
+  while (!stop.stop_requested()) cycle(std::chrono::milliseconds(100), std::chrono::milliseconds(0));
+}
+
+void VehicleRuntime::cycle(std::chrono::milliseconds scan_wait, std::chrono::milliseconds fix_wait) {
   VehicleAgent& agent = *agent_;
-  std::optional<planner::Pose2> goal;  // the goal being driven (kept while paused)
-  std::uint64_t seq = 0;
-  bool paused = false;
-  using WallClock = std::chrono::steady_clock;
-  auto links_up_since = WallClock::now();  // when the last link went down: offline after a while
-  bool links_ever_up = false;
-  while (!stop.stop_requested()) {
+  Loop& L = loop_state_;
+  if (L.links_up_since < 0) L.links_up_since = loopSeconds();
+  {
     int reset = 0;
     {
       std::lock_guard lock(mutex_);
@@ -137,26 +155,31 @@ void VehicleRuntime::run(const std::stop_token& stop) {
       std::lock_guard lock(mutex_);
       if (pending_halt_) {
         pending_halt_ = false;
-        goal.reset();
+        L.goal.reset();
         agent.clearGoal();
       }
       if (pending_goal_) {
-        goal = pending_goal_;
+        L.goal = pending_goal_;
         pending_goal_.reset();
-        seq = goal_seq_;
-        if (!paused_) agent.setGoal(*goal);
+        L.seq = goal_seq_;
+        if (!paused_) agent.setGoal(*L.goal);
       }
       if (pause_changed_) {
         pause_changed_ = false;
-        paused = paused_;
-        if (paused) {
+        L.paused = paused_;
+        if (L.paused) {
           agent.clearGoal();
-        } else if (goal) {
-          agent.setGoal(*goal);
+        } else if (L.goal) {
+          agent.setGoal(*L.goal);
         }
       }
+      if (traffic_changed_) {
+        traffic_changed_ = false;
+        agent.setTrafficStop(traffic_stop_);
+        agent.setFleetBodies(fleet_bodies_);
+      }
     }
-    agent.step(std::chrono::milliseconds(100));
+    agent.step(scan_wait, fix_wait);
     const auto loc = agent.localizationStatus();
     const std::optional<SimContacts> contacts = sim_probe_ ? std::optional(sim_probe_()) : std::nullopt;
     std::lock_guard lock(mutex_);
@@ -172,6 +195,7 @@ void VehicleRuntime::run(const std::stop_token& stop) {
     s.dead_reckoning = loc.dead_reckoning;
     s.position_sigma_m = loc.position_sigma_m;
     s.path = agent.plannedPath();
+    s.held_by_traffic = agent.heldByTraffic();
     const auto& ch = agent.lastChanges();
     if (changes_.size() < 200000) changes_.insert(changes_.end(), ch.begin(), ch.end());
     if (const auto& scan = agent.lastScan()) {
@@ -192,38 +216,38 @@ void VehicleRuntime::run(const std::stop_token& stop) {
     s.tracking_rms_m = agent.trackingRmsM();
     const bool links = agent.lms151Link() == devices::LinkState::Up && agent.nav200Link() == devices::LinkState::Up &&
                        agent.motorLink() == devices::LinkState::Up;
-    const auto wall = WallClock::now();
+    const double wall = loopSeconds();
     if (links && agent.scansReceived() > 0) {
-      links_up_since = wall;
-      links_ever_up = true;
+      L.links_up_since = wall;
+      L.links_ever_up = true;
     }
     s.error = agent.motorError();
     s.alarms = agent.alarms();
     s.sim = contacts;
     const bool no_progress = std::any_of(s.alarms.begin(), s.alarms.end(), [](const Alarm& a) { return a.code == "noProgress"; });
-    if (!links_ever_up || std::chrono::duration<double>(wall - links_up_since).count() > offline_after_s_) {
+    if (!L.links_ever_up || wall - L.links_up_since > offline_after_s_) {
       s.state = "offline";
     } else if (!s.error.empty()) {
       s.state = "error";
-    } else if (paused) {
+    } else if (L.paused) {
       s.state = "paused";
     } else if (agent.state() == AgentState::Blocked || no_progress) {
       s.state = "blocked";
-    } else if (goal && (agent.state() == AgentState::Moving || agent.state() == AgentState::Localizing)) {
+    } else if (L.goal && (agent.state() == AgentState::Moving || agent.state() == AgentState::Localizing)) {
       s.state = "moving";
     } else {
       s.state = "idle";
     }
-    if (goal && seq == goal_seq_ && !paused) {
+    if (L.goal && L.seq == goal_seq_ && !L.paused) {
       if (agent.state() == AgentState::Arrived && !result_.arrived) {
         result_.arrived = true;
-        goal.reset();
+        L.goal.reset();
         agent.clearGoal();
         s.state = "idle";
       } else if (agent.state() == AgentState::Failed && !result_.failed) {
         result_.failed = true;
         result_.reason = agent.failureReason();
-        goal.reset();
+        L.goal.reset();
         agent.clearGoal();
         s.state = "idle";
       }

@@ -94,6 +94,9 @@ class PathFollower {
   /// A temporary cap below max_speed_m_s (e.g. while dead reckoning), reached within the
   /// deceleration limit; infinity lifts it.
   void setSpeedLimit(double v_m_s) { speed_limit_ = v_m_s; }
+  /// A point not to pass, `m` ahead along the path (traffic control's limit): the speed is held
+  /// to what brakes to a standstill there, without an emergency stop; infinity lifts it.
+  void setStopAhead(double m) { stop_ahead_m_ = m; }
   /// Brakes to a standstill along the current path (within the deceleration limit); a new path
   /// ends it.
   void brake() { braking_ = true; }
@@ -113,6 +116,7 @@ class PathFollower {
   std::size_t progress_ = 0;  ///< segment index of the last projection
   double speed_ = 0.0;
   double speed_limit_ = std::numeric_limits<double>::infinity();
+  double stop_ahead_m_ = std::numeric_limits<double>::infinity();
   double omega_ = 0.0;
   bool final_turn_ = false;
   bool turning_ = false;  ///< turning on the spot towards the path

@@ -32,6 +32,13 @@ struct ScanMapperOptions {
   double static_snap_m = 0.08;
 };
 
+/// A rectangle of the map frame whose echoes are not obstacles of the map (another vehicle of
+/// the fleet, which traffic control keeps apart): centre, heading, half sizes.
+struct IgnoredBox {
+  Pose2 centre;
+  double half_length_m = 0.0, half_width_m = 0.0;
+};
+
 /// Adds what the laser scanner sees to the map the planner searches.
 ///
 /// Each beam is traced through a sensing grid `subdivision` times finer than the map (an exact
@@ -54,6 +61,10 @@ class ScanMapper {
   /// blocking a plan. Returns the cells whose inflated cost changed.
   std::vector<CellChange> forgetStale(std::uint32_t scans);
 
+  /// Echoes inside these boxes are neither marked nor cleared: the beam up to them still clears
+  /// what it passes. Replaces the boxes of the last call.
+  void setIgnoredBoxes(std::vector<IgnoredBox> boxes) { ignored_ = std::move(boxes); }
+
   /// Obstacles known now: the static map plus what was sensed (lethal, free, unknown).
   const OccupancyGrid& obstacles() const { return base_; }
   /// The inflated cost grid the planner searches.
@@ -64,6 +75,8 @@ class ScanMapper {
 
  private:
   bool nearStatic(Point2 p) const;
+  bool ignored(Point2 p) const;
+  std::vector<IgnoredBox> ignored_;
   template <typename Visit>
   void trace(double x0, double y0, double x1, double y1, Visit visit) const;
   /// The map cost of `cell` from the static map and its sensing cells.

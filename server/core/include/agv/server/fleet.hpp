@@ -15,6 +15,7 @@
 #include "agv/db/mission_store.hpp"
 #include "agv/devices/io/worker.hpp"
 #include "agv/server/site_map.hpp"
+#include "agv/server/traffic.hpp"
 #include "agv/vehicle/fleet_vehicle.hpp"
 
 namespace agv::server {
@@ -23,6 +24,31 @@ namespace agv::server {
 struct MissionStep {
   double x = 0.0, y = 0.0, theta = 0.0;
   std::optional<std::string> station;
+};
+
+/// How the fleet keeps its vehicles apart (traffic.hpp) and where idle vehicles go.
+struct FleetTrafficConfig {
+  bool enabled = true;
+  TrafficOptions options;
+  /// Parking spots: an idle vehicle goes to the nearest free one after `park_after_s` idle.
+  std::vector<planner::Pose2> parking;
+  double park_after_s = 20.0;
+  /// A vehicle that yielded resumes its mission once the one it yielded to no longer needs its
+  /// place, or after this long.
+  double yield_timeout_s = 60.0;
+};
+
+/// What traffic control says of a vehicle now (the API's vehicle JSON `traffic`).
+struct TrafficView {
+  TrafficState state = TrafficState::Free;
+  std::optional<std::string> waiting_for;
+  std::vector<planner::Cell> claimed_cells;
+};
+
+/// The traffic figures since the fleet started (/metrics).
+struct TrafficCounters {
+  std::uint64_t waits = 0, yields = 0, parkings = 0, deadlocks_detected = 0, deadlocks_resolved = 0;
+  double max_wait_s = 0.0;
 };
 
 /// The missions of a site driven by its vehicles. The fleet is told, not polled: submit() stores a
@@ -38,7 +64,8 @@ class FleetManager {
   using Clock = std::function<std::int64_t()>;  ///< Unix time in ms
   using EventSink = std::function<void(const db::MissionEvent&, const db::Mission&)>;
 
-  FleetManager(db::MissionStore& store, SiteMap& site, std::vector<FleetVehicle*> vehicles, Clock now);
+  FleetManager(db::MissionStore& store, SiteMap& site, std::vector<FleetVehicle*> vehicles, Clock now,
+               FleetTrafficConfig traffic = {});
   ~FleetManager();
   FleetManager(const FleetManager&) = delete;
   FleetManager& operator=(const FleetManager&) = delete;
@@ -80,6 +107,11 @@ class FleetManager {
   /// Wakes the worker for a round now.
   void wake();
 
+  /// Traffic control's view of a vehicle (free, no claims when traffic control is off).
+  TrafficView traffic(const std::string& vehicle_id) const;
+  TrafficCounters trafficCounters() const;
+  bool trafficEnabled() const { return traffic_config_.enabled; }
+
   static std::string encodeSteps(const std::vector<MissionStep>& steps);
   static std::vector<MissionStep> decodeSteps(const std::string& text);
 
@@ -92,8 +124,25 @@ class FleetManager {
     std::vector<MissionStep> steps;
     std::size_t step = 0;
   };
+  /// A vehicle out of another's way: where to, for whom, from where (the cells it left).
+  struct Yield {
+    std::uint64_t goal = 0;
+    std::string to;
+    std::int64_t priority = 0;  ///< inherited from the one it yields to
+    std::vector<std::size_t> from_cells;
+    std::int64_t since_ms = 0;
+  };
+  /// A move of a vehicle without a mission: out of the way, or to a parking spot.
+  struct Move {
+    std::uint64_t goal = 0;
+    bool parking = false;
+    std::optional<Yield> yield;
+    planner::Pose2 target;
+  };
   struct Active {
     std::int64_t mission = 0;
+    std::int64_t priority = 0;
+    std::optional<Yield> yield;
     std::vector<MissionStep> steps;
     std::size_t step = 0;
     std::uint64_t goal = 0;
@@ -108,6 +157,9 @@ class FleetManager {
   void enqueue(const db::Mission& m);
   void driveActive();
   void assign();
+  /// Traffic control's round: claims settled, limits and the others' footprints to every
+  /// vehicle, yields and parking started and ended.
+  void settleTraffic();
   void run(std::stop_token stop);
 
   db::MissionStore& store_;
@@ -124,6 +176,14 @@ class FleetManager {
   std::mutex wake_mutex_;
   std::condition_variable_any wake_cv_;
   bool woken_ = false;
+  FleetTrafficConfig traffic_config_;
+  std::optional<TrafficControl> traffic_;  ///< only the round touches it
+  std::uint64_t traffic_grid_version_ = ~std::uint64_t{0};
+  std::map<std::string, Move> moves_;                 ///< under mutex_
+  std::map<std::string, TrafficView> traffic_views_;  ///< under mutex_
+  std::map<std::string, std::int64_t> idle_since_ms_, waiting_since_ms_;  ///< the round's
+  std::vector<std::vector<std::string>> deadlocks_;   ///< the round's: cycles seen last round
+  TrafficCounters counters_;                          ///< under mutex_
   devices::io::Worker worker_;
 };
 

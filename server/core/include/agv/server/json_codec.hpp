@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "agv/db/mission_store.hpp"
+#include "agv/server/fleet.hpp"
 #include "agv/vehicle/runtime.hpp"
 
 namespace agv::server {
@@ -24,7 +25,10 @@ std::optional<std::int64_t> parseIso(const std::string& s);
 
 /// A mission as the API shows it; with its history when `events` is given.
 json missionJson(const db::Mission& m, const std::vector<db::MissionEvent>* events);
-/// A vehicle as the API and the stream show it; `detail` adds its path.
-json vehicleJson(const VehicleSnapshot& s, const std::optional<std::int64_t>& mission, bool detail);
+/// A vehicle as the API and the stream show it, with traffic control's view of it; `detail`
+/// adds its path.
+json vehicleJson(const VehicleSnapshot& s, const std::optional<std::int64_t>& mission, const TrafficView& traffic, bool detail);
+/// A vehicle of `fleet` as vehicleJson shows it.
+json vehicleJson(const FleetManager& fleet, const FleetVehicle& v, bool detail);
 
 }  // namespace agv::server

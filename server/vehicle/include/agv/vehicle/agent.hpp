@@ -110,6 +110,17 @@ class VehicleAgent {
   /// Drops the goal: the vehicle stops where it is and waits (idle).
   void clearGoal();
   const std::optional<planner::Pose2>& goal() const { return goal_; }
+  /// Traffic control's limit: along its path the vehicle drives no further than `stop_at` (its
+  /// reference point), braking to a standstill there without an emergency stop; nullopt lifts it.
+  /// Standing at the limit is not a lack of progress.
+  void setTrafficStop(std::optional<planner::Point2> stop_at) { traffic_stop_ = stop_at; }
+  const std::optional<planner::Point2>& trafficStop() const { return traffic_stop_; }
+  /// Standing at traffic control's limit now.
+  bool heldByTraffic() const { return traffic_held_; }
+  /// The other vehicles of the fleet (their footprints with a margin): their echoes are not
+  /// obstacles of the map, so no plan goes round a vehicle that traffic control keeps apart
+  /// anyway; the bumper check ahead still stops for them.
+  void setFleetBodies(std::vector<planner::IgnoredBox> others) { mapper_.setIgnoredBoxes(std::move(others)); }
   /// The speed commanded last (m/s).
   double commandedSpeed() const { return follower_.speed(); }
   /// One cycle: scan, odometry, fix, the fault policy, map, plan, follow, command. Waits up to
@@ -234,6 +245,11 @@ class VehicleAgent {
   // The progress watchdog.
   planner::Pose2 progress_anchor_{};
   double progress_since_s_ = -1.0;
+  std::optional<planner::Point2> traffic_stop_;
+  bool traffic_held_ = false;
+  /// How far the vehicle may drive along its path before traffic control's limit (infinity
+  /// without one).
+  double trafficRoom(const planner::Pose2& pose) const;
   int escapes_ = 0;
   double escape_wait_until_s_ = -1.0;
   std::uint64_t replans_at_anchor_ = 0;

@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "agv/planner/occupancy_grid.hpp"
+#include "agv/planner/scan_mapper.hpp"
 #include "agv/vehicle/agent.hpp"
 
 namespace agv::server {
@@ -32,6 +33,7 @@ struct VehicleSnapshot {  // NOLINT: a plain record
   std::string error;  ///< why the vehicle is in `error` (the motor board faulted or silent)
   std::vector<Alarm> alarms;  ///< what holds or slows it now (the loop's fault policy)
   std::vector<planner::Point2> path;
+  bool held_by_traffic = false;  ///< standing at traffic control's limit
   std::vector<planner::Point2> scan;  ///< the last scan's echoes in the map frame (every 4th beam)
   std::uint64_t replans = 0;
   double last_replan_us = 0.0;
@@ -72,6 +74,10 @@ class FleetVehicle {
   /// Called (from the vehicle's own thread) when a goal ends and when its state changes, so that
   /// the fleet need not poll. The listener must return at once (it wakes the fleet, no more).
   virtual void setListener(std::function<void()> listener) = 0;
+  /// Traffic control's word, every round: along its path the vehicle drives no further than
+  /// `stop_at` (nullopt: no limit), and the others' footprints, whose echoes are not obstacles
+  /// of its map.
+  virtual void setTraffic(std::optional<planner::Point2> stop_at, std::vector<planner::IgnoredBox> others) = 0;
 };
 
 }  // namespace agv::server

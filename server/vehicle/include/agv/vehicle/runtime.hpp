@@ -1,5 +1,6 @@
 #pragma once
 
+#include <chrono>
 #include <condition_variable>
 #include <cstdint>
 #include <functional>
@@ -25,8 +26,18 @@ class VehicleRuntime final : public FleetVehicle {
   VehicleRuntime(const VehicleRuntime&) = delete;
   VehicleRuntime& operator=(const VehicleRuntime&) = delete;
 
+  /// Starts the loop in its own thread (worker "vehicle <id>").
   void start();
   void stop();
+  /// A lockstep simulation: the loop gets no thread; the caller turns it with cycle(), on the
+  /// agent's own clock (AgentConfig::clock).
+  void startStepped();
+  /// One turn of the loop: the commands taken, one agent step (waiting up to `scan_wait` for a
+  /// scan, `fix_wait` for a due fix), the snapshot and the goal's result updated. The worker
+  /// calls it in a loop; a stepped caller calls it from its own thread.
+  void cycle(std::chrono::milliseconds scan_wait, std::chrono::milliseconds fix_wait);
+  /// Stepped only (the caller's thread owns it then): the loop's agent.
+  VehicleAgent& agent() { return *agent_; }
   /// In a simulation: where the loop reads the world's contact counts for its snapshot.
   void setSimProbe(std::function<SimContacts()> probe) { sim_probe_ = std::move(probe); }
 
@@ -47,11 +58,27 @@ class VehicleRuntime final : public FleetVehicle {
   /// Cost cells changed since the last call (the loop's view of what its scanner found).
   std::vector<planner::CellChange> takeChanges() override;
   void setListener(std::function<void()> listener) override;
+  void setTraffic(std::optional<planner::Point2> stop_at, std::vector<planner::IgnoredBox> others) override;
 
  private:
   void run(const std::stop_token& stop);
   /// Tells the fleet (see FleetVehicle::setListener); called under mutex_.
   void notifyLocked();
+  /// The loop's clock in seconds (the agent's, else the steady clock).
+  double loopSeconds() const;
+  /// What the loop keeps between its turns (only the loop touches it).
+  struct Loop {
+    std::optional<planner::Pose2> goal;  ///< the goal being driven (kept while paused)
+    std::uint64_t seq = 0;
+    bool paused = false;
+    double links_up_since = -1.0;  ///< when the links were last all up: offline after a while
+    bool links_ever_up = false;
+  };
+  Loop loop_state_;
+  bool stepped_ = false;
+  std::optional<planner::Point2> traffic_stop_;  ///< under mutex_, taken by the loop
+  std::vector<planner::IgnoredBox> fleet_bodies_;
+  bool traffic_changed_ = false;
 
   std::string id_;
   AgentConfig config_;
