@@ -61,6 +61,7 @@ Options:
   --web-root DIR     the browser UI's files (default: web/ of the source tree)
   --site FILE        the simulated site (default docker/scenarios/warehouse.json)
   --seed N           noise seed of the simulated devices (default 1)
+  --traffic on|off   traffic control among the vehicles: claims, waits, yields, parking (default on)
   --log-format F     text (default) or json, on stderr
   --tls-cert FILE    serve https and wss with this PEM certificate (chain) ...
   --tls-key FILE     ... and this PEM private key (both or neither; without them plain HTTP)
@@ -93,6 +94,7 @@ struct Args {
   std::string data_dir = "agvd-data";
   std::string web_root = std::string(AGV_SOURCE_DIR) + "/web";
   std::string log_format = "text";
+  bool traffic = true;
   std::uint32_t seed = 1;
   std::string tls_cert, tls_key;
   int http_threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
@@ -148,6 +150,8 @@ Args parse(int argc, char** argv) {
   app.add_option("--tls-cert", a.tls_cert);
   app.add_option("--tls-key", a.tls_key);
   app.add_option("--log-format", a.log_format);
+  std::string traffic = "on";
+  app.add_option("--traffic", traffic);
   // Numbers as text, checked below with agvd's own messages.
   std::map<std::string, std::string> numbers;
   for (const char* flag : {"--port", "--seed", "--http-threads", "--api-workers", "--max-connections", "--header-timeout",
@@ -159,6 +163,8 @@ Args parse(int argc, char** argv) {
   } catch (const CLI::ParseError& e) {
     throw std::invalid_argument(cli::usageMessage(app, e, {}, {.stray_is_option = true}));
   }
+  if (traffic != "on" && traffic != "off") throw std::invalid_argument("--traffic must be on or off, got '" + traffic + "'");
+  a.traffic = traffic == "on";
   const auto given = [&](const char* flag) { return app.count(flag) > 0; };
   if (given("--port")) a.port = parseInt("--port", numbers["--port"], 0, 65535);
   if (given("--seed")) a.seed = static_cast<std::uint32_t>(parseInt("--seed", numbers["--seed"], 0, 2147483647));
@@ -266,7 +272,7 @@ int run(const Args& args) {
     if (sim) vehicles.back()->setSimProbe([control = sim.get(), i] { return control->truth(i); });
   }
   for (auto& v : vehicles) v->start();
-  server::FleetManager fleet(missions, *site_map, raw, nowMs);
+  server::FleetManager fleet(missions, *site_map, raw, nowMs, server::trafficConfigFor(site, args.traffic));
   fleet.onError([&log](const std::string& line) { log.log("error", line); });
   fleet.onEvent([&log](const db::MissionEvent& e, const db::Mission& m) {
     log.log("info", "mission " + std::to_string(m.id) + " " + e.state + ": " + e.reason);

@@ -108,6 +108,21 @@ HttpResponse metrics(Call& c) {
       << "agvd_fleet_failed_rounds_total " << c.ctx.fleet->failedRounds() << '\n';
   out << "# HELP agvd_fleet_queued Missions waiting for a vehicle.\n# TYPE agvd_fleet_queued gauge\nagvd_fleet_queued "
       << c.ctx.fleet->queued() << '\n';
+  {
+    const server::TrafficCounters t = c.ctx.fleet->trafficCounters();
+    const std::pair<const char*, std::pair<const char*, std::uint64_t>> counters[] = {
+        {"agvd_traffic_waits_total", {"Times a vehicle stopped at its claim's end for another.", t.waits}},
+        {"agvd_traffic_yields_total", {"Times a vehicle moved out of another's way.", t.yields}},
+        {"agvd_traffic_parkings_total", {"Times an idle vehicle went to a parking spot.", t.parkings}},
+        {"agvd_traffic_deadlocks_detected_total", {"Cycles found in the wait-for graph.", t.deadlocks_detected}},
+        {"agvd_traffic_deadlocks_resolved_total", {"Cycles of the wait-for graph that ended.", t.deadlocks_resolved}}};
+    for (const auto& [name, help] : counters) {
+      out << "# HELP " << name << ' ' << help.first << "\n# TYPE " << name << " counter\n" << name << ' ' << help.second << '\n';
+    }
+    out << "# HELP agvd_traffic_max_wait_seconds The longest wait of a vehicle for another so far.\n"
+           "# TYPE agvd_traffic_max_wait_seconds gauge\nagvd_traffic_max_wait_seconds "
+        << t.max_wait_s << '\n';
+  }
   out << "# HELP agvd_worker_exceptions_total Exceptions that escaped a worker (logged with its name), by worker.\n"
          "# TYPE agvd_worker_exceptions_total counter\n";
   for (const auto& [worker, n] : devices::io::workerExceptions()) out << "agvd_worker_exceptions_total{worker=\"" << worker << "\"} " << n << '\n';

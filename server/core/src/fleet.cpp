@@ -11,6 +11,14 @@ namespace agv::server {
 
 using json = nlohmann::json;
 
+FleetTrafficConfig trafficConfigFor(const SiteDescription& site, bool enabled) {
+  FleetTrafficConfig c;
+  c.enabled = enabled;
+  for (const auto& p : site.parking) c.parking.push_back(p.pose);
+  for (const auto& z : site.zones) c.options.single_vehicle_zones.push_back({z.name, z.min.x, z.min.y, z.max.x, z.max.y});
+  return c;
+}
+
 // --- FleetManager ------------------------------------------------------------------------------------
 
 std::string FleetManager::encodeSteps(const std::vector<MissionStep>& steps) {

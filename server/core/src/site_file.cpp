@@ -1,5 +1,6 @@
 // Reading the site keys of site and scenario files (docker/scenarios/, docs/simulation.md), and
 // the real-hardware site file of agvd --config, into a SiteDescription.
+#include <cstdio>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <sstream>
@@ -129,6 +130,13 @@ std::string readFile(const fs::path& file) {
 
 }  // namespace
 
+/// "P3", "zone 2": a default name (snprintf: GCC 12 warns falsely on literal + std::string here).
+static std::string numbered(const char* prefix, std::size_t n) {
+  char buf[48];
+  std::snprintf(buf, sizeof buf, "%s%zu", prefix, n);
+  return buf;
+}
+
 SiteDescription parseSite(const std::string& text, const std::string& where, const fs::path& base_dir, std::uint32_t seed) {
   const json sc = site_json::parse(text, where);
   SiteDescription s;
@@ -157,6 +165,27 @@ SiteDescription parseSite(const std::string& text, const std::string& where, con
       if (st.name.empty()) throw SiteError(w + ": missing key 'name'");
       checkInside(s.map, {st.pose.x, st.pose.y}, w + ".pose");
       s.stations.push_back(st);
+    }
+  }
+  if (sc.contains("parking")) {
+    const json& a = array(sc["parking"], where + ".parking");
+    for (std::size_t i = 0; i < a.size(); ++i) {
+      const std::string w = where + ".parking[" + std::to_string(i) + "]";
+      SiteStation p{stringOr(a[i], "name", numbered("P", i + 1), w), pose(need(a[i], "pose", w), w + ".pose")};
+      checkInside(s.map, {p.pose.x, p.pose.y}, w + ".pose");
+      s.parking.push_back(p);
+    }
+  }
+  if (sc.contains("zones")) {
+    const json& a = array(sc["zones"], where + ".zones");
+    for (std::size_t i = 0; i < a.size(); ++i) {
+      const std::string w = where + ".zones[" + std::to_string(i) + "]";
+      const std::string type = stringOr(a[i], "type", "singleVehicle", w);
+      if (type != "singleVehicle") throw SiteError(w + ".type: '" + type + "' is not a zone type (singleVehicle)");
+      const auto lo = numbers(need(a[i], "min", w), 2, w + ".min");
+      const auto hi = numbers(need(a[i], "max", w), 2, w + ".max");
+      if (!(lo[0] < hi[0] && lo[1] < hi[1])) throw SiteError(w + ": min must be below max in x and y");
+      s.zones.push_back({stringOr(a[i], "name", numbered("zone ", i + 1), w), {lo[0], lo[1]}, {hi[0], hi[1]}});
     }
   }
   s.blocked_timeout_s = numberOr(sc, "blockedTimeoutS", s.blocked_timeout_s, where);

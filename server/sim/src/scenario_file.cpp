@@ -68,6 +68,8 @@ Scenario parse(const std::string& text, const std::string& where, const fs::path
     s.vehicles.push_back(std::move(spec));
   }
   for (const auto& st : site.stations) s.stations.push_back({st.name, simPose(st.pose)});
+  s.parking = site.parking;
+  s.zones = site.zones;
   if (sc.contains("hiddenBoxes")) {
     const json& a = array(sc["hiddenBoxes"], where + ".hiddenBoxes");
     for (std::size_t i = 0; i < a.size(); ++i) {

@@ -77,6 +77,8 @@ server::SiteDescription siteDescription(const Scenario& sc, const std::string& n
   site.map = sc.known;
   site.blocked_timeout_s = sc.blocked_timeout_s;
   for (const auto& st : sc.stations) site.stations.push_back({st.name, pose2(st.pose)});
+  site.parking = sc.parking;
+  site.zones = sc.zones;
   for (const auto& v : sc.vehicles) site.vehicles.push_back({v.name, pose2(v.start), vehicleBody(v), {}});
   return site;
 }

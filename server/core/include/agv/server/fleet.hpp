@@ -14,6 +14,7 @@
 
 #include "agv/db/mission_store.hpp"
 #include "agv/devices/io/worker.hpp"
+#include "agv/server/site.hpp"
 #include "agv/server/site_map.hpp"
 #include "agv/server/traffic.hpp"
 #include "agv/vehicle/fleet_vehicle.hpp"
@@ -37,6 +38,9 @@ struct FleetTrafficConfig {
   /// place, or after this long.
   double yield_timeout_s = 60.0;
 };
+
+/// Traffic control as a site file declares it (parking spots, single-vehicle zones).
+FleetTrafficConfig trafficConfigFor(const SiteDescription& site, bool enabled = true);
 
 /// What traffic control says of a vehicle now (the API's vehicle JSON `traffic`).
 struct TrafficView {

@@ -38,6 +38,12 @@ struct SiteVehicle {
   DeviceUris devices;  ///< empty until known (a real site's file, a simulation's emulators)
 };
 
+/// A single-vehicle zone of the site (a narrow aisle, a dead end): one vehicle in it at a time.
+struct SiteZone {
+  std::string name;
+  planner::Point2 min, max;  ///< opposite corners (metres)
+};
+
 /// The description of a site, real or simulated, as the server uses it: the known map, the
 /// stations and the vehicles with their devices. No simulator types.
 struct SiteDescription {
@@ -47,11 +53,15 @@ struct SiteDescription {
   std::vector<SiteStation> stations;
   std::vector<SiteVehicle> vehicles;
   double blocked_timeout_s = 10.0;  ///< no path this long: a vehicle gives up
+  /// Where idle vehicles wait (site file "parking": [{"name", "pose"}]), and the zones that
+  /// hold one vehicle at a time ("zones": [{"name", "type": "singleVehicle", "min", "max"}]).
+  std::vector<SiteStation> parking;
+  std::vector<SiteZone> zones;
 };
 
 /// The site keys of a site or scenario file (docs/simulation.md): "map" (a Moving AI file
 /// relative to `base_dir`) or "generate", "resolution", "description", "vehicle"/"vehicles"
-/// (name, start, maxSpeed), "stations", "blockedTimeoutS"; other keys are left to the simulator.
+/// (name, start, maxSpeed), "stations", "parking", "zones", "blockedTimeoutS"; other keys are left to the simulator.
 /// `where` names the text in errors; `seed` feeds a "generate" without its own. Devices are not read.
 SiteDescription parseSite(const std::string& json_text, const std::string& where, const std::filesystem::path& base_dir,
                           std::uint32_t seed = 1);

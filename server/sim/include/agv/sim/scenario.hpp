@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "agv/planner/occupancy_grid.hpp"
+#include "agv/server/site.hpp"
 #include "agv/sim/world.hpp"
 #include "agv/vehicle/vehicle_config.hpp"
 
@@ -52,6 +53,9 @@ struct Scenario {
   std::vector<Point2> reflectors;
   std::vector<VehicleSpec> vehicles;
   std::vector<Station> stations;
+  /// Traffic control's parking spots and single-vehicle zones (as the site file has them).
+  std::vector<server::SiteStation> parking;
+  std::vector<server::SiteZone> zones;
   NoiseSpec noise;
   double timeout_s = 180.0;          ///< simulated time for `agv-sim run`
   double blocked_timeout_s = 10.0;   ///< no path this long: the vehicle gives up
