@@ -5,10 +5,12 @@
 #   core/     agv_server_core  fleet manager, stream hub, site map, workers
 #   api/      agv_server_api   the route table and one file per resource, problem+json, JSON codecs
 #   net/      agv_server_net   the only Beast code: listener, HTTP and WebSocket sessions, static files
-#   app/      agvd             arguments, signals, composition (the only place that knows sim/)
+#   fleetsim/ agv_sim_fleet    the lockstep fleet simulation (agv-sim fleet): core over sim
+#   app/      agvd             arguments, signals, composition (with fleetsim/, the only places that know both sim/ and core/)
 add_subdirectory(vehicle)
 add_subdirectory(sim)
 add_subdirectory(core)
+add_subdirectory(fleetsim)
 add_subdirectory(api)
 add_subdirectory(net)
 add_subdirectory(app)

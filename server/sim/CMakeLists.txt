@@ -16,5 +16,5 @@ target_link_libraries(agv_sim PUBLIC agv_planner agv_emulators agv_vehicle agv_s
 if(AGV_BUILD_TOOLS)
   find_package(CLI11 CONFIG REQUIRED)  # Debian libcli11-dev; header-only, used by agv_sim.cpp alone
   add_executable(agv-sim tools/agv_sim.cpp)
-  target_link_libraries(agv-sim PRIVATE agv_sim nlohmann_json::nlohmann_json agv_cli CLI11::CLI11 agv_warnings agv_options)
+  target_link_libraries(agv-sim PRIVATE agv_sim agv_sim_fleet nlohmann_json::nlohmann_json agv_cli CLI11::CLI11 agv_warnings agv_options)
 endif()

@@ -531,19 +531,32 @@ void FleetManager::settleTraffic() {
     Yield y;
     y.to = in[*d.yield_to].id;
     y.priority = in[*d.yield_to].priority == INT64_MAX ? INT64_MAX : in[*d.yield_to].priority + 1;
+    // Where it stands and where it was about to drive: it goes on once the other's way is clear of both.
     y.from_cells = traffic_->footprintCells(in[i].pose, in[i].half_length_m, in[i].half_width_m);
+    const auto ahead = traffic_->sweptCells(in[i].path, 4.0, in[i].half_length_m, in[i].half_width_m);
+    y.from_cells.insert(y.from_cells.end(), ahead.begin(), ahead.end());
     std::sort(y.from_cells.begin(), y.from_cells.end());
+    y.from_cells.erase(std::unique(y.from_cells.begin(), y.from_cells.end()), y.from_cells.end());
     y.since_ms = now;
-    const planner::Pose2 target{d.aside->x, d.aside->y, in[i].pose.theta};
+    // Facing the way it drives there (no turn at the end), or as it stands when it stays.
+    const double dx = d.aside->x - in[i].pose.x, dy = d.aside->y - in[i].pose.y;
+    const planner::Pose2 target{d.aside->x, d.aside->y, std::hypot(dx, dy) > 0.3 ? std::atan2(dy, dx) : in[i].pose.theta};
     std::lock_guard lock(mutex_);
+    // One that yields already goes on to a new place only once it stands at the last one (in
+    // another's way there: a new waiter, or the same one further on).
+    const GoalResult last = vehicles_[i]->goalResult();
+    const bool here = std::hypot(dx, dy) < 0.3;  // the place it stands is out of the way already
+    const auto standing = [&](const std::optional<Yield>& prev) {
+      return !prev || (last.goal == prev->goal && (last.arrived || last.failed) && !here);
+    };
     if (const auto it = active_.find(vid); it != active_.end()) {
-      if (it->second.yield || it->second.paused_offline || it->second.paused_operator || it->second.paused_error) continue;
+      if (!standing(it->second.yield) || it->second.paused_offline || it->second.paused_operator || it->second.paused_error) continue;
       y.goal = vehicles_[i]->goTo(target);
       it->second.yield = y;
       notes.emplace_back(it->second.mission, "yielding to " + y.to + (d.in_deadlock ? " (deadlock)" : "") + ": out of its way");
     } else {
       const auto m = moves_.find(vid);
-      if (m != moves_.end() && m->second.yield) continue;
+      if (m != moves_.end() && !standing(m->second.yield)) continue;
       Move mv;
       mv.target = target;
       y.goal = vehicles_[i]->goTo(target);
@@ -561,7 +574,12 @@ void FleetManager::settleTraffic() {
     for (auto& [vid, a] : active_) {
       if (!a.yield) continue;
       const auto to = index(a.yield->to);
-      bool done = !to || !in[*to].driving || now - a.yield->since_ms > static_cast<std::int64_t>(traffic_config_.yield_timeout_s * 1000);
+      FleetVehicle* yv = vehicle(vid);
+      const GoalResult yr = yv ? yv->goalResult() : GoalResult{};
+      // A way aside that could not be driven ends the yield too: traffic control finds another
+      // from where it is if it is still in the way.
+      bool done = !to || !in[*to].driving || now - a.yield->since_ms > static_cast<std::int64_t>(traffic_config_.yield_timeout_s * 1000) ||
+                  (yr.goal == a.yield->goal && yr.failed);
       if (!done) {
         const auto way = traffic_->sweptCells(in[*to].path, 1e9, in[*to].half_length_m, in[*to].half_width_m);
         done = !intersects(way, a.yield->from_cells);

@@ -199,11 +199,22 @@ std::optional<planner::Point2> TrafficControl::aside(const TrafficInput& v, cons
     const planner::Cell c = open.front();
     open.pop_front();
     const planner::Point2 m = grid_.cellCenter(c);
+    // A place to stand and turn in: the square about it (with the margin) off the other's way and
+    // held by no other, and the square itself (without) clear of obstacles.
     bool ok = !avoid[grid_.index(c)];
     if (ok) {
       for (const std::size_t f : footprintCells({m.x, m.y, 0.0}, r, r)) {
         const std::uint32_t o = table_.owner(f);
         if (avoid[f] || (o != ClaimTable::kNone && o != self)) {
+          ok = false;
+          break;
+        }
+      }
+    }
+    if (ok) {
+      const double bare = std::max(0.0, r - options_.margin_m);
+      for (const std::size_t f : footprintCells({m.x, m.y, 0.0}, bare, bare)) {
+        if (grid_.costs()[f] == planner::kLethalCost) {
           ok = false;
           break;
         }

@@ -215,6 +215,32 @@ AgentConfig simAgentConfig(const sim::Scenario& sc, std::size_t i, planner::Algo
   return agentConfigFor(sim::vehicleBody(sc.vehicles.at(i)), sc.known, algorithm, sc.blocked_timeout_s);
 }
 
+LockstepClocks::LockstepClocks() : origin_(WallClock::now()) {}
+
+void LockstepClocks::connected() {
+  link_offset_s_ = std::chrono::duration<double>(WallClock::now() - origin_).count();
+  connecting_ = false;
+}
+
+std::function<double()> LockstepClocks::loopClock() {
+  return [this] { return sim_time_; };
+}
+
+devices::LinkClock LockstepClocks::linkClock() {
+  return [this] {
+    const double s = connecting_ ? std::chrono::duration<double>(WallClock::now() - origin_).count() : link_offset_s_ + sim_time_;
+    return origin_ + std::chrono::duration_cast<WallClock::duration>(std::chrono::duration<double>(s));
+  };
+}
+
+void makeLockstep(AgentConfig& c, LockstepClocks& clocks) {
+  c.clock = clocks.loopClock();
+  c.threaded_io = false;  // the loop polls its drivers: the world waits for it
+  c.lms151.clock = c.nav200.clock = c.motor.clock = clocks.linkClock();
+  c.fix_every_n_scans = 3;  // 8.3 Hz, each fix waited for
+  c.nav200.rate_hz = 1000.0;
+}
+
 SimRunResult runScenario(const sim::Scenario& sc, const SimRunOptions& o) {
   sim::SiteOptions so;
   so.lockstep = !o.realtime;
@@ -225,29 +251,15 @@ SimRunResult runScenario(const sim::Scenario& sc, const SimRunOptions& o) {
   sim::Site site(sim::buildWorld(sc), so);
   const auto endpoints = site.start();
 
-  double sim_time = 0.0;  // the agents' clock in lockstep: the world's time, frozen while connecting
-  // The drivers' link clock in lockstep: the wall clock while connecting (the world frozen), then
-  // the world's time, so that reconnect backoff and reply timeouts replay alike.
-  const auto link_origin = WallClock::now();
-  double link_offset_s = 0.0;
-  bool connecting = true;
-  const devices::LinkClock link_clock = [&] {
-    const double s = connecting ? std::chrono::duration<double>(WallClock::now() - link_origin).count() : link_offset_s + sim_time;
-    return link_origin + std::chrono::duration_cast<WallClock::duration>(std::chrono::duration<double>(s));
-  };
+  LockstepClocks clocks;
+  double sim_time = 0.0;  // the run's time: the world's in lockstep (clocks.simTime()), the wall's in real time
   std::vector<std::unique_ptr<VehicleAgent>> agents;
   for (std::size_t i = 0; i < sc.vehicles.size(); ++i) {
     AgentConfig c = simAgentConfig(sc, i, o.algorithm);
     c.lms151.endpoint = endpoints[i].lms151;
     c.nav200.endpoint = endpoints[i].nav200;
     c.motor.endpoint = endpoints[i].motor;
-    if (!o.realtime) {
-      c.clock = [&sim_time] { return sim_time; };
-      c.threaded_io = false;   // the loop polls its drivers: the world waits for it
-      c.lms151.clock = c.nav200.clock = c.motor.clock = link_clock;
-      c.fix_every_n_scans = 3;  // 8.3 Hz, each fix waited for
-      c.nav200.rate_hz = 1000.0;
-    }
+    if (!o.realtime) makeLockstep(c, clocks);
     if (o.log) {
       c.log = [&o, &sim_time, i, realtime = o.realtime, wall0 = WallClock::now()](const std::string& line) {
         o.log(i, realtime ? std::chrono::duration<double>(WallClock::now() - wall0).count() : sim_time, line);
@@ -315,8 +327,7 @@ SimRunResult runScenario(const sim::Scenario& sc, const SimRunOptions& o) {
       }
     }
     site.reseed(o.seed);
-    link_offset_s = std::chrono::duration<double>(WallClock::now() - link_origin).count();
-    connecting = false;
+    clocks.connected();
     for (auto& a : agents) a->restart();
     setGoals();
     std::size_t done = 0;
@@ -325,6 +336,7 @@ SimRunResult runScenario(const sim::Scenario& sc, const SimRunOptions& o) {
       if (settle_until < 0 && done == agents.size()) settle_until = sim_time + 1.0;
       site.advance(o.scan_period_s);
       sim_time = site.time();
+      clocks.setSimTime(sim_time);
       if (o.on_step) o.on_step(sim_time, site);
       const std::vector<bool> scanning = site.triggerScans();
       done = 0;

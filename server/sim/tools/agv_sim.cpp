@@ -12,6 +12,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <iostream>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -20,6 +21,7 @@
 #include <vector>
 
 #include "agv/planner/scenario_runner.hpp"
+#include "agv/fleetsim/fleet_run.hpp"
 #include "agv/sim/fault_trial.hpp"
 #include "agv/sim/scenario_file.hpp"
 #include "agv/sim/runner.hpp"
@@ -39,6 +41,7 @@ Usage:
   agv-sim run --scenario FILE.json --out DIR [--seed N] [--realtime] [--algo dstarlite|dstar]
   agv-sim serve --site FILE.json [--bind ADDR] [--base-port N] [--seed N]
   agv-sim faults [--realtime] [--only NAME]
+  agv-sim fleet --site FILE.json --missions M --rate R --seed S --out DIR [--vehicles N] [--traffic on|off]
 
 )";
 
@@ -69,7 +72,22 @@ drivenM and brakingM after the fault, contacts, reachedGoal, durationS, the alar
 ten 0.1 s NAV200 blips against a run without. --only runs the faults whose name contains NAME.
 Exit status 0 when no fault ends in a contact or a missed goal.)";
 
-std::string usage() { return std::string(kSynopsis) + kRunText + "\n\n" + kServeText + "\n\n" + kFaultsText + "\n"; }
+constexpr const char* kFleetText = R"(fleet: a deterministic fleet simulation on the lockstep clock. A WMS sends M missions, each to a
+station of the site drawn from the seed, R per simulated minute; agvd's fleet manager with its
+traffic control (claims, waits, yields, deadlock resolution, parking) dispatches them and every
+vehicle's real loop drives through its drivers and the emulators. Runs until every mission has
+ended (or --time-limit simulated seconds, default the sending time plus 600 s). --vehicles N takes
+the first N of the site's vehicles; --traffic off leaves the vehicles to see each other by laser
+only. Writes DIR/summary.json (missions {sent, completed, failed, cancelled, unfinished},
+failureReasons, missionsPerHour, missionS {median, p95, max}, waits {count, maxS}, deadlocks
+{detected, resolved}, yields, parkings, collisions {static, vehicle, moving} from the world's truth,
+maxTrackingErrorM (truth), scanToCommandP99Ms, simulatedS, wallS) and DIR/trails.svg (every
+vehicle's true trail over the map, waits marked). The last line on stdout is the summary. Exit
+status: 0 every mission completed without collision, 1 not, 2 bad usage or site.)";
+
+std::string usage() {
+  return std::string(kSynopsis) + kRunText + "\n\n" + kServeText + "\n\n" + kFaultsText + "\n\n" + kFleetText + "\n";
+}
 
 json percentileJson(const std::vector<double>& v) {
   const auto p = planner::percentiles(v);
@@ -121,6 +139,26 @@ json vehicleJson(const server::VehicleRunResult& r) {
           {"scanToCommandUs", percentileJson(r.scan_to_command_us)}};
 }
 
+/// The map's obstacles as cells: known ones hatched grey (pattern "h"), and sensed ones hatched red
+/// (pattern "s") where `sensed` says so. Grid rows run from the top (the highest y) down, as in SVG.
+void writeObstacleCells(std::ostream& f, const planner::OccupancyGrid& known, const std::function<bool(planner::Cell)>& sensed) {
+  const double resolution = known.resolution();
+  for (int y = 0; y < known.height(); ++y) {
+    for (int x = 0; x < known.width(); ++x) {
+      const bool fixed = known.cost({x, y}) == planner::kLethalCost;
+      if (!fixed && !(sensed && sensed({x, y}))) continue;
+      f << "<rect x=\"" << x * resolution << "\" y=\"" << y * resolution << "\" width=\"" << resolution
+        << "\" height=\"" << resolution << "\" fill=\"url(#" << (fixed ? "h" : "s") << ")\"/>\n";
+    }
+  }
+}
+
+constexpr const char* kHatches =
+    "<defs><pattern id=\"h\" width=\"0.1\" height=\"0.1\" patternUnits=\"userSpaceOnUse\" patternTransform=\"rotate(45)\">"
+    "<rect width=\"0.1\" height=\"0.1\" fill=\"#999\"/><rect width=\"0.04\" height=\"0.1\" fill=\"#222\"/></pattern>"
+    "<pattern id=\"s\" width=\"0.1\" height=\"0.1\" patternUnits=\"userSpaceOnUse\" patternTransform=\"rotate(-45)\">"
+    "<rect width=\"0.1\" height=\"0.1\" fill=\"#e99\"/><rect width=\"0.04\" height=\"0.1\" fill=\"#a00\"/></pattern></defs>\n";
+
 void writeMapSvg(const fs::path& file, const sim::Scenario& sc, const server::SimRunResult& run) {
   // Grid rows run from the top (the highest y) down, as in the SVG. The map: known obstacles hatched, sensed ones hatched red, hidden boxes dashed, planned paths
   // dotted, executed paths solid (the paper's Fig. 7/8).
@@ -129,22 +167,13 @@ void writeMapSvg(const fs::path& file, const sim::Scenario& sc, const server::Si
   const double W = known.width() * resolution, H = known.height() * resolution;
   const double scale = 40.0;
   std::ofstream f(file);
-  f << svgHeader(W, H, scale)
-    << "<defs><pattern id=\"h\" width=\"0.1\" height=\"0.1\" patternUnits=\"userSpaceOnUse\" patternTransform=\"rotate(45)\">"
-       "<rect width=\"0.1\" height=\"0.1\" fill=\"#999\"/><rect width=\"0.04\" height=\"0.1\" fill=\"#222\"/></pattern>"
-       "<pattern id=\"s\" width=\"0.1\" height=\"0.1\" patternUnits=\"userSpaceOnUse\" patternTransform=\"rotate(-45)\">"
-       "<rect width=\"0.1\" height=\"0.1\" fill=\"#e99\"/><rect width=\"0.04\" height=\"0.1\" fill=\"#a00\"/></pattern></defs>\n"
-    << "<rect width=\"100%\" height=\"100%\" fill=\"#fff\"/>\n";
-  for (int y = 0; y < known.height(); ++y) {
-    for (int x = 0; x < known.width(); ++x) {
-      const bool fixed = known.cost({x, y}) == planner::kLethalCost;
-      bool seen = false;
-      for (const auto& v : run.vehicles) seen = seen || (v.sensed.size() == known.size() && v.sensed.cost({x, y}) == planner::kLethalCost);
-      if (!fixed && !seen) continue;
-      f << "<rect x=\"" << x * resolution << "\" y=\"" << y * resolution << "\" width=\"" << resolution
-        << "\" height=\"" << resolution << "\" fill=\"url(#" << (fixed ? "h" : "s") << ")\"/>\n";
+  f << svgHeader(W, H, scale) << kHatches << "<rect width=\"100%\" height=\"100%\" fill=\"#fff\"/>\n";
+  writeObstacleCells(f, known, [&](planner::Cell c) {
+    for (const auto& v : run.vehicles) {
+      if (v.sensed.size() == known.size() && v.sensed.cost(c) == planner::kLethalCost) return true;
     }
-  }
+    return false;
+  });
   for (const auto& b : sc.boxes) {
     f << "<rect x=\"" << b.min.x << "\" y=\"" << H - b.max.y << "\" width=\"" << b.max.x - b.min.x << "\" height=\""
       << b.max.y - b.min.y << "\" fill=\"none\" stroke=\"#a00\" stroke-width=\"0.03\" stroke-dasharray=\"0.1 0.05\"/>\n";
@@ -201,6 +230,10 @@ struct ServeArgs {
 struct FaultsArgs {
   std::string only;
   bool realtime = false;
+};
+
+struct FleetArgs {
+  std::string site, out, missions, rate, seed, vehicles, traffic = "on", time_limit;
 };
 
 /// A whole number up to max, or the fallback when the option is not given (or given empty).
@@ -385,6 +418,109 @@ int faults(const FaultsArgs& args) {
 }
 
 
+
+/// A percentile by nearest rank (q in 0..1) of `v`; 0 when empty.
+double rankPercentile(std::vector<double> v, double q) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  const auto k = static_cast<std::size_t>(std::ceil(q * static_cast<double>(v.size())));
+  return v[std::clamp<std::size_t>(k, 1, v.size()) - 1];
+}
+
+void writeTrailsSvg(const fs::path& file, const sim::Scenario& sc, const server::FleetRunResult& run) {
+  const auto& known = sc.known;
+  const double W = known.width() * known.resolution(), H = known.height() * known.resolution();
+  std::ofstream f(file);
+  f << svgHeader(W, H, 20.0) << kHatches << "<rect width=\"100%\" height=\"100%\" fill=\"#fff\"/>\n";
+  writeObstacleCells(f, known, {});
+  for (const auto& st : sc.stations) {
+    f << "<rect x=\"" << st.pose.x - 0.2 << "\" y=\"" << H - st.pose.y - 0.2
+      << "\" width=\"0.4\" height=\"0.4\" fill=\"none\" stroke=\"#1565c0\" stroke-width=\"0.05\"><title>" << st.name
+      << "</title></rect>\n";
+  }
+  for (const auto& p : sc.parking) {
+    f << "<rect x=\"" << p.pose.x - 0.2 << "\" y=\"" << H - p.pose.y - 0.2
+      << "\" width=\"0.4\" height=\"0.4\" fill=\"none\" stroke=\"#2e7d32\" stroke-width=\"0.05\" stroke-dasharray=\"0.1 0.05\"><title>"
+      << p.name << "</title></rect>\n";
+  }
+  const char* colours[] = {"#1565c0", "#2e7d32", "#6a1b9a", "#ef6c00", "#00838f", "#ad1457", "#558b2f", "#4e342e"};
+  for (std::size_t i = 0; i < run.vehicles.size(); ++i) {
+    const auto& v = run.vehicles[i];
+    f << "<polyline fill=\"none\" stroke=\"" << colours[i % 8] << "\" stroke-width=\"0.05\" stroke-opacity=\"0.7\" points=\"";
+    for (const auto& p : v.trail) f << p.x << ',' << H - p.y << ' ';
+    f << "\"><title>" << v.name << "</title></polyline>\n";
+    for (const auto& w : v.waits) {
+      f << "<circle cx=\"" << w.x << "\" cy=\"" << H - w.y << "\" r=\"0.18\" fill=\"none\" stroke=\"#c62828\" stroke-width=\"0.05\"><title>"
+        << v.name << " waited here</title></circle>\n";
+    }
+  }
+  f << "</svg>\n";
+}
+
+int fleetRun(const FleetArgs& args) {
+  if (args.site.empty()) throw std::invalid_argument("fleet needs --site FILE.json");
+  if (args.out.empty()) throw std::invalid_argument("fleet needs --out DIR");
+  if (args.missions.empty()) throw std::invalid_argument("fleet needs --missions M");
+  if (args.rate.empty()) throw std::invalid_argument("fleet needs --rate R (missions per simulated minute)");
+  if (args.seed.empty()) throw std::invalid_argument("fleet needs --seed S");
+  if (args.traffic != "on" && args.traffic != "off") throw std::invalid_argument("--traffic must be on or off, got '" + args.traffic + "'");
+  server::FleetRunOptions o;
+  o.missions = unsignedArg("--missions", args.missions, 30, 100000);
+  o.seed = unsignedArg("--seed", args.seed, 1, 2147483647);
+  o.vehicles = unsignedArg("--vehicles", args.vehicles, 0, 1000);
+  o.traffic = args.traffic == "on";
+  const auto positive = [](const std::string& flag, const std::string& v, double hi) {
+    std::size_t used = 0;
+    double x = 0;
+    try {
+      x = std::stod(v, &used);
+    } catch (const std::exception&) {
+      used = 0;
+    }
+    if (used != v.size() || !(x > 0 && x <= hi)) {
+      throw std::invalid_argument(flag + " must be a number above 0 and at most " + std::to_string(static_cast<int>(hi)) + ", got '" + v + "'");
+    }
+    return x;
+  };
+  o.rate_per_min = positive("--rate", args.rate, 6000);
+  if (!args.time_limit.empty()) o.time_limit_s = positive("--time-limit", args.time_limit, 864000);
+  const sim::Scenario sc = server::loadScenario(args.site, o.seed);
+  fs::create_directories(args.out);
+  o.work_dir = args.out;
+  o.progress = [](double t, const std::string& status) { std::cerr << "agv-sim fleet: t=" << static_cast<int>(t) << " s: " << status << '\n'; };
+  const server::FleetRunResult r = server::runFleet(sc, o);
+  if (!r.error.empty()) {
+    std::cerr << "agv-sim: error: " << r.error << '\n';
+    return 1;
+  }
+  json reasons = json::object();
+  for (const auto& [why, count] : r.failure_reasons) reasons[why] = count;
+  const double span_h = (r.last_ended_s - r.first_sent_s) / 3600.0;
+  const json summary = {
+      {"site", args.site},
+      {"vehicles", r.vehicles.size()},
+      {"seed", o.seed},
+      {"traffic", o.traffic ? "on" : "off"},
+      {"missions", {{"sent", r.sent}, {"completed", r.completed}, {"failed", r.failed}, {"cancelled", r.cancelled}, {"unfinished", r.unfinished}}},
+      {"failureReasons", reasons},
+      {"missionsPerHour", span_h > 0 ? static_cast<double>(r.completed) / span_h : 0.0},
+      {"missionS", {{"median", rankPercentile(r.mission_s, 0.5)}, {"p95", rankPercentile(r.mission_s, 0.95)}, {"max", rankPercentile(r.mission_s, 1.0)}}},
+      {"waits", {{"count", r.waits}, {"maxS", r.max_wait_s}}},
+      {"deadlocks", {{"detected", r.deadlocks_detected}, {"resolved", r.deadlocks_resolved}}},
+      {"yields", r.yields},
+      {"parkings", r.parkings},
+      {"collisions", {{"static", r.collisions_static}, {"vehicle", r.collisions_vehicle}, {"moving", r.collisions_moving}}},
+      {"maxTrackingErrorM", r.max_tracking_error_m},
+      {"scanToCommandP99Ms", rankPercentile(r.scan_to_command_ms, 0.99)},
+      {"simulatedS", r.simulated_s},
+      {"wallS", r.wall_s}};
+  std::ofstream(fs::path(args.out) / "summary.json") << summary.dump(2) << '\n';
+  writeTrailsSvg(fs::path(args.out) / "trails.svg", sc, r);
+  std::cout << summary.dump() << '\n';
+  const bool clean = r.collisions_static + r.collisions_vehicle + r.collisions_moving == 0;
+  return r.completed == r.sent && r.sent == o.missions && clean ? 0 : 1;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -419,13 +555,24 @@ int main(int argc, char** argv) {
   faults_cmd->add_flag("--realtime", faults_args.realtime, "run on the wall clock (default: lockstep)");
   faults_cmd->add_option("--only", faults_args.only, "only the faults whose name contains NAME")->type_name("NAME");
 
+  FleetArgs fleet_args;
+  CLI::App* fleet_cmd = subcommand("fleet", "a deterministic fleet simulation: missions from a WMS, traffic control, summary.json", kFleetText);
+  fleet_cmd->add_option("--site", fleet_args.site, "the site (a scenario file with stations)")->type_name("FILE.json");
+  fleet_cmd->add_option("--missions", fleet_args.missions, "missions to send")->type_name("M");
+  fleet_cmd->add_option("--rate", fleet_args.rate, "missions per simulated minute")->type_name("R");
+  fleet_cmd->add_option("--seed", fleet_args.seed, "seed of the stations drawn and the devices' noise")->type_name("S");
+  fleet_cmd->add_option("--out", fleet_args.out, "directory for summary.json and trails.svg")->type_name("DIR");
+  fleet_cmd->add_option("--vehicles", fleet_args.vehicles, "the first N of the site's vehicles (default all)")->type_name("N");
+  fleet_cmd->add_option("--traffic", fleet_args.traffic, "traffic control (default on)")->type_name("on|off");
+  fleet_cmd->add_option("--time-limit", fleet_args.time_limit, "simulated seconds before the run stops")->type_name("S");
+
   if (argc < 2 || std::string(argv[1]) == "--help" || std::string(argv[1]) == "-h") {
     std::cout << usage();
     return argc < 2 ? 2 : 0;
   }
   const std::string command = argv[1];
   try {
-    if (command != "run" && command != "serve" && command != "faults") {
+    if (command != "run" && command != "serve" && command != "faults" && command != "fleet") {
       std::cerr << "agv-sim: error: unknown subcommand '" << command << "' (run 'agv-sim --help')\n";
       return 2;
     }
@@ -440,6 +587,7 @@ int main(int argc, char** argv) {
     if (run_cmd->parsed()) return run(run_args);
     if (serve_cmd->parsed()) return serve(serve_args);
     if (faults_cmd->parsed()) return faults(faults_args);
+    if (fleet_cmd->parsed()) return fleetRun(fleet_args);
     std::cerr << "agv-sim: error: unknown subcommand '" << command << "' (run 'agv-sim --help')\n";
   } catch (const sim::ScenarioError& e) {
     std::cerr << "agv-sim: error: " << e.what() << '\n';

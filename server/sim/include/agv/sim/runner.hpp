@@ -1,11 +1,13 @@
 #pragma once
 
+#include <chrono>
 #include <cstdint>
 #include <functional>
 #include <string>
 #include <utility>
 #include <vector>
 
+#include "agv/devices/link.hpp"
 #include "agv/planner/occupancy_grid.hpp"
 #include "agv/planner/planner.hpp"
 #include "agv/vehicle/agent.hpp"
@@ -97,6 +99,30 @@ struct SimRunResult {
   double wall_time_s = 0.0;
   bool realtime = false;
 };
+
+/// The clocks of a lockstep run: the loops' clock is the world's time (frozen while the links
+/// come up); the drivers' link clock is the wall clock while connecting, then the world's time
+/// from there on, so that reconnect backoff and reply timeouts replay alike. Not thread-safe:
+/// the run's one thread reads and sets it.
+class LockstepClocks {
+ public:
+  LockstepClocks();
+  double simTime() const { return sim_time_; }
+  void setSimTime(double t) { sim_time_ = t; }
+  /// The links are up: from now the link clock follows the world's time.
+  void connected();
+  std::function<double()> loopClock();
+  devices::LinkClock linkClock();
+
+ private:
+  std::chrono::steady_clock::time_point origin_;
+  double sim_time_ = 0.0, link_offset_s_ = 0.0;
+  bool connecting_ = true;
+};
+
+/// A loop's configuration for a lockstep run on `clocks`: it polls its drivers (the world waits
+/// for it), on the run's clocks, with every fix waited for.
+void makeLockstep(AgentConfig& config, LockstepClocks& clocks);
 
 /// Runs every vehicle of `scenario` from its start to its goal with the real loop (drivers over
 /// loopback to the emulators of a simulated site) and measures the runs against ground truth.

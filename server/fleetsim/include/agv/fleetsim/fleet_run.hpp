@@ -1,0 +1,63 @@
+#pragma once
+
+// A deterministic fleet simulation (agv-sim fleet): a WMS sends missions to random stations, the
+// real fleet manager with traffic control dispatches them, and every vehicle's real loop drives
+// through its drivers and the emulators of a simulated world, all on the lockstep clock (faster
+// than real time, the same run for the same seed). Figures come from the world's truth.
+
+#include <cstdint>
+#include <filesystem>
+#include <functional>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "agv/planner/occupancy_grid.hpp"
+#include "agv/sim/scenario.hpp"
+
+namespace agv::server {
+
+struct FleetRunOptions {
+  std::size_t vehicles = 0;     ///< the first N of the site's vehicles; 0 = all
+  std::size_t missions = 30;
+  double rate_per_min = 12.0;   ///< missions sent per simulated minute
+  std::uint32_t seed = 1;       ///< the stations drawn and the devices' noise
+  bool traffic = true;          ///< traffic control on (off: vehicles see each other only by laser)
+  double time_limit_s = 0.0;    ///< simulated; 0 = the sending time plus 600 s
+  double scan_period_s = 0.04;
+  double fleet_period_s = 0.1;  ///< a fleet round this often (simulated)
+  std::filesystem::path work_dir;  ///< where the run's database lives (removed after); empty: a temporary one
+  /// About every 2 s of wall time: the simulated time and a status line.
+  std::function<void(double sim_time_s, const std::string& status)> progress;
+};
+
+/// One vehicle's run: its true trail and where it waited for another.
+struct FleetVehicleTrace {
+  std::string name;
+  std::vector<planner::Point2> trail;  ///< true poses, every 0.1 m
+  std::vector<planner::Point2> waits;  ///< where each wait for another vehicle began
+};
+
+struct FleetRunResult {
+  std::size_t sent = 0, completed = 0, failed = 0, cancelled = 0, unfinished = 0;
+  std::map<std::string, std::size_t> failure_reasons;
+  std::vector<double> mission_s;  ///< each completed mission, sent to completed (simulated s)
+  std::uint64_t waits = 0;
+  double max_wait_s = 0.0;
+  std::uint64_t yields = 0, parkings = 0, deadlocks_detected = 0, deadlocks_resolved = 0;
+  /// Contacts in the world's truth begun while the vehicle drove: with static things, with
+  /// another vehicle (each meeting once), with a moving obstacle.
+  std::uint64_t collisions_static = 0, collisions_vehicle = 0, collisions_moving = 0;
+  double max_tracking_error_m = 0.0;  ///< true pose against the path driven, while moving
+  std::vector<double> scan_to_command_ms;
+  double simulated_s = 0.0, wall_s = 0.0;
+  double first_sent_s = 0.0, last_ended_s = 0.0;
+  std::vector<FleetVehicleTrace> vehicles;
+  std::string error;  ///< the run could not start (devices not up); empty otherwise
+};
+
+/// Runs the fleet simulation of `scenario` (its map, stations, parking, zones and vehicles).
+/// Throws std::invalid_argument on options the site cannot serve (no stations, too few vehicles).
+FleetRunResult runFleet(const sim::Scenario& scenario, const FleetRunOptions& options);
+
+}  // namespace agv::server

@@ -1,0 +1,259 @@
+#include "agv/fleetsim/fleet_run.hpp"
+
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cmath>
+#include <memory>
+#include <random>
+#include <stdexcept>
+
+#include "agv/db/database.hpp"
+#include "agv/db/mission_store.hpp"
+#include "agv/planner/inflation.hpp"
+#include "agv/planner/path_follower.hpp"
+#include "agv/server/fleet.hpp"
+#include "agv/server/site_map.hpp"
+#include "agv/sim/runner.hpp"
+#include "agv/sim/sim_control.hpp"
+#include "agv/sim/site.hpp"
+#include "agv/vehicle/runtime.hpp"
+
+namespace agv::server {
+
+namespace {
+
+using WallClock = std::chrono::steady_clock;
+namespace fs = std::filesystem;
+
+/// The run's database: a fresh file, removed with its journal when the run ends.
+struct RunDatabase {
+  fs::path file;
+  std::unique_ptr<db::Database> database;
+  std::unique_ptr<db::MissionStore> missions;
+  explicit RunDatabase(const fs::path& dir) {
+    static int runs = 0;
+    const fs::path base = dir.empty() ? fs::temp_directory_path() : dir;
+    fs::create_directories(base);
+    file = base / ("agv-sim-fleet-" + std::to_string(::getpid()) + "-" + std::to_string(++runs) + ".db");
+    remove();
+    database = std::make_unique<db::Database>(file);
+    missions = std::make_unique<db::MissionStore>(*database);
+  }
+  ~RunDatabase() {
+    missions.reset();
+    database.reset();
+    remove();
+  }
+  RunDatabase(const RunDatabase&) = delete;
+  RunDatabase& operator=(const RunDatabase&) = delete;
+  void remove() const {
+    std::error_code ec;
+    for (const char* suffix : {"", "-wal", "-shm", "-journal"}) fs::remove(fs::path(file.string() + suffix), ec);
+  }
+};
+
+}  // namespace
+
+FleetRunResult runFleet(const sim::Scenario& scenario, const FleetRunOptions& o) {
+  if (scenario.stations.empty()) throw std::invalid_argument("the site has no stations to send missions to");
+  if (o.vehicles > scenario.vehicles.size()) {
+    throw std::invalid_argument("--vehicles " + std::to_string(o.vehicles) + ": the site has only " +
+                                std::to_string(scenario.vehicles.size()) + " vehicles");
+  }
+  if (!(o.rate_per_min > 0)) throw std::invalid_argument("--rate must be above 0 missions per minute");
+  sim::Scenario sc = scenario;
+  if (o.vehicles > 0) sc.vehicles.resize(o.vehicles);
+  const std::size_t n = sc.vehicles.size();
+  const double send_every_s = 60.0 / o.rate_per_min;
+  const double limit_s = o.time_limit_s > 0 ? o.time_limit_s : send_every_s * static_cast<double>(o.missions) + 600.0;
+
+  sim::SiteOptions so;
+  so.lockstep = true;
+  so.nav200.position_noise_m = sc.noise.nav200_position_m;
+  so.nav200.heading_noise_rad = sc.noise.nav200_heading_rad;
+  so.nav200.dropout_probability = sc.noise.nav200_dropout;
+  so.nav200.seed = o.seed;
+  sim::Site site(sim::buildWorld(sc), so);
+  const auto endpoints = site.start();
+
+  LockstepClocks clocks;
+  std::vector<std::unique_ptr<VehicleRuntime>> runtimes;
+  std::vector<FleetVehicle*> fleet_vehicles;
+  std::unique_ptr<SiteMap> site_map;
+  for (std::size_t i = 0; i < n; ++i) {
+    AgentConfig c = simAgentConfig(sc, i, planner::Algorithm::DStarLite);
+    c.lms151.endpoint = endpoints[i].lms151;
+    c.nav200.endpoint = endpoints[i].nav200;
+    c.motor.endpoint = endpoints[i].motor;
+    makeLockstep(c, clocks);
+    if (!site_map) {
+      planner::CostOptions cost;
+      cost.cost_weight = c.cost_weight;
+      site_map = std::make_unique<SiteMap>(planner::Inflator(c.mapper.inflation, c.map.resolution()).inflate(c.map), cost);
+    }
+    runtimes.push_back(std::make_unique<VehicleRuntime>(sc.vehicles[i].name, std::move(c)));
+    runtimes.back()->startStepped();
+    fleet_vehicles.push_back(runtimes.back().get());
+  }
+
+  FleetRunResult result;
+  const auto wall0 = WallClock::now();
+  const auto stopAll = [&] {
+    for (auto& r : runtimes) r->stop();
+    site.stop();
+  };
+  // Connect with the world frozen: every link up, localised, and each scanner's last scan taken.
+  while (true) {
+    site.triggerScans();
+    bool ready = true;
+    for (std::size_t i = 0; i < n; ++i) {
+      runtimes[i]->cycle(std::chrono::milliseconds(200), std::chrono::milliseconds(500));
+      const VehicleAgent& a = runtimes[i]->agent();
+      ready = ready && a.linksUp() && a.localizationStatus().initialised && a.scansReceived() == site.lms151(i).scansSent() &&
+              !site.lms151(i).scanPending();
+    }
+    if (ready) break;
+    if (WallClock::now() - wall0 > std::chrono::seconds(30)) {
+      result.error = "the simulated devices did not come up within 30 s";
+      stopAll();
+      return result;
+    }
+  }
+  site.reseed(o.seed);
+  clocks.connected();
+  for (auto& r : runtimes) r->agent().restart();
+
+  RunDatabase db(o.work_dir);
+  const std::int64_t epoch_ms = 1'800'000'000'000;  // the run's missions are stamped from here
+  const auto now_ms = [&] { return epoch_ms + static_cast<std::int64_t>(std::llround(clocks.simTime() * 1000.0)); };
+  FleetManager fleet(*db.missions, *site_map, fleet_vehicles, now_ms,
+                     trafficConfigFor(sim::siteDescription(sc, "fleet"), o.traffic));
+  fleet.recover();
+  std::map<std::int64_t, double> sent_at;
+  std::size_t ended = 0;
+  fleet.onEvent([&](const db::MissionEvent& e, const db::Mission& m) {
+    const auto state = db::parseMissionState(e.state);
+    if (!state || !db::isFinal(*state)) return;
+    ++ended;
+    result.last_ended_s = clocks.simTime();
+    if (*state == db::MissionState::Completed) {
+      ++result.completed;
+      result.mission_s.push_back(clocks.simTime() - sent_at[m.id]);
+    } else if (*state == db::MissionState::Failed) {
+      ++result.failed;
+      ++result.failure_reasons[e.reason];
+    } else {
+      ++result.cancelled;
+    }
+  });
+
+  // The WMS: M missions to stations drawn from the seed, one every 60 / R simulated seconds.
+  std::mt19937 draw(o.seed);
+  std::uniform_int_distribution<std::size_t> pick(0, sc.stations.size() - 1);
+  const auto send = [&] {
+    const sim::Station& st = sc.stations[pick(draw)];
+    db::Mission m;
+    m.steps = FleetManager::encodeSteps({MissionStep{st.pose.x, st.pose.y, st.pose.theta, st.name}});
+    const auto created = fleet.submit(m).first;
+    sent_at[created.id] = clocks.simTime();
+    if (result.sent == 0) result.first_sent_s = clocks.simTime();
+    ++result.sent;
+  };
+
+  result.vehicles.resize(n);
+  std::vector<bool> was_waiting(n, false);
+  std::vector<sim::ContactCounts> contacts_before(n);
+  std::vector<std::uint64_t> s2c_seen(n, 0);
+  for (std::size_t i = 0; i < n; ++i) result.vehicles[i].name = sc.vehicles[i].name;
+  double next_send = 0.0, next_round = 0.0, settle_until = -1.0;
+  auto last_progress = wall0;
+  while (clocks.simTime() < limit_s && (settle_until < 0 || clocks.simTime() < settle_until)) {
+    site.advance(o.scan_period_s);
+    clocks.setSimTime(site.time());
+    const double t = clocks.simTime();
+    const std::vector<bool> scanning = site.triggerScans();
+    for (std::size_t i = 0; i < n; ++i) {
+      const auto scan_wait = std::chrono::milliseconds(scanning[i] ? 1000 : 0);
+      const auto fix_wait = std::chrono::milliseconds(site.nav200(i).answering() ? 1000 : 0);
+      runtimes[i]->cycle(scan_wait, fix_wait);
+    }
+    // The truth: contacts begun while the wheels turned, the true pose against the path driven.
+    site.withWorld([&](sim::World& world) {
+      for (std::size_t i = 0; i < n; ++i) {
+        const auto& wv = world.vehicles()[i];
+        auto& trail = result.vehicles[i].trail;
+        if (trail.empty() || std::hypot(trail.back().x - wv.pose.x, trail.back().y - wv.pose.y) > 0.1) {
+          trail.push_back({wv.pose.x, wv.pose.y});
+        }
+        const VehicleAgent& a = runtimes[i]->agent();
+        if (a.state() == AgentState::Moving && std::abs(a.commandedSpeed()) > 0.1 && a.plannedPath().size() >= 2) {
+          const double e = planner::projectOnPath(a.plannedPath(), {wv.pose.x, wv.pose.y}).distance_m;
+          result.max_tracking_error_m = std::max(result.max_tracking_error_m, e);
+        }
+      }
+    });
+    for (std::size_t i = 0; i < n; ++i) {
+      const sim::ContactCounts c = site.contacts(i);
+      const bool driving_now = std::abs(runtimes[i]->agent().commandedSpeed()) > 0.05;
+      if (driving_now) {
+        result.collisions_static += c.static_objects - contacts_before[i].static_objects;
+        result.collisions_vehicle += c.vehicles - contacts_before[i].vehicles;
+        result.collisions_moving += c.people - contacts_before[i].people;
+      }
+      contacts_before[i] = c;
+      const auto& s2c = runtimes[i]->agent().scanToCommandUs();
+      if (s2c.total() < s2c_seen[i]) s2c_seen[i] = 0;
+      for (const double us : s2c.since(s2c_seen[i])) result.scan_to_command_ms.push_back(us / 1000.0);
+      s2c_seen[i] = s2c.total();
+    }
+    if (t + 1e-9 >= next_round) {
+      next_round = t + o.fleet_period_s;
+      while (result.sent < o.missions && t + 1e-9 >= next_send) {
+        send();
+        next_send += send_every_s;
+      }
+      for (auto* v : fleet_vehicles) site_map->apply(v->takeChanges());
+      fleet.tick();
+      for (std::size_t i = 0; i < n; ++i) {
+        const TrafficView tv = fleet.traffic(sc.vehicles[i].name);
+        const bool waiting = tv.state == TrafficState::Waiting;
+        if (waiting && !was_waiting[i]) result.vehicles[i].waits.push_back(result.vehicles[i].trail.back());
+        was_waiting[i] = waiting;
+      }
+    }
+    if (settle_until < 0 && result.sent == o.missions && ended == o.missions) settle_until = t + 1.0;
+    if (o.progress && WallClock::now() - last_progress > std::chrono::seconds(2)) {
+      last_progress = WallClock::now();
+      std::string status = std::to_string(result.sent) + "/" + std::to_string(o.missions) + " sent, " +
+                           std::to_string(result.completed) + " completed, " + std::to_string(result.failed) + " failed";
+      for (std::size_t i = 0; i < n; ++i) {
+        const auto snap = fleet_vehicles[i]->snapshot();
+        const TrafficView tv = fleet.traffic(snap.id);
+        char where[64];
+        std::snprintf(where, sizeof where, " at (%.1f, %.1f)", snap.pose.x, snap.pose.y);
+        status += "; " + snap.id + " " + snap.state + where;
+        if (tv.state != TrafficState::Free) status += " " + std::string(toString(tv.state));
+        if (tv.waiting_for) status += " for " + *tv.waiting_for;
+      }
+      o.progress(t, status);
+    }
+  }
+  result.unfinished = result.sent - std::min(result.sent, ended);
+  const TrafficCounters tc = fleet.trafficCounters();
+  result.waits = tc.waits;
+  result.max_wait_s = tc.max_wait_s;
+  result.yields = tc.yields;
+  result.parkings = tc.parkings;
+  result.deadlocks_detected = tc.deadlocks_detected;
+  result.deadlocks_resolved = tc.deadlocks_resolved;
+  result.simulated_s = clocks.simTime();
+  for (auto& r : runtimes) r->agent().shutdown();
+  stopAll();
+  result.wall_s = std::chrono::duration<double>(WallClock::now() - wall0).count();
+  return result;
+}
+
+}  // namespace agv::server
