@@ -144,6 +144,40 @@ if(AGV_BUILD_TOOLS)
   set_tests_properties("tool: agv-sim end to end" PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
 endif()
 
+# Fleet simulations on the lockstep clock (agv-sim fleet, issue 16): small scripted scenarios that
+# each end with every mission completed and no contact, and the 3-vehicle warehouse with random
+# missions (fewer under the sanitizers, which run the same loops several times slower).
+if(AGV_BUILD_TOOLS)
+  set(fleet_data ${CMAKE_CURRENT_SOURCE_DIR}/data/fleet)
+  set(fleet_runner python3 ${CMAKE_CURRENT_SOURCE_DIR}/tools/fleet_scenario_test.py $<TARGET_FILE:agv-sim>)
+  foreach(scenario IN ITEMS
+      "head_on|two vehicles head-on in a one-lane aisle|--expect-deadlock"
+      "crossing|four vehicles at a crossing in a cycle|--expect-wait"
+      "station_held|a station held by a parked vehicle|--expect-wait"
+      "dead_end|a dead end with a vehicle inside|--expect-wait"
+      "offline|a vehicle going offline in an aisle|--expect-wait"
+      "person|a person standing in an aisle|")
+    string(REPLACE "|" ";" parts "${scenario}")
+    list(GET parts 0 file)
+    list(GET parts 1 what)
+    list(GET parts 2 expect)
+    add_test(NAME "fleet: ${what}: every mission completed, no contact"
+             COMMAND ${fleet_runner} ${CMAKE_CURRENT_BINARY_DIR}/fleet/${file} ${expect} --
+                     --site ${fleet_data}/${file}.json --time-limit 400)
+    set_tests_properties("fleet: ${what}: every mission completed, no contact" PROPERTIES TIMEOUT 900)
+  endforeach()
+  if(AGV_SANITIZE)
+    set(fleet_missions 10)
+  else()
+    set(fleet_missions 30)
+  endif()
+  add_test(NAME "fleet: agv-sim fleet on the 3-vehicle warehouse, ${fleet_missions} missions at 12 per minute"
+           COMMAND ${fleet_runner} ${CMAKE_CURRENT_BINARY_DIR}/fleet/warehouse --expect-wait --
+                   --site ${PROJECT_SOURCE_DIR}/docker/scenarios/warehouse.json --missions ${fleet_missions} --rate 12 --seed 1)
+  set_tests_properties("fleet: agv-sim fleet on the 3-vehicle warehouse, ${fleet_missions} missions at 12 per minute"
+                       PROPERTIES TIMEOUT 1800)
+endif()
+
 # agvd's REST API over real sockets against agvd --sim (a plain HTTP client in Python).
 add_test(NAME "api: agvd REST end to end"
          COMMAND python3 ${CMAKE_CURRENT_SOURCE_DIR}/api/agvd_api_test.py $<TARGET_FILE:agvd>)

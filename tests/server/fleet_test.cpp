@@ -70,7 +70,8 @@ class FakeVehicle final : public server::FleetVehicle {
     return snap_.state != "offline";
   }
   std::vector<planner::CellChange> takeChanges() override { return {}; }
-  void setTraffic(std::optional<planner::Point2> stop_at, std::vector<planner::IgnoredBox> others) override {
+  void setTraffic(std::optional<planner::Point2> stop_at, std::vector<planner::IgnoredBox> others,
+                  std::vector<planner::Cell> /*obstacles*/) override {
     std::lock_guard lock(mutex_);
     stop_at_ = stop_at;
     others_ = std::move(others);

@@ -63,6 +63,18 @@ TEST_CASE("moving obstacles follow their waypoint loop at their speed", "[sim][w
   CHECK(w.movingObstacles()[0].position.y == Approx(1.0));
 }
 
+TEST_CASE("a moving obstacle whose waypoints coincide stands still (a step returns)", "[sim][world]") {
+  World w = room();
+  MovingObstacle o;
+  o.speed_m_s = 0.5;
+  o.waypoints = {{2, 1.5}, {2, 1.5}};
+  w.addMovingObstacle(o);
+  w.step(1.0);
+  w.step(30.0);
+  CHECK(w.movingObstacles()[0].position.x == Approx(2.0));
+  CHECK(w.movingObstacles()[0].position.y == Approx(1.5));
+}
+
 TEST_CASE("vehicles move by their wheel speeds (differential drive)", "[sim][world]") {
   World w = room();
   SimVehicle v;

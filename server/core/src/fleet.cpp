@@ -499,13 +499,24 @@ void FleetManager::settleTraffic() {
     return std::nullopt;
   };
 
-  // Limits and the others' footprints to every vehicle.
+  // Limits and the others' footprints to every vehicle. One that yields plans round the others'
+  // places (obstacles for its planner), so that its way aside does not lead through them.
   for (std::size_t i = 0; i < n; ++i) {
+    const auto a = active.find(in[i].id);
+    const auto m = moves.find(in[i].id);
+    const bool yielding = (a != active.end() && a->second.yield) || (m != moves.end() && m->second.yield);
     std::vector<planner::IgnoredBox> others;
+    std::vector<planner::Cell> obstacles;
+    const auto own = traffic_->footprintCells(in[i].pose, in[i].half_length_m, in[i].half_width_m);
     for (std::size_t j = 0; j < n; ++j) {
-      if (j != i) others.push_back({in[j].pose, in[j].half_length_m + 0.2, in[j].half_width_m + 0.2});
+      if (j == i) continue;
+      others.push_back({in[j].pose, in[j].half_length_m + 0.2, in[j].half_width_m + 0.2});
+      if (!yielding) continue;
+      for (const std::size_t c : traffic_->footprintCells(in[j].pose, in[j].half_length_m, in[j].half_width_m)) {
+        if (std::find(own.begin(), own.end(), c) == own.end()) obstacles.push_back(traffic_->grid().cellAt(c));
+      }
     }
-    vehicles_[i]->setTraffic(in[i].driving ? round.vehicles[i].stop_at : std::nullopt, std::move(others));
+    vehicles_[i]->setTraffic(in[i].driving ? round.vehicles[i].stop_at : std::nullopt, std::move(others), std::move(obstacles));
   }
 
   // Deadlocks: each cycle counted when it appears, and as resolved when it is gone.
@@ -546,8 +557,11 @@ void FleetManager::settleTraffic() {
     // another's way there: a new waiter, or the same one further on).
     const GoalResult last = vehicles_[i]->goalResult();
     const bool here = std::hypot(dx, dy) < 0.3;  // the place it stands is out of the way already
+    // ... or once it has been held on its way there for a while (another in its way aside).
     const auto standing = [&](const std::optional<Yield>& prev) {
-      return !prev || (last.goal == prev->goal && (last.arrived || last.failed) && !here);
+      if (!prev) return true;
+      if (here) return false;
+      return (last.goal == prev->goal && (last.arrived || last.failed)) || (d.waiting && now - prev->since_ms > 5000);
     };
     if (const auto it = active_.find(vid); it != active_.end()) {
       if (!standing(it->second.yield) || it->second.paused_offline || it->second.paused_operator || it->second.paused_error) continue;

@@ -201,7 +201,8 @@ std::optional<planner::Point2> TrafficControl::aside(const TrafficInput& v, cons
     const planner::Point2 m = grid_.cellCenter(c);
     // A place to stand and turn in: the square about it (with the margin) off the other's way and
     // held by no other, and the square itself (without) clear of obstacles.
-    bool ok = !avoid[grid_.index(c)];
+    // Not in a single-vehicle zone either: standing there would hold the zone.
+    bool ok = !avoid[grid_.index(c)] && zone_of_[grid_.index(c)] < 0;
     if (ok) {
       for (const std::size_t f : footprintCells({m.x, m.y, 0.0}, r, r)) {
         const std::uint32_t o = table_.owner(f);

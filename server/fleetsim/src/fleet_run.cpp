@@ -11,6 +11,7 @@
 #include <stdexcept>
 
 #include "agv/db/database.hpp"
+#include "agv/devices/emulators/fault.hpp"
 #include "agv/db/mission_store.hpp"
 #include "agv/planner/inflation.hpp"
 #include "agv/planner/path_follower.hpp"
@@ -68,7 +69,9 @@ FleetRunResult runFleet(const sim::Scenario& scenario, const FleetRunOptions& o)
   if (o.vehicles > 0) sc.vehicles.resize(o.vehicles);
   const std::size_t n = sc.vehicles.size();
   const double send_every_s = 60.0 / o.rate_per_min;
-  const double limit_s = o.time_limit_s > 0 ? o.time_limit_s : send_every_s * static_cast<double>(o.missions) + 600.0;
+  double last_send_s = send_every_s * static_cast<double>(o.missions);
+  for (const auto& m : sc.fleet_missions) last_send_s = std::max(last_send_s, m.at_s);
+  const double limit_s = o.time_limit_s > 0 ? o.time_limit_s : last_send_s + 600.0;
 
   sim::SiteOptions so;
   so.lockstep = true;
@@ -150,13 +153,26 @@ FleetRunResult runFleet(const sim::Scenario& scenario, const FleetRunOptions& o)
     }
   });
 
-  // The WMS: M missions to stations drawn from the seed, one every 60 / R simulated seconds.
+  // The WMS: M missions to stations drawn from the seed, one every 60 / R simulated seconds, or
+  // the site's script.
   std::mt19937 draw(o.seed);
   std::uniform_int_distribution<std::size_t> pick(0, sc.stations.size() - 1);
+  const bool scripted = !sc.fleet_missions.empty();
+  const std::size_t total = scripted ? sc.fleet_missions.size() : o.missions;
   const auto send = [&] {
-    const sim::Station& st = sc.stations[pick(draw)];
     db::Mission m;
-    m.steps = FleetManager::encodeSteps({MissionStep{st.pose.x, st.pose.y, st.pose.theta, st.name}});
+    const sim::Station* st = &sc.stations[0];
+    if (scripted) {
+      const sim::ScriptedMission& sm = sc.fleet_missions[result.sent];
+      for (const auto& s2 : sc.stations) {
+        if (s2.name == sm.station) st = &s2;
+      }
+      m.requested_vehicle = sm.vehicle;
+      m.priority = sm.priority;
+    } else {
+      st = &sc.stations[pick(draw)];
+    }
+    m.steps = FleetManager::encodeSteps({MissionStep{st->pose.x, st->pose.y, st->pose.theta, st->name}});
     const auto created = fleet.submit(m).first;
     sent_at[created.id] = clocks.simTime();
     if (result.sent == 0) result.first_sent_s = clocks.simTime();
@@ -169,6 +185,7 @@ FleetRunResult runFleet(const sim::Scenario& scenario, const FleetRunOptions& o)
   std::vector<std::uint64_t> s2c_seen(n, 0);
   for (std::size_t i = 0; i < n; ++i) result.vehicles[i].name = sc.vehicles[i].name;
   double next_send = 0.0, next_round = 0.0, settle_until = -1.0;
+  std::size_t next_fault = 0;
   auto last_progress = wall0;
   while (clocks.simTime() < limit_s && (settle_until < 0 || clocks.simTime() < settle_until)) {
     site.advance(o.scan_period_s);
@@ -211,9 +228,17 @@ FleetRunResult runFleet(const sim::Scenario& scenario, const FleetRunOptions& o)
     }
     if (t + 1e-9 >= next_round) {
       next_round = t + o.fleet_period_s;
-      while (result.sent < o.missions && t + 1e-9 >= next_send) {
+      while (result.sent < total && t + 1e-9 >= (scripted ? sc.fleet_missions[result.sent].at_s : next_send)) {
         send();
         next_send += send_every_s;
+      }
+      while (next_fault < sc.fleet_faults.size() && t + 1e-9 >= sc.fleet_faults[next_fault].at_s) {
+        const sim::ScriptedFault& f = sc.fleet_faults[next_fault++];
+        for (std::size_t i = 0; i < n; ++i) {
+          if (sc.vehicles[i].name != f.vehicle) continue;
+          site.inject(i, *sim::parseDevice(f.device), *devices::emulators::parseFault(f.fault),
+                      std::chrono::milliseconds(static_cast<long>(f.seconds * 1000)));
+        }
       }
       for (auto* v : fleet_vehicles) site_map->apply(v->takeChanges());
       fleet.tick();
@@ -224,10 +249,10 @@ FleetRunResult runFleet(const sim::Scenario& scenario, const FleetRunOptions& o)
         was_waiting[i] = waiting;
       }
     }
-    if (settle_until < 0 && result.sent == o.missions && ended == o.missions) settle_until = t + 1.0;
+    if (settle_until < 0 && result.sent == total && ended == total) settle_until = t + 1.0;
     if (o.progress && WallClock::now() - last_progress > std::chrono::seconds(2)) {
       last_progress = WallClock::now();
-      std::string status = std::to_string(result.sent) + "/" + std::to_string(o.missions) + " sent, " +
+      std::string status = std::to_string(result.sent) + "/" + std::to_string(total) + " sent, " +
                            std::to_string(result.completed) + " completed, " + std::to_string(result.failed) + " failed";
       for (std::size_t i = 0; i < n; ++i) {
         const auto snap = fleet_vehicles[i]->snapshot();

@@ -2,13 +2,16 @@
 // site keys through the site reader (server/core site.hpp), the simulator's own keys here.
 #include "agv/sim/scenario_file.hpp"
 
+#include <algorithm>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <utility>
 
+#include "agv/devices/emulators/fault.hpp"
 #include "agv/server/site.hpp"
 #include "agv/server/site_json.hpp"
+#include "agv/sim/site.hpp"
 
 namespace agv::server {
 
@@ -94,6 +97,45 @@ Scenario parse(const std::string& text, const std::string& where, const fs::path
       }
       if (o.waypoints.size() < 2) throw ScenarioError(w + ".waypoints: at least two");
       s.moving.push_back(o);
+    }
+  }
+  const auto stationNamed = [&](const std::string& name) {
+    return std::any_of(s.stations.begin(), s.stations.end(), [&](const Station& st) { return st.name == name; });
+  };
+  const auto vehicleNamed = [&](const std::string& name) {
+    return std::any_of(s.vehicles.begin(), s.vehicles.end(), [&](const VehicleSpec& v) { return v.name == name; });
+  };
+  if (sc.contains("fleetMissions")) {
+    const json& a = array(sc["fleetMissions"], where + ".fleetMissions");
+    for (std::size_t i = 0; i < a.size(); ++i) {
+      const std::string w = where + ".fleetMissions[" + std::to_string(i) + "]";
+      ScriptedMission m;
+      m.at_s = numberOr(a[i], "atS", 0.0, w);
+      m.station = stringOr(a[i], "station", "", w);
+      if (!stationNamed(m.station)) throw ScenarioError(w + ".station: no station named '" + m.station + "'");
+      if (a[i].contains("vehicle")) {
+        m.vehicle = stringOr(a[i], "vehicle", "", w);
+        if (!vehicleNamed(*m.vehicle)) throw ScenarioError(w + ".vehicle: no vehicle named '" + *m.vehicle + "'");
+      }
+      m.priority = static_cast<std::int64_t>(numberOr(a[i], "priority", 0.0, w));
+      s.fleet_missions.push_back(m);
+    }
+  }
+  if (sc.contains("fleetFaults")) {
+    const json& a = array(sc["fleetFaults"], where + ".fleetFaults");
+    for (std::size_t i = 0; i < a.size(); ++i) {
+      const std::string w = where + ".fleetFaults[" + std::to_string(i) + "]";
+      ScriptedFault f;
+      f.at_s = numberOr(a[i], "atS", 0.0, w);
+      f.vehicle = stringOr(a[i], "vehicle", "", w);
+      if (!vehicleNamed(f.vehicle)) throw ScenarioError(w + ".vehicle: no vehicle named '" + f.vehicle + "'");
+      f.device = stringOr(a[i], "device", "", w);
+      if (!parseDevice(f.device)) throw ScenarioError(w + ".device: lms151, nav200 or motor");
+      f.fault = stringOr(a[i], "fault", "stall", w);
+      if (!devices::emulators::parseFault(f.fault)) throw ScenarioError(w + ".fault: stall, disconnect, garbage or corrupt");
+      f.seconds = numberOr(a[i], "seconds", 1.0, w);
+      if (!(f.seconds > 0 && f.seconds <= 3600)) throw ScenarioError(w + ".seconds: 0..3600");
+      s.fleet_faults.push_back(f);
     }
   }
   if (sc.contains("reflectors")) {

@@ -97,6 +97,15 @@ void World::stepObstacles(double dt) {
   time_s_ += dt;
   for (MovingObstacle& o : moving_) {
     double left = o.speed_m_s * dt;
+    // Waypoints that all coincide are a person standing: no step of a zero-length round would
+    // ever use up the distance left (this loop hung before).
+    double round_m = 0.0;
+    for (std::size_t k = 0; k < o.waypoints.size(); ++k) {
+      const Point2 a = o.waypoints[k], b = o.waypoints[(k + 1) % o.waypoints.size()];
+      round_m += std::hypot(b.x - a.x, b.y - a.y);
+    }
+    if (!(round_m > 1e-9)) continue;
+    left = std::fmod(left, round_m);
     while (left > 0 && o.waypoints.size() > 1) {
       const Point2 target = o.waypoints[o.next];
       const double d = std::hypot(target.x - o.position.x, target.y - o.position.y);

@@ -78,7 +78,8 @@ traffic control (claims, waits, yields, deadlock resolution, parking) dispatches
 vehicle's real loop drives through its drivers and the emulators. Runs until every mission has
 ended (or --time-limit simulated seconds, default the sending time plus 600 s). --vehicles N takes
 the first N of the site's vehicles; --traffic off leaves the vehicles to see each other by laser
-only. Writes DIR/summary.json (missions {sent, completed, failed, cancelled, unfinished},
+only. A site with "fleetMissions" ([{atS, station, vehicle, priority}]) and "fleetFaults" ([{atS,
+vehicle, device, fault, seconds}]) is a scripted scenario: those missions are sent instead. Writes DIR/summary.json (missions {sent, completed, failed, cancelled, unfinished},
 failureReasons, missionsPerHour, missionS {median, p95, max}, waits {count, maxS}, deadlocks
 {detected, resolved}, yields, parkings, collisions {static, vehicle, moving} from the world's truth,
 maxTrackingErrorM (truth), scanToCommandP99Ms, simulatedS, wallS) and DIR/trails.svg (every
@@ -460,9 +461,7 @@ void writeTrailsSvg(const fs::path& file, const sim::Scenario& sc, const server:
 int fleetRun(const FleetArgs& args) {
   if (args.site.empty()) throw std::invalid_argument("fleet needs --site FILE.json");
   if (args.out.empty()) throw std::invalid_argument("fleet needs --out DIR");
-  if (args.missions.empty()) throw std::invalid_argument("fleet needs --missions M");
-  if (args.rate.empty()) throw std::invalid_argument("fleet needs --rate R (missions per simulated minute)");
-  if (args.seed.empty()) throw std::invalid_argument("fleet needs --seed S");
+
   if (args.traffic != "on" && args.traffic != "off") throw std::invalid_argument("--traffic must be on or off, got '" + args.traffic + "'");
   server::FleetRunOptions o;
   o.missions = unsignedArg("--missions", args.missions, 30, 100000);
@@ -482,9 +481,15 @@ int fleetRun(const FleetArgs& args) {
     }
     return x;
   };
-  o.rate_per_min = positive("--rate", args.rate, 6000);
+  o.rate_per_min = args.rate.empty() ? 12.0 : positive("--rate", args.rate, 6000);
   if (!args.time_limit.empty()) o.time_limit_s = positive("--time-limit", args.time_limit, 864000);
   const sim::Scenario sc = server::loadScenario(args.site, o.seed);
+  // A site with its own script (fleetMissions) needs no --missions, --rate or --seed.
+  if (sc.fleet_missions.empty()) {
+    if (args.missions.empty()) throw std::invalid_argument("fleet needs --missions M (or a site with fleetMissions)");
+    if (args.rate.empty()) throw std::invalid_argument("fleet needs --rate R (missions per simulated minute)");
+    if (args.seed.empty()) throw std::invalid_argument("fleet needs --seed S");
+  }
   fs::create_directories(args.out);
   o.work_dir = args.out;
   o.progress = [](double t, const std::string& status) { std::cerr << "agv-sim fleet: t=" << static_cast<int>(t) << " s: " << status << '\n'; };
@@ -518,7 +523,7 @@ int fleetRun(const FleetArgs& args) {
   writeTrailsSvg(fs::path(args.out) / "trails.svg", sc, r);
   std::cout << summary.dump() << '\n';
   const bool clean = r.collisions_static + r.collisions_vehicle + r.collisions_moving == 0;
-  return r.completed == r.sent && r.sent == o.missions && clean ? 0 : 1;
+  return r.completed == r.sent && r.unfinished == 0 && clean ? 0 : 1;
 }
 
 }  // namespace

@@ -71,6 +71,34 @@ void VehicleAgent::resetPlanner() {
   po.cost.cost_weight = config_.cost_weight;
   po.cost.unknown_is_free = true;
   planner_ = planner::makePlanner(config_.algorithm, mapper_.costs(), po);
+  std::vector<planner::CellChange> overlay;
+  for (const auto& c : traffic_cells_) overlay.push_back({c, planner::kLethalCost});
+  if (!overlay.empty()) planner_->updateCells(overlay);
+}
+
+void VehicleAgent::setTrafficObstacles(std::vector<planner::Cell> cells) {
+  const auto less = [](const planner::Cell& a, const planner::Cell& b) { return a.y != b.y ? a.y < b.y : a.x < b.x; };
+  std::sort(cells.begin(), cells.end(), less);
+  cells.erase(std::unique(cells.begin(), cells.end()), cells.end());
+  std::erase_if(cells, [&](const planner::Cell& c) { return !mapper_.costs().inBounds(c); });
+  if (cells == traffic_cells_) return;
+  std::vector<planner::CellChange> changes;
+  for (const auto& c : traffic_cells_) {
+    if (!std::binary_search(cells.begin(), cells.end(), c, less)) changes.push_back({c, mapper_.costs().cost(c)});
+  }
+  for (const auto& c : cells) {
+    if (!std::binary_search(traffic_cells_.begin(), traffic_cells_.end(), c, less)) changes.push_back({c, planner::kLethalCost});
+  }
+  traffic_cells_ = std::move(cells);
+  if (planner_ && !changes.empty()) {
+    planner_->updateCells(changes);
+    traffic_cells_changed_ = true;
+  }
+}
+
+bool VehicleAgent::trafficCell(const planner::Cell& c) const {
+  const auto less = [](const planner::Cell& a, const planner::Cell& b) { return a.y != b.y ? a.y < b.y : a.x < b.x; };
+  return std::binary_search(traffic_cells_.begin(), traffic_cells_.end(), c, less);
 }
 
 bool VehicleAgent::linksUp() const {
@@ -556,7 +584,14 @@ void VehicleAgent::step(std::chrono::milliseconds timeout, std::chrono::millisec
 
   // Map: the scan into the grid; only cells whose cost changed go to the planner.
   const auto changes = mapper_.integrate(pose_now, scan->ranges_m, scan->angle_min_rad, scan->angle_increment_rad);
-  if (!changes.empty()) planner_->updateCells(changes);
+  if (!changes.empty()) {
+    // Cells traffic control holds as obstacles stay so for the planner, whatever the scan says.
+    std::vector<planner::CellChange> for_planner = changes;
+    for (auto& ch : for_planner) {
+      if (trafficCell(ch.cell)) ch.cost = planner::kLethalCost;
+    }
+    planner_->updateCells(for_planner);
+  }
   last_changes_ = changes;
   last_scan_ = *scan;
   last_scan_pose_ = pose_now;
@@ -598,7 +633,9 @@ void VehicleAgent::step(std::chrono::milliseconds timeout, std::chrono::millisec
   }
   // A path crossed by newly seen obstacles is re-planned; the start is always the vehicle's cell.
   // (and when the vehicle has braked to take a new path that it could not join at speed).
-  plan(!changes.empty() || state_ == AgentState::Blocked || (follower_.braking() && follower_.speed() < 0.05));
+  plan(!changes.empty() || traffic_cells_changed_ || state_ == AgentState::Blocked ||
+       (follower_.braking() && follower_.speed() < 0.05));
+  traffic_cells_changed_ = false;
   if (state_ != AgentState::Moving) {
     command(0.0, 0.0);
     return;

@@ -122,10 +122,12 @@ double VehicleRuntime::loopSeconds() const {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
 
-void VehicleRuntime::setTraffic(std::optional<planner::Point2> stop_at, std::vector<planner::IgnoredBox> others) {
+void VehicleRuntime::setTraffic(std::optional<planner::Point2> stop_at, std::vector<planner::IgnoredBox> others,
+                                std::vector<planner::Cell> obstacles) {
   std::lock_guard lock(mutex_);
   traffic_stop_ = stop_at;
   fleet_bodies_ = std::move(others);
+  traffic_obstacles_ = std::move(obstacles);
   traffic_changed_ = true;
 }
 
@@ -177,6 +179,7 @@ void VehicleRuntime::cycle(std::chrono::milliseconds scan_wait, std::chrono::mil
         traffic_changed_ = false;
         agent.setTrafficStop(traffic_stop_);
         agent.setFleetBodies(fleet_bodies_);
+        agent.setTrafficObstacles(traffic_obstacles_);
       }
     }
     agent.step(scan_wait, fix_wait);

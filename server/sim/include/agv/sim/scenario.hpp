@@ -33,6 +33,23 @@ struct VehicleSpec {
   double max_speed_m_s = 0.8;
 };
 
+/// A mission a scripted WMS sends in a fleet simulation (agv-sim fleet): at `at_s` simulated
+/// seconds, to a station, for a vehicle or any.
+struct ScriptedMission {
+  double at_s = 0.0;
+  std::string station;
+  std::optional<std::string> vehicle;
+  std::int64_t priority = 0;
+};
+
+/// A device fault of a fleet simulation: at `at_s`, on `vehicle`'s `device` ("lms151", "nav200",
+/// "motor"), `fault` ("stall", "disconnect", "garbage", "corrupt") for `seconds`.
+struct ScriptedFault {
+  double at_s = 0.0;
+  std::string vehicle, device, fault;
+  double seconds = 1.0;
+};
+
 /// The noise of the simulated sensors.
 struct NoiseSpec {
   double nav200_position_m = 0.003;
@@ -56,6 +73,10 @@ struct Scenario {
   /// Traffic control's parking spots and single-vehicle zones (as the site file has them).
   std::vector<server::SiteStation> parking;
   std::vector<server::SiteZone> zones;
+  /// A fleet simulation's script ("fleetMissions", "fleetFaults"): when given, agv-sim fleet
+  /// sends these instead of random missions.
+  std::vector<ScriptedMission> fleet_missions;
+  std::vector<ScriptedFault> fleet_faults;
   NoiseSpec noise;
   double timeout_s = 180.0;          ///< simulated time for `agv-sim run`
   double blocked_timeout_s = 10.0;   ///< no path this long: the vehicle gives up

@@ -121,6 +121,9 @@ class VehicleAgent {
   /// obstacles of the map, so no plan goes round a vehicle that traffic control keeps apart
   /// anyway; the bumper check ahead still stops for them.
   void setFleetBodies(std::vector<planner::IgnoredBox> others) { mapper_.setIgnoredBoxes(std::move(others)); }
+  /// Cells the planner takes as obstacles besides its map (traffic control's: the others' places
+  /// while this vehicle gets out of their way); D* Lite updates only the cells that change.
+  void setTrafficObstacles(std::vector<planner::Cell> cells);
   /// The speed commanded last (m/s).
   double commandedSpeed() const { return follower_.speed(); }
   /// One cycle: scan, odometry, fix, the fault policy, map, plan, follow, command. Waits up to
@@ -247,6 +250,9 @@ class VehicleAgent {
   double progress_since_s_ = -1.0;
   std::optional<planner::Point2> traffic_stop_;
   bool traffic_held_ = false;
+  std::vector<planner::Cell> traffic_cells_;  ///< sorted (y, x)
+  bool traffic_cells_changed_ = false;
+  bool trafficCell(const planner::Cell& c) const;
   /// How far the vehicle may drive along its path before traffic control's limit (infinity
   /// without one).
   double trafficRoom(const planner::Pose2& pose) const;

@@ -75,9 +75,10 @@ class FleetVehicle {
   /// the fleet need not poll. The listener must return at once (it wakes the fleet, no more).
   virtual void setListener(std::function<void()> listener) = 0;
   /// Traffic control's word, every round: along its path the vehicle drives no further than
-  /// `stop_at` (nullopt: no limit), and the others' footprints, whose echoes are not obstacles
-  /// of its map.
-  virtual void setTraffic(std::optional<planner::Point2> stop_at, std::vector<planner::IgnoredBox> others) = 0;
+  /// `stop_at` (nullopt: no limit); the others' footprints, whose echoes are not obstacles of its
+  /// map; and cells its planner is to take as obstacles (the others' places while it yields).
+  virtual void setTraffic(std::optional<planner::Point2> stop_at, std::vector<planner::IgnoredBox> others,
+                          std::vector<planner::Cell> obstacles) = 0;
 };
 
 }  // namespace agv::server

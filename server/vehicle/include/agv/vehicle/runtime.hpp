@@ -58,7 +58,8 @@ class VehicleRuntime final : public FleetVehicle {
   /// Cost cells changed since the last call (the loop's view of what its scanner found).
   std::vector<planner::CellChange> takeChanges() override;
   void setListener(std::function<void()> listener) override;
-  void setTraffic(std::optional<planner::Point2> stop_at, std::vector<planner::IgnoredBox> others) override;
+  void setTraffic(std::optional<planner::Point2> stop_at, std::vector<planner::IgnoredBox> others,
+                  std::vector<planner::Cell> obstacles) override;
 
  private:
   void run(const std::stop_token& stop);
@@ -78,6 +79,7 @@ class VehicleRuntime final : public FleetVehicle {
   bool stepped_ = false;
   std::optional<planner::Point2> traffic_stop_;  ///< under mutex_, taken by the loop
   std::vector<planner::IgnoredBox> fleet_bodies_;
+  std::vector<planner::Cell> traffic_obstacles_;
   bool traffic_changed_ = false;
 
   std::string id_;

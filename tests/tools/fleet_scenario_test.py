@@ -1,0 +1,74 @@
+#!/usr/bin/env python3
+"""One fleet simulation as a test: runs `agv-sim fleet` with the given arguments and checks what it
+wrote against the world's truth and the summary's contract (issue 16): every mission sent was
+completed, none failed or is left, no contact of any kind while driving, every deadlock found was
+resolved, the keys of summary.json as documented, and trails.svg with a trail per vehicle.
+
+Usage: fleet_scenario_test.py AGV_SIM OUT_DIR [--expect-deadlock] [--expect-wait] -- ARGS...
+(ARGS go to `agv-sim fleet`, which gets --out OUT_DIR added)."""
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "support"))
+from agvd_harness import check  # noqa: E402
+
+KEYS = ["missions", "failureReasons", "missionsPerHour", "missionS", "waits", "deadlocks", "collisions",
+        "maxTrackingErrorM", "scanToCommandP99Ms", "simulatedS", "wallS"]
+
+
+def main(argv):
+    if "--" not in argv or len(argv) < 4:
+        print(__doc__, file=sys.stderr)
+        return 2
+    split = argv.index("--")
+    agv_sim, out = argv[1], argv[2]
+    flags = argv[3:split]
+    args = argv[split + 1:]
+    shutil.rmtree(out, ignore_errors=True)
+    run = subprocess.run([agv_sim, "fleet", *args, "--out", out], capture_output=True, text=True, timeout=3000)
+    tail = run.stderr.strip().splitlines()[-3:]
+    if not check("agv-sim fleet ran (exit 0: every mission completed without collision)", run.returncode == 0,
+                 f"exit {run.returncode}: {run.stdout[-2000:]} {tail}"):
+        pass
+    try:
+        with open(os.path.join(out, "summary.json")) as f:
+            s = json.load(f)
+    except (OSError, ValueError) as e:
+        check("summary.json written", False, str(e))
+        return check.summary()
+    check("summary.json has every key of the contract", all(k in s for k in KEYS), str(sorted(s)))
+    m = s["missions"]
+    check("missions: every one sent was completed", m["sent"] > 0 and m["completed"] == m["sent"], str(m))
+    check("missions: none failed, cancelled or left", m["failed"] == 0 and m["cancelled"] == 0 and m["unfinished"] == 0,
+          f"{m} {s['failureReasons']}")
+    check("no failure reasons", s["failureReasons"] == {}, str(s["failureReasons"]))
+    c = s["collisions"]
+    check("no contact with anything static, another vehicle or a person (the world's truth)",
+          c == {"static": 0, "vehicle": 0, "moving": 0}, str(c))
+    d = s["deadlocks"]
+    check("every deadlock found was resolved", d["resolved"] == d["detected"], str(d))
+    if "--expect-deadlock" in flags:
+        check("the scenario made a deadlock for traffic control to break", d["detected"] >= 1, str(d))
+    if "--expect-wait" in flags:
+        check("a vehicle waited for another", s["waits"]["count"] >= 1, str(s["waits"]))
+    check("mission times: median <= p95 <= max, all positive",
+          0 < s["missionS"]["median"] <= s["missionS"]["p95"] <= s["missionS"]["max"], str(s["missionS"]))
+    check("the lockstep clock runs: simulated time and wall time measured", s["simulatedS"] > 0 and s["wallS"] > 0,
+          f"{s['simulatedS']} {s['wallS']}")
+    try:
+        with open(os.path.join(out, "trails.svg")) as f:
+            svg = f.read()
+    except OSError as e:
+        svg = ""
+        check("trails.svg written", False, str(e))
+    check("trails.svg: a trail per vehicle", svg.count("<polyline") >= s["vehicles"], f"{svg.count('<polyline')} trails")
+    print(json.dumps(s), flush=True)
+    return check.summary()
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv))
