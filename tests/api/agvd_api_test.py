@@ -102,6 +102,15 @@ def run(tmp):
     check("a vehicle: footprint, tracking error, last re-plan time",
           b["size"]["lengthM"] > 0 and b["size"]["widthM"] > 0 and set(b["tracking"]) == {"errorM", "maxM", "rmsM"}
           and "lastReplanUs" in b, str(b))
+    # Traffic control's view: an idle vehicle is free and holds the cells under it (its footprint
+    # with the margin), in grid cells inside the map.
+    t = b.get("traffic", {})
+    check("a vehicle: traffic {state, waitingFor, claimedCells}, idle: free, its own cells claimed",
+          t.get("state") == "free" and t.get("waitingFor") is None and isinstance(t.get("claimedCells"), list)
+          and 4 <= len(t["claimedCells"]) <= 200 and all(len(c) == 2 and c[0] >= 0 and c[1] >= 0 for c in t["claimedCells"]), str(t))
+    claims = [{tuple(c) for c in v["traffic"]["claimedCells"]} for v in a.call("GET", "/api/v1/vehicles", key=vkey)[2]["items"]]
+    check("claims of different vehicles never share a cell",
+          all(not (claims[i] & claims[j]) for i in range(len(claims)) for j in range(i + 1, len(claims))), str([len(c) for c in claims]))
     s, _, b = a.call("GET", "/api/v1/vehicles/nope", key=vkey)
     check("unknown vehicle: 404", s == 404)
     s, _, b = a.call("POST", "/api/v1/vehicles/" + ids[0] + "/actions", key=okey, body={"action": "fly"})
@@ -280,6 +289,9 @@ def run(tmp):
     s, _, metrics = a.call("GET", "/metrics", key=vkey)
     metrics = metrics.decode() if isinstance(metrics, bytes) else metrics
     seen = set(re.findall(r'route="([A-Z]+ [^"]+)"', metrics))
+    for name in ("agvd_traffic_waits_total", "agvd_traffic_yields_total", "agvd_traffic_deadlocks_detected_total",
+                 "agvd_traffic_deadlocks_resolved_total", "agvd_traffic_max_wait_seconds"):
+        check(f"metrics: {name}", re.search(rf"^{name} [0-9.e+-]+$", metrics, re.M) is not None)
     documented = {f"{m.upper()} {p}" for p, ops in doc["paths"].items() for m in ops}
     check("openapi: a document with routes", len(documented) >= 20, str(sorted(documented)))
     # Every documented route was called just above: each must be counted under its own label.

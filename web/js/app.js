@@ -4,7 +4,7 @@
 import { Api, ApiError } from './api.js';
 import { Stream, streamUrl } from './stream.js';
 import { MapView, STATE_COLORS } from './map.js';
-import { dragHeading } from './view.js';
+import { dragHeading, trafficText } from './view.js';
 import { drawTrackingChart } from './chart.js';
 
 const $ = (id) => document.getElementById(id);
@@ -181,7 +181,9 @@ function renderVehicles() {
     st.textContent = v.state;
     st.style.background = STATE_COLORS[v.state] || '#546e7a';
     card.dataset.state = v.state;
-    card.querySelector('.mission').textContent = v.missionId ? `mission ${v.missionId}` : '';
+    const traffic = trafficText(v.traffic);
+    card.querySelector('.mission').textContent = (v.missionId ? `mission ${v.missionId}` : '') + (traffic ? ` · ${traffic}` : '');
+    card.dataset.traffic = v.traffic?.state || 'free';
     card.querySelector('.pose').textContent =
       `x ${fmt(v.pose.x)} m  y ${fmt(v.pose.y)} m  θ ${fmt(v.pose.theta)} rad  ${fmt(v.speed)} m/s`;
     const links = card.querySelector('.links');

@@ -3,7 +3,7 @@
 // over it each animation frame, only when something changed.
 
 import { cellPixels, paintCells } from './grid.js';
-import { GridGeometry, View, footprint } from './view.js';
+import { GridGeometry, View, footprint, trafficText, vehicleColor } from './view.js';
 
 const TILE_PX = 256;
 
@@ -32,7 +32,7 @@ export class MapView {
     this.stations = [];
     this.flashes = [];           // {x0, y0, w, h, until} recently changed rectangles (cells)
     this.goalMarker = null;      // {x, y, theta}
-    this.layers = { grid: true, stations: true, paths: true, trails: true, scans: true, changes: true };
+    this.layers = { grid: true, stations: true, claims: true, paths: true, trails: true, scans: true, changes: true };
     this.follow = null;          // vehicle id
     this.dirty = true;
     this.fitted = false;
@@ -211,6 +211,22 @@ export class MapView {
         c.fillText(st.name, s.x + 6, s.y - 6);
       }
     }
+    if (g && this.layers.claims) {
+      // Traffic control's claims: the cells each vehicle holds, in its colour.
+      const cell = g.resolution * v.scale;
+      this.vehicles.forEach((veh, i) => {
+        const cells = veh.traffic?.claimedCells;
+        if (!cells || !cells.length) return;
+        c.fillStyle = vehicleColor(i);
+        c.globalAlpha = 0.22;
+        for (const [col, row] of cells) {
+          const m = g.cellCenter(col, row);
+          const s = v.worldToScreen(m.x - g.resolution / 2, m.y + g.resolution / 2);
+          c.fillRect(s.x, s.y, cell, cell);
+        }
+        c.globalAlpha = 1;
+      });
+    }
     if (this.layers.trails) for (const [, t] of this.trails) this.polyline(t, '#43a047', 2);
     if (this.layers.paths) for (const [, p] of this.paths) this.polyline(p, '#1565c0', 3, [1, 6]);
     if (this.layers.scans) {
@@ -259,6 +275,11 @@ export class MapView {
       c.fillStyle = '#263238';
       c.font = '12px system-ui, sans-serif';
       c.fillText(veh.id, centre.x + 10, centre.y + 16);
+      const traffic = trafficText(veh.traffic);
+      if (traffic) {
+        c.fillStyle = '#b71c1c';
+        c.fillText(traffic, centre.x + 10, centre.y + 30);
+      }
     }
   }
 }

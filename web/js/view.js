@@ -89,3 +89,19 @@ export function dragHeading(from, to, minM = 0.2) {
   if (Math.hypot(dx, dy) < minM) return null;
   return Math.atan2(dy, dx);
 }
+
+/// A vehicle's own colour (its claimed cells and label), by its place in the fleet's list.
+export const VEHICLE_COLORS = ['#1565c0', '#2e7d32', '#6a1b9a', '#ef6c00', '#00838f', '#ad1457', '#558b2f', '#4e342e'];
+export function vehicleColor(index) {
+  return VEHICLE_COLORS[((index % VEHICLE_COLORS.length) + VEHICLE_COLORS.length) % VEHICLE_COLORS.length];
+}
+
+/// What traffic control says of a vehicle, in words ('' when it is free): "waiting for agv-2",
+/// "yielding", "parking".
+export function trafficText(traffic) {
+  if (!traffic || !traffic.state || traffic.state === 'free') return '';
+  if (traffic.state === 'waiting') return traffic.waitingFor ? `waiting for ${traffic.waitingFor}` : 'waiting';
+  if (traffic.state === 'yielding') return 'yielding';
+  if (traffic.state === 'parking') return 'parking';
+  return traffic.state;
+}

@@ -1,7 +1,7 @@
 // Coordinate transforms of the map (web/js/view.js): world, grid cells, screen.
 import test from 'node:test';
 import assert from 'node:assert/strict';
-import { GridGeometry, View, footprint, dragHeading } from '../../../web/js/view.js';
+import { GridGeometry, View, footprint, dragHeading, trafficText, vehicleColor, VEHICLE_COLORS } from '../../../web/js/view.js';
 
 const near = (a, b, eps = 1e-9) => assert.ok(Math.abs(a - b) <= eps, `${a} != ${b}`);
 
@@ -64,4 +64,19 @@ test('footprint corners around the pose; drag heading only for a real drag', () 
   near(c[0].y, 1.4);
   assert.equal(dragHeading({ x: 0, y: 0 }, { x: 0.05, y: 0 }), null);
   near(dragHeading({ x: 0, y: 0 }, { x: 0, y: 1 }), Math.PI / 2);
+});
+
+test('traffic in words: waiting names whom, free says nothing', () => {
+  assert.equal(trafficText({ state: 'waiting', waitingFor: 'agv-2', claimedCells: [] }), 'waiting for agv-2');
+  assert.equal(trafficText({ state: 'waiting', waitingFor: null }), 'waiting');
+  assert.equal(trafficText({ state: 'yielding' }), 'yielding');
+  assert.equal(trafficText({ state: 'parking' }), 'parking');
+  assert.equal(trafficText({ state: 'free', waitingFor: null }), '');
+  assert.equal(trafficText(undefined), '');
+});
+
+test('each vehicle its own colour, the palette going round', () => {
+  assert.notEqual(vehicleColor(0), vehicleColor(1));
+  assert.equal(vehicleColor(0), vehicleColor(VEHICLE_COLORS.length));
+  assert.match(vehicleColor(3), /^#[0-9a-f]{6}$/);
 });
