@@ -1,5 +1,7 @@
 #include "agv/server/fleet.hpp"
 
+#include "agv/planner/path_follower.hpp"
+
 #include <algorithm>
 #include <climits>
 #include <cmath>
@@ -417,20 +419,14 @@ void FleetManager::assign() {
 
 namespace {
 
-/// The part of `path` still ahead of `pose`: from the pose, on from its projection.
+/// The part of `path` still ahead of `pose`: from the pose, on from its projection onto the
+/// nearest segment (the rest of that segment kept, so no corner ahead is cut).
 std::vector<planner::Point2> aheadOf(const planner::Pose2& pose, const std::vector<planner::Point2>& path) {
+  if (path.size() < 2) return {};
+  const planner::PathProjection p = planner::projectOnPath(path, {pose.x, pose.y});
   std::vector<planner::Point2> out{{pose.x, pose.y}};
-  if (path.size() < 2) return path.empty() ? std::vector<planner::Point2>{} : out;
-  std::size_t best = 0;
-  double best_d = 1e18;
-  for (std::size_t i = 0; i < path.size(); ++i) {
-    const double d = std::hypot(path[i].x - pose.x, path[i].y - pose.y);
-    if (d < best_d) {
-      best_d = d;
-      best = i;
-    }
-  }
-  out.insert(out.end(), path.begin() + static_cast<std::ptrdiff_t>(best + 1), path.end());
+  out.insert(out.end(), path.begin() + static_cast<std::ptrdiff_t>(std::min(p.segment + 1, path.size() - 1)), path.end());
+  if (out.size() < 2) out.push_back(path.back());
   return out;
 }
 
@@ -499,26 +495,6 @@ void FleetManager::settleTraffic() {
     return std::nullopt;
   };
 
-  // Limits and the others' footprints to every vehicle. One that yields plans round the others'
-  // places (obstacles for its planner), so that its way aside does not lead through them.
-  for (std::size_t i = 0; i < n; ++i) {
-    const auto a = active.find(in[i].id);
-    const auto m = moves.find(in[i].id);
-    const bool yielding = (a != active.end() && a->second.yield) || (m != moves.end() && m->second.yield);
-    std::vector<planner::IgnoredBox> others;
-    std::vector<planner::Cell> obstacles;
-    const auto own = traffic_->footprintCells(in[i].pose, in[i].half_length_m, in[i].half_width_m);
-    for (std::size_t j = 0; j < n; ++j) {
-      if (j == i) continue;
-      others.push_back({in[j].pose, in[j].half_length_m + 0.2, in[j].half_width_m + 0.2});
-      if (!yielding) continue;
-      for (const std::size_t c : traffic_->footprintCells(in[j].pose, in[j].half_length_m, in[j].half_width_m)) {
-        if (std::find(own.begin(), own.end(), c) == own.end()) obstacles.push_back(traffic_->grid().cellAt(c));
-      }
-    }
-    vehicles_[i]->setTraffic(in[i].driving ? round.vehicles[i].stop_at : std::nullopt, std::move(others), std::move(obstacles));
-  }
-
   // Deadlocks: each cycle counted when it appears, and as resolved when it is gone.
   std::vector<std::vector<std::string>> cycles;
   for (const auto& c : round.deadlocks) {
@@ -565,6 +541,7 @@ void FleetManager::settleTraffic() {
     };
     if (const auto it = active_.find(vid); it != active_.end()) {
       if (!standing(it->second.yield) || it->second.paused_offline || it->second.paused_operator || it->second.paused_error) continue;
+      if (it->second.yield) y.since_ms = it->second.yield->since_ms;  // a yield re-placed still ends in time
       y.goal = vehicles_[i]->goTo(target);
       it->second.yield = y;
       notes.emplace_back(it->second.mission, "yielding to " + y.to + (d.in_deadlock ? " (deadlock)" : "") + ": out of its way");
@@ -573,6 +550,7 @@ void FleetManager::settleTraffic() {
       if (m != moves_.end() && !standing(m->second.yield)) continue;
       Move mv;
       mv.target = target;
+      mv.since_ms = m != moves_.end() && m->second.yield ? m->second.since_ms : now;
       y.goal = vehicles_[i]->goTo(target);
       mv.goal = y.goal;
       mv.yield = y;
@@ -608,11 +586,53 @@ void FleetManager::settleTraffic() {
     for (auto it = moves_.begin(); it != moves_.end();) {
       FleetVehicle* v = vehicle(it->first);
       const auto r = v ? v->goalResult() : GoalResult{};
-      if (!v || (r.goal == it->second.goal && (r.arrived || r.failed))) {
+      // A move held up longer than a yield may last is given up (the vehicle stops where it is;
+      // traffic control sends it elsewhere if it is still in the way).
+      const bool stale = it->second.yield && now - it->second.since_ms > static_cast<std::int64_t>(traffic_config_.yield_timeout_s * 1000);
+      const bool replaced = r.goal != it->second.goal;  // halted (a stop), or another goal since
+      const bool ended = r.goal == it->second.goal && (r.arrived || r.failed);
+      if (v && stale && !ended && !replaced) v->halt();
+      if (!v || stale || replaced || ended) {
         it = moves_.erase(it);
       } else {
         ++it;
       }
+    }
+  }
+
+  // Limits and the others' footprints to every vehicle, once this round's yields are settled. A
+  // vehicle with a goal but no path reported yet may not move until its claim is known (fail
+  // closed). One that yields plans round the others' places (obstacles for its planner), so that
+  // its way aside does not lead through them.
+  {
+    std::map<std::string, std::pair<bool, bool>> goal_and_yield;  // vehicle -> (has a goal, yields)
+    {
+      std::lock_guard lock(mutex_);
+      for (const auto& [vid, a] : active_) goal_and_yield[vid] = {true, a.yield.has_value()};
+      for (const auto& [vid, m] : moves_) goal_and_yield[vid] = {true, m.yield.has_value()};
+    }
+    for (std::size_t i = 0; i < n; ++i) {
+      const auto gy = goal_and_yield.find(in[i].id);
+      const bool has_goal = gy != goal_and_yield.end() && gy->second.first;
+      const bool yielding = gy != goal_and_yield.end() && gy->second.second;
+      std::vector<planner::IgnoredBox> others;
+      std::vector<planner::Cell> obstacles;
+      const auto own = traffic_->footprintCells(in[i].pose, in[i].half_length_m, in[i].half_width_m);
+      for (std::size_t j = 0; j < n; ++j) {
+        if (j == i) continue;
+        others.push_back({in[j].pose, in[j].half_length_m + 0.2, in[j].half_width_m + 0.2});
+        if (!yielding) continue;
+        for (const std::size_t c : traffic_->footprintCells(in[j].pose, in[j].half_length_m, in[j].half_width_m)) {
+          if (std::find(own.begin(), own.end(), c) == own.end()) obstacles.push_back(traffic_->grid().cellAt(c));
+        }
+      }
+      std::optional<planner::Point2> stop_at;
+      if (in[i].driving) {
+        stop_at = round.vehicles[i].stop_at;
+      } else if (has_goal) {
+        stop_at = planner::Point2{in[i].pose.x, in[i].pose.y};
+      }
+      vehicles_[i]->setTraffic(stop_at, std::move(others), std::move(obstacles));
     }
   }
 
@@ -655,6 +675,7 @@ void FleetManager::settleTraffic() {
       std::lock_guard lock(mutex_);
       Move mv;
       mv.parking = true;
+      mv.since_ms = now;
       mv.target = *best;
       mv.goal = vehicles_[i]->goTo(*best);
       moves_[vid] = mv;

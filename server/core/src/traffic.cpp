@@ -201,12 +201,12 @@ std::optional<planner::Point2> TrafficControl::aside(const TrafficInput& v, cons
     const planner::Point2 m = grid_.cellCenter(c);
     // A place to stand and turn in: the square about it (with the margin) off the other's way and
     // held by no other, and the square itself (without) clear of obstacles.
-    // Not in a single-vehicle zone either: standing there would hold the zone.
-    bool ok = !avoid[grid_.index(c)] && zone_of_[grid_.index(c)] < 0;
+    // Not touching a single-vehicle zone either: standing there would hold the zone.
+    bool ok = !avoid[grid_.index(c)];
     if (ok) {
       for (const std::size_t f : footprintCells({m.x, m.y, 0.0}, r, r)) {
         const std::uint32_t o = table_.owner(f);
-        if (avoid[f] || (o != ClaimTable::kNone && o != self)) {
+        if (avoid[f] || zone_of_[f] >= 0 || (o != ClaimTable::kNone && o != self)) {
           ok = false;
           break;
         }
@@ -258,11 +258,22 @@ TrafficRound TrafficControl::settle(const std::vector<TrafficInput>& in) {
     return cells;
   };
 
-  // 1. Where each vehicle is (its zone with it): taken cell by cell, the first claimant winning
-  //    a cell that two bodies cover (they stand closer than the margins).
+  // 1. Where each vehicle is: taken cell by cell, the first claimant winning a cell that two
+  //    bodies cover (they stand closer than the margins). Then the zones: one that a body
+  //    reaches into is that vehicle's whole (the first such in priority order), so that no
+  //    other claims into it, and no zone is taken from under another's body.
+  std::vector<std::vector<std::size_t>> bodies(n);
   for (const std::size_t i : order) {
-    for (const std::size_t c : withZones(footprintCells(in[i].pose, in[i].half_length_m, in[i].half_width_m))) {
-      table_.claim(c, id(i));
+    bodies[i] = footprintCells(in[i].pose, in[i].half_length_m, in[i].half_width_m);
+    for (const std::size_t c : bodies[i]) table_.claim(c, id(i));
+  }
+  std::vector<bool> zone_taken(zone_cells_.size(), false);
+  for (const std::size_t i : order) {
+    for (const std::size_t c : bodies[i]) {
+      const std::int32_t z = zone_of_[c];
+      if (z < 0 || zone_taken[static_cast<std::size_t>(z)]) continue;
+      zone_taken[static_cast<std::size_t>(z)] = true;
+      for (const std::size_t zc : zone_cells_[static_cast<std::size_t>(z)]) table_.claim(zc, id(i));
     }
   }
 

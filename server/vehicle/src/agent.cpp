@@ -96,6 +96,14 @@ void VehicleAgent::setTrafficObstacles(std::vector<planner::Cell> cells) {
   }
 }
 
+std::vector<planner::CellChange> VehicleAgent::forPlanner(std::vector<planner::CellChange> changes) const {
+  // Cells traffic control holds as obstacles stay so for the planner, whatever the map says.
+  for (auto& ch : changes) {
+    if (trafficCell(ch.cell)) ch.cost = planner::kLethalCost;
+  }
+  return changes;
+}
+
 bool VehicleAgent::trafficCell(const planner::Cell& c) const {
   const auto less = [](const planner::Cell& a, const planner::Cell& b) { return a.y != b.y ? a.y < b.y : a.x < b.x; };
   return std::binary_search(traffic_cells_.begin(), traffic_cells_.end(), c, less);
@@ -173,8 +181,8 @@ double VehicleAgent::trafficRoom(const planner::Pose2& p) const {
   const planner::PathProjection here = projectOnPath(path, at);
   const planner::PathProjection stop = projectOnPath(path, *traffic_stop_, here.segment);
   // A stop point off the path being driven (re-planned since traffic control saw it): no
-  // further than the straight line to it, until the next round places it on the new path.
-  if (stop.distance_m > 0.3) return std::hypot(traffic_stop_->x - p.x, traffic_stop_->y - p.y) * 0.5;
+  // further, until the next round places it on the new path.
+  if (stop.distance_m > 0.3) return 0.0;  // fail closed: stand until the claim is known
   return std::max(0.0, stop.along_m - here.along_m);
 }
 
@@ -197,8 +205,18 @@ void VehicleAgent::replacePlan(const planner::PlanResult& r, bool first) {
   const planner::Pose2 p = pose();
   double blocked_ahead_m = 0.0;  // how far along the driven path its first blocked cell lies
   if (!first && follower_.hasPath() && !follower_.braking()) {
-    const planner::WayAhead ahead =
+    planner::WayAhead ahead =
         planner::wayAheadClear(mapper_.costs(), follower_.path(), {p.x, p.y}, config_.keep_path_below_cost);
+    // Nor is a path kept that leads over a cell traffic control holds as an obstacle.
+    if (ahead.clear && !traffic_cells_.empty()) {
+      for (const auto& q : follower_.path()) {
+        const auto cell = mapper_.costs().worldToCell(q);
+        if (cell && trafficCell(*cell)) {
+          ahead.clear = false;
+          break;
+        }
+      }
+    }
     blocked_ahead_m = ahead.blocked_ahead_m;
     if (ahead.clear) {
       state_ = AgentState::Moving;
@@ -294,7 +312,7 @@ void VehicleAgent::plan(bool changed) {
     forgot_ = true;
     const auto changes = mapper_.forgetStale(25);
     if (!changes.empty()) {
-      planner_->updateCells(changes);
+      planner_->updateCells(forPlanner(changes));
       const planner::PlanResult retry = planner_->plan();
       ++replans_;
       if (retry.found()) {
@@ -585,12 +603,7 @@ void VehicleAgent::step(std::chrono::milliseconds timeout, std::chrono::millisec
   // Map: the scan into the grid; only cells whose cost changed go to the planner.
   const auto changes = mapper_.integrate(pose_now, scan->ranges_m, scan->angle_min_rad, scan->angle_increment_rad);
   if (!changes.empty()) {
-    // Cells traffic control holds as obstacles stay so for the planner, whatever the scan says.
-    std::vector<planner::CellChange> for_planner = changes;
-    for (auto& ch : for_planner) {
-      if (trafficCell(ch.cell)) ch.cost = planner::kLethalCost;
-    }
-    planner_->updateCells(for_planner);
+    planner_->updateCells(forPlanner(changes));
   }
   last_changes_ = changes;
   last_scan_ = *scan;

@@ -142,6 +142,7 @@ class FleetManager {
     bool parking = false;
     std::optional<Yield> yield;
     planner::Pose2 target;
+    std::int64_t since_ms = 0;
   };
   struct Active {
     std::int64_t mission = 0;

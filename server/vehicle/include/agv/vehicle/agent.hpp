@@ -253,6 +253,7 @@ class VehicleAgent {
   std::vector<planner::Cell> traffic_cells_;  ///< sorted (y, x)
   bool traffic_cells_changed_ = false;
   bool trafficCell(const planner::Cell& c) const;
+  std::vector<planner::CellChange> forPlanner(std::vector<planner::CellChange> changes) const;
   /// How far the vehicle may drive along its path before traffic control's limit (infinity
   /// without one).
   double trafficRoom(const planner::Pose2& pose) const;
