@@ -11,7 +11,6 @@
 #include <stdexcept>
 
 #include "agv/db/database.hpp"
-#include "agv/devices/emulators/fault.hpp"
 #include "agv/db/mission_store.hpp"
 #include "agv/planner/inflation.hpp"
 #include "agv/planner/path_follower.hpp"
@@ -73,13 +72,7 @@ FleetRunResult runFleet(const sim::Scenario& scenario, const FleetRunOptions& o)
   for (const auto& m : sc.fleet_missions) last_send_s = std::max(last_send_s, m.at_s);
   const double limit_s = o.time_limit_s > 0 ? o.time_limit_s : last_send_s + 600.0;
 
-  sim::SiteOptions so;
-  so.lockstep = true;
-  so.nav200.position_noise_m = sc.noise.nav200_position_m;
-  so.nav200.heading_noise_rad = sc.noise.nav200_heading_rad;
-  so.nav200.dropout_probability = sc.noise.nav200_dropout;
-  so.nav200.seed = o.seed;
-  sim::Site site(sim::buildWorld(sc), so);
+  sim::Site site(sim::buildWorld(sc), sim::siteOptions(sc, o.seed, true));
   const auto endpoints = site.start();
 
   LockstepClocks clocks;
@@ -236,8 +229,7 @@ FleetRunResult runFleet(const sim::Scenario& scenario, const FleetRunOptions& o)
         const sim::ScriptedFault& f = sc.fleet_faults[next_fault++];
         for (std::size_t i = 0; i < n; ++i) {
           if (sc.vehicles[i].name != f.vehicle) continue;
-          site.inject(i, *sim::parseDevice(f.device), *devices::emulators::parseFault(f.fault),
-                      std::chrono::milliseconds(static_cast<long>(f.seconds * 1000)));
+          site.inject(i, f.device, f.fault, std::chrono::milliseconds(static_cast<long>(f.seconds * 1000)));
         }
       }
       for (auto* v : fleet_vehicles) site_map->apply(v->takeChanges());

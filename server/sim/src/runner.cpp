@@ -242,13 +242,7 @@ void makeLockstep(AgentConfig& c, LockstepClocks& clocks) {
 }
 
 SimRunResult runScenario(const sim::Scenario& sc, const SimRunOptions& o) {
-  sim::SiteOptions so;
-  so.lockstep = !o.realtime;
-  so.nav200.position_noise_m = sc.noise.nav200_position_m;
-  so.nav200.heading_noise_rad = sc.noise.nav200_heading_rad;
-  so.nav200.dropout_probability = sc.noise.nav200_dropout;
-  so.nav200.seed = o.seed;
-  sim::Site site(sim::buildWorld(sc), so);
+  sim::Site site(sim::buildWorld(sc), sim::siteOptions(sc, o.seed, !o.realtime));
   const auto endpoints = site.start();
 
   LockstepClocks clocks;

@@ -21,6 +21,16 @@ std::vector<Point2> borderReflectors(const OccupancyGrid& known, double spacing_
   return out;
 }
 
+SiteOptions siteOptions(const Scenario& sc, std::uint64_t seed, bool lockstep) {
+  SiteOptions so;
+  so.lockstep = lockstep;
+  so.nav200.position_noise_m = sc.noise.nav200_position_m;
+  so.nav200.heading_noise_rad = sc.noise.nav200_heading_rad;
+  so.nav200.dropout_probability = sc.noise.nav200_dropout;
+  so.nav200.seed = seed;
+  return so;
+}
+
 World buildWorld(const Scenario& s) {
   const int sub = s.truth_subdivision;
   const double r = s.known.resolution();

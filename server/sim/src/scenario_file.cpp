@@ -129,10 +129,12 @@ Scenario parse(const std::string& text, const std::string& where, const fs::path
       f.at_s = numberOr(a[i], "atS", 0.0, w);
       f.vehicle = stringOr(a[i], "vehicle", "", w);
       if (!vehicleNamed(f.vehicle)) throw ScenarioError(w + ".vehicle: no vehicle named '" + f.vehicle + "'");
-      f.device = stringOr(a[i], "device", "", w);
-      if (!parseDevice(f.device)) throw ScenarioError(w + ".device: lms151, nav200 or motor");
-      f.fault = stringOr(a[i], "fault", "stall", w);
-      if (!devices::emulators::parseFault(f.fault)) throw ScenarioError(w + ".fault: stall, disconnect, garbage or corrupt");
+      const auto device = parseDevice(stringOr(a[i], "device", "", w));
+      if (!device) throw ScenarioError(w + ".device: lms151, nav200 or motor");
+      f.device = *device;
+      const auto fault = devices::emulators::parseFault(stringOr(a[i], "fault", "stall", w));
+      if (!fault) throw ScenarioError(w + ".fault: stall, disconnect, garbage or corrupt");
+      f.fault = *fault;
       f.seconds = numberOr(a[i], "seconds", 1.0, w);
       if (!(f.seconds > 0 && f.seconds <= 3600)) throw ScenarioError(w + ".seconds: 0..3600");
       s.fleet_faults.push_back(f);

@@ -84,12 +84,7 @@ server::SiteDescription siteDescription(const Scenario& sc, const std::string& n
 }
 
 SimulatedSite startSimulatedSite(const Scenario& sc, const std::string& name, std::uint32_t seed) {
-  SiteOptions so;
-  so.nav200.position_noise_m = sc.noise.nav200_position_m;
-  so.nav200.heading_noise_rad = sc.noise.nav200_heading_rad;
-  so.nav200.dropout_probability = sc.noise.nav200_dropout;
-  so.nav200.seed = seed;
-  auto control = std::make_unique<SiteControl>(sc, so);
+  auto control = std::make_unique<SiteControl>(sc, siteOptions(sc, seed, false));
   SimulatedSite out;
   out.site = siteDescription(sc, name);
   const auto& endpoints = control->start();

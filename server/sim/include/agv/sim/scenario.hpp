@@ -9,6 +9,8 @@
 
 #include "agv/planner/occupancy_grid.hpp"
 #include "agv/server/site.hpp"
+#include "agv/devices/emulators/fault.hpp"
+#include "agv/sim/site.hpp"
 #include "agv/sim/world.hpp"
 #include "agv/vehicle/vehicle_config.hpp"
 
@@ -46,7 +48,9 @@ struct ScriptedMission {
 /// "motor"), `fault` ("stall", "disconnect", "garbage", "corrupt") for `seconds`.
 struct ScriptedFault {
   double at_s = 0.0;
-  std::string vehicle, device, fault;
+  std::string vehicle;
+  Device device = Device::Lms151;
+  devices::emulators::Fault fault = devices::emulators::Fault::Stall;
   double seconds = 1.0;
 };
 
@@ -102,6 +106,9 @@ Scenario randomScenario(std::uint32_t seed, const RandomScenarioOptions& options
 /// The body and drive of a simulated vehicle, as its loop is configured (server::agentConfigFor).
 server::VehicleBody vehicleBody(const VehicleSpec& vehicle);
 
+/// The site options of a scenario's world: its NAV200 noise from `scenario.noise`, seeded with
+/// `seed`; `lockstep` for a fixed-step run.
+SiteOptions siteOptions(const Scenario& scenario, std::uint64_t seed, bool lockstep);
 /// The ground truth of a scenario with its vehicles at their start poses.
 World buildWorld(const Scenario& scenario);
 
