@@ -201,8 +201,10 @@ std::optional<planner::Point2> TrafficControl::aside(const TrafficInput& v, cons
     const planner::Point2 m = grid_.cellCenter(c);
     // A place to stand and turn in: the square about it (with the margin) off the other's way and
     // held by no other, and the square itself (without) clear of obstacles.
-    // Not touching a single-vehicle zone either: standing there would hold the zone.
-    bool ok = !avoid[grid_.index(c)];
+    // Not touching a single-vehicle zone either: standing there would hold the zone. And not
+    // where it stands: it is asked because it is in someone's way (its cells, with the claims'
+    // rounding, reach the other's), so it moves at least a metre.
+    bool ok = !avoid[grid_.index(c)] && std::hypot(m.x - v.pose.x, m.y - v.pose.y) >= 1.0;
     if (ok) {
       for (const std::size_t f : footprintCells({m.x, m.y, 0.0}, r, r)) {
         const std::uint32_t o = table_.owner(f);
