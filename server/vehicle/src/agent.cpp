@@ -173,17 +173,32 @@ double VehicleAgent::obstacleAhead(const devices::sick::LaserScan& scan, const p
                                  config_.follower.slow_distance_m + 1.0);
 }
 
-double VehicleAgent::trafficRoom(const planner::Pose2& p) const {
-  if (!traffic_stop_) return std::numeric_limits<double>::infinity();
+VehicleAgent::TrafficRoom VehicleAgent::trafficRoom(const planner::Pose2& p) {
+  TrafficRoom out;
+  if (!traffic_stop_) {
+    traffic_room_last_.reset();
+    return out;
+  }
   const auto& path = follower_.path();
   const planner::Point2 at{p.x, p.y};
-  if (path.size() < 2) return 0.0;
-  const planner::PathProjection here = projectOnPath(path, at);
-  const planner::PathProjection stop = projectOnPath(path, *traffic_stop_, here.segment);
-  // A stop point off the path being driven (re-planned since traffic control saw it): no
-  // further, until the next round places it on the new path.
-  if (stop.distance_m > 0.3) return 0.0;  // fail closed: stand until the claim is known
-  return std::max(0.0, stop.along_m - here.along_m);
+  // What the vehicle has driven since the room was last measured on its path.
+  if (traffic_room_last_) traffic_room_last_->driven_m += std::hypot(at.x - traffic_room_last_->at.x, at.y - traffic_room_last_->at.y);
+  if (traffic_room_last_) traffic_room_last_->at = at;
+  if (path.size() >= 2) {
+    const planner::PathProjection here = projectOnPath(path, at);
+    const planner::PathProjection stop = projectOnPath(path, *traffic_stop_, here.segment);
+    if (stop.distance_m <= 0.3) {
+      out.room_m = std::max(0.0, stop.along_m - here.along_m);
+      traffic_room_last_ = LastRoom{out.room_m, 0.0, at};
+      return out;
+    }
+  }
+  // A stop point off the path being driven (re-planned since traffic control saw it, a person
+  // in the way): what was left of the last room measured on a path, less what was driven since,
+  // until the next round places the stop point on the new path; none without one.
+  out.off_path = true;
+  out.room_m = traffic_room_last_ ? std::max(0.0, traffic_room_last_->room_m - traffic_room_last_->driven_m) : 0.0;
+  return out;
 }
 
 bool VehicleAgent::rearIsClear(const planner::Pose2& p) const {
@@ -614,9 +629,12 @@ void VehicleAgent::step(std::chrono::milliseconds timeout, std::chrono::millisec
     command(0.0, 0.0);
     return;
   }
-  const double traffic_room = trafficRoom(pose_now);
-  traffic_held_ = traffic_room < 0.1 && follower_.speed() < 0.05;
-  if (traffic_held_) progress_since_s_ = -1.0;  // waiting for another vehicle is not being stuck
+  const TrafficRoom room = trafficRoom(pose_now);
+  const double traffic_room = room.room_m;
+  // Standing at the end of its claim (another vehicle holds what comes next) is waiting, not
+  // being stuck; standing for want of a stop point on a new path is neither, and counts.
+  traffic_held_ = !room.off_path && traffic_room < 0.1 && follower_.speed() < 0.05;
+  if (traffic_held_) progress_since_s_ = -1.0;
   if (watchProgress(now_s, pose_now)) return;
   // Backing off: the vehicle stood with its own cell inside an obstacle's zone, or an obstacle
   // right in front held it; it reverses a little along where it came from, then plans again.

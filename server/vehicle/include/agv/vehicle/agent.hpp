@@ -4,6 +4,7 @@
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <limits>
 #include <optional>
 #include <string>
 #include <vector>
@@ -255,8 +256,17 @@ class VehicleAgent {
   bool trafficCell(const planner::Cell& c) const;
   std::vector<planner::CellChange> forPlanner(std::vector<planner::CellChange> changes) const;
   /// How far the vehicle may drive along its path before traffic control's limit (infinity
-  /// without one).
-  double trafficRoom(const planner::Pose2& pose) const;
+  /// without one), and whether the limit lay off the path being driven.
+  struct TrafficRoom {
+    double room_m = std::numeric_limits<double>::infinity();
+    bool off_path = false;
+  };
+  struct LastRoom {
+    double room_m = 0.0, driven_m = 0.0;
+    planner::Point2 at;
+  };
+  std::optional<LastRoom> traffic_room_last_;
+  TrafficRoom trafficRoom(const planner::Pose2& pose);
   int escapes_ = 0;
   double escape_wait_until_s_ = -1.0;
   std::uint64_t replans_at_anchor_ = 0;
