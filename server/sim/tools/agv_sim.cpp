@@ -468,21 +468,9 @@ int fleetRun(const FleetArgs& args) {
   o.seed = unsignedArg("--seed", args.seed, 1, 2147483647);
   o.vehicles = unsignedArg("--vehicles", args.vehicles, 0, 1000);
   o.traffic = args.traffic == "on";
-  const auto positive = [](const std::string& flag, const std::string& v, double hi) {
-    std::size_t used = 0;
-    double x = 0;
-    try {
-      x = std::stod(v, &used);
-    } catch (const std::exception&) {
-      used = 0;
-    }
-    if (used != v.size() || !(x > 0 && x <= hi)) {
-      throw std::invalid_argument(flag + " must be a number above 0 and at most " + std::to_string(static_cast<int>(hi)) + ", got '" + v + "'");
-    }
-    return x;
-  };
-  o.rate_per_min = args.rate.empty() ? 12.0 : positive("--rate", args.rate, 6000);
-  if (!args.time_limit.empty()) o.time_limit_s = positive("--time-limit", args.time_limit, 864000);
+  // Checked by CLI11 (agv::cli::numberAbove) as the arguments were read.
+  o.rate_per_min = args.rate.empty() ? 12.0 : std::stod(args.rate);
+  if (!args.time_limit.empty()) o.time_limit_s = std::stod(args.time_limit);
   const sim::Scenario sc = server::loadScenario(args.site, o.seed);
   // A site with its own script (fleetMissions) needs no --missions, --rate or --seed.
   if (sc.fleet_missions.empty()) {
@@ -564,12 +552,14 @@ int main(int argc, char** argv) {
   CLI::App* fleet_cmd = subcommand("fleet", "a deterministic fleet simulation: missions from a WMS, traffic control, summary.json", kFleetText);
   fleet_cmd->add_option("--site", fleet_args.site, "the site (a scenario file with stations)")->type_name("FILE.json");
   fleet_cmd->add_option("--missions", fleet_args.missions, "missions to send")->type_name("M");
-  fleet_cmd->add_option("--rate", fleet_args.rate, "missions per simulated minute")->type_name("R");
+  fleet_cmd->add_option("--rate", fleet_args.rate, "missions per simulated minute")->type_name("R")->check(agv::cli::numberAbove(0, 6000));
   fleet_cmd->add_option("--seed", fleet_args.seed, "seed of the stations drawn and the devices' noise")->type_name("S");
   fleet_cmd->add_option("--out", fleet_args.out, "directory for summary.json and trails.svg")->type_name("DIR");
   fleet_cmd->add_option("--vehicles", fleet_args.vehicles, "the first N of the site's vehicles (default all)")->type_name("N");
   fleet_cmd->add_option("--traffic", fleet_args.traffic, "traffic control (default on)")->type_name("on|off");
-  fleet_cmd->add_option("--time-limit", fleet_args.time_limit, "simulated seconds before the run stops")->type_name("S");
+  fleet_cmd->add_option("--time-limit", fleet_args.time_limit, "simulated seconds before the run stops")
+      ->type_name("S")
+      ->check(agv::cli::numberAbove(0, 864000));
 
   if (argc < 2 || std::string(argv[1]) == "--help" || std::string(argv[1]) == "-h") {
     std::cout << usage();

@@ -59,4 +59,19 @@ inline CLI::Validator integerIn(long min, long max, bool echo = false) {
       "");
 }
 
+/// A number above `above` and at most `max` (a rate, a time limit), echoing what was given.
+inline CLI::Validator numberAbove(double above, double max) {
+  return CLI::Validator(
+      [above, max](std::string& v) -> std::string {
+        char* end = nullptr;
+        const double x = std::strtod(v.c_str(), &end);
+        if (v.empty() || *end != '\0' || !(x > above && x <= max)) {
+          return "must be a number above " + std::to_string(static_cast<long>(above)) + " and at most " +
+                 std::to_string(static_cast<long>(max)) + ", got '" + v + "'";
+        }
+        return {};
+      },
+      "");
+}
+
 }  // namespace agv::cli
