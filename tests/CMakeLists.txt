@@ -156,7 +156,8 @@ if(AGV_BUILD_TOOLS)
       "station_held|a station held by a parked vehicle|--expect-wait"
       "dead_end|a dead end with a vehicle inside|--expect-wait"
       "offline|a vehicle going offline in an aisle|--expect-wait"
-      "person|a person standing in an aisle|")
+      "person|a person standing in an aisle|"
+      "one_way|a one-way aisle driven one way only, the way back round by the other|")
     string(REPLACE "|" ";" parts "${scenario}")
     list(GET parts 0 file)
     list(GET parts 1 what)
@@ -166,6 +167,11 @@ if(AGV_BUILD_TOOLS)
                      --site ${fleet_data}/${file}.json --time-limit 400)
     set_tests_properties("fleet: ${what}: every mission completed, no contact" PROPERTIES TIMEOUT 900)
   endforeach()
+  # The control of the one-way check: without traffic control the shortest way is against it.
+  add_test(NAME "fleet: a one-way aisle with --traffic off: the truth check sees it driven against"
+           COMMAND ${fleet_runner} ${CMAKE_CURRENT_BINARY_DIR}/fleet/one_way_off --expect-against-one-way --
+                   --site ${fleet_data}/one_way.json --time-limit 400 --traffic off)
+  set_tests_properties("fleet: a one-way aisle with --traffic off: the truth check sees it driven against" PROPERTIES TIMEOUT 900)
   if(AGV_SANITIZE)
     set(fleet_missions 10)
   else()

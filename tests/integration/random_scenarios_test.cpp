@@ -169,4 +169,14 @@ TEST_CASE("scenario files: read, and bad ones refused with the key") {
   refuses(R"({"generate": {"width": 30, "height": 20}, "vehicles": [{"name": "x", "start": [1, 1, 0]}, {"name": "x", "start": [2, 2, 0]}]})", "two vehicles are named 'x'");
   refuses(R"({"generate": {"width": 30, "height": 20}, "vehicle": {"start": [1, 1, 0]}, "hiddenBoxes": [{"min": [2, 2], "max": [1, 3]}]})", "max must be greater");
   refuses(R"({"map": "missing.map", "vehicle": {"start": [1, 1, 0]}})", "missing.map");
+  const std::string v = R"("generate": {"width": 30, "height": 20}, "vehicle": {"start": [1, 1, 0]})";
+  refuses("{" + v + R"(, "zones": [{"type": "narrow", "min": [1, 1], "max": [2, 2]}]})", "zones[0].type: 'narrow' is not a zone type");
+  refuses("{" + v + R"(, "zones": [{"type": "oneWay", "min": [1, 1], "max": [2, 2]}]})", "zones[0].direction: missing");
+  refuses("{" + v + R"(, "zones": [{"type": "oneWay", "direction": "north", "min": [1, 1], "max": [2, 2]}]})",
+          "zones[0].direction: 'north' is not a direction");
+  const auto one_way = parseScenario("{" + v + R"(, "zones": [{"name": "a", "type": "oneWay", "direction": "-y", "min": [1, 1], "max": [2, 5]}]})",
+                                     "site.json", ".");
+  REQUIRE(one_way.zones.size() == 1);
+  CHECK(one_way.zones[0].type == agv::server::SiteZone::Type::OneWay);
+  CHECK(one_way.zones[0].direction.y == -1.0);
 }

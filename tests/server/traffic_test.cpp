@@ -271,3 +271,45 @@ TEST_CASE("traffic: a single-vehicle zone is held whole by the vehicle inside, t
   CHECK(r.vehicles[1].claimed_ahead_m < 9.0 - 6.5 - 0.75 + 0.15);
   CHECK(r.vehicles[1].waiting);
 }
+
+TEST_CASE("traffic: a one-way aisle is closed at its far mouth from outside and at its near mouth from inside") {
+  TrafficOptions o;
+  o.one_way_aisles.push_back(agv::server::OneWayAisle{"aisle", 9.0, 6.0, 15.0, 7.5, 1.0, 0.0});  // driven towards +x
+  TrafficControl tc(hall(60, 60), o);
+  const auto& g = tc.grid();
+  const auto rowAt = [&](double x) {  // the aisle's cells of the column at x
+    std::set<std::size_t> out;
+    for (int y = 0; y < g.height(); ++y) {
+      const auto c = g.worldToCell({x, g.cellCenter({0, y}).y});
+      const Point2 m = g.cellCenter(*c);
+      if (m.y >= 6.0 && m.y <= 7.5) out.insert(g.index(*c));
+    }
+    return out;
+  };
+  const std::set<std::size_t> entry = rowAt(9.1), exit = rowAt(14.9);
+  REQUIRE(entry.size() == 5);  // wall to wall: 1.5 m of 0.3 m cells
+  REQUIRE(exit.size() == 5);
+  SECTION("outside, on either side: the far mouth only, whole") {
+    for (const Point2 at : {Point2{5.0, 7.0}, Point2{20.0, 7.0}, Point2{12.0, 12.0}}) {
+      const auto b = tc.oneWayBarriers({at.x, at.y, 0.0}, 0.4, 0.3);
+      CHECK(std::set<std::size_t>(b.begin(), b.end()) == exit);
+    }
+  }
+  SECTION("inside: the near mouth, so that it cannot turn back") {
+    const auto b = tc.oneWayBarriers({12.0, 6.75, 0.0}, 0.4, 0.3);
+    CHECK(std::set<std::size_t>(b.begin(), b.end()) == entry);
+    CHECK(tc.oneWayAisleAt({12.0, 6.75}) == 0u);
+    CHECK_FALSE(tc.oneWayAisleAt({8.0, 6.75}).has_value());
+  }
+  SECTION("never a barrier under the vehicle itself: standing on the far mouth from outside") {
+    const auto b = tc.oneWayBarriers({15.3, 6.75, 0.0}, 0.4, 0.3);
+    CHECK(b.size() < exit.size());
+    for (const std::size_t c : tc.footprintCells({15.3, 6.75, 0.0}, 0.4, 0.3)) CHECK(std::find(b.begin(), b.end(), c) == b.end());
+  }
+  SECTION("no place aside in it") {
+    TrafficInput v = idle("v", {12.0, 6.75});
+    const auto aside = tc.aside(v, {}, 0);
+    REQUIRE(aside.has_value());
+    CHECK_FALSE(tc.oneWayAisleAt(*aside).has_value());
+  }
+}

@@ -4,7 +4,7 @@ wrote against the world's truth and the summary's contract (issue 16): every mis
 completed, none failed or is left, no contact of any kind while driving, every deadlock found was
 resolved, the keys of summary.json as documented, and trails.svg with a trail per vehicle.
 
-Usage: fleet_scenario_test.py AGV_SIM OUT_DIR [--expect-deadlock] [--expect-wait] -- ARGS...
+Usage: fleet_scenario_test.py AGV_SIM OUT_DIR [--expect-deadlock] [--expect-wait] [--expect-against-one-way] -- ARGS...
 (ARGS go to `agv-sim fleet`, which gets --out OUT_DIR added)."""
 
 import json
@@ -17,7 +17,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 from agvd_harness import check  # noqa: E402
 
 KEYS = ["missions", "failureReasons", "missionsPerHour", "missionS", "waits", "deadlocks", "collisions",
-        "maxTrackingErrorM", "scanToCommandP99Ms", "simulatedS", "wallS"]
+        "maxTrackingErrorM", "oneWayAgainstM", "scanToCommandP99Ms", "simulatedS", "wallS"]
 
 
 def main(argv):
@@ -49,6 +49,12 @@ def main(argv):
     c = s["collisions"]
     check("no contact with anything static, another vehicle or a person (the world's truth)",
           c == {"static": 0, "vehicle": 0, "moving": 0}, str(c))
+    if "--expect-against-one-way" in flags:  # the control: without traffic control the check sees it
+        check("metres driven against the one-way aisle (the world's truth)", s["oneWayAgainstM"] >= 1.0,
+              f"{s['oneWayAgainstM']:.2f} m")
+    else:
+        check("no metre driven against a one-way aisle (the world's truth)", s["oneWayAgainstM"] <= 0.05,
+              f"{s['oneWayAgainstM']:.2f} m")
     d = s["deadlocks"]
     check("every deadlock found was resolved", d["resolved"] == d["detected"], str(d))
     if "--expect-deadlock" in flags:

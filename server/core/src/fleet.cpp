@@ -17,7 +17,13 @@ FleetTrafficConfig trafficConfigFor(const SiteDescription& site, bool enabled) {
   FleetTrafficConfig c;
   c.enabled = enabled;
   for (const auto& p : site.parking) c.parking.push_back(p.pose);
-  for (const auto& z : site.zones) c.options.single_vehicle_zones.push_back({z.name, z.min.x, z.min.y, z.max.x, z.max.y});
+  for (const auto& z : site.zones) {
+    if (z.type == SiteZone::Type::OneWay) {
+      c.options.one_way_aisles.push_back({z.name, z.min.x, z.min.y, z.max.x, z.max.y, z.direction.x, z.direction.y});
+    } else {
+      c.options.single_vehicle_zones.push_back({z.name, z.min.x, z.min.y, z.max.x, z.max.y});
+    }
+  }
   return c;
 }
 
@@ -618,6 +624,9 @@ void FleetManager::settleTraffic() {
       std::vector<planner::IgnoredBox> others;
       std::vector<planner::Cell> obstacles;
       const auto own = traffic_->footprintCells(in[i].pose, in[i].half_length_m, in[i].half_width_m);
+      for (const std::size_t c : traffic_->oneWayBarriers(in[i].pose, in[i].half_length_m, in[i].half_width_m)) {
+        obstacles.push_back(traffic_->grid().cellAt(c));
+      }
       for (std::size_t j = 0; j < n; ++j) {
         if (j == i) continue;
         others.push_back({in[j].pose, in[j].half_length_m + 0.2, in[j].half_width_m + 0.2});

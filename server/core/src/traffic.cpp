@@ -7,6 +7,15 @@
 
 namespace agv::server {
 
+namespace {
+
+void sortUnique(std::vector<std::size_t>& v) {
+  std::sort(v.begin(), v.end());
+  v.erase(std::unique(v.begin(), v.end()), v.end());
+}
+
+}  // namespace
+
 // --- ClaimTable ---------------------------------------------------------------------------------
 
 ClaimTable::ClaimTable(int width, int height)
@@ -101,6 +110,59 @@ void TrafficControl::setGrid(planner::OccupancyGrid grid) {
     }
     zone_cells_.push_back(std::move(cells));
   }
+  // One-way aisles: the rows of cells at each end, across the direction (a wall at either mouth
+  // closes the aisle wall to wall: the 8-connected graph cannot cut past a whole row).
+  mouths_.clear();
+  const double res = grid_.resolution();
+  for (const auto& a : options_.one_way_aisles) {
+    Mouths m;
+    const double lo = std::min(a.x0, a.x1) * a.dx + std::min(a.y0, a.y1) * a.dy;
+    const double hi = std::max(a.x0, a.x1) * a.dx + std::max(a.y0, a.y1) * a.dy;
+    const double first = std::min(lo, hi), last = std::max(lo, hi);
+    double min_along = last, max_along = first;
+    std::vector<std::pair<std::size_t, double>> inside;
+    for (int y = 0; y < grid_.height(); ++y) {
+      for (int x = 0; x < grid_.width(); ++x) {
+        const planner::Point2 c = grid_.cellCenter({x, y});
+        if (c.x < std::min(a.x0, a.x1) || c.x > std::max(a.x0, a.x1) || c.y < std::min(a.y0, a.y1) || c.y > std::max(a.y0, a.y1)) {
+          continue;
+        }
+        const double along = c.x * a.dx + c.y * a.dy;
+        inside.emplace_back(grid_.index({x, y}), along);
+        min_along = std::min(min_along, along);
+        max_along = std::max(max_along, along);
+      }
+    }
+    for (const auto& [i, along] : inside) {
+      if (along < min_along + 0.5 * res) m.entry.push_back(i);
+      if (along > max_along - 0.5 * res) m.exit.push_back(i);
+    }
+    mouths_.push_back(std::move(m));
+  }
+}
+
+std::optional<std::size_t> TrafficControl::oneWayAisleAt(const planner::Point2& p) const {
+  for (std::size_t i = 0; i < options_.one_way_aisles.size(); ++i) {
+    const auto& a = options_.one_way_aisles[i];
+    if (p.x >= std::min(a.x0, a.x1) && p.x <= std::max(a.x0, a.x1) && p.y >= std::min(a.y0, a.y1) && p.y <= std::max(a.y0, a.y1)) {
+      return i;
+    }
+  }
+  return std::nullopt;
+}
+
+std::vector<std::size_t> TrafficControl::oneWayBarriers(const planner::Pose2& pose, double half_length_m, double half_width_m) const {
+  std::vector<std::size_t> out;
+  if (mouths_.empty()) return out;
+  const std::optional<std::size_t> in = oneWayAisleAt({pose.x, pose.y});
+  for (std::size_t i = 0; i < mouths_.size(); ++i) {
+    const auto& cells = in == i ? mouths_[i].entry : mouths_[i].exit;
+    out.insert(out.end(), cells.begin(), cells.end());
+  }
+  sortUnique(out);
+  const auto own = footprintCells(pose, half_length_m, half_width_m);
+  std::erase_if(out, [&](std::size_t c) { return std::find(own.begin(), own.end(), c) != own.end(); });
+  return out;
 }
 
 std::vector<std::size_t> TrafficControl::footprintCells(const planner::Pose2& p, double half_length_m, double half_width_m) const {
@@ -147,11 +209,6 @@ planner::Pose2 poseAt(const std::vector<planner::Point2>& path, const std::vecto
   const double seg = along[i] - along[i - 1];
   const double u = seg > 1e-9 ? std::clamp((s - along[i - 1]) / seg, 0.0, 1.0) : 1.0;
   return {a.x + u * (b.x - a.x), a.y + u * (b.y - a.y), std::atan2(b.y - a.y, b.x - a.x)};
-}
-
-void sortUnique(std::vector<std::size_t>& v) {
-  std::sort(v.begin(), v.end());
-  v.erase(std::unique(v.begin(), v.end()), v.end());
 }
 
 }  // namespace
@@ -204,7 +261,8 @@ std::optional<planner::Point2> TrafficControl::aside(const TrafficInput& v, cons
     // Not touching a single-vehicle zone either: standing there would hold the zone. And not
     // where it stands: it is asked because it is in someone's way (its cells, with the claims'
     // rounding, reach the other's), so it moves at least a metre.
-    bool ok = !avoid[grid_.index(c)] && std::hypot(m.x - v.pose.x, m.y - v.pose.y) >= 1.0;
+    // Not in a one-way aisle: it would stand in the way of all that comes through.
+    bool ok = !avoid[grid_.index(c)] && std::hypot(m.x - v.pose.x, m.y - v.pose.y) >= 1.0 && !oneWayAisleAt(m);
     if (ok) {
       for (const std::size_t f : footprintCells({m.x, m.y, 0.0}, r, r)) {
         const std::uint32_t o = table_.owner(f);

@@ -173,6 +173,20 @@ FleetRunResult runFleet(const sim::Scenario& scenario, const FleetRunOptions& o)
   };
 
   result.vehicles.resize(n);
+  std::vector<planner::Point2> last_truth(n);
+  site.withWorld([&](sim::World& world) {
+    for (std::size_t i = 0; i < n; ++i) last_truth[i] = {world.vehicles()[i].pose.x, world.vehicles()[i].pose.y};
+  });
+  // Against a one-way aisle: a step of the true pose with both ends inside it, backwards along it.
+  const auto against = [&](planner::Point2 a, planner::Point2 b) {
+    double m = 0.0;
+    for (const auto& z : sc.zones) {
+      if (z.type != SiteZone::Type::OneWay) continue;
+      const auto inside = [&](planner::Point2 p) { return p.x >= z.min.x && p.x <= z.max.x && p.y >= z.min.y && p.y <= z.max.y; };
+      if (inside(a) && inside(b)) m += std::max(0.0, -((b.x - a.x) * z.direction.x + (b.y - a.y) * z.direction.y));
+    }
+    return m;
+  };
   std::vector<bool> was_waiting(n, false);
   std::vector<sim::ContactCounts> contacts_before(n);
   std::vector<std::uint64_t> s2c_seen(n, 0);
@@ -194,6 +208,8 @@ FleetRunResult runFleet(const sim::Scenario& scenario, const FleetRunOptions& o)
     site.withWorld([&](sim::World& world) {
       for (std::size_t i = 0; i < n; ++i) {
         const auto& wv = world.vehicles()[i];
+        result.one_way_against_m += against(last_truth[i], {wv.pose.x, wv.pose.y});
+        last_truth[i] = {wv.pose.x, wv.pose.y};
         auto& trail = result.vehicles[i].trail;
         if (trail.empty() || std::hypot(trail.back().x - wv.pose.x, trail.back().y - wv.pose.y) > 0.1) {
           trail.push_back({wv.pose.x, wv.pose.y});

@@ -38,10 +38,15 @@ struct SiteVehicle {
   DeviceUris devices;  ///< empty until known (a real site's file, a simulation's emulators)
 };
 
-/// A single-vehicle zone of the site (a narrow aisle, a dead end): one vehicle in it at a time.
+/// A zone of the site that traffic control honours: a single-vehicle zone (a narrow aisle, a
+/// dead end: one vehicle in it at a time) or a one-way aisle (driven only along `direction`; its
+/// rectangle spans the aisle from wall to wall, its mouths are its two ends across `direction`).
 struct SiteZone {
+  enum class Type { SingleVehicle, OneWay };
   std::string name;
   planner::Point2 min, max;  ///< opposite corners (metres)
+  Type type = Type::SingleVehicle;
+  planner::Point2 direction{1.0, 0.0};  ///< one-way: the unit axis it is driven along (+x, -x, +y or -y)
 };
 
 /// The description of a site, real or simulated, as the server uses it: the known map, the
@@ -54,7 +59,8 @@ struct SiteDescription {
   std::vector<SiteVehicle> vehicles;
   double blocked_timeout_s = 10.0;  ///< no path this long: a vehicle gives up
   /// Where idle vehicles wait (site file "parking": [{"name", "pose"}]), and the zones that
-  /// hold one vehicle at a time ("zones": [{"name", "type": "singleVehicle", "min", "max"}]).
+  /// traffic control honours ("zones": [{"name", "type": "singleVehicle", "min", "max"}] or
+  /// {"name", "type": "oneWay", "direction": "+x" | "-x" | "+y" | "-y", "min", "max"}).
   std::vector<SiteStation> parking;
   std::vector<SiteZone> zones;
 };

@@ -16,7 +16,10 @@
 //     late vehicle keeps what it has not passed and a released cell is free for the next claimant.
 //  4. Single-vehicle zones are one token: the first vehicle to claim a cell of the zone holds all
 //     of it.
-//  5. A vehicle whose claim was cut short by another waits for it. The waits form a graph with
+//  5. One-way aisles are driven one way only: for a vehicle outside one its far mouth is a wall,
+//     for a vehicle inside its near mouth (the vehicle's planner gets them as obstacles), so a
+//     vehicle enters at the near end and leaves at the far one, and two never meet head-on in it.
+//  6. A vehicle whose claim was cut short by another waits for it. The waits form a graph with
 //     at most one edge out of each vehicle: following it ends at a vehicle that is driving (the
 //     waiter waits), at an idle one (which yields, inheriting the waiter's priority, by moving to
 //     a free cell off the waiter's way), or in a cycle (a deadlock, found at once): the vehicle of
@@ -72,12 +75,21 @@ struct TrafficZone {
   double x0 = 0, y0 = 0, x1 = 0, y1 = 0;
 };
 
+/// A one-way aisle: the rectangle spans the aisle from wall to wall and (dx, dy) is the unit axis
+/// it is driven along (+x, -x, +y or -y).
+struct OneWayAisle {
+  std::string name;
+  double x0 = 0, y0 = 0, x1 = 0, y1 = 0;
+  double dx = 1, dy = 0;
+};
+
 struct TrafficOptions {
   double margin_m = 0.35;        ///< around the footprint: two vehicles' claims keep 2 x this apart
   double max_decel_m_s2 = 0.8;   ///< the vehicles' braking
   double lookahead_m = 2.0;      ///< claimed beyond the braking distance (the next decision point)
   double sample_m = 0.1;         ///< footprints along the path, this far apart
   std::vector<TrafficZone> single_vehicle_zones;
+  std::vector<OneWayAisle> one_way_aisles;
 };
 
 /// What one vehicle reported, as traffic control sees it.
@@ -151,6 +163,12 @@ class TrafficControl {
   /// A free cell centre for `vehicle` to stand at off `keep_clear` (cells), nearest to it by a
   /// breadth-first walk over passable cells not held by others, nullopt when there is none
   /// within `max_cells` cells of walk.
+  /// The cells a vehicle at `pose` may not drive into for the one-way aisles: of each aisle, the
+  /// mouth it would enter against the direction (the far one from outside, the near one from
+  /// inside). Ascending, without the cells under the vehicle's own footprint.
+  std::vector<std::size_t> oneWayBarriers(const planner::Pose2& pose, double half_length_m, double half_width_m) const;
+  /// The one-way aisle (index into the options) that `p` lies in, if any.
+  std::optional<std::size_t> oneWayAisleAt(const planner::Point2& p) const;
   std::optional<planner::Point2> aside(const TrafficInput& vehicle, const std::vector<std::size_t>& keep_clear,
                                        std::uint32_t self, std::size_t max_cells = 4000) const;
 
@@ -162,6 +180,10 @@ class TrafficControl {
   ClaimTable table_;
   std::vector<std::int32_t> zone_of_;  ///< per cell: the single-vehicle zone it belongs to, or -1
   std::vector<std::vector<std::size_t>> zone_cells_;
+  struct Mouths {
+    std::vector<std::size_t> entry, exit;  ///< the aisle's first and last row of cells along its direction
+  };
+  std::vector<Mouths> mouths_;  ///< per one-way aisle
 };
 
 }  // namespace agv::server
