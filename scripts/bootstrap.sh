@@ -16,6 +16,7 @@ BUILD_PACKAGES=(
   libsqlite3-dev                                         # db/: missions, maps, keys
   libboost-dev                                           # agvd: Boost.Beast HTTP and WebSocket
   libssl-dev                                             # agvd: SHA-256 of API keys, random keys
+  libmosquitto-dev                                       # VDA 5050 over MQTT (agvd, agv-vehicle)
 )
 # What the tests need on top.
 TEST_PACKAGES=(
@@ -24,6 +25,7 @@ TEST_PACKAGES=(
   clang libclang-rt-14-dev                               # libFuzzer targets of the wire decoders
   nodejs chromium                                        # browser UI tests (node's test runner, playwright-core)
   docker-compose                                         # `docker-compose config` checks docker/compose.yaml (no engine needed)
+  mosquitto mosquitto-clients                            # VDA 5050 tests: a real broker, a client process to kill
 )
 PACKAGES=("${BUILD_PACKAGES[@]}")
 [[ ${1:-} == --build-only ]] || PACKAGES+=("${TEST_PACKAGES[@]}")

@@ -127,6 +127,13 @@ add_executable(server_tests
 target_link_libraries(server_tests PRIVATE agv_server_net agv_server_api agv_server_core agv_emulators agv_catch_main agv_warnings agv_options)
 catch_discover_tests(server_tests TEST_PREFIX "server: " PROPERTIES TIMEOUT 120)
 
+# VDA 5050 over MQTT against a real Mosquitto (started by each test on a free loopback port).
+add_executable(vda5050_tests
+  vda5050/mqtt_test.cpp
+)
+target_link_libraries(vda5050_tests PRIVATE agv_vda5050 agv_catch_main agv_warnings agv_options)
+catch_discover_tests(vda5050_tests TEST_PREFIX "vda5050: " PROPERTIES TIMEOUT 120)
+
 add_executable(integration_tests
   integration/fault_policy_test.cpp
   integration/navigation_test.cpp
