@@ -133,6 +133,14 @@ add_executable(vda5050_tests
 )
 target_link_libraries(vda5050_tests PRIVATE agv_vda5050 agv_catch_main agv_warnings agv_options)
 catch_discover_tests(vda5050_tests TEST_PREFIX "vda5050: " PROPERTIES TIMEOUT 120)
+# agv-vehicle against vda-5050-lib's master controller, every message checked against the
+# 2.0.0 schemas (real time: run alone).
+if(AGV_BUILD_TOOLS)
+  add_test(NAME "vda5050: agv-vehicle with vda-5050-lib's master controller, every message schema-valid"
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/tools/vda5050_node_test.sh $<TARGET_FILE:agv-vehicle> agv_vehicle.test.mjs)
+  set_tests_properties("vda5050: agv-vehicle with vda-5050-lib's master controller, every message schema-valid"
+                       PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
+endif()
 
 add_executable(integration_tests
   integration/fault_policy_test.cpp

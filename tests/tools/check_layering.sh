@@ -33,6 +33,8 @@ check server/vehicle 'agv/server|agv/db|agv/sim|agv/devices/emulators|sqlite|boo
 check server/sim 'agv/server/(api|fleet|stream|http_server|json_codec)|agv/db|sqlite|boost/' "the simulator knows no fleet, database or API"
 check server/core 'agv/sim/|agv/devices/emulators|agv/server/(api|auth|http_server|static_files)|sqlite|boost/' "core: vehicle and db only"
 check server/fleetsim 'agv/server/(api|auth|http_server|static_files)|agv/devices/emulators|sqlite|boost/' "fleet simulation: sim and core, no API or network"
+check server/vda5050/include 'agv/sim/|agv/db|agv/devices/emulators|agv/server/(api|fleet|http_server)|sqlite|boost/' "vda5050: the vehicle and MQTT only (agv-vehicle's --sim lives in its tool)"
+check server/vda5050/src 'agv/sim/|agv/db|agv/devices/emulators|agv/server/(api|fleet|http_server)|sqlite|boost/' "vda5050: the vehicle and MQTT only (agv-vehicle's --sim lives in its tool)"
 check server/api 'agv/sim/|agv/devices/emulators|agv/server/(http_server|static_files)|sqlite|boost/' "api: core only"
 check server/net 'agv/sim/|agv/devices/emulators|sqlite' "net: api only"
 check db 'agv/server|agv/devices|agv/planner|boost/' "knows nothing of the rest"

@@ -9,6 +9,9 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
+/// Below this speed the vehicle stands (driving false; a cancel or a pause is done).
+constexpr double kStandingMs = 0.02;
+
 std::vector<Reference> orderReferences(const Order& o) {
   return {{"topic", "order"},
           {"headerId", std::to_string(o.header_id)},
@@ -150,6 +153,12 @@ void Agv::takeOrder(const Order& o) {
   }
 
   std::lock_guard lock(mutex_);
+  if (cancel_running_) {
+    ++counters_.orders_rejected;
+    errors_.push_back({"orderError", "WARNING", "a cancelOrder is in progress: send the order once it has finished", orderReferences(o)});
+    dirty_ = true;
+    return;
+  }
   const bool active = !nodes_.empty() && !failed_;
   const bool same = o.order_id == order_id_;
   if (same && o.order_update_id == order_update_id_) {  // sent again (our state came late): ignored
@@ -222,19 +231,18 @@ void Agv::takeInstantActions(const InstantActions& ia) {
     ++counters_.instant_actions;
     ActionState st{a.id, a.type, "FINISHED", ""};
     if (a.type == "cancelOrder") {
-      if (nodes_.empty() && edges_.empty()) {
+      if ((nodes_.empty() && edges_.empty()) || cancel_running_) {  // none, or being cancelled already
         st.status = "FAILED";
         st.result = "no order to cancel";
         errors_.push_back({"noOrderToCancel", "WARNING", "cancelOrder: there is no active order",
                            {{"topic", "instantActions"}, {"actionId", a.id}, {"actionType", a.type}}});
       } else {
+        // It stops; once it stands the order's nodes and edges go and cancelOrder is FINISHED in
+        // the same state (section 6.6.3: the master sees the order end by the cancel).
         vehicle_.halt();
-        nodes_.clear();
-        edges_.clear();
         goal_.reset();
         goal_sequence_.reset();
-        failed_ = false;
-        st.status = "RUNNING";  // finished once the vehicle stands
+        st.status = "RUNNING";
         cancel_running_ = a.id;
       }
     } else if (a.type == "startPause") {
@@ -278,7 +286,7 @@ void Agv::passFrontLocked() {
 }
 
 void Agv::driveLocked() {
-  if (nodes_.empty() || failed_ || paused_) return;
+  if (nodes_.empty() || failed_ || paused_ || cancel_running_) return;
   const Node& next = nodes_.front();
   if (!next.released) return;  // the base is done: it waits for an update, never into the horizon
   const NodePosition& p = *next.position;
@@ -319,7 +327,7 @@ void Agv::driveLocked() {
 
 void Agv::stepLocked() {
   snapshot_ = vehicle_.snapshot();
-  const bool standing = std::abs(snapshot_.speed_m_s) < 0.02;
+  const bool standing = std::abs(snapshot_.speed_m_s) < kStandingMs;
   const auto finish = [&](std::optional<std::string>& running) {
     if (!running || !standing) return;
     for (auto& a : action_states_) {
@@ -328,6 +336,11 @@ void Agv::stepLocked() {
     running.reset();
     dirty_ = true;
   };
+  if (cancel_running_ && standing) {
+    nodes_.clear();
+    edges_.clear();
+    failed_ = false;
+  }
   finish(cancel_running_);
   if (paused_) finish(pause_running_);
   driveLocked();
@@ -343,7 +356,7 @@ State Agv::stateLocked() const {
   s.node_states = nodes_;
   s.edge_states = edges_;
   s.paused = paused_;
-  s.driving = !paused_ && std::abs(snapshot_.speed_m_s) > 0.01;
+  s.driving = std::abs(snapshot_.speed_m_s) >= kStandingMs;
   // Near the end of the base with a horizon beyond: ask for more (section 6.10.3).
   s.new_base_request = !nodes_.empty() && !failed_ && std::any_of(nodes_.begin(), nodes_.end(), [](const Node& n) { return !n.released; }) &&
                        std::count_if(nodes_.begin(), nodes_.end(), [](const Node& n) { return n.released; }) <= 1;
@@ -416,7 +429,7 @@ void Agv::run(const std::stop_token& stop) {
       }
       stepLocked();
       const auto now = Clock::now();
-      const bool driving = std::abs(snapshot_.speed_m_s) > 0.01;
+      const bool driving = std::abs(snapshot_.speed_m_s) >= kStandingMs;
       const double since_state = std::chrono::duration<double>(now - last_state_).count();
       if (factsheet_due_) publishFactsheetLocked();
       if (dirty_ || since_state >= (driving ? options_.state_interval_driving_s : options_.state_interval_idle_s)) publishStateLocked();
