@@ -1,6 +1,12 @@
 // agvd: the fleet server. Owns the vehicles (their drivers and navigation loops), the maps and
 // the missions (SQLite), and serves the REST API and the browser UI on one port.
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <spawn.h>
+#include <sys/socket.h>
 #include <sys/stat.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <CLI/CLI.hpp>
 
@@ -17,6 +23,7 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <sstream>
 #include <string>
 #include <thread>
 #include <vector>
@@ -38,10 +45,13 @@
 #include "agv/server/stream.hpp"
 #include "agv/sim/scenario_file.hpp"
 #include "agv/sim/sim_control.hpp"
+#include "agv/vda5050/master.hpp"
 
 #ifndef AGV_SOURCE_DIR
 #define AGV_SOURCE_DIR "."
 #endif
+
+extern char** environ;
 
 namespace {
 
@@ -62,6 +72,11 @@ Options:
   --site FILE        the simulated site (default docker/scenarios/warehouse.json)
   --seed N           noise seed of the simulated devices (default 1)
   --traffic on|off   traffic control among the vehicles: claims, waits, yields, parking (default on)
+  --broker URL       the MQTT broker of the site's VDA 5050 vehicles (default tcp://127.0.0.1:1883)
+  --vda5050          with --sim: every vehicle an agv-vehicle process (VDA 5050 over MQTT) behind a
+                     Mosquitto that agvd starts on a free loopback port (unless --broker is given)
+  --vda5050-timeout S  a VDA 5050 vehicle silent this long (no state, no visualization) is offline (default 10)
+  --reassign-offline S a mission whose vehicle is offline this long is queued again for another (default 60; 0 never)
   --log-format F     text (default) or json, on stderr
   --tls-cert FILE    serve https and wss with this PEM certificate (chain) ...
   --tls-key FILE     ... and this PEM private key (both or neither; without them plain HTTP)
@@ -101,6 +116,10 @@ struct Args {
   int api_workers = 2;
   int max_connections = 10000;
   double header_timeout_s = 10, idle_timeout_s = 60, write_timeout_s = 30;
+  std::string broker;  ///< empty: tcp://127.0.0.1:1883, or the one agvd starts for --vda5050
+  bool vda5050 = false;
+  double vda5050_timeout_s = 10;
+  double reassign_offline_s = 60;
 };
 
 double parseSeconds(const std::string& flag, const std::string& v) {
@@ -150,12 +169,14 @@ Args parse(int argc, char** argv) {
   app.add_option("--tls-cert", a.tls_cert);
   app.add_option("--tls-key", a.tls_key);
   app.add_option("--log-format", a.log_format);
+  app.add_option("--broker", a.broker);
+  app.add_flag("--vda5050", a.vda5050);
   std::string traffic = "on";
   app.add_option("--traffic", traffic);
   // Numbers as text, checked below with agvd's own messages.
   std::map<std::string, std::string> numbers;
   for (const char* flag : {"--port", "--seed", "--http-threads", "--api-workers", "--max-connections", "--header-timeout",
-                           "--idle-timeout", "--write-timeout"}) {
+                           "--idle-timeout", "--write-timeout", "--vda5050-timeout", "--reassign-offline"}) {
     app.add_option(flag, numbers[flag]);
   }
   try {
@@ -174,6 +195,12 @@ Args parse(int argc, char** argv) {
   if (given("--header-timeout")) a.header_timeout_s = parseSeconds("--header-timeout", numbers["--header-timeout"]);
   if (given("--idle-timeout")) a.idle_timeout_s = parseSeconds("--idle-timeout", numbers["--idle-timeout"]);
   if (given("--write-timeout")) a.write_timeout_s = parseSeconds("--write-timeout", numbers["--write-timeout"]);
+  if (given("--vda5050-timeout")) a.vda5050_timeout_s = parseSeconds("--vda5050-timeout", numbers["--vda5050-timeout"]);
+  if (given("--reassign-offline")) {
+    a.reassign_offline_s = numbers["--reassign-offline"] == "0" ? 0.0 : parseSeconds("--reassign-offline", numbers["--reassign-offline"]);
+  }
+  if (a.vda5050 && !a.sim) throw std::invalid_argument("--vda5050 goes with --sim (a real site names its VDA 5050 vehicles in its file)");
+  if (!a.broker.empty()) vda5050::parseBrokerUrl(a.broker);  // refused now, with why, not at the first vehicle
   if (a.log_format != "text" && a.log_format != "json") throw std::invalid_argument("--log-format must be text or json");
   if (a.tls_cert.empty() != a.tls_key.empty()) throw std::invalid_argument("--tls-cert and --tls-key go together");
   return a;
@@ -213,6 +240,90 @@ std::int64_t storeSite(db::MapStore& maps, const server::SiteDescription& site) 
                             site.map.origin().y, site.map.costs(), stations, nowMs());
 }
 
+/// A child process (posix_spawn), SIGTERM then SIGKILL when it goes.
+class ChildProcess {
+ public:
+  ChildProcess(const std::string& program, const std::vector<std::string>& args) {
+    std::vector<std::string> all{program};
+    all.insert(all.end(), args.begin(), args.end());
+    std::vector<char*> argv;
+    for (auto& a : all) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    if (posix_spawn(&pid_, program.c_str(), nullptr, nullptr, argv.data(), environ) != 0) {
+      throw std::runtime_error("cannot start " + program);
+    }
+  }
+  ~ChildProcess() {
+    ::kill(pid_, SIGTERM);
+    for (int i = 0; i < 300; ++i) {
+      if (::waitpid(pid_, nullptr, WNOHANG) == pid_) return;
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    ::kill(pid_, SIGKILL);
+    ::waitpid(pid_, nullptr, 0);
+  }
+  ChildProcess(const ChildProcess&) = delete;
+  ChildProcess& operator=(const ChildProcess&) = delete;
+
+ private:
+  pid_t pid_ = -1;
+};
+
+/// This program's path (for agv-vehicle beside it).
+std::string selfPath() {
+  std::error_code ec;
+  const fs::path p = fs::read_symlink("/proc/self/exe", ec);
+  return ec ? std::string("agvd") : p.string();
+}
+
+/// Mosquitto (Debian's /usr/sbin/mosquitto) on a free loopback port with its own config in
+/// `dir`; `url` gets its address.
+std::unique_ptr<ChildProcess> startMosquitto(const fs::path& dir, std::string& url) {
+  fs::create_directories(dir);
+  const int s = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  socklen_t len = sizeof a;
+  ::bind(s, reinterpret_cast<sockaddr*>(&a), sizeof a);
+  ::getsockname(s, reinterpret_cast<sockaddr*>(&a), &len);
+  const int port = ntohs(a.sin_port);
+  ::close(s);
+  const fs::path conf = dir / "mosquitto.conf";
+  std::ofstream(conf) << "listener " << port << " 127.0.0.1\nallow_anonymous true\npersistence false\nlog_dest stderr\nlog_type error\n";
+  auto p = std::make_unique<ChildProcess>("/usr/sbin/mosquitto", std::vector<std::string>{"-c", conf.string()});
+  for (int i = 0; i < 500; ++i) {  // until it listens
+    const int c = ::socket(AF_INET, SOCK_STREAM, 0);
+    a.sin_port = htons(static_cast<std::uint16_t>(port));
+    const bool up = ::connect(c, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0;
+    ::close(c);
+    if (up) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  url = "tcp://127.0.0.1:" + std::to_string(port);
+  return p;
+}
+
+/// The VDA 5050 master's counters as Prometheus text.
+std::string vda5050Metrics(const vda5050::MasterCounters& c, bool connected) {
+  std::ostringstream out;
+  const std::pair<const char*, std::pair<const char*, std::uint64_t>> counters[] = {
+      {"agvd_vda5050_states_total", {"State messages received from VDA 5050 vehicles.", c.states}},
+      {"agvd_vda5050_visualizations_total", {"Visualization messages received.", c.visualizations}},
+      {"agvd_vda5050_invalid_messages_total", {"Messages from VDA 5050 vehicles refused (not JSON, not the schema).", c.invalid_messages}},
+      {"agvd_vda5050_orders_sent_total", {"Orders sent.", c.orders_sent}},
+      {"agvd_vda5050_order_updates_sent_total", {"Order updates sent (the base extended).", c.order_updates_sent}},
+      {"agvd_vda5050_instant_actions_sent_total", {"Instant actions sent (pause, resume, cancel).", c.instant_actions_sent}},
+      {"agvd_vda5050_rejections_total", {"Goals a vehicle refused or failed, with its error.", c.rejections}}};
+  for (const auto& [name, help] : counters) {
+    out << "# HELP " << name << ' ' << help.first << "\n# TYPE " << name << " counter\n" << name << ' ' << help.second << '\n';
+  }
+  out << "# HELP agvd_vda5050_broker_connected 1 while the master is connected to its broker.\n"
+         "# TYPE agvd_vda5050_broker_connected gauge\nagvd_vda5050_broker_connected "
+      << (connected ? 1 : 0) << '\n';
+  return out.str();
+}
+
 int run(const Args& args) {
   Logger log(args.log_format == "json");
   std::signal(SIGINT, onSignal);
@@ -224,7 +335,28 @@ int run(const Args& args) {
   const std::string site_file = args.sim ? args.site : args.config;
   server::SiteDescription site;
   std::unique_ptr<server::SimControl> sim;
-  if (args.sim) {
+  std::unique_ptr<ChildProcess> broker_process;
+  std::vector<std::unique_ptr<ChildProcess>> vehicle_processes;
+  std::string broker = args.broker.empty() ? "tcp://127.0.0.1:1883" : args.broker;
+  if (args.sim && args.vda5050) {
+    // Each vehicle an agv-vehicle process with its own simulated world and devices, and agvd
+    // their master control over a broker (started here unless one was given).
+    const sim::Scenario scenario = server::loadScenario(site_file, args.seed);
+    site = sim::siteDescription(scenario, fs::path(site_file).stem().string());
+    if (args.broker.empty()) {
+      broker_process = startMosquitto(fs::path(args.data_dir) / "mosquitto", broker);
+      log.log("info", "mosquitto for the VDA 5050 vehicles on " + broker);
+    }
+    const fs::path agv_vehicle = fs::path(selfPath()).parent_path() / "agv-vehicle";
+    for (auto& v : site.vehicles) {
+      v.vda5050 = server::Vda5050Link{"agvd", v.name};
+      vehicle_processes.push_back(std::make_unique<ChildProcess>(
+          agv_vehicle.string(), std::vector<std::string>{"--sim", "--site", site_file, "--vehicle", v.name, "--seed", std::to_string(args.seed),
+                                                         "--broker", broker, "--manufacturer", "agvd", "--serial", v.name}));
+    }
+    log.log("info", "simulated site " + site_file + ": " + std::to_string(site.vehicles.size()) + " agv-vehicle processes (VDA 5050 over " +
+                        broker + ")");
+  } else if (args.sim) {
     const sim::Scenario scenario = server::loadScenario(site_file, args.seed);
     sim::SimulatedSite simulated = sim::startSimulatedSite(scenario, fs::path(site_file).stem().string(), args.seed);
     sim = std::move(simulated.control);
@@ -258,6 +390,7 @@ int run(const Args& args) {
   std::vector<std::unique_ptr<server::VehicleRuntime>> vehicles;
   std::vector<server::FleetVehicle*> raw;
   std::unique_ptr<server::SiteMap> site_map;
+  std::unique_ptr<vda5050::MasterControl> master;
   for (std::size_t i = 0; i < site.vehicles.size(); ++i) {
     server::AgentConfig c = server::agentConfig(site, i, planner::Algorithm::DStarLite);
     if (!site_map) {
@@ -266,13 +399,37 @@ int run(const Args& args) {
       cost.cost_weight = c.cost_weight;
       site_map = std::make_unique<server::SiteMap>(planner::Inflator(c.mapper.inflation, c.map.resolution()).inflate(c.map), cost);
     }
-    c.log = [&log, name = site.vehicles[i].name](const std::string& line) { log.log("warning", name + ": " + line); };
-    vehicles.push_back(std::make_unique<server::VehicleRuntime>(site.vehicles[i].name, c));
+    const server::SiteVehicle& sv = site.vehicles[i];
+    if (sv.vda5050) {
+      if (!master) {
+        vda5050::MqttOptions mo;
+        mo.broker = vda5050::parseBrokerUrl(broker);
+        mo.client_id = "agvd-master-" + std::to_string(::getpid());
+        vda5050::MasterOptions o;
+        o.map_id = site.name;
+        o.grid = planner::Inflator(c.mapper.inflation, c.map.resolution()).inflate(c.map);
+        o.offline_after_s = args.vda5050_timeout_s;
+        master = std::make_unique<vda5050::MasterControl>(mo, std::move(o));
+      }
+      vda5050::Identity id;
+      id.manufacturer = sv.vda5050->manufacturer;
+      id.serial_number = sv.vda5050->serial_number;
+      raw.push_back(&master->add(sv.name, id, sv.body.length_m, sv.body.width_m));
+      continue;
+    }
+    c.log = [&log, name = sv.name](const std::string& line) { log.log("warning", name + ": " + line); };
+    vehicles.push_back(std::make_unique<server::VehicleRuntime>(sv.name, c));
     raw.push_back(vehicles.back().get());
     if (sim) vehicles.back()->setSimProbe([control = sim.get(), i] { return control->truth(i); });
   }
   for (auto& v : vehicles) v->start();
-  server::FleetManager fleet(missions, *site_map, raw, nowMs, server::trafficConfigFor(site, args.traffic));
+  if (master) {
+    master->start();
+    log.log("info", "VDA 5050 master control on " + broker + " for " + std::to_string(raw.size() - vehicles.size()) + " vehicles");
+  }
+  server::FleetTrafficConfig fleet_config = server::trafficConfigFor(site, args.traffic);
+  fleet_config.reassign_offline_after_s = args.reassign_offline_s;
+  server::FleetManager fleet(missions, *site_map, raw, nowMs, fleet_config);
   fleet.onError([&log](const std::string& line) { log.log("error", line); });
   fleet.onEvent([&log](const db::MissionEvent& e, const db::Mission& m) {
     log.log("info", "mission " + std::to_string(m.id) + " " + e.state + ": " + e.reason);
@@ -301,6 +458,7 @@ int run(const Args& args) {
   ctx.map_id = map_id;
   ctx.simulation = args.sim;
   ctx.sim = sim.get();
+  if (master) ctx.extra_metrics = [&master] { return vda5050Metrics(master->counters(), master->connected()); };
   server::Api api(ctx);
   server::HttpServerOptions ho;
   ho.bind_address = args.bind;
@@ -342,6 +500,9 @@ int run(const Args& args) {
   hub.stop();
   fleet.stop();
   for (auto& v : vehicles) v->stop();
+  if (master) master->stop();
+  vehicle_processes.clear();  // SIGTERM: each publishes OFFLINE and stops
+  broker_process.reset();
   if (sim) sim->stop();
   return 0;
 }

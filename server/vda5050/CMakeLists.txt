@@ -7,6 +7,7 @@ find_package(nlohmann_json 3 REQUIRED)
 find_package(Threads REQUIRED)
 agv_add_library(agv_vda5050
   src/agv.cpp
+  src/master.cpp
   src/messages.cpp
   src/mqtt.cpp
 )

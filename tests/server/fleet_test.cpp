@@ -430,6 +430,42 @@ TEST_CASE("fleet: traffic: head-on, the newer mission's vehicle yields out of th
   CHECK(fleet.trafficCounters().deadlocks_resolved == 1);
 }
 
+TEST_CASE("fleet: a mission whose vehicle stays offline is queued again after a while and driven by another") {
+  Site site;
+  FakeVehicle v1("agv-1", {3, 3, 0}), v2("agv-2", {20, 3, 0});
+  server::FleetTrafficConfig tc;
+  tc.enabled = false;
+  tc.reassign_offline_after_s = 5.0;
+  FleetManager fleet(*site.store, site.map, {&v1, &v2}, site.now(), tc);
+  const auto a = fleet.submit(mission({{6, 3, 0, {}}, {10, 3, 0, {}}})).first;
+  fleet.tick();
+  REQUIRE(fleet.missionOf("agv-1") == a.id);
+  v1.arrive();
+  fleet.tick();  // step 2 now
+  v1.setState("offline");
+  fleet.tick();
+  CHECK(stateOf(site, a.id) == "paused");
+  v1.setState("offline");  // (the fake's halt made it idle)
+  site.clock += 4000;
+  fleet.tick();
+  CHECK(stateOf(site, a.id) == "paused");  // not yet
+  CHECK(fleet.missionOf("agv-1") == a.id);
+  site.clock += 2000;
+  fleet.tick();
+  CHECK_FALSE(fleet.missionOf("agv-1"));
+  REQUIRE(fleet.missionOf("agv-2") == a.id);
+  CHECK(stateOf(site, a.id) == "active");
+  REQUIRE_FALSE(v2.goals.empty());
+  CHECK(v2.goals.back().x == 10.0);  // at the step it had reached
+  bool requeued = false;
+  for (const auto& e : site.store->events(a.id)) requeued = requeued || e.reason == "vehicle agv-1 offline for 5 s: queued again at step 2";
+  CHECK(requeued);
+  // Back online, agv-1 has nothing to do.
+  v1.setState("idle");
+  fleet.tick();
+  CHECK_FALSE(fleet.missionOf("agv-1"));
+}
+
 TEST_CASE("fleet: traffic: an idle vehicle parks at the nearest free spot after its dwell, and serves from there") {
   Site site;
   FakeVehicle v("agv-1", {5, 5, 0});

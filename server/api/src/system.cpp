@@ -123,6 +123,7 @@ HttpResponse metrics(Call& c) {
            "# TYPE agvd_traffic_max_wait_seconds gauge\nagvd_traffic_max_wait_seconds "
         << t.max_wait_s << '\n';
   }
+  if (c.ctx.extra_metrics) out << c.ctx.extra_metrics();
   out << "# HELP agvd_worker_exceptions_total Exceptions that escaped a worker (logged with its name), by worker.\n"
          "# TYPE agvd_worker_exceptions_total counter\n";
   for (const auto& [worker, n] : devices::io::workerExceptions()) out << "agvd_worker_exceptions_total{worker=\"" << worker << "\"} " << n << '\n';

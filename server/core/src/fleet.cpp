@@ -292,8 +292,29 @@ void FleetManager::driveActive() {
       }
       v->halt();
       a.paused_offline = true;
+      a.offline_since_ms = now_();
       transition(a.mission, db::MissionState::Paused,
                  "device link of " + vid + " lost" + (which.empty() ? "" : " (" + which + ")") + (why.empty() ? "" : ": " + why));
+    } else if (!online && a.paused_offline && traffic_config_.reassign_offline_after_s > 0 &&
+               now_() - a.offline_since_ms > static_cast<std::int64_t>(traffic_config_.reassign_offline_after_s * 1000)) {
+      // Offline too long: the mission goes back to the queue at its step, for any vehicle (one it
+      // named waits for that one).
+      char why[200];
+      std::snprintf(why, sizeof why, "vehicle %s offline for %.0f s: queued again at step %zu", vid.c_str(),
+                    traffic_config_.reassign_offline_after_s, a.step + 1);
+      if (!transition(a.mission, db::MissionState::Queued, why)) continue;
+      Queued q;
+      q.mission = a.mission;
+      q.priority = a.priority;
+      q.deadline_ms = a.deadline_ms;
+      q.requested_vehicle = a.requested_vehicle;
+      q.steps = a.steps;
+      q.step = a.step;
+      {
+        std::lock_guard lock(mutex_);
+        queue_.insert(queue_.begin(), std::move(q));  // it waited longest
+      }
+      finished = true;
     } else if (online && a.paused_offline && !v->paused()) {
       a.paused_offline = false;
       if (!sendIfStillActive()) continue;  // cancelled meanwhile
@@ -339,6 +360,7 @@ void FleetManager::driveActive() {
       it->second.step = a.step;
       it->second.goal = a.goal;
       it->second.paused_offline = a.paused_offline;
+      it->second.offline_since_ms = a.offline_since_ms;
       it->second.paused_error = a.paused_error;
     }
   }
@@ -405,6 +427,8 @@ void FleetManager::assign() {
     Active a;
     a.mission = q.mission;
     a.priority = q.priority;
+    a.deadline_ms = q.deadline_ms;
+    a.requested_vehicle = q.requested_vehicle;
     a.steps = q.steps;
     a.step = q.step;
     {

@@ -82,8 +82,23 @@ using planner::OccupancyGrid;
 SiteVehicle vehicle(const json& j, const OccupancyGrid& known, const std::string& where, std::size_t index) {
   SiteVehicle v;
   v.name = stringOr(j, "name", "agv-" + std::to_string(index + 1), where);
-  v.start = pose(need(j, "start", where), where + ".start");
-  checkInside(known, {v.start.x, v.start.y}, where + ".start");
+  const std::string interface = stringOr(j, "interface", "local", where);
+  if (interface == "vda5050") {
+    v.vda5050 = Vda5050Link{stringOr(j, "manufacturer", "", where), stringOr(j, "serialNumber", v.name, where)};
+    for (const std::string* level : {&v.vda5050->manufacturer, &v.vda5050->serial_number}) {
+      if (level->empty() || level->find_first_of("/+#") != std::string::npos) {
+        throw SiteError(where + (level == &v.vda5050->manufacturer ? ".manufacturer" : ".serialNumber") + ": '" + *level +
+                        "' cannot be a topic level (empty, or with /, + or #)");
+      }
+    }
+  } else if (interface != "local") {
+    throw SiteError(where + ".interface: '" + interface + "' is not an interface (local, vda5050)");
+  }
+  // A VDA 5050 vehicle says where it is itself: its start is optional.
+  if (!v.vda5050 || j.contains("start")) {
+    v.start = pose(need(j, "start", where), where + ".start");
+    checkInside(known, {v.start.x, v.start.y}, where + ".start");
+  }
   if (j.contains("goal")) {  // what `agv-sim run` drives to: checked here, kept by the simulator
     const planner::Pose2 goal = pose(j["goal"], where + ".goal");
     checkInside(known, {goal.x, goal.y}, where + ".goal");
@@ -219,6 +234,7 @@ SiteDescription loadSiteFile(const fs::path& file) {
   const json j = json::parse(text);
   const auto& list = j.contains("vehicles") ? j["vehicles"] : json::array({j.value("vehicle", json::object())});
   for (std::size_t i = 0; i < list.size() && i < site.vehicles.size(); ++i) {
+    if (site.vehicles[i].vda5050) continue;  // reached over MQTT: no devices of its own here
     const std::string w = where + (j.contains("vehicles") ? ".vehicles[" + std::to_string(i) + "]" : ".vehicle") + ".devices";
     if (!list[i].contains("devices") || !list[i]["devices"].is_object()) {
       throw SiteError(w + ": missing (agvd --config needs each vehicle's device URIs; --sim simulates them)");

@@ -79,7 +79,7 @@ server::SiteDescription siteDescription(const Scenario& sc, const std::string& n
   for (const auto& st : sc.stations) site.stations.push_back({st.name, pose2(st.pose)});
   site.parking = sc.parking;
   site.zones = sc.zones;
-  for (const auto& v : sc.vehicles) site.vehicles.push_back({v.name, pose2(v.start), vehicleBody(v), {}});
+  for (const auto& v : sc.vehicles) site.vehicles.push_back({v.name, pose2(v.start), vehicleBody(v), {}, std::nullopt});
   return site;
 }
 

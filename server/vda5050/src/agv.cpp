@@ -208,7 +208,7 @@ void Agv::takeOrder(const Order& o) {
   }
   std::erase_if(errors_, [](const Error& e) {
     return e.type == "validationError" || e.type == "orderError" || e.type == "orderUpdateError" || e.type == "noRouteError" ||
-           e.type == "noOrderToCancel";
+           e.type == "noOrderToCancel" || e.type == "nodeSkipped";
   });
   last_base_.reset();
   for (const auto& n : nodes_) {
@@ -294,6 +294,14 @@ void Agv::driveLocked() {
   const double tol = p.allowed_deviation_xy.value_or(0.0) > 0 ? *p.allowed_deviation_xy : options_.node_tolerance_m;
   if (goal_sequence_ == next.sequence_id && goal_) {
     const server::GoalResult r = vehicle_.goalResult();
+    if (r.goal == *goal_ && r.failed && !last_released) {
+      // A node on the way that cannot be reached (an obstacle the master's map does not know):
+      // passed by, with a warning, on to the next; only the last released node fails the order.
+      errors_.push_back({"nodeSkipped", "WARNING", "node '" + next.id + "' passed by: " + r.reason, {{"nodeId", next.id}}});
+      passFrontLocked();
+      driveLocked();
+      return;
+    }
     if (r.goal == *goal_ && r.failed) {
       failed_ = true;
       errors_.push_back({"noRouteError", "WARNING", "node '" + next.id + "' not reached: " + r.reason,
@@ -383,6 +391,8 @@ State Agv::stateLocked() const {
 
 void Agv::publishStateLocked() {
   State s = stateLocked();
+  published_signature_ = s.driving ? "d" : "s";
+  for (const auto& e : s.errors) published_signature_ += "|" + e.type + ":" + e.description;
   outbox_.push_back({options_.identity.topic("state"), encodeState(options_.identity, s, std::chrono::system_clock::now()), 0, false});
   ++state_header_;
   ++counters_.states_published;
@@ -432,6 +442,11 @@ void Agv::run(const std::stop_token& stop) {
       const bool driving = std::abs(snapshot_.speed_m_s) >= kStandingMs;
       const double since_state = std::chrono::duration<double>(now - last_state_).count();
       if (factsheet_due_) publishFactsheetLocked();
+      // Errors coming or going and driving starting or stopping are events too (section 6.10).
+      const State now_state = stateLocked();
+      std::string signature = now_state.driving ? "d" : "s";
+      for (const auto& e : now_state.errors) signature += "|" + e.type + ":" + e.description;
+      if (signature != published_signature_) dirty_ = true;
       if (dirty_ || since_state >= (driving ? options_.state_interval_driving_s : options_.state_interval_idle_s)) publishStateLocked();
       if (std::chrono::duration<double>(now - last_visualization_).count() >= options_.visualization_interval_s) publishVisualizationLocked();
     }

@@ -355,6 +355,32 @@ Decoded<State> decodeState(std::string_view payload) {
   });
 }
 
+State decodeVisualization(std::string_view payload) {
+  State s;
+  const json j = json::parse(payload, nullptr, false);
+  if (!j.is_object()) return s;
+  try {
+    if (j.contains("agvPosition")) {
+      const json& p = j["agvPosition"];
+      AgvPosition a;
+      a.x = num(p, "x", "agvPosition");
+      a.y = num(p, "y", "agvPosition");
+      a.theta = num(p, "theta", "agvPosition");
+      a.map_id = str(p, "mapId", "agvPosition");
+      a.initialized = boolean(p, "positionInitialized", "agvPosition");
+      s.agv_position = a;
+    }
+    if (j.contains("velocity")) {
+      s.vx = optNum(j["velocity"], "vx", "velocity").value_or(0.0);
+      s.vy = optNum(j["velocity"], "vy", "velocity").value_or(0.0);
+      s.omega = optNum(j["velocity"], "omega", "velocity").value_or(0.0);
+    }
+  } catch (const Invalid&) {
+    s.agv_position.reset();
+  }
+  return s;
+}
+
 Decoded<std::string> decodeConnection(std::string_view payload) {
   return decode<std::string>(payload, "connection", [](const json& j) {
     return oneOf(j, "connectionState", "", {"ONLINE", "OFFLINE", "CONNECTIONBROKEN"});

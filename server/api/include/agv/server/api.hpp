@@ -58,6 +58,8 @@ struct ApiContext {
   /// The simulated site (obstacles dropped into the world, device faults); nullptr without --sim.
   SimControl* sim = nullptr;
   StreamHub* stream = nullptr;
+  /// More of /metrics (Prometheus text, HELP and TYPE lines included), e.g. the VDA 5050 master's.
+  std::function<std::string()> extra_metrics;
   /// Where the API reports what it could not do (a database that refused a write, a 500):
   /// `level` is "error" or "warning".
   std::function<void(const std::string& level, const std::string& line)> log;

@@ -37,6 +37,9 @@ struct FleetTrafficConfig {
   /// A vehicle that yielded resumes its mission once the one it yielded to no longer needs its
   /// place, or after this long.
   double yield_timeout_s = 60.0;
+  /// A mission paused because its vehicle went offline is queued again for another vehicle after
+  /// this long (0: it waits for its vehicle).
+  double reassign_offline_after_s = 60.0;
 };
 
 /// Traffic control as a site file declares it (parking spots, single-vehicle zones).
@@ -152,6 +155,9 @@ class FleetManager {
     std::size_t step = 0;
     std::uint64_t goal = 0;
     bool paused_offline = false;
+    std::int64_t offline_since_ms = 0;
+    std::optional<std::int64_t> deadline_ms;
+    std::optional<std::string> requested_vehicle;
     bool paused_operator = false;
     bool paused_error = false;
   };

@@ -4,6 +4,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <stdexcept>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -31,11 +32,18 @@ struct SiteStation {
   planner::Pose2 pose;
 };
 
+/// A vehicle reached over VDA 5050 (site file "interface": "vda5050"): its topic levels.
+struct Vda5050Link {
+  std::string manufacturer, serial_number;
+};
+
 struct SiteVehicle {
   std::string name;
   planner::Pose2 start;
   VehicleBody body;
   DeviceUris devices;  ///< empty until known (a real site's file, a simulation's emulators)
+  /// Set for a VDA 5050 vehicle: agvd is its master control and runs no loop of its own for it.
+  std::optional<Vda5050Link> vda5050;
 };
 
 /// A zone of the site that traffic control honours: a single-vehicle zone (a narrow aisle, a
@@ -73,7 +81,8 @@ SiteDescription parseSite(const std::string& json_text, const std::string& where
                           std::uint32_t seed = 1);
 
 /// A site file for real devices (agvd --config): the site format, each vehicle with
-/// "devices": {"lms151": URI, "nav200": URI, "motor": URI}. Refused with the key when one is
+/// "devices": {"lms151": URI, "nav200": URI, "motor": URI}, or "interface": "vda5050" with
+/// "manufacturer" and "serialNumber" (default its name) for a VDA 5050 vehicle (no devices). Refused with the key when one is
 /// missing or not a URI the drivers know.
 SiteDescription loadSiteFile(const std::filesystem::path& file);
 

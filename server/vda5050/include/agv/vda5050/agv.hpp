@@ -104,6 +104,7 @@ class Agv {
   std::optional<std::string> cancel_running_, pause_running_;  ///< actionIds finished at standstill
   server::VehicleSnapshot snapshot_;
   bool dirty_ = true;  ///< an event: publish state now
+  std::string published_signature_;  ///< driving and the errors, as last published
   bool factsheet_due_ = false;
   bool online_due_ = false;
   std::uint32_t state_header_ = 0, visualization_header_ = 0, connection_header_ = 0, factsheet_header_ = 0;

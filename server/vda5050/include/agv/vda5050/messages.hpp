@@ -143,6 +143,9 @@ struct Decoded {
 Decoded<Order> decodeOrder(std::string_view payload);
 Decoded<InstantActions> decodeInstantActions(std::string_view payload);
 Decoded<State> decodeState(std::string_view payload);
+/// A visualization message (every field optional): the agvPosition and velocity it carries, as
+/// a State with only those (agv_position empty when absent or unreadable).
+State decodeVisualization(std::string_view payload);
 /// The connectionState of a connection message (ONLINE, OFFLINE, CONNECTIONBROKEN).
 Decoded<std::string> decodeConnection(std::string_view payload);
 

@@ -1,0 +1,453 @@
+#include "agv/vda5050/master.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "agv/planner/planner.hpp"
+
+namespace agv::vda5050 {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double seconds(Clock::duration d) { return std::chrono::duration<double>(d).count(); }
+
+/// Arc length at each point of `path`.
+std::vector<double> arcLengths(const std::vector<planner::Point2>& path) {
+  std::vector<double> along(path.size(), 0.0);
+  for (std::size_t i = 1; i < path.size(); ++i) along[i] = along[i - 1] + std::hypot(path[i].x - path[i - 1].x, path[i].y - path[i - 1].y);
+  return along;
+}
+
+/// Where `p` projects onto `path`, as arc length.
+double projectAlong(const std::vector<planner::Point2>& path, const std::vector<double>& along, planner::Point2 p) {
+  double best = 0.0, best_d = INFINITY;
+  for (std::size_t i = 1; i < path.size(); ++i) {
+    const auto& a = path[i - 1];
+    const auto& b = path[i];
+    const double dx = b.x - a.x, dy = b.y - a.y, len2 = dx * dx + dy * dy;
+    const double u = len2 > 1e-12 ? std::clamp(((p.x - a.x) * dx + (p.y - a.y) * dy) / len2, 0.0, 1.0) : 0.0;
+    const double d = std::hypot(a.x + u * dx - p.x, a.y + u * dy - p.y);
+    if (d < best_d) {
+      best_d = d;
+      best = along[i - 1] + u * (along[i] - along[i - 1]);
+    }
+  }
+  return best;
+}
+
+bool refersTo(const Error& e, const std::string& order_id) {
+  return std::any_of(e.references.begin(), e.references.end(), [&](const Reference& r) { return r.key == "orderId" && r.value == order_id; });
+}
+
+}  // namespace
+
+// --- Vda5050Vehicle --------------------------------------------------------------------------------
+
+Vda5050Vehicle::Vda5050Vehicle(MasterControl& master, std::string id, Identity identity, double length_m, double width_m)
+    : master_(master), id_(std::move(id)), identity_(std::move(identity)), length_m_(length_m), width_m_(width_m) {}
+
+std::uint64_t Vda5050Vehicle::goTo(const planner::Pose2& pose) {
+  planner::Pose2 from = pose;
+  {
+    std::lock_guard lock(mutex_);
+    if (state_ && state_->agv_position) from = {state_->agv_position->x, state_->agv_position->y, state_->agv_position->theta};
+  }
+  // The way, planned on the site's map (straight when it finds none: the vehicle may know better).
+  std::vector<planner::Point2> path = master_.plan(from, pose);
+  if (path.size() < 2) path = {{from.x, from.y}, {pose.x, pose.y}};
+  path.front() = {from.x, from.y};
+  path.back() = {pose.x, pose.y};
+  const std::vector<double> along = arcLengths(path);
+  std::lock_guard lock(mutex_);
+  Goal g;
+  g.seq = ++goal_seq_;
+  g.pose = pose;
+  g.order_id = id_ + "-" + std::to_string(g.seq) + "-" + std::to_string(std::chrono::system_clock::now().time_since_epoch().count() % 1000000);
+  g.path = path;
+  // Nodes: where it stands, then every node_spacing_m along the way, then the goal.
+  const double spacing = master_.options().node_spacing_m, total = along.back();
+  std::vector<double> at{0.0};
+  for (double s = spacing; s < total - 0.5 * spacing; s += spacing) at.push_back(s);
+  if (total > 1e-6) at.push_back(total);
+  std::size_t seg = 1;
+  for (std::size_t k = 0; k < at.size(); ++k) {
+    while (seg + 1 < path.size() && along[seg] < at[k]) ++seg;
+    const double len = along[seg] - along[seg - 1];
+    const double u = len > 1e-9 ? std::clamp((at[k] - along[seg - 1]) / len, 0.0, 1.0) : 1.0;
+    Node n;
+    n.id = g.order_id + "-n" + std::to_string(k);
+    n.sequence_id = static_cast<std::uint32_t>(2 * k);
+    NodePosition p;
+    p.x = path[seg - 1].x + u * (path[seg].x - path[seg - 1].x);
+    p.y = path[seg - 1].y + u * (path[seg].y - path[seg - 1].y);
+    p.map_id = master_.options().map_id;
+    if (k == 0) p.allowed_deviation_xy = 1.0;  // where it stands, as its positioning has it
+    if (k + 1 == at.size() && k > 0) {
+      p.theta = std::remainder(pose.theta, 2 * M_PI);
+      p.x = pose.x;
+      p.y = pose.y;
+    }
+    n.position = p;
+    g.nodes.push_back(n);
+    g.along.push_back(at[k]);
+  }
+  // A goal while another order runs: that one is cancelled first.
+  if (state_ && (!state_->node_states.empty() || !state_->edge_states.empty())) cancel_due_ = true;
+  goal_ = std::move(g);
+  result_ = {goal_->seq, false, false, ""};
+  return goal_->seq;
+}
+
+void Vda5050Vehicle::halt() {
+  std::lock_guard lock(mutex_);
+  if (goal_) result_ = {goal_->seq, false, false, ""};
+  goal_.reset();
+  if (state_ && (!state_->node_states.empty() || !state_->edge_states.empty())) cancel_due_ = true;
+}
+
+void Vda5050Vehicle::setPaused(bool paused) {
+  std::lock_guard lock(mutex_);
+  if (paused_ == paused) return;
+  paused_ = paused;
+  pause_due_ = true;
+}
+
+bool Vda5050Vehicle::paused() const {
+  std::lock_guard lock(mutex_);
+  return paused_;
+}
+
+std::optional<std::string> Vda5050Vehicle::resetError() { return std::nullopt; }
+
+server::GoalResult Vda5050Vehicle::goalResult() const {
+  std::lock_guard lock(mutex_);
+  return result_;
+}
+
+bool Vda5050Vehicle::online() const {
+  std::lock_guard lock(mutex_);
+  return connection_ != "CONNECTIONBROKEN" && connection_ != "OFFLINE" && state_.has_value() &&
+         seconds(Clock::now() - last_seen_) < master_.options().offline_after_s;
+}
+
+server::VehicleSnapshot Vda5050Vehicle::snapshot() const {
+  const bool up = online();
+  std::lock_guard lock(mutex_);
+  server::VehicleSnapshot s;
+  s.id = id_;
+  s.length_m = length_m_;
+  s.width_m = width_m_;
+  const std::string link = up ? "up" : "down";
+  s.lms151 = s.nav200 = s.motor = link;
+  if (!state_) return s;
+  const State& st = *state_;
+  if (st.agv_position) {
+    s.pose = {st.agv_position->x, st.agv_position->y, st.agv_position->theta};
+    s.localized = st.agv_position->initialized;
+    s.position_sigma_m = st.agv_position->deviation_range_m;
+  }
+  s.speed_m_s = std::hypot(st.vx, st.vy);
+  const auto fatal = std::find_if(st.errors.begin(), st.errors.end(), [](const Error& e) { return e.level == "FATAL"; });
+  if (!up) {
+    s.state = "offline";
+  } else if (fatal != st.errors.end()) {
+    s.state = "error";
+    s.error = fatal->type + ": " + fatal->description;
+  } else if (st.paused) {
+    s.state = "paused";
+  } else if (st.driving || (goal_ && !st.node_states.empty())) {
+    s.state = "moving";
+  } else {
+    s.state = "idle";
+  }
+  for (const auto& e : st.errors) {
+    if (e.level == "WARNING") s.alarms.push_back({e.type, "vda5050", e.description, 0.0});
+  }
+  // The way ahead, as planned: what traffic control claims along and the UI draws.
+  if (goal_ && goal_->sent) {
+    const double here = projectAlong(goal_->path, arcLengths(goal_->path), {s.pose.x, s.pose.y});
+    s.path.push_back({s.pose.x, s.pose.y});
+    const auto along = arcLengths(goal_->path);
+    for (std::size_t i = 0; i < goal_->path.size(); ++i) {
+      if (along[i] > here) s.path.push_back(goal_->path[i]);
+    }
+  }
+  s.held_by_traffic = goal_ && goal_->released < goal_->nodes.size() && !st.driving;
+  return s;
+}
+
+void Vda5050Vehicle::setListener(std::function<void()> listener) {
+  std::lock_guard lock(mutex_);
+  listener_ = std::move(listener);
+}
+
+void Vda5050Vehicle::setTraffic(std::optional<planner::Point2> stop_at, std::vector<planner::IgnoredBox>, std::vector<planner::Cell>) {
+  std::lock_guard lock(mutex_);
+  stop_at_ = stop_at;
+  traffic_known_ = true;
+}
+
+void Vda5050Vehicle::notify() {
+  std::function<void()> l;
+  {
+    std::lock_guard lock(mutex_);
+    l = listener_;
+  }
+  if (l) l();
+}
+
+void Vda5050Vehicle::finishLocked(bool arrived, std::string reason) {
+  result_ = {goal_->seq, arrived, !arrived, std::move(reason)};
+  goal_.reset();
+}
+
+void Vda5050Vehicle::onState(const State& s) {
+  bool changed = false;
+  {
+    std::lock_guard lock(mutex_);
+    const bool was_driving = state_ && state_->driving;
+    state_ = s;
+    last_seen_ = Clock::now();
+    changed = was_driving != s.driving;
+    if (cancel_pending_ && s.node_states.empty() && s.edge_states.empty()) cancel_pending_.reset();
+    if (goal_ && goal_->sent && s.order_id == goal_->order_id) {
+      goal_->seen = true;
+      const auto err = std::find_if(s.errors.begin(), s.errors.end(), [&](const Error& e) { return refersTo(e, goal_->order_id); });
+      if (err != s.errors.end()) {
+        finishLocked(false, "vehicle " + identity_.serial_number + ": " + err->type + ": " + err->description);
+        master_.count(&MasterCounters::rejections);
+        changed = true;
+      } else if (s.node_states.empty() && s.last_node_id == goal_->nodes.back().id) {
+        finishLocked(true, "");
+        changed = true;
+      }
+    } else if (goal_ && goal_->sent && !goal_->seen) {
+      // Refused before it was taken: the error names our order.
+      const auto err = std::find_if(s.errors.begin(), s.errors.end(), [&](const Error& e) { return refersTo(e, goal_->order_id); });
+      if (err != s.errors.end()) {
+        finishLocked(false, "vehicle " + identity_.serial_number + " refused the order: " + err->type + ": " + err->description);
+        master_.count(&MasterCounters::rejections);
+        changed = true;
+      }
+    }
+  }
+  if (changed) notify();
+}
+
+void Vda5050Vehicle::onVisualization(const State& s) {
+  std::lock_guard lock(mutex_);
+  last_seen_ = Clock::now();
+  if (state_ && s.agv_position) {
+    state_->agv_position = s.agv_position;
+    state_->vx = s.vx;
+    state_->vy = s.vy;
+  }
+}
+
+void Vda5050Vehicle::onConnection(const std::string& state) {
+  {
+    std::lock_guard lock(mutex_);
+    connection_ = state;
+  }
+  notify();
+}
+
+std::size_t Vda5050Vehicle::releasableLocked() const {
+  const Goal& g = *goal_;
+  if (!traffic_known_ || !state_ || !state_->agv_position) return 1;
+  if (!stop_at_) return g.nodes.size();  // no limit
+  const double limit = projectAlong(g.path, arcLengths(g.path), *stop_at_);
+  std::size_t n = 1;
+  while (n < g.nodes.size() && g.along[n] <= limit + 0.05) ++n;
+  return n;
+}
+
+Order Vda5050Vehicle::orderLocked(std::size_t first, std::size_t released) const {
+  const Goal& g = *goal_;
+  Order o;
+  o.order_id = g.order_id;
+  o.order_update_id = g.update_id;
+  for (std::size_t k = first; k < g.nodes.size(); ++k) {
+    Node n = g.nodes[k];
+    n.released = k < released;
+    o.nodes.push_back(n);
+    if (k + 1 < g.nodes.size()) {
+      Edge e;
+      e.id = g.order_id + "-e" + std::to_string(k);
+      e.sequence_id = n.sequence_id + 1;
+      e.released = k + 1 < released;
+      e.start_node_id = n.id;
+      e.end_node_id = g.nodes[k + 1].id;
+      o.edges.push_back(e);
+    }
+  }
+  return o;
+}
+
+void Vda5050Vehicle::tick() {
+  std::optional<Order> order;
+  bool update = false;
+  std::optional<std::string> instant;
+  {
+    std::lock_guard lock(mutex_);
+    if (pause_due_) {
+      pause_due_ = false;
+      instant = paused_ ? "startPause" : "stopPause";
+    } else if (cancel_due_) {
+      cancel_due_ = false;
+      if (!cancel_pending_) {
+        cancel_pending_ = id_ + "-cancel-" + std::to_string(goal_seq_);
+        instant = "cancelOrder";
+      }
+    } else if (goal_ && !cancel_pending_ && state_) {
+      Goal& g = *goal_;
+      const std::size_t can = releasableLocked();
+      if (!g.sent) {
+        g.released = can;
+        order = orderLocked(0, g.released);
+        g.sent = true;
+        g.sent_at = Clock::now();
+      } else if (g.seen && can > g.released) {
+        // Extend the base: from the last base node on, the next orderUpdateId.
+        const std::size_t stitch = g.released - 1;
+        g.released = can;
+        ++g.update_id;
+        order = orderLocked(stitch, g.released);
+        update = true;
+        g.sent_at = Clock::now();
+      } else if (!g.seen && seconds(Clock::now() - g.sent_at) > master_.options().resend_after_s) {
+        order = orderLocked(0, g.released);  // not shown by its state: sent again (it ignores a copy)
+        g.sent_at = Clock::now();
+      }
+    }
+  }
+  if (instant) master_.publishInstant(identity_, *instant, *instant == "cancelOrder" ? *cancel_pending_ : id_ + "-" + *instant + "-" +
+                                                                                        std::to_string(goal_seq_));
+  if (order) master_.publishOrder(identity_, *order, update);
+}
+
+// --- MasterControl -------------------------------------------------------------------------------
+
+MasterControl::MasterControl(MqttOptions mqtt, MasterOptions options)
+    : mqtt_options_(mqtt), options_(std::move(options)), mqtt_(std::move(mqtt)) {
+  mqtt_.onMessage([this](const std::string& t, const std::string& p) { onMessage(t, p); });
+  const std::string base = options_.interface_name + "/v2/+/+/";
+  mqtt_.subscribe(base + "state", 0);
+  mqtt_.subscribe(base + "visualization", 0);
+  mqtt_.subscribe(base + "connection", 1);
+}
+
+MasterControl::~MasterControl() { stop(); }
+
+Vda5050Vehicle& MasterControl::add(std::string id, Identity identity, double length_m, double width_m) {
+  identity.interface_name = options_.interface_name;
+  auto v = std::make_unique<Vda5050Vehicle>(*this, std::move(id), std::move(identity), length_m, width_m);
+  std::lock_guard lock(mutex_);
+  by_topic_[v->identity().manufacturer + "/" + v->identity().serial_number] = v.get();
+  vehicles_.push_back(std::move(v));
+  return *vehicles_.back();
+}
+
+void MasterControl::start() {
+  mqtt_.start();
+  thread_ = std::jthread([this](const std::stop_token& st) {
+    while (!st.stop_requested()) {
+      for (auto& v : vehicles_) v->tick();
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+  });
+}
+
+void MasterControl::stop() {
+  thread_ = {};
+  mqtt_.stop();
+}
+
+MasterCounters MasterControl::counters() const {
+  std::lock_guard lock(mutex_);
+  return counters_;
+}
+
+void MasterControl::count(std::uint64_t MasterCounters::*field) {
+  std::lock_guard lock(mutex_);
+  ++(counters_.*field);
+}
+
+void MasterControl::onMessage(const std::string& topic, const std::string& payload) {
+  // interface/v2/manufacturer/serial/leaf
+  std::vector<std::string> levels;
+  std::size_t at = 0;
+  while (true) {
+    const std::size_t slash = topic.find('/', at);
+    levels.push_back(topic.substr(at, slash == std::string::npos ? std::string::npos : slash - at));
+    if (slash == std::string::npos) break;
+    at = slash + 1;
+  }
+  if (levels.size() != 5) return;
+  Vda5050Vehicle* v = nullptr;
+  {
+    std::lock_guard lock(mutex_);
+    const auto it = by_topic_.find(levels[2] + "/" + levels[3]);
+    if (it != by_topic_.end()) v = it->second;
+  }
+  if (!v) return;  // a vehicle of another site
+  const std::string& leaf = levels[4];
+  if (leaf == "state") {
+    auto d = decodeState(payload);
+    if (d.error) {
+      count(&MasterCounters::invalid_messages);
+      return;
+    }
+    count(&MasterCounters::states);
+    v->onState(*d.value);
+  } else if (leaf == "visualization") {
+    count(&MasterCounters::visualizations);
+    v->onVisualization(decodeVisualization(payload));
+  } else if (leaf == "connection") {
+    auto d = decodeConnection(payload);
+    if (d.error) {
+      count(&MasterCounters::invalid_messages);
+      return;
+    }
+    v->onConnection(*d.value);
+  }
+}
+
+void MasterControl::publishOrder(const Identity& id, Order order, bool update) {
+  {
+    std::lock_guard lock(mutex_);
+    order.header_id = headers_[id.serial_number + "/order"]++;
+    ++(update ? counters_.order_updates_sent : counters_.orders_sent);
+  }
+  mqtt_.publish(id.topic("order"), encodeOrder(id, order, std::chrono::system_clock::now()), 0, false);
+}
+
+void MasterControl::publishInstant(const Identity& id, const std::string& type, const std::string& action_id) {
+  InstantActions ia;
+  ia.actions.push_back({action_id, type, "HARD", {}});
+  {
+    std::lock_guard lock(mutex_);
+    ia.header_id = headers_[id.serial_number + "/instantActions"]++;
+    ++counters_.instant_actions_sent;
+  }
+  mqtt_.publish(id.topic("instantActions"), encodeInstantActions(id, ia, std::chrono::system_clock::now()), 0, false);
+}
+
+std::vector<planner::Point2> MasterControl::plan(const planner::Pose2& from, const planner::Pose2& to) const {
+  const auto& g = options_.grid;
+  if (g.width() <= 0) return {};
+  const auto a = g.worldToCell({from.x, from.y}), b = g.worldToCell({to.x, to.y});
+  if (!a || !b) return {};
+  planner::PlannerOptions po;
+  po.cost.unknown_is_free = true;
+  auto p = planner::makePlanner(planner::Algorithm::AStar, g, po);
+  p->setGoal(*b);
+  p->setStart(*a);
+  const planner::PlanResult r = p->plan();
+  if (r.status != planner::PlanStatus::Found) return {};
+  return planner::toWorld(g, r.path);
+}
+
+}  // namespace agv::vda5050
