@@ -210,6 +210,7 @@ void Vda5050Vehicle::onState(const State& s) {
     const bool was_driving = state_ && state_->driving;
     state_ = s;
     last_seen_ = Clock::now();
+    connection_ = "ONLINE";
     changed = was_driving != s.driving;
     if (cancel_pending_ && s.node_states.empty() && s.edge_states.empty()) cancel_pending_.reset();
     if (goal_ && goal_->sent && s.order_id == goal_->order_id) {
@@ -239,6 +240,11 @@ void Vda5050Vehicle::onState(const State& s) {
 void Vda5050Vehicle::onVisualization(const State& s) {
   std::lock_guard lock(mutex_);
   last_seen_ = Clock::now();
+  heard_ = true;
+  // It talks, so it is there, whatever the last connection message said (a will the broker sent
+  // as it went down, and the vehicle not saying ONLINE again on reconnecting: section 6.5 calls
+  // connection no health check).
+  connection_ = "ONLINE";
   if (state_ && s.agv_position) {
     state_->agv_position = s.agv_position;
     state_->vx = s.vx;
@@ -250,6 +256,7 @@ void Vda5050Vehicle::onConnection(const std::string& state) {
   {
     std::lock_guard lock(mutex_);
     connection_ = state;
+    heard_ = heard_ || state == "ONLINE";
   }
   notify();
 }
@@ -290,17 +297,23 @@ void Vda5050Vehicle::tick() {
   std::optional<Order> order;
   bool update = false;
   std::optional<std::string> instant;
+  std::size_t released_before = 0;
   {
     std::lock_guard lock(mutex_);
-    if (pause_due_) {
+    if (!state_ && heard_ && seconds(Clock::now() - state_requested_) > 2.0) {
+      // There, but its last state went out before we listened (states come on events and every
+      // 30 s): ask for one.
+      state_requested_ = Clock::now();
+      instant = "stateRequest";
+    } else if (pause_due_) {
       pause_due_ = false;
       instant = paused_ ? "startPause" : "stopPause";
-    } else if (cancel_due_) {
+    } else if (cancel_due_ || (cancel_pending_ && seconds(Clock::now() - cancel_sent_at_) > master_.options().resend_after_s)) {
+      // A cancel, or one the state has not shown done by now: sent (again, under a new id).
       cancel_due_ = false;
-      if (!cancel_pending_) {
-        cancel_pending_ = id_ + "-cancel-" + std::to_string(goal_seq_);
-        instant = "cancelOrder";
-      }
+      cancel_pending_ = id_ + "-cancel-" + std::to_string(++cancels_);
+      cancel_sent_at_ = Clock::now();
+      instant = "cancelOrder";
     } else if (goal_ && !cancel_pending_ && state_) {
       Goal& g = *goal_;
       const std::size_t can = releasableLocked();
@@ -312,6 +325,7 @@ void Vda5050Vehicle::tick() {
       } else if (g.seen && can > g.released) {
         // Extend the base: from the last base node on, the next orderUpdateId.
         const std::size_t stitch = g.released - 1;
+        released_before = g.released;
         g.released = can;
         ++g.update_id;
         order = orderLocked(stitch, g.released);
@@ -323,9 +337,26 @@ void Vda5050Vehicle::tick() {
       }
     }
   }
-  if (instant) master_.publishInstant(identity_, *instant, *instant == "cancelOrder" ? *cancel_pending_ : id_ + "-" + *instant + "-" +
-                                                                                        std::to_string(goal_seq_));
-  if (order) master_.publishOrder(identity_, *order, update);
+  if (instant) {
+    const std::string action_id = *instant == "cancelOrder" ? *cancel_pending_ : id_ + "-" + *instant + "-" + std::to_string(++instants_);
+    if (!master_.publishInstant(identity_, *instant, action_id)) {
+      // No broker now: due again next round (a cancel keeps its pending id and is resent).
+      std::lock_guard lock(mutex_);
+      if (*instant == "startPause" || *instant == "stopPause") pause_due_ = true;
+      if (*instant == "cancelOrder") cancel_due_ = true;
+    }
+  }
+  if (order && !master_.publishOrder(identity_, *order, update)) {
+    std::lock_guard lock(mutex_);
+    if (goal_ && goal_->order_id == order->order_id) {
+      if (update) {
+        --goal_->update_id;  // the same update again next round
+        goal_->released = released_before;
+      } else {
+        goal_->sent = false;
+      }
+    }
+  }
 }
 
 // --- MasterControl -------------------------------------------------------------------------------
@@ -415,16 +446,18 @@ void MasterControl::onMessage(const std::string& topic, const std::string& paylo
   }
 }
 
-void MasterControl::publishOrder(const Identity& id, Order order, bool update) {
+bool MasterControl::publishOrder(const Identity& id, Order order, bool update) {
+  if (!mqtt_.connected()) return false;
   {
     std::lock_guard lock(mutex_);
     order.header_id = headers_[id.serial_number + "/order"]++;
     ++(update ? counters_.order_updates_sent : counters_.orders_sent);
   }
-  mqtt_.publish(id.topic("order"), encodeOrder(id, order, std::chrono::system_clock::now()), 0, false);
+  return mqtt_.publish(id.topic("order"), encodeOrder(id, order, std::chrono::system_clock::now()), 0, false);
 }
 
-void MasterControl::publishInstant(const Identity& id, const std::string& type, const std::string& action_id) {
+bool MasterControl::publishInstant(const Identity& id, const std::string& type, const std::string& action_id) {
+  if (!mqtt_.connected()) return false;
   InstantActions ia;
   ia.actions.push_back({action_id, type, "HARD", {}});
   {
@@ -432,7 +465,7 @@ void MasterControl::publishInstant(const Identity& id, const std::string& type, 
     ia.header_id = headers_[id.serial_number + "/instantActions"]++;
     ++counters_.instant_actions_sent;
   }
-  mqtt_.publish(id.topic("instantActions"), encodeInstantActions(id, ia, std::chrono::system_clock::now()), 0, false);
+  return mqtt_.publish(id.topic("instantActions"), encodeInstantActions(id, ia, std::chrono::system_clock::now()), 0, false);
 }
 
 std::vector<planner::Point2> MasterControl::plan(const planner::Pose2& from, const planner::Pose2& to) const {

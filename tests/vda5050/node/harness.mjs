@@ -95,9 +95,12 @@ export function validators() {
 /// Every message on uagv/# with its QoS and retain flag (MQTT 5, retain as published), each
 /// published by `serials` validated against its topic's schema.
 export class Sniffer {
-  constructor(broker, serials) {
+  /// `serials`: vehicles whose messages are checked; `masterTo`: vehicles whose orders and
+  /// instant actions (from the master under test) are checked.
+  constructor(broker, serials, masterTo = []) {
     this.broker = broker;
     this.serials = new Set(serials);
+    this.masterTo = new Set(masterTo);
     this.validate = validators();
     this.messages = [];
     this.invalid = [];
@@ -111,7 +114,8 @@ export class Sniffer {
       const m = { t: Date.now(), topic, serial, leaf, qos: packet.qos, retain: packet.retain, obj, raw: payload.toString() };
       this.messages.push(m);
       const fromVehicle = ["state", "visualization", "connection", "factsheet"].includes(leaf);
-      if (this.serials.has(serial) && fromVehicle) {
+      const fromMaster = ["order", "instantActions"].includes(leaf);
+      if ((this.serials.has(serial) && fromVehicle) || (this.masterTo.has(serial) && fromMaster)) {
         const v = this.validate[leaf];
         if (obj === undefined || !v(obj)) this.invalid.push({ topic, errors: v.errors, raw: m.raw.slice(0, 400) });
       }
@@ -144,4 +148,47 @@ export async function stopVehicle(p, signal = "SIGTERM") {
   if (p.exitCode !== null || p.signalCode !== null) return p.exited;
   p.kill(signal);
   return p.exited;
+}
+
+/// A process of ours (node script or program), its output kept.
+export function startProcess(cmd, args, env = {}) {
+  const p = spawn(cmd, args, { stdio: ["ignore", "pipe", "pipe"], env: { ...process.env, ...env } });
+  p.log = "";
+  p.stdout.on("data", (d) => { p.log += d.toString(); });
+  p.stderr.on("data", (d) => { p.log += d.toString(); });
+  p.exited = new Promise((r) => p.once("exit", (code, signal) => r({ code, signal })));
+  return p;
+}
+
+export const agvd = process.env.AGVD ?? path.join(repo, "build/bin/agvd");
+
+/// agvd on a free port with its own data directory; resolves once it serves, with `api(method,
+/// path, body)` for its REST API (admin key).
+export async function startAgvd(args) {
+  const data = fs.mkdtempSync(path.join(os.tmpdir(), "agvd-vda-"));
+  const p = startProcess(agvd, ["--port", "0", "--data-dir", data, ...args], { AGV_ADMIN_KEY: "vda-test-key" });
+  const url = await until(() => /serving (http:\/\/[^/ ]+)\//.exec(p.log)?.[1], 60000, "agvd serving");
+  p.url = url;
+  p.data = data;
+  p.api = async (method, route, body) => {
+    const r = await fetch(url + route, {
+      method, headers: { authorization: "Bearer vda-test-key", "content-type": "application/json" },
+      body: body === undefined ? undefined : JSON.stringify(body),
+    });
+    const text = await r.text();
+    return { status: r.status, body: text.startsWith("{") || text.startsWith("[") ? JSON.parse(text) : text };
+  };
+  p.close = async () => {
+    if (p.exitCode === null && p.signalCode === null) { p.kill("SIGTERM"); await p.exited; }
+    fs.rmSync(data, { recursive: true, force: true });
+  };
+  return p;
+}
+
+/// Waits for mission `id` to end; resolves with it (events included).
+export async function missionEnd(agvdProc, id, ms) {
+  return until(async () => {
+    const r = await agvdProc.api("GET", `/api/v1/missions/${id}`);
+    return ["completed", "failed", "cancelled"].includes(r.body.state) && r.body;
+  }, ms, `mission ${id} to end`);
 }

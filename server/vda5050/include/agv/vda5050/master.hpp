@@ -107,8 +107,12 @@ class Vda5050Vehicle final : public server::FleetVehicle {
   bool paused_ = false, pause_due_ = false;
   bool cancel_due_ = false;
   std::optional<std::string> cancel_pending_;  ///< a cancelOrder sent, not yet finished
+  std::chrono::steady_clock::time_point cancel_sent_at_{};
+  std::uint64_t cancels_ = 0, instants_ = 0;
   std::optional<planner::Point2> stop_at_;
   bool traffic_known_ = false;
+  bool heard_ = false;  ///< a connection or visualization message came: it is there
+  std::chrono::steady_clock::time_point state_requested_{};
   std::function<void()> listener_;
 };
 
@@ -131,8 +135,9 @@ class MasterControl {
  private:
   friend class Vda5050Vehicle;
   void onMessage(const std::string& topic, const std::string& payload);
-  void publishOrder(const Identity& id, Order order, bool update);
-  void publishInstant(const Identity& id, const std::string& type, const std::string& action_id);
+  /// False when not sent (no broker now): the vehicle tries again.
+  bool publishOrder(const Identity& id, Order order, bool update);
+  bool publishInstant(const Identity& id, const std::string& type, const std::string& action_id);
   void count(std::uint64_t MasterCounters::*field);
   std::vector<planner::Point2> plan(const planner::Pose2& from, const planner::Pose2& to) const;
 
