@@ -6,6 +6,12 @@
 #   docker compose -f docker/compose.yaml --profile wms up     ... and a WMS posting missions
 #   docker compose -f docker/compose.yaml exec agvd cat /var/lib/agvd/admin.key
 #
+# The VDA 5050 topology (profile vda5050): each vehicle's loop in a `vehicle-N` service
+# (agv-vehicle against the world's emulators) speaking VDA 5050 over the `mqtt` service (Debian's
+# Mosquitto), and `agvd-vda` as their master control (UI on http://localhost:8081):
+#   docker compose -f docker/compose.yaml --profile vda5050 up world mqtt vehicle-1 vehicle-2 agvd-vda
+# (not with `agvd`: one client per device).
+#
 # tests/compose/compose_topology_test.py starts the same commands as processes on loopback.
 
 services:
@@ -55,5 +61,69 @@ services:
       disable: true
     restart: unless-stopped
 
+  mqtt:
+    image: agvd:latest
+    profiles: ["vda5050"]
+    command: ["/usr/sbin/mosquitto", "-c", "/opt/agvd/docker/compose/mosquitto.conf"]
+    expose: ["1883"]
+    healthcheck:
+      test: ["CMD", "python3", "-c", "import socket; socket.create_connection(('127.0.0.1', 1883), 2)"]
+      interval: 5s
+      timeout: 3s
+      retries: 5
+    restart: unless-stopped
+
+  vehicle-1:
+    image: agvd:latest
+    profiles: ["vda5050"]
+    command: ["/opt/agvd/bin/agv-vehicle", "--site", "/opt/agvd/docker/compose/site.json", "--vehicle", "agv-1",
+              "--broker", "tcp://mqtt:1883", "--manufacturer", "agvd", "--serial", "agv-1",
+              "--map-id", "site-vda5050"]
+    depends_on:
+      world:
+        condition: service_healthy
+      mqtt:
+        condition: service_healthy
+    healthcheck:
+      disable: true
+    restart: unless-stopped
+
+  vehicle-2:
+    image: agvd:latest
+    profiles: ["vda5050"]
+    command: ["/opt/agvd/bin/agv-vehicle", "--site", "/opt/agvd/docker/compose/site.json", "--vehicle", "agv-2",
+              "--broker", "tcp://mqtt:1883", "--manufacturer", "agvd", "--serial", "agv-2",
+              "--map-id", "site-vda5050"]
+    depends_on:
+      world:
+        condition: service_healthy
+      mqtt:
+        condition: service_healthy
+    healthcheck:
+      disable: true
+    restart: unless-stopped
+
+  agvd-vda:
+    image: agvd:latest
+    profiles: ["vda5050"]
+    command: ["/opt/agvd/bin/agvd", "--config", "/opt/agvd/docker/compose/site-vda5050.json", "--broker", "tcp://mqtt:1883",
+              "--bind", "0.0.0.0", "--port", "8081", "--data-dir", "/var/lib/agvd", "--web-root", "/opt/agvd/web",
+              "--log-format", "json"]
+    depends_on:
+      mqtt:
+        condition: service_healthy
+    ports: ["8081:8081"]
+    environment:
+      AGV_ADMIN_KEY: ${AGV_ADMIN_KEY:-}
+    volumes:
+      - agvd-vda-data:/var/lib/agvd
+    healthcheck:
+      test: ["CMD", "curl", "-fsS", "http://127.0.0.1:8081/healthz"]
+      interval: 10s
+      timeout: 3s
+      retries: 3
+    restart: unless-stopped
+
 volumes:
   agvd-data:
+  agvd-vda-data:

@@ -135,11 +135,23 @@ target_link_libraries(vda5050_tests PRIVATE agv_vda5050 agv_catch_main agv_warni
 catch_discover_tests(vda5050_tests TEST_PREFIX "vda5050: " PROPERTIES TIMEOUT 120)
 # agv-vehicle against vda-5050-lib's master controller, every message checked against the
 # 2.0.0 schemas (real time: run alone).
+# agvd as master control of vda-5050-lib's virtual AGVs; and agvd --sim --vda5050 with three
+# agv-vehicle processes (real time, minutes: in the Release suite only).
 if(AGV_BUILD_TOOLS)
+  set(vda_node bash ${CMAKE_CURRENT_SOURCE_DIR}/tools/vda5050_node_test.sh $<TARGET_FILE:agv-vehicle> $<TARGET_FILE:agvd>)
   add_test(NAME "vda5050: agv-vehicle with vda-5050-lib's master controller, every message schema-valid"
-           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/tools/vda5050_node_test.sh $<TARGET_FILE:agv-vehicle> agv_vehicle.test.mjs)
+           COMMAND ${vda_node} agv_vehicle.test.mjs)
+  add_test(NAME "vda5050: agvd as master of vda-5050-lib's virtual AGVs: missions, broker restart, killed vehicle, garbage"
+           COMMAND ${vda_node} agvd_master.test.mjs "virtual AGVs")
   set_tests_properties("vda5050: agv-vehicle with vda-5050-lib's master controller, every message schema-valid"
+                       "vda5050: agvd as master of vda-5050-lib's virtual AGVs: missions, broker restart, killed vehicle, garbage"
                        PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
+  if(NOT AGV_SANITIZE)
+    add_test(NAME "vda5050: agvd --sim --vda5050: three agv-vehicle processes, agvd and Mosquitto apart, missions completed"
+             COMMAND ${vda_node} agvd_master.test.mjs "three agv-vehicle")
+    set_tests_properties("vda5050: agvd --sim --vda5050: three agv-vehicle processes, agvd and Mosquitto apart, missions completed"
+                         PROPERTIES TIMEOUT 900 RUN_SERIAL TRUE)
+  endif()
 endif()
 
 add_executable(integration_tests

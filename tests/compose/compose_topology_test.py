@@ -157,7 +157,71 @@ def static_checks(compose):
     wms = services["wms"]
     check("wms: a rate flag, the agvd service by name", "--rate" in wms["command"] and
           arg(wms["command"], "--url") == f"http://agvd:{arg(agvd['command'], '--port')}")
+    # The VDA 5050 topology: a broker, a vehicle service per vehicle of the site, agvd-vda.
+    for name in ["mqtt", "agvd-vda"] + [f"vehicle-{i + 1}" for i in range(len(site["vehicles"]))]:
+        check(f"{name}: in the vda5050 profile", name in services and services[name].get("profiles") == ["vda5050"], name)
+    conf = to_repo(arg(services["mqtt"]["command"], "-c"))
+    check("mqtt: its broker listens on 1883", "listener 1883" in open(conf).read())
+    vda_site = json.load(open(to_repo(arg(services["agvd-vda"]["command"], "--config"))))
+    check("agvd-vda: every vehicle of its site over VDA 5050", all(v.get("interface") == "vda5050" for v in vda_site["vehicles"]))
+    for i, v in enumerate(site["vehicles"]):
+        cmd = services[f"vehicle-{i + 1}"]["command"]
+        check(f"vehicle-{i + 1}: agv-vehicle for {v['name']} on the world's site and the mqtt service",
+              arg(cmd, "--vehicle") == v["name"] and to_repo(arg(cmd, "--site")) == world_site and
+              arg(cmd, "--broker") == "tcp://mqtt:1883" and
+              any(x["serialNumber"] == arg(cmd, "--serial") and x["manufacturer"] == arg(cmd, "--manufacturer")
+                  for x in vda_site["vehicles"]), " ".join(cmd))
+        check(f"vehicle-{i + 1}: positions on agvd-vda's map",
+              arg(cmd, "--map-id") == os.path.splitext(os.path.basename(arg(services["agvd-vda"]["command"], "--config")))[0])
+    check("agvd-vda: the same broker", arg(services["agvd-vda"]["command"], "--broker") == "tcp://mqtt:1883")
     return site, base
+
+
+def run_vda5050(services, site_file, tmp, procs):
+    """The vda5050 profile on loopback: mqtt, every vehicle-N, agvd-vda; missions completed."""
+    port = free_ports(1)
+    conf = os.path.join(tmp, "mosquitto.conf")
+    text = open(to_repo(arg(services["mqtt"]["command"], "-c"))).read()
+    open(conf, "w").write(text.replace("listener 1883 0.0.0.0", f"listener {port} 127.0.0.1"))
+    broker = f"tcp://127.0.0.1:{port}"
+    mqtt = Proc("mqtt", with_arg([to_repo(a) for a in services["mqtt"]["command"]], "-c", conf))
+    procs.append(mqtt)
+    wait_for(lambda: socket.create_connection(("127.0.0.1", port), 1).close() or True, 10, ignore=(OSError,))
+    for name in sorted(n for n in services if n.startswith("vehicle-")):
+        cmd = [to_repo(a) for a in services[name]["command"]]
+        procs.append(Proc(name, with_arg(with_arg(cmd, "--site", site_file), "--broker", broker)))
+    vda_cmd = [to_repo(a) for a in services["agvd-vda"]["command"]]
+    vda_site_path = to_repo(arg(services["agvd-vda"]["command"], "--config"))
+    vda_site = json.load(open(vda_site_path))
+    vda_site["map"] = os.path.join(os.path.dirname(vda_site_path), vda_site["map"])
+    vda_file = os.path.join(tmp, "site-vda5050.json")
+    json.dump(vda_site, open(vda_file, "w"))
+    vda_cmd = with_arg(with_arg(vda_cmd, "--config", vda_file), "--broker", broker)
+    vda_cmd = with_arg(with_arg(with_arg(vda_cmd, "--port", str(free_ports(1))), "--bind", "127.0.0.1"),
+                       "--data-dir", os.path.join(tmp, "data-vda"))
+    agvd = Agvd(vda_cmd[0], None, vda_cmd[1:], sim=False, port=None)
+    try:
+        key = wait_for(lambda: open(os.path.join(tmp, "data-vda", "admin.key")).read().strip(), 10, ignore=HICCUPS)
+        up = wait_for(lambda: all(v["state"] == "idle" and v["localization"]["localized"]
+                                  for v in agvd.call("GET", "/api/v1/vehicles", key=key)[2]["items"]), 60, ignore=HICCUPS)
+        check("vda5050 profile: agvd-vda sees every vehicle service idle and localised over MQTT", bool(up),
+              str(agvd.call("GET", "/api/v1/vehicles", key=key)[2])[:800])
+        ids = []
+        for vehicle, station in (("agv-1", "B-east"), ("agv-2", "dock-east")):
+            status, _, m = agvd.call("POST", "/api/v1/missions", key=key, body={"station": station, "vehicleId": vehicle})
+            ids.append(m.get("id"))
+        done = wait_for(lambda: all(agvd.call("GET", f"/api/v1/missions/{i}", key=key)[2]["state"] in ("completed", "failed")
+                                    for i in ids), 180, ignore=HICCUPS)
+        finals = [agvd.call("GET", f"/api/v1/missions/{i}", key=key)[2] for i in ids]
+        check("vda5050 profile: the missions complete across agvd-vda, the broker, the vehicle services and the world",
+              bool(done) and all(f["state"] == "completed" for f in finals),
+              json.dumps([{"state": f["state"], "reasons": [e["reason"] for e in f.get("events", [])]} for f in finals])[:1500])
+    finally:
+        try:
+            agvd.stop()
+        except RuntimeError as e:
+            print(str(e)[:300], flush=True)
+            print(agvd.output(20))
 
 
 def main():
@@ -244,6 +308,11 @@ def main():
               any("back; resuming" in r for r in reasons), json.dumps({"state": final["state"], "reasons": reasons}))
         _, _, v = agvd.call("GET", "/api/v1/vehicles/agv-2", key=key)
         check("the vehicle at the station", abs(v["pose"]["x"] - 16.5) < 0.2 and abs(v["pose"]["y"] - 4.8) < 0.2, str(v["pose"]))
+
+        # The vda5050 profile against the same world: agvd leaves the devices to the vehicles.
+        agvd.stop()
+        agvd = None
+        run_vda5050(services, site_file, tmp, procs)
     finally:
         for p in procs:  # the WMS first, then agvd, then the world
             if p.name == "wms":

@@ -287,50 +287,78 @@ void Agv::passFrontLocked() {
 
 void Agv::driveLocked() {
   if (nodes_.empty() || failed_ || paused_ || cancel_running_) return;
-  const Node& next = nodes_.front();
-  if (!next.released) return;  // the base is done: it waits for an update, never into the horizon
-  const NodePosition& p = *next.position;
-  const bool last_released = nodes_.size() == 1 || !nodes_[1].released;
-  const double tol = p.allowed_deviation_xy.value_or(0.0) > 0 ? *p.allowed_deviation_xy : options_.node_tolerance_m;
-  if (goal_sequence_ == next.sequence_id && goal_) {
+  // Free navigation: the vehicle drives to the last released node (the end of the base) on its
+  // own planner's way, and the nodes before it count as passed once it comes within their
+  // deviation of one of them (it never drives into the horizon).
+  std::size_t end = 0;
+  while (end + 1 < nodes_.size() && nodes_[end + 1].released) ++end;
+  if (!nodes_[0].released) return;  // the base is done: it waits for an update
+  const auto tolerance = [&](const Node& n) {
+    return n.position->allowed_deviation_xy.value_or(0.0) > 0 ? *n.position->allowed_deviation_xy : options_.node_tolerance_m;
+  };
+  const auto near = [&](const Node& n) {
+    return std::hypot(snapshot_.pose.x - n.position->x, snapshot_.pose.y - n.position->y) <= tolerance(n);
+  };
+  const auto dist = [](double ax, double ay, double bx, double by) { return std::hypot(ax - bx, ay - by); };
+  // Near a later node: every one before it is passed.
+  for (std::size_t k = end; k-- > 0;) {
+    if (near(nodes_[k])) {
+      for (std::size_t i = 0; i <= k; ++i) passFrontLocked();
+      end -= k + 1;
+      break;
+    }
+  }
+  // Past the next node on the way to the one after it (nearer to that than the node is, having
+  // come by within 1.5 m): passed too, in order (its own planner cuts corners and goes round
+  // what the master did not know).
+  while (end > 0) {
+    const NodePosition& f = *nodes_[0].position;
+    const NodePosition& n = *nodes_[1].position;
+    const bool past = dist(snapshot_.pose.x, snapshot_.pose.y, n.x, n.y) < dist(f.x, f.y, n.x, n.y) &&
+                      dist(snapshot_.pose.x, snapshot_.pose.y, f.x, f.y) < 1.5;
+    if (!past) break;
+    passFrontLocked();
+    --end;
+  }
+  const Node target = nodes_[end];
+  const NodePosition& p = *target.position;
+  const bool order_end = end + 1 == nodes_.size();
+  if (goal_sequence_ == target.sequence_id && goal_) {
     const server::GoalResult r = vehicle_.goalResult();
-    if (r.goal == *goal_ && r.failed && !last_released) {
-      // A node on the way that cannot be reached (an obstacle the master's map does not know):
-      // passed by, with a warning, on to the next; only the last released node fails the order.
-      errors_.push_back({"nodeSkipped", "WARNING", "node '" + next.id + "' passed by: " + r.reason, {{"nodeId", next.id}}});
-      passFrontLocked();
-      driveLocked();
+    if (r.goal != *goal_) return;
+    if (r.arrived) {
+      for (std::size_t i = 0; i <= end; ++i) passFrontLocked();
       return;
     }
-    if (r.goal == *goal_ && r.failed) {
-      failed_ = true;
-      errors_.push_back({"noRouteError", "WARNING", "node '" + next.id + "' not reached: " + r.reason,
-                         {{"orderId", order_id_}, {"orderUpdateId", std::to_string(order_update_id_)}, {"nodeId", next.id}}});
-      goal_.reset();
-      goal_sequence_.reset();
-      dirty_ = true;
+    if (!r.failed) return;
+    if (!order_end) {
+      // The end of the base cannot be reached (an obstacle the master's map does not know): it
+      // counts as passed by, with a warning, and the vehicle waits where it stands for the update.
+      errors_.push_back({"nodeSkipped", "WARNING", "node '" + target.id + "' passed by: " + r.reason, {{"nodeId", target.id}}});
+      for (std::size_t i = 0; i <= end; ++i) passFrontLocked();
       return;
     }
-    const bool near = std::hypot(snapshot_.pose.x - p.x, snapshot_.pose.y - p.y) <= tol;
-    // A node on the way is passed once near; the last released one once arrived (and turned).
-    if ((r.goal == *goal_ && r.arrived) || (near && !last_released)) {
-      passFrontLocked();
-      driveLocked();  // on to the next node at once
-    }
+    failed_ = true;
+    errors_.push_back({"noRouteError", "WARNING", "node '" + target.id + "' not reached: " + r.reason,
+                       {{"orderId", order_id_}, {"orderUpdateId", std::to_string(order_update_id_)}, {"nodeId", target.id}}});
+    goal_.reset();
+    goal_sequence_.reset();
+    dirty_ = true;
     return;
   }
   // The heading at the node: its own theta, else the way on to the next node, else the way there.
   double theta = 0.0;
   if (p.theta) {
     theta = *p.theta;
-  } else if (nodes_.size() > 1 && nodes_[1].position) {
-    theta = std::atan2(nodes_[1].position->y - p.y, nodes_[1].position->x - p.x);
+  } else if (!order_end && nodes_[end + 1].position) {
+    theta = std::atan2(nodes_[end + 1].position->y - p.y, nodes_[end + 1].position->x - p.x);
   } else {
-    const double fx = last_node_pose_ ? last_node_pose_->x : snapshot_.pose.x, fy = last_node_pose_ ? last_node_pose_->y : snapshot_.pose.y;
-    theta = std::hypot(p.x - fx, p.y - fy) > 0.05 ? std::atan2(p.y - fy, p.x - fx) : snapshot_.pose.theta;
+    const planner::Point2 from = end > 0 ? planner::Point2{nodes_[end - 1].position->x, nodes_[end - 1].position->y}
+                                         : planner::Point2{snapshot_.pose.x, snapshot_.pose.y};
+    theta = std::hypot(p.x - from.x, p.y - from.y) > 0.05 ? std::atan2(p.y - from.y, p.x - from.x) : snapshot_.pose.theta;
   }
   goal_ = vehicle_.goTo({p.x, p.y, theta});
-  goal_sequence_ = next.sequence_id;
+  goal_sequence_ = target.sequence_id;
 }
 
 void Agv::stepLocked() {

@@ -44,7 +44,8 @@ released nodes with its own D* Lite), order updates and the instant actions canc
 startPause, stopPause, stateRequest and factsheetRequest on
 uagv/v2/M/S/{order,instantActions}, and publishes state (every event, every second while
 driving), visualization (10 Hz), connection (ONLINE/OFFLINE retained, CONNECTIONBROKEN as the
-last will) and factsheet. mapId is the site file's name without .json.
+last will) and factsheet. mapId is the site file's name without .json (agvd's name of the site
+map), or --map-id.
 
 Without --sim the site file gives the map, the start pose and the devices of --vehicle (as agvd
 --config reads them); --devices replaces those URIs (tcp://HOST:PORT, and for the motor
@@ -59,6 +60,7 @@ struct Args {
   std::string site;
   std::string vehicle;
   std::string devices;
+  std::string map_id;
   bool sim = false;
   std::uint32_t seed = 1;
   double state_interval_s = 1.0;
@@ -135,7 +137,7 @@ int run(const Args& args) {
   o.identity.interface_name = args.interface_name;
   o.identity.manufacturer = args.manufacturer;
   o.identity.serial_number = args.serial;
-  o.map_id = site.name;
+  o.map_id = args.map_id.empty() ? site.name : args.map_id;
   o.state_interval_driving_s = args.state_interval_s;
   o.factsheet.speed_max_m_s = site.vehicles[index].body.max_speed_m_s;
   o.factsheet.length_m = site.vehicles[index].body.length_m;
@@ -164,6 +166,7 @@ int main(int argc, char** argv) {
   app.add_option("--site", args.site, "site file (default with --sim: docker/scenarios/warehouse.json)");
   app.add_option("--vehicle", args.vehicle, "the site's vehicle to run (default its first)");
   app.add_option("--devices", args.devices, "device URIs: lms151=URI,nav200=URI,motor=URI (default the site file's)");
+  app.add_option("--map-id", args.map_id, "the mapId of its positions (default the site file's name without .json: agvd's map name)");
   app.add_flag("--sim", args.sim, "a simulated vehicle: its own world and device emulators");
   app.add_option("--seed", args.seed, "simulation seed (default 1)");
   app.add_option("--state-interval", args.state_interval_s, "seconds between states while driving (default 1)")

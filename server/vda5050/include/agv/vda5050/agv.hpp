@@ -12,7 +12,9 @@
 // actions, nodes without positions or on another map refused (orderError); all with the
 // order's topic, headerId, orderId and orderUpdateId as references. A node counts as passed when
 // the vehicle is within its allowedDeviationXy (default 0.3 m); the last released node when the
-// vehicle has arrived there. It never drives into the horizon.
+// vehicle has arrived there. It never drives into the horizon. A node its planner cannot reach
+// (an obstacle the master did not know) is passed by with a nodeSkipped warning, unless it is the
+// order's last: that fails the order (noRouteError with the reason).
 // Instant actions: cancelOrder, startPause, stopPause, stateRequest, factsheetRequest.
 // State goes out on every event and every second while driving (every 30 s at the most when
 // not), visualization at 10 Hz; connection ONLINE (retained, QoS 1) once connected, OFFLINE on
