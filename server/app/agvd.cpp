@@ -314,7 +314,9 @@ std::string vda5050Metrics(const vda5050::MasterCounters& c, bool connected) {
       {"agvd_vda5050_orders_sent_total", {"Orders sent.", c.orders_sent}},
       {"agvd_vda5050_order_updates_sent_total", {"Order updates sent (the base extended).", c.order_updates_sent}},
       {"agvd_vda5050_instant_actions_sent_total", {"Instant actions sent (pause, resume, cancel).", c.instant_actions_sent}},
-      {"agvd_vda5050_rejections_total", {"Goals a vehicle refused or failed, with its error.", c.rejections}}};
+      {"agvd_vda5050_rejections_total", {"Goals a vehicle refused or failed, with its error.", c.rejections}},
+      {"agvd_vda5050_obstacles_learned_total", {"Nodes a vehicle could not reach, blocked in the master's map (the way planned again).",
+                                                c.obstacles_learned}}};
   for (const auto& [name, help] : counters) {
     out << "# HELP " << name << ' ' << help.first << "\n# TYPE " << name << " counter\n" << name << ' ' << help.second << '\n';
   }

@@ -320,6 +320,18 @@ void Agv::driveLocked() {
     passFrontLocked();
     --end;
   }
+  // The goal stays while it is a node ahead more than 1.5 m away (the base growing node by node
+  // does not make a new goal every round); nearer, it moves on to the end of the base.
+  std::size_t at = end;
+  if (goal_ && goal_sequence_) {
+    for (std::size_t i = 0; i <= end; ++i) {
+      if (nodes_[i].sequence_id == *goal_sequence_) {
+        const bool far = dist(snapshot_.pose.x, snapshot_.pose.y, nodes_[i].position->x, nodes_[i].position->y) > 1.5;
+        if (far || i == end) at = i;
+      }
+    }
+  }
+  end = at;
   const Node target = nodes_[end];
   const NodePosition& p = *target.position;
   const bool order_end = end + 1 == nodes_.size();

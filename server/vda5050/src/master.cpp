@@ -49,22 +49,34 @@ Vda5050Vehicle::Vda5050Vehicle(MasterControl& master, std::string id, Identity i
     : master_(master), id_(std::move(id)), identity_(std::move(identity)), length_m_(length_m), width_m_(width_m) {}
 
 std::uint64_t Vda5050Vehicle::goTo(const planner::Pose2& pose) {
+  std::uint64_t seq = 0;
+  {
+    std::lock_guard lock(mutex_);
+    seq = ++goal_seq_;
+  }
+  plan(seq, pose);
+  return seq;
+}
+
+void Vda5050Vehicle::plan(std::uint64_t seq, const planner::Pose2& pose) {
   planner::Pose2 from = pose;
   {
     std::lock_guard lock(mutex_);
     if (state_ && state_->agv_position) from = {state_->agv_position->x, state_->agv_position->y, state_->agv_position->theta};
   }
-  // The way, planned on the site's map (straight when it finds none: the vehicle may know better).
+  // The way, planned on the site's map and what vehicles found unreachable (straight when it
+  // finds none: the vehicle may know better).
   std::vector<planner::Point2> path = master_.plan(from, pose);
   if (path.size() < 2) path = {{from.x, from.y}, {pose.x, pose.y}};
   path.front() = {from.x, from.y};
   path.back() = {pose.x, pose.y};
   const std::vector<double> along = arcLengths(path);
   std::lock_guard lock(mutex_);
+  if (seq != goal_seq_) return;  // another goal meanwhile
   Goal g;
-  g.seq = ++goal_seq_;
+  g.seq = seq;
   g.pose = pose;
-  g.order_id = id_ + "-" + std::to_string(g.seq) + "-" + std::to_string(std::chrono::system_clock::now().time_since_epoch().count() % 1000000);
+  g.order_id = id_ + "-" + std::to_string(g.seq) + "-" + std::to_string(++orders_);
   g.path = path;
   // Nodes: where it stands, then every node_spacing_m along the way, then the goal.
   const double spacing = master_.options().node_spacing_m, total = along.back();
@@ -96,8 +108,7 @@ std::uint64_t Vda5050Vehicle::goTo(const planner::Pose2& pose) {
   // A goal while another order runs: that one is cancelled first.
   if (state_ && (!state_->node_states.empty() || !state_->edge_states.empty())) cancel_due_ = true;
   goal_ = std::move(g);
-  result_ = {goal_->seq, false, false, ""};
-  return goal_->seq;
+  result_ = {seq, false, false, ""};
 }
 
 void Vda5050Vehicle::halt() {
@@ -215,6 +226,20 @@ void Vda5050Vehicle::onState(const State& s) {
     if (cancel_pending_ && s.node_states.empty() && s.edge_states.empty()) cancel_pending_.reset();
     if (goal_ && goal_->sent && s.order_id == goal_->order_id) {
       goal_->seen = true;
+      // A node it could not reach: an obstacle the site map does not know. The master learns it
+      // and plans the rest of the way again (a new order, the goal's number kept).
+      for (const auto& e : s.errors) {
+        if (e.type != "nodeSkipped") continue;
+        for (const auto& r : e.references) {
+          if (r.key != "nodeId" || !skipped_.insert(r.value).second) continue;
+          for (const auto& n : goal_->nodes) {
+            if (n.id == r.value) {
+              master_.learnObstacle({n.position->x, n.position->y});
+              replan_due_ = true;
+            }
+          }
+        }
+      }
       const auto err = std::find_if(s.errors.begin(), s.errors.end(), [&](const Error& e) { return refersTo(e, goal_->order_id); });
       if (err != s.errors.end()) {
         finishLocked(false, "vehicle " + identity_.serial_number + ": " + err->type + ": " + err->description);
@@ -294,6 +319,15 @@ Order Vda5050Vehicle::orderLocked(std::size_t first, std::size_t released) const
 }
 
 void Vda5050Vehicle::tick() {
+  std::optional<std::pair<std::uint64_t, planner::Pose2>> replan;
+  {
+    std::lock_guard lock(mutex_);
+    if (replan_due_ && goal_ && !cancel_pending_) {
+      replan_due_ = false;
+      replan = std::pair{goal_->seq, goal_->pose};
+    }
+  }
+  if (replan) plan(replan->first, replan->second);
   std::optional<Order> order;
   bool update = false;
   std::optional<std::string> instant;
@@ -362,7 +396,7 @@ void Vda5050Vehicle::tick() {
 // --- MasterControl -------------------------------------------------------------------------------
 
 MasterControl::MasterControl(MqttOptions mqtt, MasterOptions options)
-    : mqtt_options_(mqtt), options_(std::move(options)), mqtt_(std::move(mqtt)) {
+    : mqtt_options_(mqtt), options_(std::move(options)), mqtt_(std::move(mqtt)), grid_(options_.grid) {
   mqtt_.onMessage([this](const std::string& t, const std::string& p) { onMessage(t, p); });
   const std::string base = options_.interface_name + "/v2/+/+/";
   mqtt_.subscribe(base + "state", 0);
@@ -468,8 +502,26 @@ bool MasterControl::publishInstant(const Identity& id, const std::string& type, 
   return mqtt_.publish(id.topic("instantActions"), encodeInstantActions(id, ia, std::chrono::system_clock::now()), 0, false);
 }
 
+void MasterControl::learnObstacle(planner::Point2 at) {
+  std::lock_guard lock(mutex_);
+  // A disc of 0.6 m: the node and what blocked it, as the vehicles' inflation sees it.
+  const double r = 0.6;
+  const auto lo = grid_.worldToCellClamped({at.x - r, at.y - r}), hi = grid_.worldToCellClamped({at.x + r, at.y + r});
+  for (int y = lo.y; y <= hi.y; ++y) {
+    for (int x = lo.x; x <= hi.x; ++x) {
+      const planner::Point2 c = grid_.cellCenter({x, y});
+      if (std::hypot(c.x - at.x, c.y - at.y) <= r) grid_.setCost({x, y}, planner::kLethalCost);
+    }
+  }
+  ++counters_.obstacles_learned;
+}
+
 std::vector<planner::Point2> MasterControl::plan(const planner::Pose2& from, const planner::Pose2& to) const {
-  const auto& g = options_.grid;
+  planner::OccupancyGrid g;
+  {
+    std::lock_guard lock(mutex_);
+    g = grid_;
+  }
   if (g.width() <= 0) return {};
   const auto a = g.worldToCell({from.x, from.y}), b = g.worldToCell({to.x, to.y});
   if (!a || !b) return {};

@@ -134,7 +134,9 @@ test("agvd --sim --vda5050: three agv-vehicle processes, agvd and Mosquitto apar
       return vs.length === 3 && vs.every((v) => v.state === "idle" && v.localization.localized);
     }, 60000, "three agv-vehicle processes idle and localised");
     const ids = [];
-    for (const station of ["A-east", "B-east", "dock-east"]) ids.push((await agvd.api("POST", "/api/v1/missions", { station })).body.id);
+    for (const [vehicleId, station] of [["agv-1", "cross-west"], ["agv-2", "B-east"], ["agv-3", "dock-east"]]) {
+      ids.push((await agvd.api("POST", "/api/v1/missions", { station, vehicleId })).body.id);
+    }
     const ends = [];
     for (const id of ids) ends.push(await missionEnd(agvd, id, 240000));
     for (const e of ends) assert.equal(e.state, "completed", JSON.stringify(e.events));

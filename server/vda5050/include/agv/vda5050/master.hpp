@@ -20,6 +20,7 @@
 #include <memory>
 #include <mutex>
 #include <optional>
+#include <set>
 #include <stop_token>
 #include <string>
 #include <thread>
@@ -44,6 +45,7 @@ struct MasterOptions {
 struct MasterCounters {
   std::uint64_t states = 0, visualizations = 0, invalid_messages = 0;
   std::uint64_t orders_sent = 0, order_updates_sent = 0, instant_actions_sent = 0, rejections = 0;
+  std::uint64_t obstacles_learned = 0;  ///< nodes vehicles could not reach, blocked in the master's map
 };
 
 class MasterControl;
@@ -83,6 +85,8 @@ class Vda5050Vehicle final : public server::FleetVehicle {
     bool sent = false, seen = false;  ///< sent; shown by the vehicle's state
     std::chrono::steady_clock::time_point sent_at{};
   };
+  /// Plans the way to `pose` as goal `seq` (dropped when another goal came meanwhile).
+  void plan(std::uint64_t seq, const planner::Pose2& pose);
   void onState(const State& s);
   void onVisualization(const State& s);
   void onConnection(const std::string& state);
@@ -108,7 +112,9 @@ class Vda5050Vehicle final : public server::FleetVehicle {
   bool cancel_due_ = false;
   std::optional<std::string> cancel_pending_;  ///< a cancelOrder sent, not yet finished
   std::chrono::steady_clock::time_point cancel_sent_at_{};
-  std::uint64_t cancels_ = 0, instants_ = 0;
+  std::uint64_t cancels_ = 0, instants_ = 0, orders_ = 0;
+  std::set<std::string> skipped_;  ///< nodes it reported passed by (their obstacles learned)
+  bool replan_due_ = false;
   std::optional<planner::Point2> stop_at_;
   bool traffic_known_ = false;
   bool heard_ = false;  ///< a connection or visualization message came: it is there
@@ -140,6 +146,8 @@ class MasterControl {
   bool publishInstant(const Identity& id, const std::string& type, const std::string& action_id);
   void count(std::uint64_t MasterCounters::*field);
   std::vector<planner::Point2> plan(const planner::Pose2& from, const planner::Pose2& to) const;
+  /// An obstacle at `at` (a node a vehicle could not reach): blocked for the ways planned after.
+  void learnObstacle(planner::Point2 at);
 
   MqttOptions mqtt_options_;
   MasterOptions options_;
@@ -149,6 +157,7 @@ class MasterControl {
   mutable std::mutex mutex_;
   MasterCounters counters_;
   std::map<std::string, std::uint32_t> headers_;  ///< per vehicle and topic
+  planner::OccupancyGrid grid_;  ///< options_.grid and the obstacles learned (under mutex_)
   std::jthread thread_;
 };
 
