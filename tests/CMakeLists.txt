@@ -129,6 +129,7 @@ catch_discover_tests(server_tests TEST_PREFIX "server: " PROPERTIES TIMEOUT 120)
 
 # VDA 5050 over MQTT against a real Mosquitto (started by each test on a free loopback port).
 add_executable(vda5050_tests
+  vda5050/messages_test.cpp
   vda5050/mqtt_test.cpp
 )
 target_link_libraries(vda5050_tests PRIVATE agv_vda5050 agv_catch_main agv_warnings agv_options)

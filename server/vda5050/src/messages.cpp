@@ -195,6 +195,28 @@ json encodeReferences(const std::vector<Reference>& refs) {
   return a;
 }
 
+/// agvPosition and velocity (state and visualization have them alike).
+void positionAndVelocity(const json& j, State& s) {
+  if (j.contains("agvPosition")) {
+    const json& p = j["agvPosition"];
+    AgvPosition a;
+    a.x = num(p, "x", "agvPosition");
+    a.y = num(p, "y", "agvPosition");
+    a.theta = num(p, "theta", "agvPosition");
+    a.map_id = str(p, "mapId", "agvPosition");
+    a.initialized = boolean(p, "positionInitialized", "agvPosition");
+    a.localization_score = optNum(p, "localizationScore", "agvPosition").value_or(0.0);
+    a.deviation_range_m = optNum(p, "deviationRange", "agvPosition").value_or(0.0);
+    s.agv_position = a;
+  }
+  if (j.contains("velocity")) {
+    const json& v = j["velocity"];
+    s.vx = optNum(v, "vx", "velocity").value_or(0.0);
+    s.vy = optNum(v, "vy", "velocity").value_or(0.0);
+    s.omega = optNum(v, "omega", "velocity").value_or(0.0);
+  }
+}
+
 }  // namespace
 
 Decoded<Order> decodeOrder(std::string_view payload) {
@@ -302,23 +324,7 @@ Decoded<State> decodeState(std::string_view payload) {
       e.released = boolean(es[i], "released", w);
       s.edge_states.push_back(std::move(e));
     }
-    if (j.contains("agvPosition")) {
-      const json& p = j["agvPosition"];
-      AgvPosition a;
-      a.x = num(p, "x", "agvPosition");
-      a.y = num(p, "y", "agvPosition");
-      a.theta = num(p, "theta", "agvPosition");
-      a.map_id = str(p, "mapId", "agvPosition");
-      a.initialized = boolean(p, "positionInitialized", "agvPosition");
-      a.localization_score = optNum(p, "localizationScore", "agvPosition").value_or(0.0);
-      s.agv_position = a;
-    }
-    if (j.contains("velocity")) {
-      const json& v = j["velocity"];
-      s.vx = optNum(v, "vx", "velocity").value_or(0.0);
-      s.vy = optNum(v, "vy", "velocity").value_or(0.0);
-      s.omega = optNum(v, "omega", "velocity").value_or(0.0);
-    }
+    positionAndVelocity(j, s);
     const json& as = array(j, "actionStates", "");
     for (std::size_t i = 0; i < as.size(); ++i) {
       const std::string w = "actionStates[" + std::to_string(i) + "]";
@@ -360,21 +366,7 @@ State decodeVisualization(std::string_view payload) {
   const json j = json::parse(payload, nullptr, false);
   if (!j.is_object()) return s;
   try {
-    if (j.contains("agvPosition")) {
-      const json& p = j["agvPosition"];
-      AgvPosition a;
-      a.x = num(p, "x", "agvPosition");
-      a.y = num(p, "y", "agvPosition");
-      a.theta = num(p, "theta", "agvPosition");
-      a.map_id = str(p, "mapId", "agvPosition");
-      a.initialized = boolean(p, "positionInitialized", "agvPosition");
-      s.agv_position = a;
-    }
-    if (j.contains("velocity")) {
-      s.vx = optNum(j["velocity"], "vx", "velocity").value_or(0.0);
-      s.vy = optNum(j["velocity"], "vy", "velocity").value_or(0.0);
-      s.omega = optNum(j["velocity"], "omega", "velocity").value_or(0.0);
-    }
+    positionAndVelocity(j, s);
   } catch (const Invalid&) {
     s.agv_position.reset();
   }
