@@ -178,9 +178,9 @@ server::VehicleSnapshot Vda5050Vehicle::snapshot() const {
   }
   // The way ahead, as planned: what traffic control claims along and the UI draws.
   if (goal_ && goal_->sent) {
-    const double here = projectAlong(goal_->path, arcLengths(goal_->path), {s.pose.x, s.pose.y});
-    s.path.push_back({s.pose.x, s.pose.y});
     const auto along = arcLengths(goal_->path);
+    const double here = projectAlong(goal_->path, along, {s.pose.x, s.pose.y});
+    s.path.push_back({s.pose.x, s.pose.y});
     for (std::size_t i = 0; i < goal_->path.size(); ++i) {
       if (along[i] > here) s.path.push_back(goal_->path[i]);
     }
@@ -396,7 +396,7 @@ void Vda5050Vehicle::tick() {
 // --- MasterControl -------------------------------------------------------------------------------
 
 MasterControl::MasterControl(MqttOptions mqtt, MasterOptions options)
-    : mqtt_options_(mqtt), options_(std::move(options)), mqtt_(std::move(mqtt)), grid_(options_.grid) {
+    : options_(std::move(options)), mqtt_(std::move(mqtt)), grid_(options_.grid) {
   mqtt_.onMessage([this](const std::string& t, const std::string& p) { onMessage(t, p); });
   const std::string base = options_.interface_name + "/v2/+/+/";
   mqtt_.subscribe(base + "state", 0);

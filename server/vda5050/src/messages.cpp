@@ -416,8 +416,7 @@ std::string encodeInstantActions(const Identity& id, const InstantActions& ia, s
 
 namespace {
 
-json position(const AgvPosition& p, bool with_description) {
-  (void)with_description;
+json position(const AgvPosition& p) {
   json j = {{"x", p.x}, {"y", p.y}, {"theta", p.theta}, {"mapId", p.map_id}, {"positionInitialized", p.initialized},
             {"localizationScore", std::clamp(p.localization_score, 0.0, 1.0)}};
   if (p.deviation_range_m > 0) j["deviationRange"] = p.deviation_range_m;
@@ -449,7 +448,7 @@ std::string encodeState(const Identity& id, const State& s, std::chrono::system_
   j["newBaseRequest"] = s.new_base_request;
   j["distanceSinceLastNode"] = s.distance_since_last_node;
   j["operatingMode"] = s.operating_mode;
-  if (s.agv_position) j["agvPosition"] = position(*s.agv_position, true);
+  if (s.agv_position) j["agvPosition"] = position(*s.agv_position);
   j["velocity"] = {{"vx", s.vx}, {"vy", s.vy}, {"omega", s.omega}};
   json actions = json::array();
   for (const auto& a : s.action_states) {
@@ -475,7 +474,7 @@ std::string encodeState(const Identity& id, const State& s, std::chrono::system_
 
 std::string encodeVisualization(const Identity& id, std::uint32_t header_id, const State& s, std::chrono::system_clock::time_point now) {
   json j = header(id, header_id, now);
-  if (s.agv_position) j["agvPosition"] = position(*s.agv_position, false);
+  if (s.agv_position) j["agvPosition"] = position(*s.agv_position);
   j["velocity"] = {{"vx", s.vx}, {"vy", s.vy}, {"omega", s.omega}};
   return j.dump();
 }

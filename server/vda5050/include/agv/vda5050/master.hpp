@@ -149,7 +149,6 @@ class MasterControl {
   /// An obstacle at `at` (a node a vehicle could not reach): blocked for the ways planned after.
   void learnObstacle(planner::Point2 at);
 
-  MqttOptions mqtt_options_;
   MasterOptions options_;
   MqttClient mqtt_;
   std::vector<std::unique_ptr<Vda5050Vehicle>> vehicles_;
