@@ -34,7 +34,7 @@ for algo in astar dstarlite dstar; do
   echo "== bench $algo"
   "$plan" bench --map "$map" --scen "$map.scen" --algo "$algo"
   echo "== dynamic $algo"
-  "$plan" dynamic --map "$map" --scen "$out/warehouse-$size-dynamic.scen" --algo "$algo"
+  "$plan" dynamic --scen "$out/warehouse-$size-dynamic.scen" --algo "$algo"
 done
 echo "== navigate in unknown terrain (sense radius 10 cells)"
 "$plan" navigate --map "$map" --scen "$map.scen" --algo dstarlite,dstar,astar --sense-radius 10 --limit 40

@@ -299,20 +299,60 @@ std::vector<MapPatch> readPatches(std::istream& in, const std::string& name) {
   return patches;
 }
 
+namespace {
+
+/// A query's cost as the file prints it: a non-negative number, or no path (negative, `inf`).
+bool parseQueryCost(const std::string& text, double& cost) {
+  if (text == "inf" || text == "infinity" || text == "-1") {
+    cost = std::numeric_limits<double>::infinity();
+    return true;
+  }
+  if (!parseDouble(text, cost)) return false;
+  if (cost < 0) cost = std::numeric_limits<double>::infinity();
+  return true;
+}
+
+}  // namespace
+
 DynamicScenario readDynamicScenario(std::istream& in, const std::string& name) {
   LineReader r(in, name);
   std::string line;
   if (!r.nextNonBlank(line)) r.failEof("'version 2'");
   if (splitWords(line) != std::vector<std::string>{"version", "2"}) {
-    r.fail("expected 'version 2' (a dynamic scenario), got '" + line + "'");
+    r.fail("expected 'version 2' (a GPPC dynamic scenario), got '" + line + "'");
   }
   DynamicScenario dyn;
+  dyn.height = expectDimension(r, "height", kMaxMapSide);
+  dyn.width = expectDimension(r, "width", kMaxMapSide);
+  std::size_t octile = 0;
+  {
+    if (!r.nextNonBlank(line)) r.failEof("'cost K NAME...'");
+    const auto w = splitWords(line);
+    int k = 0;
+    if (w.size() < 2 || w[0] != "cost" || !parseInt(w[1], k) || k < 1 ||
+        w.size() != static_cast<std::size_t>(k) + 2) {
+      r.fail("expected 'cost K NAME...' with K >= 1 names (e.g. 'cost 1 octile'), got '" + line + "'");
+    }
+    dyn.cost_names.assign(w.begin() + 2, w.end());
+    const auto n = std::count(dyn.cost_names.begin(), dyn.cost_names.end(), "octile");
+    if (n != 1) {
+      r.fail(n == 0 ? "no 'octile' cost among the cost names" : "the 'octile' cost is named twice");
+    }
+    octile = static_cast<std::size_t>(
+        std::find(dyn.cost_names.begin(), dyn.cost_names.end(), "octile") - dyn.cost_names.begin());
+  }
   if (!r.nextNonBlank(line)) r.failEof("'patch FILE'");
   {
     const auto w = splitWords(line);
     if (w.size() != 2 || w[0] != "patch") r.fail("expected 'patch FILE', got '" + line + "'");
     dyn.patch_file = w[1];
   }
+  if (!r.nextNonBlank(line)) r.failEof("'commands'");
+  if (splitWords(line) != std::vector<std::string>{"commands"}) {
+    r.fail("expected 'commands', got '" + line + "'");
+  }
+  const std::size_t costs = dyn.cost_names.size();
+  auto inside = [&](Cell c) { return c.x >= 0 && c.y >= 0 && c.x < dyn.width && c.y < dyn.height; };
   while (r.next(line)) {
     if (line.find_first_not_of(" \t") == std::string::npos) continue;
     const auto w = splitWords(line);
@@ -322,18 +362,36 @@ DynamicScenario readDynamicScenario(std::istream& in, const std::string& name) {
       e.kind = DynamicEvent::Kind::Patch;
       if (w.size() != 5 || !parseInt(w[1], e.bucket) || !parseInt(w[2], e.patch_id) ||
           !parseInt(w[3], e.at.x) || !parseInt(w[4], e.at.y) || e.patch_id < 0) {
-        r.fail("expected 'P bucket patchId x y' with integers");
+        r.fail("expected 'P BUCKET ID X Y' with integers, got '" + line + "'");
+      }
+      if (!inside(e.at)) {
+        r.fail("patch position (" + w[3] + ", " + w[4] + ") is outside the " +
+               std::to_string(dyn.width) + " x " + std::to_string(dyn.height) + " map");
       }
     } else if (w[0] == "Q") {
       e.kind = DynamicEvent::Kind::Query;
-      if (w.size() != 7 || !parseInt(w[1], e.bucket) || !parseInt(w[2], e.start.x) ||
-          !parseInt(w[3], e.start.y) || !parseInt(w[4], e.goal.x) || !parseInt(w[5], e.goal.y) ||
-          !parseDouble(w[6], e.optimal_length)) {
-        r.fail("expected 'Q bucket sx sy gx gy optimal'");
+      if (w.size() != 6 + costs || !parseInt(w[1], e.bucket) || !parseInt(w[2], e.start.x) ||
+          !parseInt(w[3], e.start.y) || !parseInt(w[4], e.goal.x) || !parseInt(w[5], e.goal.y)) {
+        r.fail("expected 'Q BUCKET SX SY GX GY' and " + std::to_string(costs) +
+               " cost(s) with integer coordinates, got '" + line + "'");
       }
-      e.optimal_half_unit = halfUnitOfLastDigit(w[6]);
+      for (std::size_t i = 0; i < costs; ++i) {
+        double v = 0;
+        if (!parseQueryCost(w[6 + i], v)) {
+          r.fail("cost '" + w[6 + i] + "' (" + dyn.cost_names[i] + ") is not a number");
+        }
+        if (i == octile) e.optimal_length = v;
+      }
+      e.optimal_half_unit = halfUnitOfLastDigit(w[6 + octile]);
+      for (Cell c : {e.start, e.goal}) {
+        if (!inside(c)) {
+          r.fail("query cell (" + std::to_string(c.x) + ", " + std::to_string(c.y) +
+                 ") is outside the " + std::to_string(dyn.width) + " x " +
+                 std::to_string(dyn.height) + " map");
+        }
+      }
     } else {
-      r.fail("expected a 'P' (patch) or 'Q' (query) line, got '" + w[0] + "'");
+      r.fail("expected a 'P' (patch) or 'Q' (query) command, got '" + w[0] + "'");
     }
     dyn.events.push_back(e);
   }
@@ -343,29 +401,48 @@ DynamicScenario readDynamicScenario(std::istream& in, const std::string& name) {
 DynamicScenario loadDynamicScenario(const std::filesystem::path& file) {
   auto in = openInput(file);
   DynamicScenario dyn = readDynamicScenario(in, file.string());
-  const std::filesystem::path patch_path = file.parent_path() / dyn.patch_file;
+  const std::filesystem::path patch_path = std::filesystem::path(dyn.patch_file).is_absolute()
+                                               ? std::filesystem::path(dyn.patch_file)
+                                               : file.parent_path() / dyn.patch_file;
   auto pin = openInput(patch_path);
   dyn.patches = readPatches(pin, patch_path.string());
   for (const DynamicEvent& e : dyn.events) {
-    if (e.kind == DynamicEvent::Kind::Patch &&
-        e.patch_id >= static_cast<int>(dyn.patches.size())) {
+    if (e.kind != DynamicEvent::Kind::Patch) continue;
+    if (e.patch_id >= static_cast<int>(dyn.patches.size())) {
       throw MapFormatError(file.string(), e.line,
                            "patch id " + std::to_string(e.patch_id) + " not in " +
                                patch_path.string() + " (" + std::to_string(dyn.patches.size()) +
                                " patches)");
     }
+    const MapPatch& p = dyn.patches[static_cast<std::size_t>(e.patch_id)];
+    if (e.at.x + p.width > dyn.width || e.at.y + p.height > dyn.height) {
+      throw MapFormatError(file.string(), e.line,
+                           "patch " + std::to_string(e.patch_id) + " (" + std::to_string(p.width) +
+                               " x " + std::to_string(p.height) + ") at (" + std::to_string(e.at.x) +
+                               ", " + std::to_string(e.at.y) + ") reaches outside the " +
+                               std::to_string(dyn.width) + " x " + std::to_string(dyn.height) + " map");
+    }
   }
   return dyn;
 }
 
+OccupancyGrid initialDynamicGrid(const DynamicScenario& dyn, double resolution_m) {
+  return OccupancyGrid(dyn.width, dyn.height, resolution_m, {}, kFreeCost);
+}
+
 void writeDynamicScenario(std::ostream& scen, std::ostream& patches, const DynamicScenario& dyn) {
-  scen << "version 2\npatch " << dyn.patch_file << '\n';
+  scen << "version 2\nheight " << dyn.height << "\nwidth " << dyn.width << "\ncost 1 octile\npatch "
+       << dyn.patch_file << "\ncommands\n";
   char buf[64];
   for (const DynamicEvent& e : dyn.events) {
     if (e.kind == DynamicEvent::Kind::Patch) {
       scen << "P " << e.bucket << ' ' << e.patch_id << ' ' << e.at.x << ' ' << e.at.y << '\n';
     } else {
-      std::snprintf(buf, sizeof buf, "%.8f", e.optimal_length);
+      if (e.expectsPath()) {
+        std::snprintf(buf, sizeof buf, "%.8f", e.optimal_length);
+      } else {
+        std::snprintf(buf, sizeof buf, "-1");
+      }
       scen << "Q " << e.bucket << ' ' << e.start.x << ' ' << e.start.y << ' ' << e.goal.x << ' '
            << e.goal.y << ' ' << buf << '\n';
     }

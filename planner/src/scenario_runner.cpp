@@ -31,6 +31,15 @@ class ResultTally {
     s_.state_bytes_per_cell = std::max(
         s_.state_bytes_per_cell, static_cast<double>(memory_bytes) / static_cast<double>(cells));
     const double got = r.found() ? r.costCells() : std::numeric_limits<double>::infinity();
+    if (std::isinf(expected)) {  // the file expects no path
+      if (r.found()) {
+        ++s_.mismatches;
+        if (s_.first_mismatches.size() < 10) {
+          s_.first_mismatches.push_back({line, start, goal, expected, got, r.status});
+        }
+      }
+      return;
+    }
     if (r.found()) {
       ++s_.solved;
       s_.max_abs_error = std::max(s_.max_abs_error, std::abs(got - expected));
@@ -125,6 +134,12 @@ BenchSummary runBench(const OccupancyGrid& grid, const std::vector<ScenarioQuery
 
 BenchSummary runDynamic(const OccupancyGrid& base, const DynamicScenario& scenario,
                         const BenchOptions& options) {
+  if (base.width() != scenario.width || base.height() != scenario.height) {
+    throw MapFormatError("dynamic scenario", 3,
+                         "the scenario's map is " + std::to_string(scenario.width) + " x " +
+                             std::to_string(scenario.height) + ", the base map " +
+                             std::to_string(base.width()) + " x " + std::to_string(base.height()));
+  }
   BenchSummary summary;
   ResultTally tally(summary, options.tolerance);
   OccupancyGrid current = base;
@@ -304,6 +319,20 @@ DynamicScenario generateDynamicScenario(const OccupancyGrid& grid, const std::st
   SplitMix64 rng(seed);
   DynamicScenario dyn;
   dyn.patch_file = patch_file;
+  dyn.width = grid.width();
+  dyn.height = grid.height();
+  // The format's map starts fully passable: patch 0 is the whole base map, pasted first.
+  {
+    MapPatch base{grid.width(), grid.height(), {}};
+    base.costs.reserve(grid.size());
+    for (int y = 0; y < grid.height(); ++y) {
+      for (int x = 0; x < grid.width(); ++x) {
+        base.costs.push_back(grid.cost({x, y}) >= kInscribedCost ? kLethalCost : kFreeCost);
+      }
+    }
+    dyn.patches.push_back(std::move(base));
+    dyn.events.push_back({DynamicEvent::Kind::Patch, 0, 0, {0, 0}, {}, {}, 0.0, 0});
+  }
   OccupancyGrid current = grid;
   PlannerOptions popts;
   popts.cost.cost_weight = 0.0;
@@ -351,6 +380,14 @@ DynamicScenario generateDynamicScenario(const OccupancyGrid& grid, const std::st
         patch.height = 1 + rng.below(4);
         patch.costs.assign(static_cast<std::size_t>(patch.width * patch.height), kLethalCost);
         at = {r.path[ahead].x - patch.width / 2, r.path[ahead].y - patch.height / 2};
+        // A patch lies inside the map (the format's rule): clip it to the map.
+        const int x0 = std::max(at.x, 0), y0 = std::max(at.y, 0);
+        const int x1 = std::min(at.x + patch.width, grid.width()), y1 = std::min(at.y + patch.height, grid.height());
+        if (x1 <= x0 || y1 <= y0) continue;
+        at = {x0, y0};
+        patch.width = x1 - x0;
+        patch.height = y1 - y0;
+        patch.costs.assign(static_cast<std::size_t>(patch.width * patch.height), kLethalCost);
       }
       const bool covers = [&] {
         for (Cell c : {start, goal}) {

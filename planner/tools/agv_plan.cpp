@@ -37,7 +37,7 @@ constexpr const char* kDescription =
 
 constexpr const char* kFooter = R"(Synopsis:
   agv-plan bench    --map M.map --scen M.map.scen --algo astar|dstar|dstarlite [--limit N]
-  agv-plan dynamic  --map BASE.map --scen DYN.scen --algo astar|dstar|dstarlite [--limit N]
+  agv-plan dynamic  --scen DYN.scen --algo astar|dstar|dstarlite [--map BASE.map] [--limit N]
   agv-plan navigate --map M.map --scen M.map.scen --algo dstarlite,dstar,astar
                     --sense-radius R [--limit N]
   agv-plan convert  --in FILE --out FILE [--resolution M]
@@ -271,13 +271,25 @@ int cmdBench(const BenchArgs& args, bool dynamic) {
   o.planner.cost = costArgs(args.common);
   o.limit = static_cast<std::size_t>(args.limit);
   o.tolerance = args.common.tolerance;
-  const OccupancyGrid grid = loadMap(map_file, args.common.resolution);
   Progress progress(dynamic ? "dynamic" : "bench", args.common.quiet);
   o.progress = progress.fn();
   BenchSummary s;
   if (dynamic) {
-    s = runDynamic(grid, loadDynamicScenario(scen_file), o);
+    const DynamicScenario dyn = loadDynamicScenario(scen_file);
+    if (map_file.empty()) {
+      s = runDynamic(initialDynamicGrid(dyn, args.common.resolution), dyn, o);
+    } else {
+      const OccupancyGrid grid = loadMap(map_file, args.common.resolution);
+      if (grid.width() != dyn.width || grid.height() != dyn.height) {
+        throw MapFormatError(scen_file, 0,
+                             "the scenario's map is " + std::to_string(dyn.width) + " x " +
+                                 std::to_string(dyn.height) + " cells, " + map_file + " is " +
+                                 std::to_string(grid.width()) + " x " + std::to_string(grid.height()));
+      }
+      s = runDynamic(grid, dyn, o);
+    }
   } else {
+    const OccupancyGrid grid = loadMap(map_file, args.common.resolution);
     const auto queries = loadScenario(scen_file);
     checkScenarioFits(grid, queries, scen_file);
     s = runBench(grid, queries, o);
@@ -288,7 +300,8 @@ int cmdBench(const BenchArgs& args, bool dynamic) {
                  m.got, std::string(toString(m.status)).c_str());
   }
   JsonObject o2 = benchJson(dynamic ? "dynamic" : "bench", args.algo, s);
-  o2.add("map", map_file).add("scen", scen_file);
+  if (!map_file.empty()) o2.add("map", map_file);
+  o2.add("scen", scen_file);
   std::cout << o2.str() << std::endl;
   return s.mismatches == 0 ? 0 : 1;
 }
@@ -455,11 +468,19 @@ int main(int argc, char** argv) {
       "largest difference; exit status 1 on any mismatch");
   CLI::App* dynamic = app.add_subcommand(
       "dynamic",
-      "run a GPPC dynamic scenario (version 2, patch file); the planner keeps its state across\n"
-      "patches, as D* is meant to; exit status 1 on any mismatch");
+      "run a GPPC dynamic scenario (the GPPC 2023 dynamic track's format: version 2, height,\n"
+      "width, cost, patch FILE, commands); the map starts fully passable and the patches build it;\n"
+      "the planner keeps its state across patches, as D* is meant to; exit status 1 on any mismatch");
   for (auto [sub, args] : {std::pair{bench, &bench_args}, std::pair{dynamic, &dynamic_args}}) {
     const bool dyn = sub == dynamic;
-    mapOption(sub, args->map, dyn ? "base map (Moving AI .map or ROS .yaml)" : "map (Moving AI .map or ROS .yaml)");
+    if (dyn) {
+      sub->add_option("--map", args->map,
+                      "optional: a map of the scenario's size to start from instead of the format's\n"
+                      "fully passable one (Moving AI .map or ROS .yaml)")
+          ->type_name("FILE");
+    } else {
+      mapOption(sub, args->map, "map (Moving AI .map or ROS .yaml)");
+    }
     sub->add_option("--scen", args->scen, dyn ? "GPPC dynamic scenario (version 2)" : "Moving AI scenario")
         ->type_name("FILE")->required();
     sub->add_option("--algo", args->algo, "astar, dstar or dstarlite")->type_name("ALGO")->required();

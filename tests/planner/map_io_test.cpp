@@ -3,6 +3,7 @@
 #include <catch2/catch.hpp>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <sstream>
 
 #include "test_grids.hpp"
@@ -97,27 +98,52 @@ TEST_CASE("scenarios read, write and reject bad lines", "[planner][mapio]") {
 
 TEST_CASE("GPPC dynamic scenarios and patch files round-trip", "[planner][mapio]") {
   DynamicScenario dyn;
+  dyn.width = 4;
+  dyn.height = 4;
   dyn.patch_file = "x.patch";
   dyn.patches.push_back({2, 1, {kLethalCost, kFreeCost}});
   dyn.patches.push_back({1, 2, {kLethalCost, kLethalCost}});
   dyn.events.push_back({DynamicEvent::Kind::Query, 0, 0, {}, {0, 0}, {3, 3}, 4.24264069, 0});
   dyn.events.push_back({DynamicEvent::Kind::Patch, 0, 1, {2, 1}, {}, {}, 0.0, 0});
   dyn.events.push_back({DynamicEvent::Kind::Query, 0, 0, {}, {1, 1}, {3, 3}, 2.82842712, 0});
+  dyn.events.push_back({DynamicEvent::Kind::Query, 1, 0, {}, {1, 1}, {3, 0},
+                        std::numeric_limits<double>::infinity(), 0});
   const fs::path dir = tempDir("dyn");
   {
     std::ofstream s(dir / "x.scen"), p(dir / "x.patch");
     writeDynamicScenario(s, p, dyn);
   }
+  {
+    // What we write is the start kit's layout, header line by line.
+    std::ifstream s(dir / "x.scen");
+    std::string l[6];
+    for (auto& x : l) std::getline(s, x);
+    CHECK(l[0] == "version 2");
+    CHECK(l[1] == "height 4");
+    CHECK(l[2] == "width 4");
+    CHECK(l[3] == "cost 1 octile");
+    CHECK(l[4] == "patch x.patch");
+    CHECK(l[5] == "commands");
+  }
   const DynamicScenario back = loadDynamicScenario(dir / "x.scen");
+  CHECK(back.width == 4);
+  CHECK(back.height == 4);
   REQUIRE(back.patches.size() == 2);
   CHECK(back.patches[0].costs == dyn.patches[0].costs);
   CHECK(back.patches[1].height == 2);
-  REQUIRE(back.events.size() == 3);
+  REQUIRE(back.events.size() == 4);
   CHECK(back.events[1].kind == DynamicEvent::Kind::Patch);
   CHECK(back.events[1].at == Cell{2, 1});
+  CHECK(back.events[1].line == 8);
   CHECK(back.events[2].start == Cell{1, 1});
   CHECK(back.events[2].optimal_length == Approx(2.82842712));
-  // Pasting: cells outside the map are ignored, unchanged cells not reported.
+  CHECK(back.events[2].expectsPath());
+  CHECK_FALSE(back.events[3].expectsPath());
+  const OccupancyGrid start = initialDynamicGrid(back, 0.3);
+  CHECK(start.width() == 4);
+  CHECK(start.height() == 4);
+  CHECK(start.cost({3, 3}) == kFreeCost);
+  // Pasting: cells outside the grid are left out, unchanged cells not reported.
   OccupancyGrid g(3, 3);
   const auto changes = patchChanges(g, dyn.patches[1], {2, 2});
   REQUIRE(changes.size() == 1);
@@ -125,28 +151,79 @@ TEST_CASE("GPPC dynamic scenarios and patch files round-trip", "[planner][mapio]
   fs::remove_all(dir);
 }
 
+TEST_CASE("GPPC dynamic scenarios as the start kit writes them: several costs, octile picked",
+          "[planner][mapio]") {
+  // Written from the start kit's ScenarioLoader rules (data/*.scen): K named costs per query,
+  // the one named octile is the optimum; blank lines and CRLF line ends are tolerated.
+  std::istringstream in(
+      "version 2\r\nheight 209\r\nwidth 281\r\ncost 2 euclidean octile\r\npatch dao_arena2.patch\r\n"
+      "commands\r\nQ 0 6 144 277 165 272.1 279.69848480984\r\n\r\nP 1 0 81 162\r\n"
+      "Q 1 156 156 157 155 1.41 1.4142135623731\r\n");
+  const DynamicScenario dyn = readDynamicScenario(in, "dao.scen");
+  CHECK(dyn.width == 281);
+  CHECK(dyn.height == 209);
+  CHECK(dyn.cost_names == std::vector<std::string>{"euclidean", "octile"});
+  CHECK(dyn.patch_file == "dao_arena2.patch");
+  REQUIRE(dyn.events.size() == 3);
+  CHECK(dyn.events[0].optimal_length == Approx(279.69848480984));
+  CHECK(dyn.events[0].optimal_half_unit == Approx(0.5e-11));
+  CHECK(dyn.events[1].kind == DynamicEvent::Kind::Patch);
+  CHECK(dyn.events[1].at == Cell{81, 162});
+  CHECK(dyn.events[1].line == 9);
+  CHECK(dyn.events[2].goal == Cell{157, 155});
+  CHECK(dyn.events[2].optimal_length == Approx(1.4142135623731));
+}
+
 TEST_CASE("malformed dynamic scenarios are rejected with the line number", "[planner][mapio]") {
   auto read = [](std::istream& s) { return readDynamicScenario(s, "test.txt"); };
+  const std::string head = "version 2\nheight 4\nwidth 5\ncost 1 octile\npatch p\ncommands\n";
   expectRejected("version 1\n", read, 1, "expected 'version 2'");
-  expectRejected("version 2\nQ 0 1 1 2 2 1\n", read, 2, "expected 'patch FILE'");
-  expectRejected("version 2\npatch p\nP 0 1 2\n", read, 3, "P bucket patchId x y");
-  expectRejected("version 2\npatch p\nX 0\n", read, 3, "'P' (patch) or 'Q' (query)");
+  expectRejected("version 2\npatch p\n", read, 2, "expected 'height N'");
+  expectRejected("version 2\nheight 4\nwidth 0\n", read, 3, "expected 'width N'");
+  expectRejected("version 2\nheight 4\nwidth 5\ncost 2 octile\n", read, 4, "cost K NAME");
+  expectRejected("version 2\nheight 4\nwidth 5\ncost 1 euclid\n", read, 4, "no 'octile' cost");
+  expectRejected("version 2\nheight 4\nwidth 5\ncost 2 octile octile\n", read, 4, "named twice");
+  expectRejected("version 2\nheight 4\nwidth 5\ncost 1 octile\nQ 0 1 1 2 2 1\n", read, 5,
+                 "expected 'patch FILE'");
+  expectRejected("version 2\nheight 4\nwidth 5\ncost 1 octile\npatch p\nQ 0 1 1 2 2 1\n", read, 6,
+                 "expected 'commands'");
+  expectRejected(head + "P 0 1 2\n", read, 7, "P BUCKET ID X Y");
+  expectRejected(head + "Q 0 1 1 2 2\n", read, 7, "1 cost(s)");
+  expectRejected(head + "Q 0 1 1 2 2 1 1\n", read, 7, "1 cost(s)");
+  expectRejected(head + "Q 0 1 1 2 2 1.5\nQ 0 1 1 2 2 abc\n", read, 8, "cost 'abc' (octile)");
+  expectRejected(head + "Q 0 1 1 5 2 3\n", read, 7, "query cell (5, 2) is outside the 5 x 4 map");
+  expectRejected(head + "P 0 0 0 -1\n", read, 7, "patch position (0, -1) is outside");
+  expectRejected(head + "X 0\n", read, 7, "'P' (patch) or 'Q' (query)");
   auto patches = [](std::istream& s) { return readPatches(s, "test.txt"); };
   expectRejected("type patch\npatches 1\npatch 1\n", patches, 3, "expected 'patch 0'");
   expectRejected("type patch\npatches 1\npatch 0\nheight 1\nwidth 2\nmap\n.\n", patches, 7, "expected 2");
+  expectRejected("type patch\npatches 1\npatch 0\nheight 1\nwidth 1\nmap\nx\n", patches, 7,
+                 "unknown terrain character 'x'");
   const fs::path dir = tempDir("badref");
+  auto loadFails = [&](const std::string& scen, int line, const std::string& what) {
+    {
+      std::ofstream s(dir / "d.scen"), p(dir / "d.patch");
+      s << scen;
+      p << "type patch\npatches 1\npatch 0\nheight 2\nwidth 3\nmap\n@@@\n...\n";
+    }
+    try {
+      loadDynamicScenario(dir / "d.scen");
+      FAIL("accepted " << scen);
+    } catch (const MapFormatError& e) {
+      CHECK(e.line() == line);
+      CHECK_THAT(e.what(), Catch::Contains(what));
+      CHECK_THAT(e.what(), Catch::Contains("d.scen"));
+    }
+  };
+  const std::string dhead = "version 2\nheight 4\nwidth 5\ncost 1 octile\npatch d.patch\ncommands\n";
+  loadFails(dhead + "P 0 5 0 0\n", 7, "patch id 5");
+  loadFails(dhead + "Q 0 0 0 1 1 1.41\nP 0 0 3 0\n", 8, "reaches outside the 5 x 4 map");
+  loadFails(dhead + "P 0 0 0 3\n", 7, "(3 x 2) at (0, 3)");
   {
-    std::ofstream s(dir / "d.scen"), p(dir / "d.patch");
-    s << "version 2\npatch d.patch\nP 0 5 0 0\n";
-    p << "type patch\npatches 1\npatch 0\nheight 1\nwidth 1\nmap\n@\n";
+    std::ofstream s(dir / "d.scen");
+    s << "version 2\nheight 4\nwidth 5\ncost 1 octile\npatch missing.patch\ncommands\n";
   }
-  try {
-    loadDynamicScenario(dir / "d.scen");
-    FAIL("accepted a reference to a missing patch");
-  } catch (const MapFormatError& e) {
-    CHECK(e.line() == 3);
-    CHECK_THAT(e.what(), Catch::Contains("patch id 5"));
-  }
+  CHECK_THROWS_WITH(loadDynamicScenario(dir / "d.scen"), Catch::Contains("missing.patch"));
   fs::remove_all(dir);
 }
 

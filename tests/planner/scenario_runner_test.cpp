@@ -1,6 +1,8 @@
 #include "agv/planner/scenario_runner.hpp"
 
 #include <catch2/catch.hpp>
+#include <cmath>
+#include <limits>
 
 #include "agv/planner/map_generator.hpp"
 #include "test_grids.hpp"
@@ -87,14 +89,48 @@ TEST_CASE("dynamic scenarios: incremental planners agree with the optimum", "[pl
     BenchOptions o;
     o.algorithm = a;
     o.planner.cost.cost_weight = 0.0;
-    const BenchSummary s = runDynamic(grid, dyn, o);
+    // From the format's open start, the first patch (the whole base map) builds the map.
+    const BenchSummary s = runDynamic(initialDynamicGrid(dyn, 0.3), dyn, o);
     INFO(toString(a));
     CHECK(s.queries == queries);
     CHECK(s.mismatches == 0);
+    CHECK(s.solved == queries);
     if (a == Algorithm::AStar) astar_expansions = s.expansions;
     if (a == Algorithm::DStarLite) dstarlite_expansions = s.expansions;
   }
   CHECK(dstarlite_expansions < astar_expansions);  // it keeps its state across patches
+}
+
+TEST_CASE("dynamic scenarios: a patch that cuts the goal off, then one that opens it again",
+          "[planner][runner]") {
+  // 9 x 5 open map; patch 0 is a wall across column 4, patch 1 a one-cell gap in it.
+  DynamicScenario dyn;
+  dyn.width = 9;
+  dyn.height = 5;
+  dyn.patches.push_back({1, 5, std::vector<std::uint8_t>(5, kLethalCost)});
+  dyn.patches.push_back({1, 1, {kFreeCost}});
+  const double inf = std::numeric_limits<double>::infinity();
+  using K = DynamicEvent::Kind;
+  dyn.events = {{K::Query, 0, 0, {}, {0, 2}, {8, 2}, 8.0, 0.5e-8, 1},
+                {K::Patch, 1, 0, {4, 0}, {}, {}, 0.0, 0.0, 2},
+                {K::Query, 1, 0, {}, {0, 2}, {8, 2}, inf, 0.0, 3},
+                {K::Patch, 2, 1, {4, 4}, {}, {}, 0.0, 0.0, 4},
+                {K::Query, 2, 0, {}, {0, 2}, {8, 2}, 4 + 4 * std::sqrt(2.0), 0.5e-8, 5}};
+  for (Algorithm a : allAlgorithms()) {
+    BenchOptions o;
+    o.algorithm = a;
+    o.planner.cost.cost_weight = 0.0;
+    const BenchSummary s = runDynamic(initialDynamicGrid(dyn, 0.3), dyn, o);
+    INFO(toString(a));
+    CHECK(s.queries == 3);
+    CHECK(s.solved == 2);
+    CHECK(s.mismatches == 0);
+  }
+  // A file that expects no path where there is one is a mismatch.
+  dyn.events.resize(1);
+  dyn.events[0].optimal_length = inf;
+  const BenchSummary wrong = runDynamic(initialDynamicGrid(dyn, 0.3), dyn, BenchOptions{});
+  CHECK(wrong.mismatches == 1);
 }
 
 TEST_CASE("navigation in unknown terrain: all algorithms reach the goal at the same cost",

@@ -69,9 +69,22 @@ run generate 0 generate --kind warehouse --width 96 --height 80 --seed 3 --out "
 for algo in astar dstar dstarlite; do
   run "gen-bench-$algo" 0 bench --map "$tmp/w.map" --scen "$tmp/w.map.scen" --algo "$algo" --quiet &&
     expect "gen-bench-$algo" '"queries":30,"solved":30,"mismatches":0,'
-  run "dynamic-$algo" 0 dynamic --map "$tmp/w.map" --scen "$tmp/w-dyn.scen" --algo "$algo" --quiet &&
+  run "dynamic-$algo" 0 dynamic --scen "$tmp/w-dyn.scen" --algo "$algo" --quiet &&
     expect "dynamic-$algo" '"mismatches":0,'
 done
+# The dynamic scenario is the GPPC start kit's format (its header, then commands; patch 0, the
+# whole base map, pasted first), and the base map may stand in for the open start.
+if [[ $(head -6 "$tmp/w-dyn.scen" | tr '\n' '|') == "version 2|height 80|width 96|cost 1 octile|patch w-dyn.patch|commands|" ]] &&
+   [[ $(sed -n 7p "$tmp/w-dyn.scen") == "P 0 0 0 0" ]]; then ok; else
+  bad "generate --dynamic did not write the GPPC header: $(head -7 "$tmp/w-dyn.scen" | tr '\n' '|')"
+fi
+run dynamic-base 0 dynamic --map "$tmp/w.map" --scen "$tmp/w-dyn.scen" --algo dstarlite --quiet &&
+  expect dynamic-base '"mismatches":0,'
+run dynamic-wrongmap 2 dynamic --map "$data/arena.map" --scen "$tmp/w-dyn.scen" --algo astar --quiet &&
+  expect_err dynamic-wrongmap "the scenario's map is 96 x 80 cells, $data/arena.map is 49 x 49"
+printf 'version 2\nheight 80\nwidth 96\ncost 1 octile\npatch w-dyn.patch\ncommands\nQ 0 1 1 200 3 5\n' >"$tmp/bad-dyn.scen"
+run dynamic-outside 2 dynamic --scen "$tmp/bad-dyn.scen" --algo astar &&
+  expect_err dynamic-outside "bad-dyn.scen:7: query cell (200, 3) is outside the 96 x 80 map"
 run navigate 0 navigate --map "$tmp/w.map" --scen "$tmp/w.map.scen" --algo dstarlite,dstar,astar --sense-radius 8 --limit 5 &&
   expect navigate '"travelMismatches":0,"travelledCostEqual":true' &&
   expect navigate '"dstarlite":\{"queries":5,"reached":5,' && expect navigate '"speedupVsAstar":' &&

@@ -2,6 +2,7 @@
 
 #include <filesystem>
 #include <iosfwd>
+#include <limits>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -64,10 +65,21 @@ struct MapPatch {
   std::vector<std::uint8_t> costs;  ///< row-major, kFreeCost or kLethalCost
 };
 
-/// GPPC dynamic scenario (`version 2`): a `patch FILE` header line, then events in order:
-/// `P bucket patchId x y` pastes a patch with its top-left cell at column x, row y (cells that fall
-/// outside the map are ignored); `Q bucket sx sy gx gy optimal` is a query on the map as patched
-/// so far.
+/// GPPC dynamic scenario (the GPPC 2023 dynamic track's start kit, `data/*.scen`):
+///
+///     version 2
+///     height H
+///     width W
+///     cost K NAME...          K costs per query, one of them named `octile`
+///     patch FILE              the patch file, relative to the scenario's folder
+///     commands
+///     Q BUCKET SX SY GX GY COST...   a query with its optimal cost(s), K of them
+///     P BUCKET ID X Y                patch ID replaces the cells from (X, Y), its top left
+///
+/// Commands run in file order on a map of H x W cells that starts fully passable (the patches
+/// build it). A patch must lie inside the map; so must every query's start and goal. A query whose
+/// octile cost is negative (or `inf`) expects no path: the start kit does not say how such a
+/// query is written, and this is how agvd reads and writes it.
 struct DynamicEvent {
   enum class Kind { Patch, Query } kind = Kind::Query;
   int bucket = 0;
@@ -75,23 +87,31 @@ struct DynamicEvent {
   Cell at;           ///< Patch: top-left cell
   Cell start;        ///< Query
   Cell goal;         ///< Query
-  double optimal_length = 0.0;
+  double optimal_length = 0.0;     ///< Query: the octile cost; +infinity when no path is expected
   double optimal_half_unit = 0.0;  ///< as ScenarioQuery::optimal_half_unit
   int line = 0;
+  bool expectsPath() const { return optimal_length != std::numeric_limits<double>::infinity(); }
 };
 
 struct DynamicScenario {
+  int width = 0;
+  int height = 0;
+  std::vector<std::string> cost_names{"octile"};  ///< the `cost` line's names, in order
   std::string patch_file;  ///< as written in the header, relative to the scenario's folder
   std::vector<MapPatch> patches;
   std::vector<DynamicEvent> events;
 };
+
+/// The map a dynamic scenario starts from: height x width, every cell passable.
+OccupancyGrid initialDynamicGrid(const DynamicScenario& dyn, double resolution_m);
 
 /// Reads the scenario and the patch file it names (looked up next to the scenario).
 DynamicScenario loadDynamicScenario(const std::filesystem::path& file);
 DynamicScenario readDynamicScenario(std::istream& in, const std::string& name = "<stream>");
 std::vector<MapPatch> readPatches(std::istream& in, const std::string& name = "<stream>");
 void writeDynamicScenario(std::ostream& scen, std::ostream& patches, const DynamicScenario& dyn);
-/// The cells a patch changes when pasted at `at` (top-left), with their new costs.
+/// The cells a patch changes when pasted at `at` (top-left), with their new costs (cells outside
+/// the grid are left out).
 std::vector<CellChange> patchChanges(const OccupancyGrid& grid, const MapPatch& patch, Cell at);
 
 // --- ROS map_server (PGM image + YAML metadata) --------------------------------------------------

@@ -74,7 +74,8 @@ void checkScenarioFits(const OccupancyGrid& grid, const std::vector<ScenarioQuer
 BenchSummary runBench(const OccupancyGrid& grid, const std::vector<ScenarioQuery>& queries,
                       const BenchOptions& options);
 
-/// Runs a GPPC dynamic scenario: patches are applied to the same planner, which keeps its state
+/// Runs a GPPC dynamic scenario from `base` (initialDynamicGrid() for the format's open start, or
+/// a map of the same size that stands for it): patches are applied to the same planner, which keeps its state
 /// (D* and D* Lite re-plan incrementally; A* from scratch). Query time includes the update.
 BenchSummary runDynamic(const OccupancyGrid& base, const DynamicScenario& scenario,
                         const BenchOptions& options);
