@@ -106,7 +106,7 @@ void Vda5050Vehicle::plan(std::uint64_t seq, const planner::Pose2& pose) {
     g.along.push_back(at[k]);
   }
   // A goal while another order runs: that one is cancelled first.
-  if (state_ && (!state_->node_states.empty() || !state_->edge_states.empty())) cancel_due_ = true;
+  cancelRunningLocked();
   goal_ = std::move(g);
   result_ = {seq, false, false, ""};
 }
@@ -114,8 +114,19 @@ void Vda5050Vehicle::plan(std::uint64_t seq, const planner::Pose2& pose) {
 void Vda5050Vehicle::halt() {
   std::lock_guard lock(mutex_);
   if (goal_) result_ = {goal_->seq, false, false, ""};
+  cancelRunningLocked();
   goal_.reset();
-  if (state_ && (!state_->node_states.empty() || !state_->edge_states.empty())) cancel_due_ = true;
+}
+
+void Vda5050Vehicle::cancelRunningLocked() {
+  // The order its state shows running, or the one we sent that its state may not show yet (an
+  // order and the next goal can follow each other faster than its state comes back: a new order
+  // while one is active is refused, section 6.6.4).
+  const bool shown = state_ && (!state_->node_states.empty() || !state_->edge_states.empty());
+  const bool sent = goal_ && goal_->sent;
+  if (!shown && !sent) return;
+  cancel_due_ = true;
+  cancel_order_ = sent ? goal_->order_id : state_->order_id;
 }
 
 void Vda5050Vehicle::setPaused(bool paused) {
@@ -223,7 +234,16 @@ void Vda5050Vehicle::onState(const State& s) {
     last_seen_ = Clock::now();
     connection_ = "ONLINE";
     changed = was_driving != s.driving;
-    if (cancel_pending_ && s.node_states.empty() && s.edge_states.empty()) cancel_pending_.reset();
+    if (cancel_pending_) {
+      // Done when its action state says so (FAILED too: noOrderToCancel, it had none), or when the
+      // cancelled order shows no nodes and edges left; a state that still shows an older order
+      // says nothing yet.
+      const bool acted = std::any_of(s.action_states.begin(), s.action_states.end(), [&](const ActionState& a) {
+        return a.id == *cancel_pending_ && (a.status == "FINISHED" || a.status == "FAILED");
+      });
+      const bool emptied = s.node_states.empty() && s.edge_states.empty() && s.order_id == cancel_order_;
+      if (acted || emptied) cancel_pending_.reset();
+    }
     if (goal_ && goal_->sent && s.order_id == goal_->order_id) {
       goal_->seen = true;
       // A node it could not reach: an obstacle the site map does not know. The master learns it

@@ -96,6 +96,7 @@ class Vda5050Vehicle final : public server::FleetVehicle {
   std::size_t releasableLocked() const;
   Order orderLocked(std::size_t first, std::size_t released) const;
   void finishLocked(bool arrived, std::string reason);
+  void cancelRunningLocked();
 
   MasterControl& master_;
   std::string id_;
@@ -112,6 +113,7 @@ class Vda5050Vehicle final : public server::FleetVehicle {
   bool cancel_due_ = false;
   std::optional<std::string> cancel_pending_;  ///< a cancelOrder sent, not yet finished
   std::chrono::steady_clock::time_point cancel_sent_at_{};
+  std::string cancel_order_;  ///< the order the cancel is for
   std::uint64_t cancels_ = 0, instants_ = 0, orders_ = 0;
   std::set<std::string> skipped_;  ///< nodes it reported passed by (their obstacles learned)
   bool replan_due_ = false;
