@@ -287,9 +287,12 @@ void Agv::passFrontLocked() {
 
 void Agv::driveLocked() {
   if (nodes_.empty() || failed_ || paused_ || cancel_running_) return;
-  // Free navigation: the vehicle drives to the last released node (the end of the base) on its
-  // own planner's way, and the nodes before it count as passed once it comes within their
-  // deviation of one of them (it never drives into the horizon).
+  // Free navigation between released nodes: the vehicle drives on its own planner's way to the
+  // released node lookahead_m ahead along the nodes (or the end of the base), and the nodes
+  // before it count as passed once it comes within their deviation of one of them or past them
+  // (it never drives into the horizon). A goal a few nodes ahead keeps its way near the master's
+  // route, which traffic control has claimed for it: a goal at the far end of a long base let it
+  // take another aisle.
   std::size_t end = 0;
   while (end + 1 < nodes_.size() && nodes_[end + 1].released) ++end;
   if (!nodes_[0].released) return;  // the base is done: it waits for an update
@@ -320,14 +323,19 @@ void Agv::driveLocked() {
     passFrontLocked();
     --end;
   }
-  // The goal stays while it is a node ahead more than 1.5 m away (the base growing node by node
-  // does not make a new goal every round); nearer, it moves on to the end of the base.
-  std::size_t at = end;
+  // The goal stays while it is a node ahead more than half the lookahead away (the base growing
+  // node by node does not make a new goal every round); nearer, it moves on to the node the
+  // lookahead reaches.
+  std::size_t at = 0;
+  for (double along = dist(snapshot_.pose.x, snapshot_.pose.y, nodes_[0].position->x, nodes_[0].position->y);
+       at < end && along < options_.lookahead_m; ++at) {
+    along += dist(nodes_[at].position->x, nodes_[at].position->y, nodes_[at + 1].position->x, nodes_[at + 1].position->y);
+  }
   if (goal_ && goal_sequence_) {
     for (std::size_t i = 0; i <= end; ++i) {
       if (nodes_[i].sequence_id == *goal_sequence_) {
-        const bool far = dist(snapshot_.pose.x, snapshot_.pose.y, nodes_[i].position->x, nodes_[i].position->y) > 1.5;
-        if (far || i == end) at = i;
+        const bool far = dist(snapshot_.pose.x, snapshot_.pose.y, nodes_[i].position->x, nodes_[i].position->y) > options_.lookahead_m / 2;
+        if (far || i == end || i >= at) at = i;
       }
     }
   }

@@ -151,3 +151,62 @@ test("agv-vehicle --sim speaks VDA 5050 2.0.0 with vda-5050-lib's master control
     throw e;
   }
 });
+
+test("agv-vehicle keeps to the order's route, not its own shortest way to the last node", { timeout: 240000 }, async (t) => {
+  // agv-3 from the dock at (6.0, 1.2) to (12.0, 1.2) by a detour the master chose (up the west
+  // cross aisle, along aisle B, down the east cross aisle): a vehicle that drives to the last
+  // node on its own shortest way goes straight along the dock, up to 7 m from the cells traffic
+  // control holds for it.
+  const broker = await new Broker().start();
+  const sniffer = await new Sniffer(broker, ["agv-3"]).start();
+  const proc = startVehicle(broker, ["--sim", "--vehicle", "agv-3", "--manufacturer", "agvd", "--serial", "agv-3"]);
+  t.after(async () => {
+    await stopVehicle(proc, "SIGKILL");
+    await sniffer.stop();
+    await broker.close();
+  });
+  try {
+    await until(() => sniffer.lastState("agv-3")?.agvPosition?.positionInitialized, 30000, "agv-3 localised");
+    // Nodes about 1 m apart along the corners, as agvd's master places them.
+    const corners = [[6.0, 1.2], [7.2, 1.8], [7.2, 8.4], [14.4, 8.4], [14.4, 1.8], [13.2, 1.2], [12.0, 1.2]];
+    const route = [corners[0]];
+    for (let i = 1; i < corners.length; ++i) {
+      const [ax, ay] = corners[i - 1], [bx, by] = corners[i];
+      const k = Math.max(1, Math.round(Math.hypot(bx - ax, by - ay)));
+      for (let j = 1; j <= k; ++j) route.push([ax + ((bx - ax) * j) / k, ay + ((by - ay) * j) / k]);
+    }
+    const nodes = route.map(([x, y], i) => ({ nodeId: `r${i}`, sequenceId: 2 * i, released: true, actions: [],
+                                              nodePosition: { x, y, mapId: "warehouse", ...(i + 1 === route.length ? { theta: 0 } : {}) } }));
+    const edges = route.slice(1).map((_, i) => ({ edgeId: `r${i}-${i + 1}`, sequenceId: 2 * i + 1, startNodeId: `r${i}`,
+                                                   endNodeId: `r${i + 1}`, released: true, actions: [] }));
+    const h = { headerId: 1, timestamp: new Date().toISOString(), version: "2.0.0", manufacturer: "agvd", serialNumber: "agv-3" };
+    const from = sniffer.messages.length;
+    await sniffer.publish("uagv/v2/agvd/agv-3/order", JSON.stringify({ ...h, orderId: "route-1", orderUpdateId: 0, nodes, edges }));
+    const done = await until(() => {
+      const s = sniffer.lastState("agv-3");
+      return s?.orderId === "route-1" && s.nodeStates.length === 0 && !s.driving && s;
+    }, 180000, "the order driven to its last node");
+    assert.equal(done.lastNodeId, `r${route.length - 1}`);
+    assert.deepEqual(done.errors, [], "no node passed by, no error");
+    // How far it ever was from the route (the polyline through the nodes).
+    const toSegment = (px, py, [ax, ay], [bx, by]) => {
+      const dx = bx - ax, dy = by - ay;
+      const u = Math.max(0, Math.min(1, ((px - ax) * dx + (py - ay) * dy) / (dx * dx + dy * dy)));
+      return Math.hypot(px - ax - u * dx, py - ay - u * dy);
+    };
+    let worst = 0;
+    for (const m of sniffer.messages.slice(from)) {
+      if (m.serial !== "agv-3" || m.leaf !== "visualization" || !m.obj?.agvPosition) continue;
+      const { x, y } = m.obj.agvPosition;
+      let d = Infinity;
+      for (let i = 1; i < route.length; ++i) d = Math.min(d, toSegment(x, y, route[i - 1], route[i]));
+      worst = Math.max(worst, d);
+    }
+    t.diagnostic(`largest distance from the order's route: ${worst.toFixed(2)} m`);
+    assert.ok(worst < 1.0, `within 1 m of the route all the way (largest ${worst.toFixed(2)} m)`);
+    assert.deepEqual(sniffer.invalid, [], "schema violations");
+  } catch (e) {
+    console.error(proc.log.slice(-3000));
+    throw e;
+  }
+});

@@ -39,6 +39,10 @@ struct AgvOptions {
   std::string map_id;  ///< positions in orders and state are in this map's frame (metres)
   FactsheetInfo factsheet;
   double node_tolerance_m = 0.3;  ///< a node is passed this near, unless its allowedDeviationXy says otherwise
+  /// It drives towards the released node this far ahead along the nodes (or the end of the base),
+  /// so that its own planner's way stays near the master's route, where traffic control holds
+  /// the cells for it; a new such goal once the last one is nearer than half of this.
+  double lookahead_m = 4.0;
   double state_interval_driving_s = 1.0;
   double state_interval_idle_s = 30.0;
   double visualization_interval_s = 0.1;
