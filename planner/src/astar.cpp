@@ -36,7 +36,7 @@ bool AStar::search(Budget& budget) {
     const int vx = graph_.paddedX(v), vy = graph_.paddedY(v);
     for (int d = 0; d < GridGraph::kDirections; ++d) {
       const Node u = graph_.neighbour(v, d);
-      if (!graph_.passable(u)) continue;
+      if (!graph_.passable(u) || !graph_.sameTerrain(v, u)) continue;
       if ((d & 1) != 0 && !graph_.diagonalClear(v, d)) continue;
       const Cost gu = gv + graph_.enterCost(v, d);
       State& su = state_[u];

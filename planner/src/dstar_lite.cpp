@@ -30,7 +30,7 @@ Cost DStarLite::bestSuccessor(Node s) const {
   Cost best = kInfiniteCost;
   for (int d = 0; d < GridGraph::kDirections; ++d) {
     const Node v = graph_.neighbour(s, d);
-    if (g_[v] == kInfiniteCost || !graph_.passable(v)) continue;
+    if (g_[v] == kInfiniteCost || !graph_.passable(v) || !graph_.sameTerrain(s, v)) continue;
     if ((d & 1) != 0 && !graph_.diagonalClear(s, d)) continue;
     best = std::min(best, g_[v] + graph_.enterCost(v, d));
   }
@@ -93,7 +93,7 @@ bool DStarLite::search(Budget& budget) {
       const int ux = graph_.paddedX(u), uy = graph_.paddedY(u);
       for (int d = 0; d < GridGraph::kDirections; ++d) {
         const Node s = graph_.neighbour(u, d);
-        if (s == goal || !graph_.passable(s)) continue;
+        if (s == goal || !graph_.passable(s) || !graph_.sameTerrain(u, s)) continue;
         if ((d & 1) != 0 && !graph_.diagonalClear(u, d)) continue;
         const Cost via = gu + graph_.enterCost(u, d);
         if (via < rhs_[s]) {
@@ -112,7 +112,7 @@ bool DStarLite::search(Budget& budget) {
         const Node s = graph_.neighbour(u, d);
         if (s == goal || rhs_[s] == kInfiniteCost) continue;
         Cost arc = kInfiniteCost;
-        if (u_open && graph_.passable(s) && ((d & 1) == 0 || graph_.diagonalClear(u, d))) {
+        if (u_open && graph_.passable(s) && graph_.sameTerrain(u, s) && ((d & 1) == 0 || graph_.diagonalClear(u, d))) {
           arc = graph_.enterCost(u, d);
         }
         if (rhs_[s] == addCost(arc, g_old)) {

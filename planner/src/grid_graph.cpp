@@ -29,6 +29,12 @@ GridGraph::GridGraph(const OccupancyGrid& grid, const CostOptions& options)
   for (int y = 0; y < height_; ++y) {
     for (int x = 0; x < width_; ++x) costs_[node({x, y})] = grid.cost({x, y});
   }
+  if (grid.hasWater()) {
+    water_.assign(costs_.size(), 0);
+    for (int y = 0; y < height_; ++y) {
+      for (int x = 0; x < width_; ++x) water_[node({x, y})] = grid.water({x, y}) ? 1 : 0;
+    }
+  }
 }
 
 bool GridGraph::setCost(Cell c, std::uint8_t cost) {

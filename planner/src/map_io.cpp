@@ -150,6 +150,7 @@ OccupancyGrid readMovingAiMap(std::istream& in, const std::string& name, double 
                "' at column " + std::to_string(x + 1) + " (expected one of . G S W @ O T)");
       }
       grid.setCost({x, y}, open ? kFreeCost : kLethalCost);
+      if (line[static_cast<std::size_t>(x)] == 'W') grid.setWater({x, y}, true);
     }
   }
   while (r.next(line)) {
@@ -171,7 +172,8 @@ void writeMovingAiMap(std::ostream& out, const OccupancyGrid& grid) {
   for (int y = 0; y < grid.height(); ++y) {
     for (int x = 0; x < grid.width(); ++x) {
       const std::uint8_t c = grid.cost({x, y});
-      row[static_cast<std::size_t>(x)] = (c == kInscribedCost || c == kLethalCost) ? '@' : '.';
+      const bool blocked = c == kInscribedCost || c == kLethalCost;
+      row[static_cast<std::size_t>(x)] = blocked ? '@' : grid.water({x, y}) ? 'W' : '.';
     }
     out << row << '\n';
   }

@@ -29,6 +29,14 @@ OccupancyGrid::OccupancyGrid(int width, int height, double resolution_m, Point2 
   costs_.assign(static_cast<std::size_t>(width) * static_cast<std::size_t>(height), fill);
 }
 
+void OccupancyGrid::setWater(Cell c, bool water) {
+  if (water_.empty()) {
+    if (!water) return;
+    water_.assign(costs_.size(), 0);
+  }
+  water_[index(c)] = water ? 1 : 0;
+}
+
 Point2 OccupancyGrid::cellCenter(Cell c) const {
   return {origin_.x + (c.x + 0.5) * resolution_m_,
           origin_.y + (height_ - 1 - c.y + 0.5) * resolution_m_};

@@ -50,7 +50,9 @@ TEST_CASE("Moving AI maps read and write back the same", "[planner][mapio]") {
   CHECK(g.resolution() == Approx(0.30));
   std::ostringstream out;
   writeMovingAiMap(out, g);
-  CHECK(out.str() == "type octile\nheight 3\nwidth 4\nmap\n.@@.\n...@\n....\n");
+  CHECK(g.water({2, 1}));
+  CHECK_FALSE(g.water({1, 1}));  // S is land
+  CHECK(out.str() == "type octile\nheight 3\nwidth 4\nmap\n.@@.\n..W@\n....\n");
   std::istringstream again(out.str());
   CHECK(readMovingAiMap(again) == g);
 }

@@ -4,7 +4,9 @@
 #include <catch2/catch.hpp>
 #include <algorithm>
 #include <cmath>
+#include <sstream>
 
+#include "agv/planner/map_io.hpp"
 #include "test_grids.hpp"
 
 using namespace agv::planner;
@@ -245,4 +247,48 @@ TEST_CASE("pathCost rejects invalid paths", "[planner][interface]") {
   CHECK(pathCost(g, std::vector<Cell>{{0, 0}, {0, 1}}) == kInfiniteCost);   // blocked cell
   CHECK(pathCost(g, std::vector<Cell>{{0, 0}, {1, 1}, {0, 0}, {2, 0}}) == kInfiniteCost);
   CHECK(pathCost(g, std::vector<Cell>{}) == kInfiniteCost);
+}
+
+TEST_CASE("Moving AI terrain: . G S passable, @ O T blocked, W passable only from W", "[planner][interface][terrain]") {
+  const Algorithm algo = anyAlgorithm();
+  CAPTURE(toString(algo));
+  const auto read = [](const std::string& rows, int w, int h) {
+    std::istringstream in("type octile\nheight " + std::to_string(h) + "\nwidth " + std::to_string(w) + "\nmap\n" + rows);
+    return readMovingAiMap(in);
+  };
+  PlannerOptions o;
+  o.cost.cost_weight = 0.0;
+  const auto cost = [&](const OccupancyGrid& g, Cell from, Cell to) {
+    auto p = makePlanner(algo, g, o);
+    p->setGoal(to);
+    p->setStart(from);
+    const PlanResult r = p->plan();
+    return r.found() ? r.costCells() : -1.0;
+  };
+  SECTION("G and S are land like '.'; @, O and T block") {
+    const OccupancyGrid g = read(".GS.\n@OT.\n", 4, 2);
+    CHECK(cost(g, {0, 0}, {3, 0}) == Approx(3.0));
+    CHECK(cost(g, {0, 0}, {3, 1}) == Approx(4.0));  // no diagonal past the T's corner
+    CHECK(cost(g, {0, 0}, {0, 1}) == -1.0);  // @ is not a goal one reaches
+    CHECK(g.water({0, 0}) == false);
+  }
+  SECTION("a river of water between two banks: no way across from land") {
+    const OccupancyGrid g = read("..W..\n..W..\n..W..\n", 5, 3);
+    CHECK(g.hasWater());
+    CHECK(g.water({2, 1}));
+    CHECK(cost(g, {0, 1}, {4, 1}) == -1.0);
+    CHECK(cost(g, {0, 1}, {2, 1}) == -1.0);  // nor into it
+    CHECK(cost(g, {2, 0}, {2, 2}) == Approx(2.0));  // along it, from water
+    CHECK(cost(g, {2, 0}, {1, 0}) == -1.0);  // nor out of it
+  }
+  SECTION("a diagonal between two water cells is a corner cut, for land and water alike") {
+    const OccupancyGrid g = read(".W\nW.\n", 2, 2);
+    CHECK(cost(g, {0, 0}, {1, 1}) == -1.0);
+    CHECK(cost(g, {1, 0}, {0, 1}) == -1.0);
+  }
+  SECTION("the same map without water: the way across is open") {
+    const OccupancyGrid g = read("..S..\n..S..\n..S..\n", 5, 3);
+    CHECK_FALSE(g.hasWater());
+    CHECK(cost(g, {0, 1}, {4, 1}) == Approx(4.0));
+  }
 }

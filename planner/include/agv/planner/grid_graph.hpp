@@ -82,14 +82,20 @@ class GridGraph {
 
   /// Cost of entering node `v` by a move in direction `d`, not checking passability.
   Cost enterCost(Node v, int d) const { return move_cost_[static_cast<std::size_t>(d & 1)][costs_[v]]; }
-  /// Whether the two straight cells beside the diagonal move from `u` in direction `d` are passable.
+  /// Whether the two straight cells beside the diagonal move from `u` in direction `d` are passable
+  /// (and of u's terrain: a diagonal between water and land cuts a corner too).
   bool diagonalClear(Node u, int d) const {
-    return passable(neighbour(u, (d + 7) & 7)) && passable(neighbour(u, (d + 1) & 7));
+    const Node a = neighbour(u, (d + 7) & 7), b = neighbour(u, (d + 1) & 7);
+    return passable(a) && passable(b) && sameTerrain(u, a) && sameTerrain(u, b);
   }
-  /// Cost of the move from `u` in direction `d`; infinite if either end is blocked or a corner is cut.
+  /// Whether a move between `u` and `v` stays on one terrain: water is entered only from water
+  /// and left only to water (Moving AI `W`). Always true on a grid without water.
+  bool sameTerrain(Node u, Node v) const { return water_.empty() || water_[u] == water_[v]; }
+  /// Cost of the move from `u` in direction `d`; infinite if either end is blocked, a corner is
+  /// cut or the move changes terrain.
   Cost arcCost(Node u, int d) const {
     const Node v = neighbour(u, d);
-    if (!passable(u) || !passable(v)) return kInfiniteCost;
+    if (!passable(u) || !passable(v) || !sameTerrain(u, v)) return kInfiniteCost;
     if ((d & 1) != 0 && !diagonalClear(u, d)) return kInfiniteCost;
     return enterCost(v, d);
   }
@@ -118,6 +124,7 @@ class GridGraph {
   std::array<bool, 256> passable_{};
   std::array<std::array<Cost, 256>, 2> move_cost_{};
   std::vector<std::uint8_t> costs_;
+  std::vector<std::uint8_t> water_;  ///< per node 1 for water; empty when the grid has none
 };
 
 }  // namespace agv::planner

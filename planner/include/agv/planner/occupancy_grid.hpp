@@ -85,6 +85,12 @@ class OccupancyGrid {
   const std::vector<std::uint8_t>& costs() const { return costs_; }
   std::vector<std::uint8_t>& costs() { return costs_; }
 
+  /// Water (Moving AI `W`): passable, but only from water, and water only from it. Most grids
+  /// have none, and then no layer is kept.
+  bool water(Cell c) const { return !water_.empty() && water_[index(c)] != 0; }
+  void setWater(Cell c, bool water);
+  bool hasWater() const { return !water_.empty(); }
+
   /// World coordinates of the centre of `c`.
   Point2 cellCenter(Cell c) const;
   /// The cell that contains world point `p`, or nothing if it lies outside the grid.
@@ -100,6 +106,7 @@ class OccupancyGrid {
   double resolution_m_ = 0.30;
   Point2 origin_{};
   std::vector<std::uint8_t> costs_;
+  std::vector<std::uint8_t> water_;  ///< per cell 1 for water; empty: none
 };
 
 }  // namespace agv::planner
