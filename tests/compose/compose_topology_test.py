@@ -222,6 +222,51 @@ def run_vda5050(services, site_file, tmp, procs):
         except RuntimeError as e:
             print(str(e)[:300], flush=True)
             print(agvd.output(20))
+    run_mixed(vda_cmd[0], site_file, vda_site, broker, tmp, procs)
+
+
+def run_mixed(agvd_bin, site_file, vda_site, broker, tmp, procs):
+    """Local and VDA 5050 vehicles in one site: agv-1 by its devices (its agv-vehicle stopped: one
+    client per device), agv-2 still its agv-vehicle over MQTT; one agvd, one fleet."""
+    for p in procs:
+        if p.name == "vehicle-1":
+            p.stop()
+    local = {v["name"]: v for v in json.load(open(site_file))["vehicles"]}
+    mixed = json.loads(json.dumps(vda_site))
+    mixed["description"] = "agv-1 by its devices, agv-2 a VDA 5050 vehicle"
+    mixed["vehicles"] = [local["agv-1"]] + [v for v in vda_site["vehicles"] if v["name"] != "agv-1"]
+    os.makedirs(os.path.join(tmp, "mixed"))
+    mixed_file = os.path.join(tmp, "mixed", "site-vda5050.json")  # the map id agv-2 reports
+    json.dump(mixed, open(mixed_file, "w"))
+    data = os.path.join(tmp, "data-mixed")
+    agvd = Agvd(agvd_bin, None, ["--config", mixed_file, "--broker", broker, "--port", str(free_ports(1)), "--bind", "127.0.0.1",
+                             "--data-dir", data], sim=False, port=None)
+    try:
+        key = wait_for(lambda: open(os.path.join(data, "admin.key")).read().strip(), 10, ignore=HICCUPS)
+        vehicles = lambda: {v["id"]: v for v in agvd.call("GET", "/api/v1/vehicles", key=key)[2]["items"]}
+        up = wait_for(lambda: all(v["state"] == "idle" and v["localization"]["localized"] for v in vehicles().values()), 60,
+                      ignore=HICCUPS)
+        vs = vehicles()
+        check("mixed site: agv-1 by its devices and agv-2 over MQTT, both idle and localised in one agvd",
+              bool(up) and set(vs) == {"agv-1", "agv-2"} and vs["agv-1"]["links"]["lms151"] == "up",
+              json.dumps({k: {"state": v["state"], "links": v.get("links")} for k, v in vs.items()})[:800])
+        ids = []
+        for vehicle, station in (("agv-1", "A-west"), ("agv-2", "A-east")):
+            _, _, m = agvd.call("POST", "/api/v1/missions", key=key, body={"station": station, "vehicleId": vehicle})
+            ids.append(m.get("id"))
+        done = wait_for(lambda: all(agvd.call("GET", f"/api/v1/missions/{i}", key=key)[2]["state"] in ("completed", "failed")
+                                    for i in ids), 180, ignore=HICCUPS)
+        finals = [agvd.call("GET", f"/api/v1/missions/{i}", key=key)[2] for i in ids]
+        check("mixed site: a mission of each kind of vehicle completes under one fleet and traffic control",
+              bool(done) and all(f["state"] == "completed" for f in finals),
+              json.dumps([{"vehicle": f.get("vehicleId"), "state": f["state"], "reasons": [e["reason"] for e in f.get("events", [])]}
+                          for f in finals])[:1500])
+    finally:
+        try:
+            agvd.stop()
+        except RuntimeError as e:
+            print(str(e)[:300], flush=True)
+            print(agvd.output(20))
 
 
 def main():

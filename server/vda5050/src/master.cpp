@@ -76,7 +76,7 @@ void Vda5050Vehicle::plan(std::uint64_t seq, const planner::Pose2& pose) {
   Goal g;
   g.seq = seq;
   g.pose = pose;
-  g.order_id = id_ + "-" + std::to_string(g.seq) + "-" + std::to_string(++orders_);
+  g.order_id = id_ + "-" + master_.session() + "-" + std::to_string(g.seq) + "-" + std::to_string(++orders_);
   g.path = path;
   // Nodes: where it stands, then every node_spacing_m along the way, then the goal.
   const double spacing = master_.options().node_spacing_m, total = along.back();
@@ -415,8 +415,24 @@ void Vda5050Vehicle::tick() {
 
 // --- MasterControl -------------------------------------------------------------------------------
 
+namespace {
+
+/// The wall clock in milliseconds, base 36: a token of this run that a later run does not repeat.
+std::string sessionToken() {
+  auto ms = static_cast<std::uint64_t>(
+      std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::system_clock::now().time_since_epoch()).count());
+  std::string out;
+  do {
+    out.insert(out.begin(), "0123456789abcdefghijklmnopqrstuvwxyz"[ms % 36]);
+    ms /= 36;
+  } while (ms > 0);
+  return out;
+}
+
+}  // namespace
+
 MasterControl::MasterControl(MqttOptions mqtt, MasterOptions options)
-    : options_(std::move(options)), mqtt_(std::move(mqtt)), grid_(options_.grid) {
+    : options_(std::move(options)), session_(sessionToken()), mqtt_(std::move(mqtt)), grid_(options_.grid) {
   mqtt_.onMessage([this](const std::string& t, const std::string& p) { onMessage(t, p); });
   const std::string base = options_.interface_name + "/v2/+/+/";
   mqtt_.subscribe(base + "state", 0);

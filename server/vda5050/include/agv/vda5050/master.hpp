@@ -139,6 +139,9 @@ class MasterControl {
   MasterCounters counters() const;
   bool connected() const { return mqtt_.connected(); }
   const MasterOptions& options() const { return options_; }
+  /// This master's run, in its order ids (vehicle-session-goal-order): a vehicle that still holds
+  /// an order of an earlier run of agvd does not take a new one for an update of it.
+  const std::string& session() const { return session_; }
 
  private:
   friend class Vda5050Vehicle;
@@ -152,6 +155,7 @@ class MasterControl {
   void learnObstacle(planner::Point2 at);
 
   MasterOptions options_;
+  std::string session_;
   MqttClient mqtt_;
   std::vector<std::unique_ptr<Vda5050Vehicle>> vehicles_;
   std::map<std::string, Vda5050Vehicle*> by_topic_;  ///< "manufacturer/serialNumber" -> vehicle
