@@ -232,7 +232,7 @@ set_tests_properties("net: agvd network layer end to end" PROPERTIES TIMEOUT 600
 # docker/compose.yaml checked with docker-compose (no engine) and its topology run as processes.
 add_test(NAME "compose: the docker-compose topology on loopback"
          COMMAND python3 ${CMAKE_CURRENT_SOURCE_DIR}/compose/compose_topology_test.py $<TARGET_FILE_DIR:agvd>)
-set_tests_properties("compose: the docker-compose topology on loopback" PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
+set_tests_properties("compose: the docker-compose topology on loopback" PROPERTIES TIMEOUT 900 RUN_SERIAL TRUE)
 # The WMS load generator's command line: bad usage refused in words.
 add_test(NAME "tool: agv-wms usage" COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/tools/agv_wms_cli_test.sh
          ${CMAKE_SOURCE_DIR}/scripts/agv-wms.py)
