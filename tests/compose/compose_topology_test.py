@@ -177,6 +177,20 @@ def static_checks(compose):
     return site, base
 
 
+def missions_complete(agvd, key, missions, what):
+    """Sends a mission per (vehicle, station), waits for them to end; checks that all completed."""
+    ids = []
+    for vehicle, station in missions:
+        _, _, m = agvd.call("POST", "/api/v1/missions", key=key, body={"station": station, "vehicleId": vehicle})
+        ids.append(m.get("id"))
+    done = wait_for(lambda: all(agvd.call("GET", f"/api/v1/missions/{i}", key=key)[2]["state"] in ("completed", "failed")
+                                for i in ids), 180, ignore=HICCUPS)
+    finals = [agvd.call("GET", f"/api/v1/missions/{i}", key=key)[2] for i in ids]
+    check(what, bool(done) and all(f["state"] == "completed" for f in finals),
+          json.dumps([{"vehicle": f.get("vehicleId"), "state": f["state"], "reasons": [e["reason"] for e in f.get("events", [])]}
+                      for f in finals])[:1500])
+
+
 def run_vda5050(services, site_file, tmp, procs):
     """The vda5050 profile on loopback: mqtt, every vehicle-N, agvd-vda; missions completed."""
     port = free_ports(1)
@@ -206,16 +220,8 @@ def run_vda5050(services, site_file, tmp, procs):
                                   for v in agvd.call("GET", "/api/v1/vehicles", key=key)[2]["items"]), 60, ignore=HICCUPS)
         check("vda5050 profile: agvd-vda sees every vehicle service idle and localised over MQTT", bool(up),
               str(agvd.call("GET", "/api/v1/vehicles", key=key)[2])[:800])
-        ids = []
-        for vehicle, station in (("agv-1", "B-east"), ("agv-2", "dock-east")):
-            status, _, m = agvd.call("POST", "/api/v1/missions", key=key, body={"station": station, "vehicleId": vehicle})
-            ids.append(m.get("id"))
-        done = wait_for(lambda: all(agvd.call("GET", f"/api/v1/missions/{i}", key=key)[2]["state"] in ("completed", "failed")
-                                    for i in ids), 180, ignore=HICCUPS)
-        finals = [agvd.call("GET", f"/api/v1/missions/{i}", key=key)[2] for i in ids]
-        check("vda5050 profile: the missions complete across agvd-vda, the broker, the vehicle services and the world",
-              bool(done) and all(f["state"] == "completed" for f in finals),
-              json.dumps([{"state": f["state"], "reasons": [e["reason"] for e in f.get("events", [])]} for f in finals])[:1500])
+        missions_complete(agvd, key, (("agv-1", "B-east"), ("agv-2", "dock-east")),
+                          "vda5050 profile: the missions complete across agvd-vda, the broker, the vehicle services and the world")
     finally:
         try:
             agvd.stop()
@@ -250,17 +256,8 @@ def run_mixed(agvd_bin, site_file, vda_site, broker, tmp, procs):
         check("mixed site: agv-1 by its devices and agv-2 over MQTT, both idle and localised in one agvd",
               bool(up) and set(vs) == {"agv-1", "agv-2"} and vs["agv-1"]["links"]["lms151"] == "up",
               json.dumps({k: {"state": v["state"], "links": v.get("links")} for k, v in vs.items()})[:800])
-        ids = []
-        for vehicle, station in (("agv-1", "A-west"), ("agv-2", "A-east")):
-            _, _, m = agvd.call("POST", "/api/v1/missions", key=key, body={"station": station, "vehicleId": vehicle})
-            ids.append(m.get("id"))
-        done = wait_for(lambda: all(agvd.call("GET", f"/api/v1/missions/{i}", key=key)[2]["state"] in ("completed", "failed")
-                                    for i in ids), 180, ignore=HICCUPS)
-        finals = [agvd.call("GET", f"/api/v1/missions/{i}", key=key)[2] for i in ids]
-        check("mixed site: a mission of each kind of vehicle completes under one fleet and traffic control",
-              bool(done) and all(f["state"] == "completed" for f in finals),
-              json.dumps([{"vehicle": f.get("vehicleId"), "state": f["state"], "reasons": [e["reason"] for e in f.get("events", [])]}
-                          for f in finals])[:1500])
+        missions_complete(agvd, key, (("agv-1", "A-west"), ("agv-2", "A-east")),
+                          "mixed site: a mission of each kind of vehicle completes under one fleet and traffic control")
     finally:
         try:
             agvd.stop()
