@@ -95,3 +95,27 @@ TEST_CASE("VehicleIo: the wheels get zero when the loop goes quiet", "[server][v
   // the targets are zero.
   CHECK(eventually([&] { return d.motor.targetRpmLeft() == 0 && d.motor.targetRpmRight() == 0; }, 1000ms));
 }
+
+TEST_CASE("VehicleIo: after an alarm reset no reading from before it shows the fault", "[server][vehicle_io]") {
+  Devices d;
+  server::VehicleIo io(d.lms_config, d.nav_config, d.motor_config, true);
+  REQUIRE(eventually([&] { return io.takeFeedback().has_value(); }, 5000ms));
+  d.motor.holdDeviceFault(true, 1u << 2, 200ms);  // an over-current whose cause lasts 200 ms
+  REQUIRE(eventually([&] { auto f = io.takeFeedback(); return f && !f->faults.empty(); }, 2000ms));
+  std::this_thread::sleep_for(400ms);  // the cause is gone; the board latches the alarm till reset
+  // The motor thread keeps a reading of the latched fault for the loop to take, a new one every
+  // 20 ms. The reset takes a reading of its own.
+  for (int round = 0; round < 5; ++round) {
+    std::this_thread::sleep_for(30ms);
+    const auto reset = io.clearMotorAlarm();
+    REQUIRE(reset.has_value());
+    REQUIRE(reset->faults.empty());
+    const auto next = io.takeFeedback();
+    CHECK((!next || next->faults.empty()));
+    if (round + 1 < 5) {  // the fault again, for the next round
+      d.motor.holdDeviceFault(true, 1u << 2, 10ms);
+      REQUIRE(eventually([&] { auto f = io.takeFeedback(); return f && !f->faults.empty(); }, 2000ms));
+      std::this_thread::sleep_for(50ms);
+    }
+  }
+}

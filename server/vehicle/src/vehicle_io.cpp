@@ -103,6 +103,9 @@ void VehicleIo::runMotor(const std::stop_token& stop) {
       next_read = Clock::now() + kMotorCycle;
     }
     if (clear) {
+      // A reading taken before the reset still shows the fault: the loop must not take it after
+      // the reset and latch the fault again. The reading of the reset itself replaces it.
+      if (!fb && cleared) feedback_ = cleared;
       clear_alarm_done_ = clear_id;
       clear_alarm_result_ = cleared;
       alarm_cleared_.notify_all();
