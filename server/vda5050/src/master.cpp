@@ -108,6 +108,11 @@ void Vda5050Vehicle::plan(std::uint64_t seq, const planner::Pose2& pose) {
   // A goal while another order runs: that one is cancelled first.
   cancelRunningLocked();
   goal_ = std::move(g);
+  // What traffic control last said was for no goal or the old way (nothing to hold an idle
+  // vehicle to): the new way is released node by node once its next round has claimed it, not
+  // all at once before.
+  traffic_known_ = false;
+  stop_at_.reset();
   result_ = {seq, false, false, ""};
 }
 

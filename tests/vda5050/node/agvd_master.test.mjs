@@ -67,6 +67,14 @@ test("agvd drives vda-5050-lib's virtual AGVs: missions, a broker restart, a kil
     }
     assert.ok(await metric(agvd, "agvd_vda5050_orders_sent_total") >= 2);
     assert.ok(await metric(agvd, "agvd_vda5050_order_updates_sent_total") >= 1, "the base extended by order updates as traffic claimed the way");
+    // A new order releases no more than traffic control has claimed for it: never the whole way
+    // of a mission at once (it was, when the order went out before traffic's next round).
+    const firsts = ["v1", "v2"].flatMap((sn) => sniffer.of(sn, "order")).map((m) => m.obj).filter((o) => o.orderUpdateId === 0);
+    assert.ok(firsts.length >= 2, `the missions' first orders seen: ${firsts.length}`);
+    for (const o of firsts) {
+      const released = o.nodes.filter((n) => n.released).length;
+      assert.ok(o.nodes.length <= 2 || released < o.nodes.length, `${o.orderId}: ${released} of ${o.nodes.length} nodes released at once`);
+    }
 
     // The broker stopped for a while during a mission: paused (offline), resumed, completed.
     const far = (await agvd.api("POST", "/api/v1/missions", { station: "A-west" })).body;
