@@ -47,13 +47,18 @@ if(AGV_BUILD_TOOLS)
   set_tests_properties("tool: agv-plan end to end" PROPERTIES TIMEOUT 900)
 endif()
 
-# Every query of every Moving AI map in shared/data, every algorithm, through agv-plan bench (a
-# spread sample of 100 under the sanitizers, where it would take an hour).
+# The Moving AI maps in shared/data, every algorithm, through agv-plan bench: a spread sample of
+# 1000 queries of each map (every query of the small ones; 100 under the sanitizers). Every query
+# of every map, the way the benchmark runs: -DAGV_MOVINGAI_LIMIT=0 (about 15 minutes more on two
+# cores), then ctest -R movingai.
 if(AGV_BUILD_TOOLS)
-  set(movingai_limit 0)
   if(AGV_SANITIZE)
-    set(movingai_limit 100)
+    set(movingai_default_limit 100)
+  else()
+    set(movingai_default_limit 1000)
   endif()
+  set(AGV_MOVINGAI_LIMIT ${movingai_default_limit} CACHE STRING "Moving AI queries per map in the tests (0: every one)")
+  set(movingai_limit ${AGV_MOVINGAI_LIMIT})
   set(movingai "${AGV_SHARED_DATA}/movingai")
   foreach(pair "arena.map|arena.map.scen" "ht_chantry.map|ht_chantry.map.scen" "maze512-1-0.map|maze512-1-0.map.scen"
                "random512-10-0.map|random512-10-0.map.scen" "Berlin_0_1024.map|Berlin_0_1024.map.scen"
