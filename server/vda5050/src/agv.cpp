@@ -204,6 +204,7 @@ void Agv::takeOrder(const Order& o) {
     failed_ = false;
     goal_.reset();
     goal_sequence_.reset();
+    unreachable_.clear();
     ++counters_.orders_accepted;
   }
   std::erase_if(errors_, [](const Error& e) {
@@ -323,6 +324,17 @@ void Agv::driveLocked() {
     passFrontLocked();
     --end;
   }
+  // A node found unreachable on the way (the goal there failed while nodes before it were still
+  // to pass) is passed by once the vehicle has come as far as it could: a warning naming it, the
+  // master told where its map is wrong. A base whose end it was waits for the update.
+  while (end + 1 < nodes_.size() && unreachable_.count(nodes_[0].id) != 0) {
+    const std::string id = nodes_[0].id;
+    errors_.push_back({"nodeSkipped", "WARNING", "node '" + id + "' passed by: " + unreachable_[id], {{"nodeId", id}}});
+    unreachable_.erase(id);
+    passFrontLocked();
+    if (end == 0) return;
+    --end;
+  }
   // The goal stays while it is a node ahead more than half the lookahead away (the base growing
   // node by node does not make a new goal every round); nearer, it moves on to the node the
   // lookahead reaches.
@@ -339,6 +351,13 @@ void Agv::driveLocked() {
       }
     }
   }
+  // Never beyond a node found unreachable: first as far as the one before it.
+  for (std::size_t i = 1; i <= at; ++i) {
+    if (unreachable_.count(nodes_[i].id) != 0) {
+      at = i - 1;
+      break;
+    }
+  }
   end = at;
   const Node target = nodes_[end];
   const NodePosition& p = *target.position;
@@ -352,10 +371,17 @@ void Agv::driveLocked() {
     }
     if (!r.failed) return;
     if (!order_end) {
-      // The end of the base cannot be reached (an obstacle the master's map does not know): it
-      // counts as passed by, with a warning, and the vehicle waits where it stands for the update.
+      // The node cannot be reached (an obstacle the master's map does not know, on the node or
+      // round it). With nodes before it still to pass, the vehicle drives on as far as the one
+      // before it; the next one, it counts as passed by with a warning (as the loop above does
+      // once it gets that far), and without a base beyond it waits where it stands for the update.
+      goal_.reset();
+      goal_sequence_.reset();
+      unreachable_[target.id] = r.reason;
+      if (end > 0) return;
       errors_.push_back({"nodeSkipped", "WARNING", "node '" + target.id + "' passed by: " + r.reason, {{"nodeId", target.id}}});
-      for (std::size_t i = 0; i <= end; ++i) passFrontLocked();
+      unreachable_.erase(target.id);
+      passFrontLocked();
       return;
     }
     failed_ = true;

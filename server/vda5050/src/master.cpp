@@ -257,11 +257,15 @@ void Vda5050Vehicle::onState(const State& s) {
         if (e.type != "nodeSkipped") continue;
         for (const auto& r : e.references) {
           if (r.key != "nodeId" || !skipped_.insert(r.value).second) continue;
-          for (const auto& n : goal_->nodes) {
-            if (n.id == r.value) {
-              master_.learnObstacle({n.position->x, n.position->y});
-              replan_due_ = true;
-            }
+          for (std::size_t k = 0; k < goal_->nodes.size(); ++k) {
+            const NodePosition& p = *goal_->nodes[k].position;
+            if (goal_->nodes[k].id != r.value) continue;
+            const planner::Point2 here = s.agv_position ? planner::Point2{s.agv_position->x, s.agv_position->y}
+                                                        : planner::Point2{1e9, 1e9};  // (where, it did not say)
+            const planner::Point2 from = k > 0 ? planner::Point2{goal_->nodes[k - 1].position->x, goal_->nodes[k - 1].position->y}
+                                               : here;
+            master_.learnObstacle({p.x, p.y}, from, here);
+            replan_due_ = true;
           }
         }
       }
@@ -543,15 +547,38 @@ bool MasterControl::publishInstant(const Identity& id, const std::string& type, 
   return mqtt_.publish(id.topic("instantActions"), encodeInstantActions(id, ia, std::chrono::system_clock::now()), 0, false);
 }
 
-void MasterControl::learnObstacle(planner::Point2 at) {
+void MasterControl::learnObstacle(planner::Point2 at, planner::Point2 from, planner::Point2 vehicle) {
   std::lock_guard lock(mutex_);
-  // A disc of 0.6 m: the node and what blocked it, as the vehicles' inflation sees it.
+  // Never where the vehicle that reported it stands (it is there, so that is free: a start walled
+  // in would leave the next plan no way out).
+  const double own = 0.5;
+  const auto block = [&](planner::Cell c) {
+    const planner::Point2 m = grid_.cellCenter(c);
+    if (std::hypot(m.x - vehicle.x, m.y - vehicle.y) > own) grid_.setCost(c, planner::kLethalCost);
+  };
+  // A disc of 0.6 m: the node and what blocked it, as the vehicles' inflation sees it. (Rows count
+  // down from the map's top: the corners' cells, not their order, bound the loop.)
   const double r = 0.6;
-  const auto lo = grid_.worldToCellClamped({at.x - r, at.y - r}), hi = grid_.worldToCellClamped({at.x + r, at.y + r});
-  for (int y = lo.y; y <= hi.y; ++y) {
-    for (int x = lo.x; x <= hi.x; ++x) {
+  const auto a = grid_.worldToCellClamped({at.x - r, at.y - r}), b = grid_.worldToCellClamped({at.x + r, at.y + r});
+  for (int y = std::min(a.y, b.y); y <= std::max(a.y, b.y); ++y) {
+    for (int x = std::min(a.x, b.x); x <= std::max(a.x, b.x); ++x) {
       const planner::Point2 c = grid_.cellCenter({x, y});
-      if (std::hypot(c.x - at.x, c.y - at.y) <= r) grid_.setCost({x, y}, planner::kLethalCost);
+      if (std::hypot(c.x - at.x, c.y - at.y) <= r) block({x, y});
+    }
+  }
+  // And the way across it, square to the way there, out to the site's walls on either side (at
+  // most 1.5 m): the way is blocked here, as a graph master would take the edge out. A disc alone
+  // let the next way pass just beside it, into what the vehicle had found (a pallet across an
+  // aisle took a new order per 0.6 m).
+  const double dx = at.x - from.x, dy = at.y - from.y, len = std::hypot(dx, dy);
+  if (len > 1e-6) {
+    const double nx = -dy / len, ny = dx / len, step = grid_.resolution() / 2;
+    for (const double side : {1.0, -1.0}) {
+      for (double d = 0.0; d <= 1.5; d += step) {
+        const auto c = grid_.worldToCell({at.x + side * d * nx, at.y + side * d * ny});
+        if (!c || options_.grid.cost(*c) >= planner::kInscribedCost) break;
+        block(*c);
+      }
     }
   }
   ++counters_.obstacles_learned;
@@ -566,6 +593,8 @@ std::vector<planner::Point2> MasterControl::plan(const planner::Pose2& from, con
   if (g.width() <= 0) return {};
   const auto a = g.worldToCell({from.x, from.y}), b = g.worldToCell({to.x, to.y});
   if (!a || !b) return {};
+  // The vehicle stands where it is: its cell is free whatever was learned or drawn there.
+  if (g.cost(*a) != planner::kUnknownCost) g.setCost(*a, planner::kFreeCost);
   planner::PlannerOptions po;
   po.cost.unknown_is_free = true;
   auto p = planner::makePlanner(planner::Algorithm::AStar, g, po);

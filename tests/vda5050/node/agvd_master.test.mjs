@@ -149,6 +149,18 @@ test("agvd --sim --vda5050: three agv-vehicle processes, agvd and Mosquitto apar
     for (const id of ids) ends.push(await missionEnd(agvd, id, 240000));
     for (const e of ends) assert.equal(e.state, "completed", JSON.stringify(e.events));
     assert.equal(new Set(ends.map((e) => e.vehicleId)).size, 3, "one mission per vehicle");
+    // Into the aisle where the site's hidden pallet stands (9.0-9.6 x 4.1-5.5), which agvd's map
+    // does not show: the vehicle drives as far as it can along the order, says which node it
+    // could not reach (nodeSkipped), and agvd plans round it; the mission completes. (It stood in
+    // the cross aisle for good: its goal a few nodes ahead lay in the pallet, every node before
+    // it was given up, and the next way led into the pallet again.)
+    for (const station of ["dock-west", "A-east"]) {
+      const m = (await agvd.api("POST", "/api/v1/missions", { station, vehicleId: "agv-3" })).body;
+      const end = await missionEnd(agvd, m.id, 180000);
+      assert.equal(end.state, "completed", `agv-3 to ${station}: ${JSON.stringify(end.events)}`);
+    }
+    const learned = /agvd_vda5050_obstacles_learned_total (\d+)/.exec((await agvd.api("GET", "/metrics")).body);
+    assert.ok(learned && Number(learned[1]) >= 1, `the pallet learned from a nodeSkipped: ${learned && learned[0]}`);
     const metrics = (await agvd.api("GET", "/metrics")).body;
     assert.match(metrics, /agvd_vda5050_broker_connected 1/);
     assert.deepEqual(sniffer.invalid, [], "every message of agvd and the agv-vehicle processes against the 2.0.0 schemas");

@@ -21,6 +21,7 @@
 // a clean stop, CONNECTIONBROKEN as the last will.
 
 #include <cstdint>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <optional>
@@ -104,6 +105,7 @@ class Agv {
   bool failed_ = false;  ///< the vehicle could not reach a node: the order stops there
   std::optional<std::uint64_t> goal_;           ///< the vehicle's goal number for ...
   std::optional<std::uint32_t> goal_sequence_;  ///< ... the node of this sequenceId
+  std::map<std::string, std::string> unreachable_;  ///< node ids of the order its goal failed at, why
   bool paused_ = false;
   std::vector<ActionState> action_states_;
   std::vector<Error> errors_;

@@ -151,8 +151,10 @@ class MasterControl {
   bool publishInstant(const Identity& id, const std::string& type, const std::string& action_id);
   void count(std::uint64_t MasterCounters::*field);
   std::vector<planner::Point2> plan(const planner::Pose2& from, const planner::Pose2& to) const;
-  /// An obstacle at `at` (a node a vehicle could not reach): blocked for the ways planned after.
-  void learnObstacle(planner::Point2 at);
+  /// An obstacle at `at` (a node a vehicle could not reach, coming from `from`): it and the way
+  /// across it are blocked for the ways planned after, except round `vehicle`, where the vehicle
+  /// that reported it stands.
+  void learnObstacle(planner::Point2 at, planner::Point2 from, planner::Point2 vehicle);
 
   MasterOptions options_;
   std::string session_;
