@@ -9,7 +9,8 @@ namespace agv::planner {
 
 namespace {
 
-double dist(Point2 a, Point2 b) { return std::hypot(a.x - b.x, a.y - b.y); }
+// (sqrt, not hypot: hypot's care for overflow costs several times more, and these are metres.)
+double dist(Point2 a, Point2 b) { return std::sqrt((a.x - b.x) * (a.x - b.x) + (a.y - b.y) * (a.y - b.y)); }
 
 /// Drops points that lie on the line of their neighbours.
 std::vector<Point2> simplify(const std::vector<Point2>& in) {
@@ -136,15 +137,27 @@ PathProjection projectOnPath(const std::vector<Point2>& path, Point2 p, std::siz
   const std::size_t last = window == 0 ? path.size() - 1 : std::min(path.size() - 1, hint + window);
   double along = 0.0;
   for (std::size_t i = 0; i < first; ++i) along += dist(path[i], path[i + 1]);
+  // Squared distances compared; the square roots taken for the nearest segment only.
+  double best_d2 = std::numeric_limits<double>::infinity(), best_t = 0.0, best_len = 0.0, best_along = 0.0;
   for (std::size_t i = first; i < last; ++i) {
     const Point2 a = path[i], b = path[i + 1];
-    const double len = dist(a, b);
+    const double ex = b.x - a.x, ey = b.y - a.y, len2 = ex * ex + ey * ey;
     double t = 0.0;
-    if (len > 0) t = std::clamp(((p.x - a.x) * (b.x - a.x) + (p.y - a.y) * (b.y - a.y)) / (len * len), 0.0, 1.0);
-    const Point2 q{a.x + t * (b.x - a.x), a.y + t * (b.y - a.y)};
-    const double d = dist(q, p);
-    if (d < best.distance_m) best = {d, along + t * len, i};
+    if (len2 > 0) t = std::clamp(((p.x - a.x) * ex + (p.y - a.y) * ey) / len2, 0.0, 1.0);
+    const double qx = a.x + t * ex - p.x, qy = a.y + t * ey - p.y, d2 = qx * qx + qy * qy;
+    const double len = std::sqrt(len2);
+    if (d2 < best_d2) {
+      best_d2 = d2;
+      best_t = t;
+      best_len = len;
+      best_along = along;
+      best.segment = i;
+    }
     along += len;
+  }
+  if (best_d2 < std::numeric_limits<double>::infinity()) {
+    best.distance_m = std::sqrt(best_d2);
+    best.along_m = best_along + best_t * best_len;
   }
   return best;
 }

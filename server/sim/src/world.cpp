@@ -1,9 +1,11 @@
 #include "agv/sim/world.hpp"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
 #include <numbers>
+#include <span>
 
 namespace agv::sim {
 
@@ -37,7 +39,7 @@ double rayDisc(Point2 o, Point2 d, Point2 c, double r) {
   return t1 >= 0 ? 0.0 : kInf;  // the origin inside the disc
 }
 
-bool insidePolygon(const std::vector<Point2>& poly, Point2 p) {
+bool insidePolygon(std::span<const Point2> poly, Point2 p) {
   bool in = false;
   for (std::size_t i = 0, j = poly.size() - 1; i < poly.size(); j = i++) {
     const Point2 a = poly[i], b = poly[j];
@@ -55,12 +57,13 @@ double segmentPointDistance(Point2 a, Point2 b, Point2 p) {
 
 }  // namespace
 
-std::vector<Point2> footprint(const SimVehicle& v) {
+std::array<Point2, 4> footprint(const SimVehicle& v) {
   const double c = std::cos(v.pose.theta), s = std::sin(v.pose.theta);
   const double hl = v.params.length_m / 2, hw = v.params.width_m / 2;
-  std::vector<Point2> out;
+  std::array<Point2, 4> out;
+  std::size_t k = 0;
   for (const auto& [lx, ly] : {std::pair{hl, -hw}, std::pair{hl, hw}, std::pair{-hl, hw}, std::pair{-hl, -hw}}) {
-    out.push_back({v.pose.x + c * lx - s * ly, v.pose.y + s * lx + c * ly});
+    out[k++] = {v.pose.x + c * lx - s * ly, v.pose.y + s * lx + c * ly};
   }
   return out;
 }
@@ -177,7 +180,15 @@ double World::raycast(Point2 from, double angle, double max_range, std::optional
   for (const MovingObstacle& m : moving_) best = std::min(best, rayDisc(from, d, m.position, m.radius_m));
   for (std::size_t i = 0; i < vehicles_.size(); ++i) {
     if (ignore && *ignore == i) continue;
-    const auto fp = footprint(vehicles_[i]);
+    // Most rays pass most vehicles by: the circle round the body says so before its outline is
+    // worked out (a scan is 541 rays, each past every other vehicle of the site).
+    const SimVehicle& v = vehicles_[i];
+    const double radius2 = 0.25 * (v.params.length_m * v.params.length_m + v.params.width_m * v.params.width_m);
+    const double across = (v.pose.x - from.x) * d.y - (v.pose.y - from.y) * d.x;
+    if (across * across > radius2) continue;
+    const double along = (v.pose.x - from.x) * d.x + (v.pose.y - from.y) * d.y, radius = std::sqrt(radius2);
+    if (along < -radius || along - radius > std::min(best, max_range)) continue;
+    const auto fp = footprint(v);
     for (std::size_t k = 0; k < fp.size(); ++k) best = std::min(best, raySegment(from, d, fp[k], fp[(k + 1) % fp.size()]));
   }
   return best <= max_range ? best : kInf;
@@ -217,9 +228,12 @@ World::Contact World::contact(std::size_t i) const {
       if (segmentPointDistance(fp[k], fp[(k + 1) % fp.size()], m.position) < m.radius_m) return Contact::Moving;
     }
   }
+  const double reach = 0.5 * std::hypot(v.params.length_m, v.params.width_m);
   for (std::size_t j = 0; j < vehicles_.size(); ++j) {
     if (j == i) continue;
-    const auto other = footprint(vehicles_[j]);
+    const SimVehicle& w = vehicles_[j];
+    if (std::hypot(w.pose.x - v.pose.x, w.pose.y - v.pose.y) > reach + 0.5 * std::hypot(w.params.length_m, w.params.width_m)) continue;
+    const auto other = footprint(w);
     for (const Point2 p : other) {
       if (insidePolygon(fp, p)) return Contact::Vehicle;
     }

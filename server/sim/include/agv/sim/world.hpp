@@ -1,5 +1,6 @@
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <optional>
 #include <string>
@@ -111,6 +112,6 @@ class World {
 };
 
 /// Corners of a vehicle's footprint in the world, counter-clockwise.
-std::vector<Point2> footprint(const SimVehicle& v);
+std::array<Point2, 4> footprint(const SimVehicle& v);
 
 }  // namespace agv::sim
