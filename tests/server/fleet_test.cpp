@@ -488,3 +488,44 @@ TEST_CASE("fleet: traffic: an idle vehicle parks at the nearest free spot after 
   REQUIRE(v.goals.size() == 2);
   CHECK(v.goals[1].x == 3.0);
 }
+
+TEST_CASE("fleet: assignment counts the expected waiting: the nearer vehicle whose way runs head-on into a busy one's is passed over") {
+  // Two lanes, 3 m wide, a wall between them from x = 0 to 24 m (open beyond): the upper lane at
+  // y = 6, the lower at y = 2.
+  planner::OccupancyGrid g(100, 40, 0.3);
+  for (double x = 0.0; x <= 24.0; x += 0.1) {
+    for (double y = 3.6; y <= 4.2; y += 0.1) {
+      if (const auto c = g.worldToCell({x, y})) g.setCost(*c, planner::kLethalCost);
+    }
+  }
+  Site site;
+  server::SiteMap lanes(g, {1.0, true});
+  // agv-3 is busy, driving west along the upper lane to x = 4; agv-1 stands at its west end,
+  // agv-2 in the lower lane. The station is at x = 20 in the upper lane: agv-1's 18.5 m run
+  // head-on into agv-3 for 16 m of them; agv-2's way round the wall is longer (about 24 m) but
+  // follows agv-3's direction.
+  FakeVehicle near("agv-1", {1.5, 6, 0}), round("agv-2", {8, 2, 0}), busy("agv-3", {23, 6, 3.14159});
+  FleetManager fleet(*site.store, lanes, {&near, &round, &busy}, site.now());
+  const auto first = fleet.submit(mission({{4, 6, 3.14159, {}}}, 0, std::nullopt, std::string("agv-3"))).first;
+  fleet.tick();
+  REQUIRE(fleet.missionOf("agv-3") == first.id);
+  busy.setPath(straight({23, 6}, {4, 6}));
+  const auto m = fleet.submit(mission({{20, 6, 0, {}}})).first;
+  fleet.tick();
+  CHECK(fleet.missionOf("agv-2") == m.id);
+  CHECK_FALSE(fleet.missionOf("agv-1"));
+  const auto events = site.store->events(m.id);
+  REQUIRE(events.size() >= 2);
+  CHECK(events[1].reason.find("assigned to agv-2 (planned path") == 0);
+
+  // Without the busy vehicle's way (it has arrived), the nearer vehicle serves.
+  Site quiet;
+  FakeVehicle near2("agv-1", {1.5, 6, 0}), round2("agv-2", {8, 2, 0});
+  FleetManager fleet2(*quiet.store, lanes, {&near2, &round2}, quiet.now());
+  const auto m2 = fleet2.submit(mission({{20, 6, 0, {}}})).first;
+  fleet2.tick();
+  CHECK(fleet2.missionOf("agv-1") == m2.id);
+  const auto events2 = quiet.store->events(m2.id);
+  REQUIRE(events2.size() >= 2);
+  CHECK(events2[1].reason.find("assigned to agv-1 (planned path 18.") == 0);
+}

@@ -366,6 +366,44 @@ void FleetManager::driveActive() {
   }
 }
 
+FleetManager::Ways FleetManager::busyWays(const std::vector<FleetVehicle*>& idle) const {
+  // Every cell within one of the rest of a busy vehicle's way, with the way's direction there.
+  Ways ways;
+  const double step = site_.resolution() / 2;
+  for (auto* v : vehicles_) {
+    if (std::find(idle.begin(), idle.end(), v) != idle.end()) continue;
+    const VehicleSnapshot snap = v->snapshot();
+    for (std::size_t k = 1; k < snap.path.size(); ++k) {
+      const planner::Point2 a = snap.path[k - 1], b = snap.path[k];
+      const double len = std::hypot(b.x - a.x, b.y - a.y);
+      if (len < 1e-9) continue;
+      const double dx = (b.x - a.x) / len, dy = (b.y - a.y) / len;
+      for (double s = 0.0; s <= len; s += step) {
+        const auto c = site_.cellAt({a.x + s * dx, a.y + s * dy});
+        if (!c) continue;
+        for (int oy = -1; oy <= 1; ++oy) {
+          for (int ox = -1; ox <= 1; ++ox) ways.emplace(cellKey({c->x + ox, c->y + oy}), planner::Point2{dx, dy});
+        }
+      }
+    }
+  }
+  return ways;
+}
+
+double FleetManager::headOnMetres(const std::vector<planner::Cell>& cells, const Ways& ways) const {
+  if (ways.empty()) return 0.0;
+  const double res = site_.resolution();
+  double metres = 0.0;
+  for (std::size_t k = 1; k < cells.size(); ++k) {
+    const auto w = ways.find(cellKey(cells[k]));
+    if (w == ways.end()) continue;
+    // Grid rows count down: the move's world direction has y the other way round.
+    const int dx = cells[k].x - cells[k - 1].x, dy = cells[k - 1].y - cells[k].y;
+    if (dx * w->second.x + dy * w->second.y < 0.0) metres += (dx != 0 && dy != 0 ? std::sqrt(2.0) : 1.0) * res;
+  }
+  return metres;
+}
+
 void FleetManager::assign() {
   std::vector<Queued> queue;
   std::vector<FleetVehicle*> idle;
@@ -391,6 +429,7 @@ void FleetManager::assign() {
     std::lock_guard lock(mutex_);
     queue_.erase(std::remove_if(queue_.begin(), queue_.end(), [id](const Queued& q) { return q.mission == id; }), queue_.end());
   };
+  const Ways ways = busyWays(idle);
   for (auto& q : queue) {
     if (q.steps.empty()) {
       transition(q.mission, db::MissionState::Failed, "the mission has no steps");
@@ -401,25 +440,36 @@ void FleetManager::assign() {
     const MissionStep& target = q.steps[q.step];
     const planner::Pose2 goal{target.x, target.y, target.theta};
     std::size_t best = ready.size();
-    double best_length = 0.0;
+    double best_length = 0.0, best_cost = 0.0, best_head_on = 0.0;
     bool by_path = false;
     for (std::size_t i = 0; i < ready.size(); ++i) {
       if (q.requested_vehicle && *q.requested_vehicle != ready[i].first->id()) continue;
       const planner::Pose2& at = ready[i].second.pose;
-      const auto length = site_.pathLength(at, goal);
+      const auto route = site_.route(at, goal);
       // A vehicle with a path beats one without; without any, the nearest as the crow flies
       // (what its scanners saw may be clutter that its own planner will find a way around).
-      const double l = length ? *length : std::hypot(goal.x - at.x, goal.y - at.y);
-      if (best == ready.size() || (length && !by_path) || ((length.has_value() == by_path) && l < best_length)) {
+      // Among those with one: the path's length plus the expected waiting, the metres of it that
+      // run head-on into a busy vehicle's way (it waits there till that one has passed).
+      const double l = route ? route->length_m : std::hypot(goal.x - at.x, goal.y - at.y);
+      const double head_on = route ? headOnMetres(route->cells, ways) : 0.0;
+      const double cost = l + head_on;
+      if (best == ready.size() || (route && !by_path) || ((route.has_value() == by_path) && cost < best_cost)) {
         best = i;
         best_length = l;
-        by_path = length.has_value();
+        best_cost = cost;
+        best_head_on = head_on;
+        by_path = route.has_value();
       }
     }
     if (best == ready.size()) continue;  // the vehicle it names is busy
     FleetVehicle* v = ready[best].first;
-    char why[160];
-    std::snprintf(why, sizeof why, "assigned to %s (%s %.1f m)", v->id().c_str(), by_path ? "planned path" : "straight line", best_length);
+    char why[200];
+    if (best_head_on > 0.0) {
+      std::snprintf(why, sizeof why, "assigned to %s (%s %.1f m, %.1f m of it head-on on a busy vehicle's way)", v->id().c_str(),
+                    by_path ? "planned path" : "straight line", best_length, best_head_on);
+    } else {
+      std::snprintf(why, sizeof why, "assigned to %s (%s %.1f m)", v->id().c_str(), by_path ? "planned path" : "straight line", best_length);
+    }
     if (!transition(q.mission, db::MissionState::Assigned, why, v->id())) {  // cancelled meanwhile
       dequeue(q.mission);
       continue;

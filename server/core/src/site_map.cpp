@@ -56,6 +56,16 @@ planner::OccupancyGrid SiteMap::grid() const {
   return grid_;
 }
 
+std::optional<planner::Cell> SiteMap::cellAt(planner::Point2 p) const {
+  std::lock_guard lock(mutex_);
+  return grid_.worldToCell(p);
+}
+
+double SiteMap::resolution() const {
+  std::lock_guard lock(mutex_);
+  return grid_.resolution();
+}
+
 std::uint64_t SiteMap::version() const {
   std::lock_guard lock(mutex_);
   return version_;
@@ -92,6 +102,7 @@ const SiteMap::Field& SiteMap::fieldFrom(GridGraph::Node start) {
   f.version = version_;
   std::vector<Cost> g(graph_.nodeCount(), planner::kInfiniteCost);
   f.metres.assign(graph_.nodeCount(), -1.0f);
+  f.from.assign(graph_.nodeCount(), 0);
   using Item = std::pair<Cost, GridGraph::Node>;
   std::priority_queue<Item, std::vector<Item>, std::greater<>> open;
   g[start] = 0;
@@ -124,6 +135,7 @@ const SiteMap::Field& SiteMap::fieldFrom(GridGraph::Node start) {
       if (gv < g[v]) {
         g[v] = gv;
         f.metres[v] = f.metres[u] + (diag ? diagonal : straight);
+        f.from[v] = static_cast<std::uint8_t>(d);
         open.push({gv, v});
       }
     }
@@ -136,6 +148,17 @@ const SiteMap::Field& SiteMap::fieldFrom(GridGraph::Node start) {
 
 std::optional<double> SiteMap::pathLength(const planner::Pose2& from, const planner::Pose2& to) {
   std::lock_guard lock(mutex_);
+  const auto r = routeLocked(from, to, false);
+  if (!r) return std::nullopt;
+  return r->length_m;
+}
+
+std::optional<SiteMap::Route> SiteMap::route(const planner::Pose2& from, const planner::Pose2& to) {
+  std::lock_guard lock(mutex_);
+  return routeLocked(from, to, true);
+}
+
+std::optional<SiteMap::Route> SiteMap::routeLocked(const planner::Pose2& from, const planner::Pose2& to, bool cells) {
   const auto a = grid_.worldToCell({from.x, from.y}), b = grid_.worldToCell({to.x, to.y});
   if (!a || !b || !knownPassable(*a) || !knownPassable(*b)) return std::nullopt;
   const Field& f = fieldFrom(graph_.node(*a));
@@ -143,6 +166,7 @@ std::optional<double> SiteMap::pathLength(const planner::Pose2& from, const plan
   // within the clearance, plus the straight way from it.
   const int near = clearanceCells();
   std::optional<double> best;
+  planner::Cell end = *b;
   for (int dy = -near; dy <= near; ++dy) {
     for (int dx = -near; dx <= near; ++dx) {
       const planner::Cell c{b->x + dx, b->y + dy};
@@ -150,10 +174,25 @@ std::optional<double> SiteMap::pathLength(const planner::Pose2& from, const plan
       const float m = f.metres[graph_.node(c)];
       if (m < 0.0f) continue;
       const double total = static_cast<double>(m) + std::hypot(dx, dy) * grid_.resolution();
-      if (!best || total < *best) best = total;
+      if (!best || total < *best) {
+        best = total;
+        end = c;
+      }
     }
   }
-  return best;
+  if (!best) return std::nullopt;
+  Route r;
+  r.length_m = *best;
+  if (cells) {
+    // Back from the end along the directions each cell was reached by.
+    const GridGraph::Node start = graph_.node(*a);
+    for (GridGraph::Node n = graph_.node(end);; n = graph_.neighbour(n, GridGraph::opposite(f.from[n]))) {
+      r.cells.push_back(graph_.cell(n));
+      if (n == start || r.cells.size() > graph_.nodeCount()) break;
+    }
+    std::reverse(r.cells.begin(), r.cells.end());
+  }
+  return r;
 }
 
 }  // namespace agv::server

@@ -9,6 +9,7 @@
 #include <stop_token>
 #include <string>
 #include <string_view>
+#include <unordered_map>
 #include <utility>
 #include <vector>
 
@@ -168,6 +169,15 @@ class FleetManager {
   void enqueue(const db::Mission& m);
   void driveActive();
   void assign();
+  /// Expected waiting in assignment: the cells near the rest of every busy vehicle's way (not
+  /// one of `idle`), with the way's direction there; and the metres of a route (cells) that run
+  /// against such a way (head-on: it waits there till that vehicle has passed).
+  using Ways = std::unordered_map<std::uint64_t, planner::Point2>;
+  static std::uint64_t cellKey(planner::Cell c) {
+    return static_cast<std::uint64_t>(static_cast<std::uint32_t>(c.x)) << 32 | static_cast<std::uint32_t>(c.y);
+  }
+  Ways busyWays(const std::vector<FleetVehicle*>& idle) const;
+  double headOnMetres(const std::vector<planner::Cell>& cells, const Ways& ways) const;
   /// Traffic control's round: claims settled, limits and the others' footprints to every
   /// vehicle, yields and parking started and ended.
   void settleTraffic();

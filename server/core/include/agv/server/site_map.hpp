@@ -36,11 +36,21 @@ class SiteMap {
   /// The length (metres) of the cheapest path from `from` to `to` on the current grid, nullopt
   /// when there is none (or either end is off the map or not passable).
   std::optional<double> pathLength(const planner::Pose2& from, const planner::Pose2& to);
+  /// That path: its length and its cells from `from` to the cell nearest `to` it reaches.
+  struct Route {
+    double length_m = 0.0;
+    std::vector<planner::Cell> cells;
+  };
+  std::optional<Route> route(const planner::Pose2& from, const planner::Pose2& to);
   /// Cells that changed (a vehicle's scanner): the grid takes them and the cached fields go.
   /// Returns the changes that were news (cost different from the grid's).
   std::vector<planner::CellChange> apply(const std::vector<planner::CellChange>& changes);
   /// A new known map (an activated map): the grid starts again from it.
   void reset(planner::OccupancyGrid inflated);
+
+  /// The cell of the grid at world point `p`, nullopt off the map; the grid's cell size.
+  std::optional<planner::Cell> cellAt(planner::Point2 p) const;
+  double resolution() const;
 
   /// The current grid (a copy) and its version (bumped by every change).
   planner::OccupancyGrid grid() const;
@@ -53,7 +63,9 @@ class SiteMap {
     planner::GridGraph::Node start = 0;
     std::uint64_t version = 0;
     std::vector<float> metres;  ///< per graph node: length of the cheapest path from start; <0 unreachable
+    std::vector<std::uint8_t> from;  ///< per graph node: the direction its cheapest path came in by
   };
+  std::optional<Route> routeLocked(const planner::Pose2& from, const planner::Pose2& to, bool cells);
   const Field& fieldFrom(planner::GridGraph::Node start);
   bool knownPassable(planner::Cell c) const;
   int clearanceCells() const;
