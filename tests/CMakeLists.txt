@@ -221,6 +221,11 @@ endif()
 add_test(NAME "api: agvd REST end to end"
          COMMAND python3 ${CMAKE_CURRENT_SOURCE_DIR}/api/agvd_api_test.py $<TARGET_FILE:agvd>)
 set_tests_properties("api: agvd REST end to end" PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
+# A map imported and activated: refusals (403, 404, 409, 422 listing what it blocks), force, the
+# stream's fresh snapshot, the session and the map list, a mission on it, and a restart.
+add_test(NAME "api: a map imported and activated, driven, and kept across a restart"
+         COMMAND python3 ${CMAKE_CURRENT_SOURCE_DIR}/api/agvd_map_activation_test.py $<TARGET_FILE:agvd>)
+set_tests_properties("api: a map imported and activated, driven, and kept across a restart" PROPERTIES TIMEOUT 400 RUN_SERIAL TRUE)
 # Every acknowledged mission and cancel across 12 kill -9 cycles under concurrent writers.
 add_test(NAME "api: agvd durable across kill -9, again and again"
          COMMAND python3 ${CMAKE_CURRENT_SOURCE_DIR}/api/agvd_durability_test.py $<TARGET_FILE:agvd>)

@@ -393,12 +393,14 @@ int run(const Args& args) {
   std::vector<server::FleetVehicle*> raw;
   std::unique_ptr<server::SiteMap> site_map;
   std::unique_ptr<vda5050::MasterControl> master;
+  std::optional<planner::InflationOptions> inflation;  // the vehicles' (the site map's, an activated map's)
   for (std::size_t i = 0; i < site.vehicles.size(); ++i) {
     server::AgentConfig c = server::agentConfig(site, i, planner::Algorithm::DStarLite);
     if (!site_map) {
       // The site's one map, inflated as the vehicles inflate theirs.
       planner::CostOptions cost;
       cost.cost_weight = c.cost_weight;
+      inflation = c.mapper.inflation;
       site_map = std::make_unique<server::SiteMap>(planner::Inflator(c.mapper.inflation, c.map.resolution()).inflate(c.map), cost);
     }
     const server::SiteVehicle& sv = site.vehicles[i];
@@ -439,6 +441,73 @@ int run(const Args& args) {
 
   server::StreamHub hub(fleet, missions, map_id);
   fleet.onEvent([&hub](const db::MissionEvent& e, const db::Mission& m) { hub.missionEvent(e, m); });
+  // The map the vehicles drive: the site file's, or one activated since (POST
+  // /api/v1/maps/{id}/activate; the choice kept in the settings, and taken again on start).
+  std::atomic<std::int64_t> active_map{map_id};
+  std::mutex activation;
+  const auto activate = [&](const db::MapRecord& m, bool force) {
+    std::lock_guard lock(activation);
+    server::MapActivation r;
+    if (master) {
+      r.refused = "the site's VDA 5050 vehicles keep maps of their own (VDA 5050 2.0 sends none)";
+      return r;
+    }
+    std::string busy;
+    for (auto* v : fleet.vehicles()) {
+      if (fleet.missionOf(v->id())) busy += (busy.empty() ? "" : ", ") + v->id();
+    }
+    if (!busy.empty()) {
+      r.refused = "vehicles with a mission: " + busy + " (cancel or finish them first)";
+      return r;
+    }
+    planner::OccupancyGrid known(static_cast<int>(m.width), static_cast<int>(m.height), m.resolution, {m.origin_x, m.origin_y});
+    known.costs() = m.grid;
+    planner::OccupancyGrid inflated = planner::Inflator(*inflation, known.resolution()).inflate(known);
+    const server::SiteMap probe(inflated);
+    char at[64];
+    for (const auto& st : stations.list()) {
+      if (const auto why = probe.blocked({st.x, st.y, st.theta})) {
+        std::snprintf(at, sizeof at, " at (%.2f, %.2f)", st.x, st.y);
+        r.blocked.emplace_back("station '" + st.name + "'" + at, *why);
+      }
+    }
+    for (auto* v : fleet.vehicles()) {
+      const auto p = v->snapshot().pose;
+      if (const auto why = probe.blocked(p)) {
+        std::snprintf(at, sizeof at, " at (%.2f, %.2f)", p.x, p.y);
+        r.blocked.emplace_back("vehicle " + v->id() + at, *why);
+      }
+    }
+    if (!r.blocked.empty() && !force) return r;
+    for (auto* v : fleet.vehicles()) {
+      if (const auto why = v->setMap(known)) log.log("error", "map " + std::to_string(m.id) + ": " + v->id() + " did not take it: " + *why);
+    }
+    site_map->reset(std::move(inflated));
+    if (sim) sim->setMap(known);
+    hub.mapChanged(m.id);
+    database.setSetting("activeMap", std::to_string(m.id), nowMs());
+    active_map = m.id;
+    log.log("info", "map " + std::to_string(m.id) + " ('" + m.name + "' version " + std::to_string(m.version) + ") activated" +
+                        (r.blocked.empty() ? "" : ", forced past " + std::to_string(r.blocked.size()) + " blocked places"));
+    return r;
+  };
+  if (const auto chosen = database.setting("activeMap")) {
+    // Activated before the last stop: the vehicles drive it again (forced: their places were
+    // judged when it was activated, and they are where the site file puts them now).
+    std::optional<std::int64_t> id;
+    try {
+      id = std::stoll(*chosen);
+    } catch (const std::exception&) {
+    }
+    const auto m = id ? maps.get(*id, true) : std::nullopt;
+    if (!m) {
+      log.log("error", "the active map '" + *chosen + "' is not in the database: the site file's map is driven");
+    } else if (*id != map_id) {
+      const auto r = activate(*m, true);
+      if (r.refused) log.log("error", "the active map " + *chosen + " could not be taken again: " + *r.refused);
+    }
+  }
+
   hub.start();
   fleet.start();
   // On the way out, also when a later step throws (the port taken), the fleet stops before the
@@ -449,6 +518,8 @@ int run(const Args& args) {
   } fleet_stop{fleet};
 
   server::ApiContext ctx;
+  ctx.active_map_id = [&active_map] { return active_map.load(); };
+  ctx.activate_map = activate;
   ctx.stream = &hub;
   ctx.log = [&log](const std::string& level, const std::string& line) { log.log(level, line); };
   ctx.db = &database;

@@ -146,6 +146,7 @@ const std::map<std::string, std::string> kRoles = {
     {"POST /api/v1/missions/{id}/cancel", "operator"},
     {"GET /api/v1/maps", "viewer"},
     {"POST /api/v1/maps", "admin"},
+    {"POST /api/v1/maps/{id}/activate", "admin"},
     {"GET /api/v1/maps/{id}", "viewer"},
     {"GET /api/v1/maps/{id}/grid", "viewer"},
     {"GET /api/v1/stations", "viewer"},

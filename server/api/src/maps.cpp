@@ -14,8 +14,9 @@
 namespace agv::server {
 namespace {
 
-json meta(const db::MapRecord& m) {
+json meta(const db::MapRecord& m, std::int64_t active) {
   return json{{"id", m.id},
+              {"active", m.id == active},
               {"name", m.name},
               {"version", m.version},
               {"width", m.width},
@@ -63,11 +64,11 @@ planner::OccupancyGrid rosMap(const std::string& yaml_text, const std::string& i
 
 HttpResponse list(Call& c) {
   json items = json::array();
-  for (const auto& m : c.ctx.maps->list()) items.push_back(meta(m));
+  for (const auto& m : c.ctx.maps->list()) items.push_back(meta(m, c.ctx.activeMapId()));
   return ok({{"items", items}});
 }
 
-HttpResponse get(Call& c) { return ok(meta(mapOf(c, false))); }
+HttpResponse get(Call& c) { return ok(meta(mapOf(c, false), c.ctx.activeMapId())); }
 
 HttpResponse grid(Call& c) {
   const db::MapRecord m = mapOf(c, true);
@@ -122,9 +123,40 @@ HttpResponse import(Call& c) {
   if (name.empty() || name.size() > 100) throw invalid("give the map a 'name' (query ?name= or the JSON field), 1..100 characters", "name");
   const db::MapRecord m = c.ctx.maps->add(name, grid.width(), grid.height(), grid.resolution(), grid.origin().x, grid.origin().y,
                                           grid.costs(), source, nowMs());
-  HttpResponse r = ok(meta(m), 201);
+  HttpResponse r = ok(meta(m, c.ctx.activeMapId()), 201);
   r.headers.emplace_back("Location", "/api/v1/maps/" + std::to_string(m.id));
   return r;
+}
+
+// The vehicles drive map {id} from now on: refused while a vehicle has a mission (409), and
+// while a station or a vehicle would stand in an obstacle of it (422, each listed) unless
+// {"force": true}.
+HttpResponse activate(Call& c) {
+  bool force = false;
+  if (!c.request.body.empty()) {
+    const json b = parseBody(c.request);
+    if (b.contains("force")) {
+      if (!b["force"].is_boolean()) throw invalid("'force' must be true or false", "force");
+      force = b["force"].get<bool>();
+    }
+  }
+  const db::MapRecord m = mapOf(c, true);
+  if (!c.ctx.activate_map) throw conflict("this agvd cannot switch its map", "id");
+  const MapActivation r = c.ctx.activate_map(m, force);
+  if (r.refused) throw conflict("map " + std::to_string(m.id) + " not activated: " + *r.refused, "id");
+  json blocked = json::array();
+  for (const auto& [what, why] : r.blocked) blocked.push_back({{"what", what}, {"why", why}});
+  if (!r.blocked.empty() && !force) {
+    HttpResponse p = problem(invalid("map " + std::to_string(m.id) + " not activated: " + std::to_string(r.blocked.size()) +
+                                         " stations or vehicles would stand in its obstacles (listed in 'blocked'; {\"force\": true} "
+                                         "activates it all the same)",
+                                     "force"));
+    json body = json::parse(p.body);
+    body["blocked"] = blocked;
+    p.body = body.dump();
+    return p;
+  }
+  return ok({{"activeMapId", m.id}, {"map", meta(m, m.id)}, {"blocked", blocked}});
 }
 
 }  // namespace
@@ -135,6 +167,9 @@ void addMapRoutes(RouteTable& t) {
         "import a map: Moving AI .map text, or JSON {name, yaml, pgm (base64)} of a ROS map", import);
   t.add("GET", "/api/v1/maps/{id}", Access::Viewer, "one map's metadata", get);
   t.add("GET", "/api/v1/maps/{id}/grid", Access::Viewer, "the grid: one cost byte per cell, rows from the top", grid);
+  t.add("POST", "/api/v1/maps/{id}/activate", Access::Admin,
+        "the vehicles drive this map from now on (409 while missions run; 422 listing stations and vehicles in its obstacles, unless force)",
+        activate);
 }
 
 }  // namespace agv::server

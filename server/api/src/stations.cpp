@@ -29,7 +29,7 @@ HttpResponse add(Call& c) {
   s.x = number(b["pose"], "x", "pose.");
   s.y = number(b["pose"], "y", "pose.");
   s.theta = b["pose"].contains("theta") ? number(b["pose"], "theta", "pose.") : 0.0;
-  s.map_id = c.ctx.map_id;
+  s.map_id = c.ctx.activeMapId();
   std::string why;
   if (blockedOnSite(c.ctx, {s.x, s.y, s.theta}, why)) {
     throw invalid("the pose is " + why, "pose.x");

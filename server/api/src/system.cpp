@@ -138,7 +138,7 @@ HttpResponse openapiDocument(Call& c) { return ok(openApi(c.table, c.ctx.version
 // Who the key is: what a client (the browser UI) shows and which controls it offers.
 HttpResponse session(Call& c) {
   return ok({{"name", c.caller.name}, {"role", c.caller.role}, {"simulation", c.ctx.simulation}, {"version", c.ctx.version},
-             {"mapId", c.ctx.map_id}});
+             {"mapId", c.ctx.activeMapId()}, {"activeMapId", c.ctx.activeMapId()}});
 }
 
 }  // namespace

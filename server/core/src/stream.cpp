@@ -362,4 +362,19 @@ void StreamHub::tick(std::uint64_t n) {
   for (auto& f : frames) publish({true, std::move(f), "grid", false});
 }
 
+void StreamHub::mapChanged(std::int64_t map_id) {
+  std::string f;
+  json meta;
+  {
+    std::lock_guard lock(mutex_);
+    map_id_ = map_id;
+    grid_ = fleet_.siteMap().grid();
+    f = gridFrame(0, 0, grid_.width(), grid_.height(), true);
+    meta = {{"mapId", map_id_}, {"width", grid_.width()}, {"height", grid_.height()}, {"resolution", grid_.resolution()},
+            {"origin", {grid_.origin().x, grid_.origin().y}}};
+  }
+  publish({false, textFrame("grid", "snapshot", meta), "grid", false});
+  publish({true, std::move(f), "grid", false});
+}
+
 }  // namespace agv::server

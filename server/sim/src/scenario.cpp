@@ -31,18 +31,21 @@ SiteOptions siteOptions(const Scenario& sc, std::uint64_t seed, bool lockstep) {
   return so;
 }
 
-World buildWorld(const Scenario& s) {
-  const int sub = s.truth_subdivision;
-  const double r = s.known.resolution();
-  OccupancyGrid truth(s.known.width() * sub, s.known.height() * sub, r / sub);
+OccupancyGrid truthGrid(const OccupancyGrid& known, int sub) {
+  const double r = known.resolution();
+  OccupancyGrid truth(known.width() * sub, known.height() * sub, r / sub, known.origin());
   for (int y = 0; y < truth.height(); ++y) {
     for (int x = 0; x < truth.width(); ++x) {
-      const std::uint8_t c = s.known.cost({x / sub, y / sub});
+      const std::uint8_t c = known.cost({x / sub, y / sub});
       truth.setCost({x, y}, c >= planner::kInscribedCost && c != planner::kUnknownCost ? planner::kLethalCost
                                                                                         : planner::kFreeCost);
     }
   }
-  World world(std::move(truth));
+  return truth;
+}
+
+World buildWorld(const Scenario& s) {
+  World world(truthGrid(s.known, s.truth_subdivision));
   for (const auto& b : s.boxes) world.addBox(b);
   for (const auto& m : s.moving) world.addMovingObstacle(m);
   for (const auto& p : s.reflectors) world.addReflector(p);

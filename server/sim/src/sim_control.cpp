@@ -16,7 +16,7 @@ planner::Pose2 pose2(const SimPose& p) { return {p.x, p.y, p.theta}; }
 class SiteControl final : public server::SimControl {
  public:
   SiteControl(const Scenario& scenario, SiteOptions options)
-      : site_(buildWorld(scenario), std::move(options)) {
+      : site_(buildWorld(scenario), std::move(options)), subdivision_(scenario.truth_subdivision) {
     for (const auto& v : scenario.vehicles) names_.push_back(v.name);
   }
   ~SiteControl() override = default;
@@ -24,6 +24,11 @@ class SiteControl final : public server::SimControl {
   SiteControl& operator=(const SiteControl&) = delete;
 
   const std::vector<VehicleEndpoints>& start() { return site_.start(); }
+
+  void setMap(const planner::OccupancyGrid& known) override {
+    OccupancyGrid truth = truthGrid(known, subdivision_);
+    site_.withWorld([&](World& w) { w.replaceTruth(std::move(truth)); });
+  }
 
   void dropBox(double x, double y, double size) override {
     site_.withWorld([&](World& w) { w.addBox({{x - size / 2, y - size / 2}, {x + size / 2, y + size / 2}}); });
@@ -65,6 +70,7 @@ class SiteControl final : public server::SimControl {
 
  private:
   Site site_;
+  int subdivision_;
   std::vector<std::string> names_;
 };
 

@@ -6,6 +6,7 @@
 #include <limits>
 #include <numbers>
 #include <span>
+#include <utility>
 
 namespace agv::sim {
 
@@ -76,6 +77,12 @@ void World::addBox(const HiddenBox& box) {
   for (int y = std::min(a.y, b.y); y <= std::max(a.y, b.y); ++y) {
     for (int x = std::min(a.x, b.x); x <= std::max(a.x, b.x); ++x) truth_.setCost({x, y}, planner::kLethalCost);
   }
+}
+
+void World::replaceTruth(OccupancyGrid truth) {
+  truth_ = std::move(truth);
+  boxes_.clear();
+  moving_.clear();
 }
 
 void World::addMovingObstacle(MovingObstacle o) {

@@ -66,6 +66,18 @@ void VehicleAgent::restart() {
   progress_since_s_ = -1.0;
 }
 
+void VehicleAgent::setMap(planner::OccupancyGrid known) {
+  config_.map = std::move(known);
+  mapper_ = planner::ScanMapper(config_.map, config_.mapper);
+  resetPlanner();
+  follower_ = planner::PathFollower(config_.follower);
+  goal_.reset();
+  state_ = AgentState::Idle;
+  failure_.clear();
+  blocked_since_s_ = -1.0;
+  log("map: a new map of " + std::to_string(config_.map.width()) + " x " + std::to_string(config_.map.height()) + " cells");
+}
+
 void VehicleAgent::resetPlanner() {
   planner::PlannerOptions po;
   po.cost.cost_weight = config_.cost_weight;

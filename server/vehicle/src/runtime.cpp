@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <exception>
 #include <nlohmann/json.hpp>
+#include <utility>
 
 
 namespace agv::server {
@@ -80,6 +81,19 @@ std::optional<std::string> VehicleRuntime::resetError() {
   return reset_refused_;
 }
 
+std::optional<std::string> VehicleRuntime::setMap(const planner::OccupancyGrid& known) {
+  std::unique_lock lock(mutex_);
+  if (!loop_.running()) return "the vehicle's loop is not running";
+  pending_map_ = known;
+  const int id = ++map_requests_;
+  const std::stop_token stop = loop_.stopToken();
+  if (!reset_answered_.wait_for(lock, stop, std::chrono::seconds(3), [&] { return map_done_ >= id; })) {
+    if (stop.stop_requested()) return "the vehicle's loop stopped";
+    return "the vehicle's loop did not answer within 3 s";
+  }
+  return std::nullopt;
+}
+
 void VehicleRuntime::setListener(std::function<void()> listener) {
   std::lock_guard lock(mutex_);
   listener_ = std::move(listener);
@@ -152,6 +166,26 @@ void VehicleRuntime::cycle(std::chrono::milliseconds scan_wait, std::chrono::mil
       reset_refused_ = std::move(refused);
       reset_done_ = reset;
       reset_answered_.notify_all();
+    }
+    {
+      // A new map (an activated one): the planner and the mapper start again from it, the goal goes.
+      std::optional<planner::OccupancyGrid> map;
+      int map_id = 0;
+      {
+        std::lock_guard lock(mutex_);
+        if (pending_map_) {
+          map = std::exchange(pending_map_, std::nullopt);
+          map_id = map_requests_;
+        }
+      }
+      if (map) {
+        agent.setMap(std::move(*map));
+        L.goal.reset();
+        std::lock_guard lock(mutex_);
+        result_ = GoalResult{result_.goal, false, false, {}};
+        map_done_ = map_id;
+        reset_answered_.notify_all();
+      }
     }
     {
       std::lock_guard lock(mutex_);

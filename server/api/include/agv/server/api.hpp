@@ -45,6 +45,14 @@ HttpResponse problemJson(int status, const std::string& title, const std::string
 
 /// What the API serves from. The stores are thread-safe (the database's own lock): the API holds
 /// no mutex of its own around them.
+/// What activating a map came to (POST /api/v1/maps/{id}/activate).
+struct MapActivation {
+  std::optional<std::string> refused;  ///< 409: why not now (missions running, vehicles that cannot take it)
+  /// Stations and vehicles whose place the new map blocks: (what, why). Refused (422) unless
+  /// forced; with force, activated all the same and listed.
+  std::vector<std::pair<std::string, std::string>> blocked;
+};
+
 struct ApiContext {
   db::Database* db = nullptr;
   db::MissionStore* missions = nullptr;
@@ -52,7 +60,12 @@ struct ApiContext {
   db::MapStore* maps = nullptr;
   db::StationStore* stations = nullptr;
   FleetManager* fleet = nullptr;
-  std::int64_t map_id = 0;          ///< the site's map in the database
+  std::int64_t map_id = 0;          ///< the site's map in the database (the active one unless active_map_id says)
+  /// The map the vehicles drive now, and the switch to another (agvd sets both; without, maps
+  /// cannot be activated).
+  std::function<std::int64_t()> active_map_id;
+  std::function<MapActivation(const db::MapRecord& map, bool force)> activate_map;
+  std::int64_t activeMapId() const { return active_map_id ? active_map_id() : map_id; }
   bool simulation = false;
   std::string version = "0.1.0";
   /// The simulated site (obstacles dropped into the world, device faults); nullptr without --sim.

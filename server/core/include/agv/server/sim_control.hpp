@@ -6,6 +6,7 @@
 #include <utility>
 #include <vector>
 
+#include "agv/planner/occupancy_grid.hpp"
 #include "agv/vehicle/runtime.hpp"
 
 namespace agv::server {
@@ -26,6 +27,9 @@ class SimControl {
                                                  const std::string& fault, double seconds) = 0;
   /// The vehicle (index in the site description) as the world has it: contacts and true pose.
   virtual SimContacts truth(std::size_t vehicle) = 0;
+  /// The world rebuilt on a new known map (an activated map): hidden and moving obstacles go,
+  /// the vehicles stay where they are.
+  virtual void setMap(const planner::OccupancyGrid& known) = 0;
   /// Stops the world and its emulators (after the vehicles' loops have stopped).
   virtual void stop() = 0;
 };

@@ -86,6 +86,9 @@ class StreamHub {
   std::uint64_t droppedFrames() const { return dropped_; }
   /// Called by the fleet for each mission event.
   void missionEvent(const db::MissionEvent& e, const db::Mission& m);
+  /// The site map now is map `map_id` (an activated map, already in the fleet's site map):
+  /// every client of the grid gets a fresh snapshot of it.
+  void mapChanged(std::int64_t map_id);
 
  private:
   void tick(std::uint64_t n);

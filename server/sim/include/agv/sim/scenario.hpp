@@ -111,6 +111,9 @@ server::VehicleBody vehicleBody(const VehicleSpec& vehicle);
 SiteOptions siteOptions(const Scenario& scenario, std::uint64_t seed, bool lockstep);
 /// The ground truth of a scenario with its vehicles at their start poses.
 World buildWorld(const Scenario& scenario);
+/// The truth grid of a known map: each cell `subdivision` times finer, obstacles where the map
+/// has them (inscribed or lethal), free elsewhere.
+OccupancyGrid truthGrid(const OccupancyGrid& known, int subdivision);
 
 /// Reflectors every `spacing_m` along the inner face of a map's outer wall (one cell thick).
 std::vector<Point2> borderReflectors(const planner::OccupancyGrid& known, double spacing_m = 4.0);

@@ -67,6 +67,9 @@ class World {
   explicit World(OccupancyGrid truth);
 
   void addBox(const HiddenBox& box);
+  /// A new truth grid (an activated map): the hidden boxes and moving obstacles go; vehicles and
+  /// reflectors stay where they are.
+  void replaceTruth(OccupancyGrid truth);
   void addMovingObstacle(MovingObstacle obstacle);
   void addReflector(Point2 p) { reflectors_.push_back(p); }
   std::size_t addVehicle(SimVehicle v);

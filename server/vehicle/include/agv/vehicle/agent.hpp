@@ -141,6 +141,9 @@ class VehicleAgent {
   /// Clears a latched motor fault: an alarm reset on the board, accepted only when the board
   /// then reports healthy. nullopt when accepted (or nothing to clear), else why not.
   std::optional<std::string> resetError();
+  /// A new known map: the mapper and the planner start again from it, the goal goes; where it
+  /// stands and its localization stay.
+  void setMap(planner::OccupancyGrid known);
   /// When the last wheel command other than a stop went out (loop clock); < 0 if none yet.
   double lastDriveCommandS() const { return last_drive_command_s_; }
   /// Stops the wheels and closes the links.

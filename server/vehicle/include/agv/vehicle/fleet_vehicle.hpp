@@ -79,6 +79,11 @@ class FleetVehicle {
   /// map; and cells its planner is to take as obstacles (the others' places while it yields).
   virtual void setTraffic(std::optional<planner::Point2> stop_at, std::vector<planner::IgnoredBox> others,
                           std::vector<planner::Cell> obstacles) = 0;
+  /// A new known map (an activated map, metres in the same frame): its planner and mapper start
+  /// again from it, its goal is dropped. nullopt when taken, else why not.
+  virtual std::optional<std::string> setMap(const planner::OccupancyGrid& /*known*/) {
+    return std::string("it keeps a map of its own (none is sent to it)");
+  }
 };
 
 }  // namespace agv::server

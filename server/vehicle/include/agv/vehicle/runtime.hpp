@@ -49,6 +49,7 @@ class VehicleRuntime final : public FleetVehicle {
   /// Through the loop: clears a latched motor fault once the board reports healthy. nullopt when
   /// accepted (or there was nothing to clear), else why it was refused.
   std::optional<std::string> resetError() override;
+  std::optional<std::string> setMap(const planner::OccupancyGrid& known) override;
   bool paused() const override;
 
   GoalResult goalResult() const override;
@@ -95,7 +96,9 @@ class VehicleRuntime final : public FleetVehicle {
   bool pause_changed_ = false;
   int reset_requests_ = 0, reset_done_ = 0;
   std::optional<std::string> reset_refused_;
-  std::condition_variable_any reset_answered_;  ///< waits end when the loop stops
+  std::condition_variable_any reset_answered_;  ///< waits end when the loop stops (also setMap's)
+  std::optional<planner::OccupancyGrid> pending_map_;  ///< setMap's, for the loop to take
+  int map_requests_ = 0, map_done_ = 0;
   /// A link not up for this long makes the vehicle offline (the fleet then pauses its mission);
   /// shorter outages are the loop's to ride out.
   double offline_after_s_ = 5.0;
