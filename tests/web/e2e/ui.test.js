@@ -4,8 +4,9 @@
 // test is saved in tests/web/screenshots/ (kept on failure too).
 import { after, before, test } from 'node:test';
 import assert from 'node:assert/strict';
+import { readFileSync } from 'node:fs';
 import {
-  agvdFetch, api as harnessApi, clickWorld, launchBrowser, openUi as harnessOpenUi, shot, signIn, sleep, startAgvd, until, waitInPage,
+  ADMIN_KEY, agvdFetch, api as harnessApi, clickWorld, launchBrowser, openUi as harnessOpenUi, shot, signIn, sleep, startAgvd, until, waitInPage,
 } from './harness.js';
 
 let agvd, browser;
@@ -495,6 +496,37 @@ test('a viewer key sees the map but no controls', async () => {
     assert.equal(await page.locator('#vehicles button').count(), 0);
   } finally {
     await shot(page, 'viewer');
+    await page.close();
+  }
+});
+
+test('a map activated over the API: the UI redraws the map with it', async () => {
+  const page = await openUi('map-activated');
+  try {
+    // The shipped warehouse with a block of obstacle in the gap between two rack rows (cells 23..24
+    // of rows 24..25, free and far from any wall in the site's map), imported as Moving AI text
+    // and activated.
+    const cells = [{ col: 23, row: 24 }, { col: 24, row: 25 }];
+    assert.ok((await mapCells(page, cells, 0)).every((c) => !c.dark), 'the corridor drawn free before');
+    const text = readFileSync(new URL('../../../docker/scenarios/warehouse.map', import.meta.url), 'utf8').split('\n');
+    const at = text.indexOf('map') + 1;
+    for (const row of [24, 25]) text[at + row] = text[at + row].slice(0, 23) + '@@' + text[at + row].slice(25);
+    const res = await fetch(`${agvd.url}/api/v1/maps?name=warehouse-north-block&resolution=0.3`, {
+      method: 'POST', headers: { Authorization: `Bearer ${agvd.key || ADMIN_KEY}`, 'Content-Type': 'text/plain' }, body: text.join('\n'),
+    });
+    assert.equal(res.status, 201, await res.clone().text());
+    const map = await res.json();
+    const updates = await page.evaluate(() => window.agvUi.map.gridUpdates);
+    // Activated once no vehicle has a mission (an earlier test's may still be ending).
+    const activated = await until(async () => {
+      const r = await agvdFetch(agvd, `/api/v1/maps/${map.id}/activate`, { body: { force: true } });
+      return r.status === 200 ? r.json() : null;
+    }, { timeout: 30000, what: 'the map activated' });
+    assert.equal(activated.activeMapId, map.id);
+    await waitInPage(page, (n) => window.agvUi.map.gridUpdates > n, updates, { timeout: 10000, what: 'a fresh grid snapshot drawn' });
+    await until(async () => (await mapCells(page, cells, 0)).every((c) => c.dark), { timeout: 10000, what: 'the new block drawn dark' });
+  } finally {
+    await shot(page, 'map-activated');
     await page.close();
   }
 });
