@@ -43,15 +43,9 @@ double VehicleAgent::now() const {
 
 void VehicleAgent::restart() {
   localization_ = planner::Localization(config_.localization);
-  mapper_ = planner::ScanMapper(config_.map, config_.mapper);
-  resetPlanner();
-  follower_ = planner::PathFollower(config_.follower);
-  goal_.reset();
-  state_ = AgentState::Idle;
-  failure_.clear();
+  startFromMap();
   have_odometry_ = false;
   last_step_s_ = -1.0;
-  blocked_since_s_ = -1.0;
   forgot_ = false;
   replans_ = plans_from_scratch_ = emergency_stops_ = 0;
   replan_us_.clear();
@@ -66,8 +60,7 @@ void VehicleAgent::restart() {
   progress_since_s_ = -1.0;
 }
 
-void VehicleAgent::setMap(planner::OccupancyGrid known) {
-  config_.map = std::move(known);
+void VehicleAgent::startFromMap() {
   mapper_ = planner::ScanMapper(config_.map, config_.mapper);
   resetPlanner();
   follower_ = planner::PathFollower(config_.follower);
@@ -75,6 +68,11 @@ void VehicleAgent::setMap(planner::OccupancyGrid known) {
   state_ = AgentState::Idle;
   failure_.clear();
   blocked_since_s_ = -1.0;
+}
+
+void VehicleAgent::setMap(planner::OccupancyGrid known) {
+  config_.map = std::move(known);
+  startFromMap();
   log("map: a new map of " + std::to_string(config_.map.width()) + " x " + std::to_string(config_.map.height()) + " cells");
 }
 

@@ -199,6 +199,8 @@ class VehicleAgent {
   /// The progress watchdog; true when it has taken the step (escape or failure).
   bool watchProgress(double t, const planner::Pose2& pose);
   void command(double left_m_s, double right_m_s);
+  /// The mapper, planner and follower from config_.map, no goal (restart, setMap).
+  void startFromMap();
   /// A planner from scratch on the mapper's costs (at restart, and as the last escape).
   void resetPlanner();
   void log(const std::string& line) const;
