@@ -429,7 +429,8 @@ void FleetManager::assign() {
     std::lock_guard lock(mutex_);
     queue_.erase(std::remove_if(queue_.begin(), queue_.end(), [id](const Queued& q) { return q.mission == id; }), queue_.end());
   };
-  const Ways ways = busyWays(idle);
+  // The busy vehicles' ways matter only where there is a choice.
+  const Ways ways = ready.size() > 1 ? busyWays(idle) : Ways{};
   for (auto& q : queue) {
     if (q.steps.empty()) {
       transition(q.mission, db::MissionState::Failed, "the mission has no steps");
@@ -463,13 +464,11 @@ void FleetManager::assign() {
     }
     if (best == ready.size()) continue;  // the vehicle it names is busy
     FleetVehicle* v = ready[best].first;
+    char head_on[80] = "";
+    if (best_head_on > 0.0) std::snprintf(head_on, sizeof head_on, ", %.1f m of it head-on on a busy vehicle's way", best_head_on);
     char why[200];
-    if (best_head_on > 0.0) {
-      std::snprintf(why, sizeof why, "assigned to %s (%s %.1f m, %.1f m of it head-on on a busy vehicle's way)", v->id().c_str(),
-                    by_path ? "planned path" : "straight line", best_length, best_head_on);
-    } else {
-      std::snprintf(why, sizeof why, "assigned to %s (%s %.1f m)", v->id().c_str(), by_path ? "planned path" : "straight line", best_length);
-    }
+    std::snprintf(why, sizeof why, "assigned to %s (%s %.1f m%s)", v->id().c_str(), by_path ? "planned path" : "straight line", best_length,
+                  head_on);
     if (!transition(q.mission, db::MissionState::Assigned, why, v->id())) {  // cancelled meanwhile
       dequeue(q.mission);
       continue;
