@@ -35,12 +35,39 @@ GridGraph::GridGraph(const OccupancyGrid& grid, const CostOptions& options)
       for (int x = 0; x < width_; ++x) water_[node({x, y})] = grid.water({x, y}) ? 1 : 0;
     }
   }
+  moves_.assign(costs_.size(), 0);  // the padding has no moves
+  for (int y = 0; y < height_; ++y) {
+    for (int x = 0; x < width_; ++x) moves_[node({x, y})] = computeMoves(node({x, y}));
+  }
+}
+
+Cost GridGraph::maxMoveCost() const {
+  Cost most = 0;
+  for (std::size_t c = 0; c < 256; ++c) {
+    if (passable_[c] && move_cost_[1][c] > most) most = move_cost_[1][c];
+  }
+  return most;
+}
+
+std::uint8_t GridGraph::computeMoves(Node n) const {
+  std::uint8_t mask = 0;
+  for (int d = 0; d < kDirections; ++d) {
+    if (arcCost(n, d) != kInfiniteCost) mask = static_cast<std::uint8_t>(mask | (1U << d));
+  }
+  return mask;
 }
 
 bool GridGraph::setCost(Cell c, std::uint8_t cost) {
   std::uint8_t& slot = costs_[node(c)];
   if (slot == cost) return false;
   slot = cost;
+  // A node's moves depend on its eight neighbours (the diagonals' corners among them).
+  for (int dy = -1; dy <= 1; ++dy) {
+    for (int dx = -1; dx <= 1; ++dx) {
+      const Cell n{c.x + dx, c.y + dy};
+      if (inBounds(n)) moves_[node(n)] = computeMoves(node(n));
+    }
+  }
   return true;
 }
 

@@ -77,8 +77,14 @@ class GridGraph {
   std::uint8_t cost(Cell c) const { return costs_[node(c)]; }
   bool passable(Node n) const { return passable_[costs_[n]]; }
   bool passable(Cell c) const { return inBounds(c) && passable(node(c)); }
-  /// Sets the cost of a cell; returns whether it changed.
+  /// Sets the cost of a cell; returns whether it changed. Keeps moves() true for the cell and
+  /// its neighbours.
   bool setCost(Cell c, std::uint8_t cost);
+  /// The moves allowed out of `n`: bit d is set when arcCost(n, d) is finite. One byte per node,
+  /// kept up to date by setCost, so that a search's neighbour loop reads one byte instead of
+  /// checking passability, terrain and corners cell by cell. Moves are symmetric: bit d of n is
+  /// bit opposite(d) of neighbour(n, d).
+  std::uint8_t moves(Node n) const { return moves_[n]; }
 
   /// Cost of entering node `v` by a move in direction `d`, not checking passability.
   Cost enterCost(Node v, int d) const { return move_cost_[static_cast<std::size_t>(d & 1)][costs_[v]]; }
@@ -99,6 +105,8 @@ class GridGraph {
     if ((d & 1) != 0 && !diagonalClear(u, d)) return kInfiniteCost;
     return enterCost(v, d);
   }
+  /// The dearest single move on this graph (a diagonal into the dearest passable cell).
+  Cost maxMoveCost() const;
   /// Octile distance in cost units, a consistent lower bound on the cost between two nodes.
   Cost heuristic(Node a, Node b) const {
     return octile(static_cast<int>(a) % stride_, static_cast<int>(a) / stride_,
@@ -125,6 +133,9 @@ class GridGraph {
   std::array<std::array<Cost, 256>, 2> move_cost_{};
   std::vector<std::uint8_t> costs_;
   std::vector<std::uint8_t> water_;  ///< per node 1 for water; empty when the grid has none
+  std::vector<std::uint8_t> moves_;  ///< per node the mask of allowed moves (see moves())
+
+  std::uint8_t computeMoves(Node n) const;
 };
 
 }  // namespace agv::planner

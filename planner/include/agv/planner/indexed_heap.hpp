@@ -13,7 +13,10 @@ struct HeapKey {
   std::uint64_t k1 = 0;
   std::uint64_t k2 = 0;
   friend bool operator<(const HeapKey& a, const HeapKey& b) {
-    return a.k1 < b.k1 || (a.k1 == b.k1 && a.k2 < b.k2);
+    // One 128-bit comparison (cmp + sbb) instead of two branches: a heap's sift compares keys
+    // whose order is unpredictable, and a mispredicted branch costs more than the compare.
+    __extension__ using Wide = unsigned __int128;
+    return ((static_cast<Wide>(a.k1) << 64) | a.k2) < ((static_cast<Wide>(b.k1) << 64) | b.k2);
   }
   friend bool operator==(const HeapKey&, const HeapKey&) = default;
 };
