@@ -2,6 +2,7 @@
 # Depends on std only (no I/O beyond map files, no threads, no logging).
 agv_add_library(agv_planner
   src/astar.cpp
+  src/bucket_queue.cpp
   src/clearance.cpp
   src/dstar.cpp
   src/dstar_lite.cpp

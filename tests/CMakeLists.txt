@@ -17,6 +17,7 @@ set(AGV_SHARED_DATA "${PROJECT_SOURCE_DIR}/../shared/data" CACHE PATH "shared te
 
 add_executable(planner_tests
   planner/astar_test.cpp
+  planner/bucket_queue_test.cpp
   planner/clearance_test.cpp
   planner/dstar_lite_test.cpp
   planner/dstar_test.cpp

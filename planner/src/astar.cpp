@@ -6,59 +6,19 @@
 namespace agv::planner {
 
 AStar::AStar(const OccupancyGrid& grid, const PlannerOptions& options)
-    : Planner(grid, options), tag_(graph_.nodeCount(), 0), g_(graph_.nodeCount(), kInfiniteCost) {
-  // Open f values span at most two moves: f(u) = f(v) + c(v, u) + h(u) - h(v) <= f(v) + 2 c.
-  const Cost window = 2 * graph_.maxMoveCost();
-  std::size_t buckets = 4;
-  while (buckets < (window >> kBucketShift) + 3) buckets *= 2;
-  buckets_.resize(buckets);
-  bucket_mask_ = buckets - 1;
-}
+    : Planner(grid, options),
+      tag_(graph_.nodeCount(), 0),
+      g_(graph_.nodeCount(), kInfiniteCost),
+      // Open f values span at most two moves: f(u) = f(v) + c(v, u) + h(u) - h(v) <= f(v) + 2 c.
+      open_(2 * graph_.maxMoveCost()) {}
 
 std::size_t AStar::memoryBytes() const {
   // Tag and g; the graph's cost and move bytes; the open list.
-  std::size_t runs = 0;
-  for (const auto& b : buckets_) runs += b.capacity();
-  return graph_.nodeCount() * (sizeof(Tag) + sizeof(Cost) + 2) + items_.capacity() * sizeof(Item) +
-         runs * sizeof(Run) + buckets_.size() * sizeof(buckets_[0]);
-}
-
-void AStar::push(Node id, Cost f) {
-  const auto item = static_cast<std::uint32_t>(items_.size());
-  std::vector<Run>& runs = buckets_[(f >> kBucketShift) & bucket_mask_];
-  ++queued_;
-  // Runs are in decreasing f, the smallest at the back; a bucket rarely holds more than two.
-  std::size_t i = runs.size();
-  while (i > 0 && runs[i - 1].f < f) --i;
-  if (i > 0 && runs[i - 1].f == f) {
-    items_.push_back({id, runs[i - 1].head});
-    runs[i - 1].head = item;
-    return;
-  }
-  items_.push_back({id, kNone});
-  runs.insert(runs.begin() + static_cast<std::ptrdiff_t>(i), Run{f, item});
-}
-
-Cost AStar::minF() {
-  while (buckets_[cursor_ & bucket_mask_].empty()) ++cursor_;
-  return buckets_[cursor_ & bucket_mask_].back().f;
-}
-
-GridGraph::Node AStar::pop() {
-  minF();
-  std::vector<Run>& runs = buckets_[cursor_ & bucket_mask_];
-  Run& run = runs.back();
-  const Item item = items_[run.head];
-  run.head = item.next;
-  if (run.head == kNone) runs.pop_back();
-  --queued_;
-  return item.id;
+  return graph_.nodeCount() * (sizeof(Tag) + sizeof(Cost) + 2) + open_.memoryBytes();
 }
 
 bool AStar::search(Budget& budget) {
-  for (auto& b : buckets_) b.clear();
-  items_.clear();
-  queued_ = 0;
+  open_.clear();
   if (++generation_ == kGenerations) {  // wrapped: clear the tags once every 4095 searches
     std::fill(tag_.begin(), tag_.end(), Tag{0});
     generation_ = 1;
@@ -71,13 +31,11 @@ bool AStar::search(Budget& budget) {
   g_[goal] = 0;
   tag_[goal] = stamp;
   const int sx = graph_.paddedX(start), sy = graph_.paddedY(start);
-  const Cost f_goal = graph_.heuristic(goal, start);
-  cursor_ = f_goal >> kBucketShift;
-  push(goal, f_goal);
+  open_.push(goal, graph_.heuristic(goal, start));
   Cost optimal = kInfiniteCost;  // the start's f once closed (canonical: settle the rest of it)
-  while (queued_ != 0) {
-    if (optimal != kInfiniteCost && minF() > optimal) return true;
-    const Node v = pop();
+  while (!open_.empty()) {
+    if (optimal != kInfiniteCost && open_.minF() > optimal) return true;
+    const Node v = open_.pop();
     if (closed(v)) continue;  // an older entry of a state whose cost dropped since
     if (!budget.spend()) return false;
     tag_[v] = static_cast<Tag>(tag_[v] | kClosed);
@@ -100,7 +58,7 @@ bool AStar::search(Budget& budget) {
       tag_[u] = static_cast<Tag>(stamp | GridGraph::opposite(d));
       const int ux = vx + GridGraph::kDx[static_cast<std::size_t>(d)];
       const int uy = vy + GridGraph::kDy[static_cast<std::size_t>(d)];
-      push(u, gu + graph_.octile(ux, uy, sx, sy));
+      open_.push(u, gu + graph_.octile(ux, uy, sx, sy));
     }
   }
   return true;  // open list exhausted: the start is unreachable, or (canonical) its f settled

@@ -1,38 +1,41 @@
 #include "agv/planner/dstar_lite.hpp"
 
 #include <algorithm>
+#include <bit>
 
 namespace agv::planner {
 
 DStarLite::DStarLite(const OccupancyGrid& grid, const PlannerOptions& options)
     : Planner(grid, options),
-      g_(graph_.nodeCount(), kInfiniteCost),
-      rhs_(graph_.nodeCount(), kInfiniteCost),
+      state_(graph_.nodeCount()),
       open_(graph_.nodeCount()),
+      marks_((graph_.nodeCount() + 3) / 4, 0),
+      first_(2 * graph_.maxMoveCost()),
       deep_ties_(!options.canonical_path) {}
 
 std::size_t DStarLite::memoryBytes() const {
-  return graph_.nodeCount() * (2 * sizeof(Cost) + 1) + open_.memoryBytes() +
+  return graph_.nodeCount() * (2 * sizeof(Cost) + 2) + marks_.size() + open_.memoryBytes() + first_.memoryBytes() +
          touched_.capacity() * sizeof(Node);
 }
 
 void DStarLite::reset() {
-  for (Node n : touched_) g_[n] = rhs_[n] = kInfiniteCost;
+  for (Node n : touched_) state_[n].g = state_[n].rhs = kInfiniteCost;
   touched_.clear();
   open_.clear();
+  first_.clear();
+  first_phase_ = false;
   km_ = 0;
   initialised_ = false;
   deep_ties_ = !options().canonical_path;
 }
 
 Cost DStarLite::bestSuccessor(Node s) const {
-  if (!graph_.passable(s)) return kInfiniteCost;
-  Cost best = kInfiniteCost;
-  for (int d = 0; d < GridGraph::kDirections; ++d) {
+  Cost best = kInfiniteCost;  // no moves out of a blocked cell
+  for (unsigned moves = graph_.moves(s); moves != 0; moves &= moves - 1) {
+    const int d = std::countr_zero(moves);
     const Node v = graph_.neighbour(s, d);
-    if (g_[v] == kInfiniteCost || !graph_.passable(v) || !graph_.sameTerrain(s, v)) continue;
-    if ((d & 1) != 0 && !graph_.diagonalClear(s, d)) continue;
-    best = std::min(best, g_[v] + graph_.enterCost(v, d));
+    if (state_[v].g == kInfiniteCost) continue;
+    best = std::min(best, state_[v].g + graph_.enterCost(v, d));
   }
   return best;
 }
@@ -42,10 +45,12 @@ void DStarLite::onStartMoved(Node from) {
   if (initialised_) km_ += graph_.heuristic(from, startNode());
   start_x_ = graph_.paddedX(startNode());
   start_y_ = graph_.paddedY(startNode());
+  if (first_phase_) handOver();  // its f values are for the old start
 }
 
 void DStarLite::onCostChanged(Node node) {
   if (!initialised_) return;
+  if (first_phase_) handOver();
   if (deep_ties_) {
     deep_ties_ = false;
     open_.rekey([this](std::uint32_t s) { return keyOf(s); });
@@ -56,13 +61,72 @@ void DStarLite::onCostChanged(Node node) {
   const auto refresh = [&](Node s) {
     if (s == goal) return;
     const Cost rhs = bestSuccessor(s);
-    if (rhs == rhs_[s]) return;
+    if (rhs == state_[s].rhs) return;
     touch(s);
-    rhs_[s] = rhs;
+    state_[s].rhs = rhs;
     updateVertex(s);
   };
   refresh(node);
   for (int d = 0; d < GridGraph::kDirections; ++d) refresh(graph_.neighbour(node, d));
+}
+
+void DStarLite::handOver() {
+  // The states still open (rhs set, g infinite) go to the heap, each once, keyed as D* Lite keys
+  // them now (the start and k_m may have moved since they were pushed).
+  first_.forEach([this](Node s) {
+    if (state_[s].g == kInfiniteCost && !open_.contains(s)) open_.appendUnordered(s, keyOf(s));
+  });
+  open_.heapify();
+  // Its entries are dead now. Keep up to a byte per cell of them for the next goal (no
+  // re-growing); give back what a long search took beyond that.
+  if (first_.memoryBytes() > graph_.nodeCount()) {
+    first_.release();
+  } else {
+    first_.clear();
+  }
+  first_phase_ = false;
+}
+
+bool DStarLite::firstSearch(Budget& budget) {
+  const Node start = startNode();
+  while (!first_.empty()) {
+    if (first_optimal_ != kInfiniteCost && first_.minF() > first_optimal_) break;
+    const Cost f = first_.minF();
+    const Node u = first_.pop();
+    if (mark(u) == kClosedMark) continue;  // an older entry of a state whose rhs dropped since
+    if (!budget.spend()) {
+      first_.push(u, f);  // back on top of its run: the next call resumes with it
+      return false;
+    }
+    // Over-consistent: the cost-to-goal of u is final; relax its predecessors (the cells u can
+    // move to: moves are symmetric). Closed ones already have their final cost.
+    setMark(u, kClosedMark);
+    const Cost gu = state_[u].g = state_[u].rhs;
+    const int ux = graph_.paddedX(u), uy = graph_.paddedY(u);
+    for (unsigned moves = graph_.moves(u); moves != 0; moves &= moves - 1) {
+      const int d = std::countr_zero(moves);
+      const Node s = graph_.neighbour(u, d);
+      const unsigned m = mark(s);
+      if (m == kClosedMark) continue;
+      const Cost via = gu + graph_.enterCost(u, d);
+      if (m == kOpenMark) {
+        if (via >= state_[s].rhs) continue;
+      } else {  // first seen: no need to read its state, all infinite since the reset
+        touched_.push_back(s);
+        setMark(s, kOpenMark);
+      }
+      state_[s].rhs = via;
+      const int sx = ux + GridGraph::kDx[static_cast<std::size_t>(d)];
+      const int sy = uy + GridGraph::kDy[static_cast<std::size_t>(d)];
+      first_.push(s, via + graph_.octile(start_x_, start_y_, sx, sy));
+    }
+    if (u == start) {
+      if (deep_ties_) break;  // ties broken towards the start: nothing else of its f comes first
+      first_optimal_ = gu;   // the paper's order: settle the rest of the start's f first
+    }
+  }
+  handOver();
+  return true;
 }
 
 bool DStarLite::search(Budget& budget) {
@@ -72,11 +136,17 @@ bool DStarLite::search(Budget& budget) {
   start_y_ = graph_.paddedY(start);
   if (!initialised_) {
     initialised_ = true;
+    first_phase_ = true;
+    first_optimal_ = kInfiniteCost;
     touch(goal);
-    rhs_[goal] = 0;
-    open_.insert(goal, keyOf(goal));
+    state_[goal].rhs = 0;
+    std::fill(marks_.begin(), marks_.end(), std::uint8_t{0});
+    setMark(goal, kOpenMark);
+    first_.clear();
+    first_.push(goal, graph_.heuristic(goal, start));
   }
-  while (!open_.empty() && (open_.topKey() < keyOf(start) || rhs_[start] > g_[start])) {
+  if (first_phase_) return firstSearch(budget);
+  while (!open_.empty() && (open_.topKey() < keyOf(start) || state_[start].rhs > state_[start].g)) {
     const Node u = open_.top();
     const HeapKey k_old = open_.topKey();
     const HeapKey k_new = keyOf(u);
@@ -85,42 +155,40 @@ bool DStarLite::search(Budget& budget) {
       continue;
     }
     if (!budget.spend()) return false;
-    if (g_[u] > rhs_[u]) {
+    if (state_[u].g > state_[u].rhs) {
       // Over-consistent: the cost-to-goal of u is now final; relax its predecessors.
-      g_[u] = rhs_[u];
+      state_[u].g = state_[u].rhs;
       open_.remove(u);
-      const Cost gu = g_[u];
+      const Cost gu = state_[u].g;
       const int ux = graph_.paddedX(u), uy = graph_.paddedY(u);
-      for (int d = 0; d < GridGraph::kDirections; ++d) {
+      // Moves are symmetric: the predecessors of u are the cells u can move to.
+      for (unsigned moves = graph_.moves(u); moves != 0; moves &= moves - 1) {
+        const int d = std::countr_zero(moves);
         const Node s = graph_.neighbour(u, d);
-        if (s == goal || !graph_.passable(s) || !graph_.sameTerrain(u, s)) continue;
-        if ((d & 1) != 0 && !graph_.diagonalClear(u, d)) continue;
+        if (s == goal) continue;
         const Cost via = gu + graph_.enterCost(u, d);
-        if (via < rhs_[s]) {
+        if (via < state_[s].rhs) {
           touch(s);
-          rhs_[s] = via;
+          state_[s].rhs = via;
           updateVertexAt(s, ux + GridGraph::kDx[static_cast<std::size_t>(d)],
                          uy + GridGraph::kDy[static_cast<std::size_t>(d)]);
         }
       }
     } else {
       // Under-consistent: u got more expensive; predecessors that went through it look again.
-      const Cost g_old = g_[u];
-      g_[u] = kInfiniteCost;
-      const bool u_open = graph_.passable(u);
+      const Cost g_old = state_[u].g;
+      state_[u].g = kInfiniteCost;
+      const unsigned moves = graph_.moves(u);
       for (int d = 0; d < GridGraph::kDirections; ++d) {
         const Node s = graph_.neighbour(u, d);
-        if (s == goal || rhs_[s] == kInfiniteCost) continue;
-        Cost arc = kInfiniteCost;
-        if (u_open && graph_.passable(s) && graph_.sameTerrain(u, s) && ((d & 1) == 0 || graph_.diagonalClear(u, d))) {
-          arc = graph_.enterCost(u, d);
-        }
-        if (rhs_[s] == addCost(arc, g_old)) {
-          rhs_[s] = bestSuccessor(s);
+        if (s == goal || state_[s].rhs == kInfiniteCost) continue;
+        const Cost arc = (moves >> d) & 1U ? graph_.enterCost(u, d) : kInfiniteCost;
+        if (state_[s].rhs == addCost(arc, g_old)) {
+          state_[s].rhs = bestSuccessor(s);
           updateVertex(s);
         }
       }
-      if (u != goal) rhs_[u] = bestSuccessor(u);
+      if (u != goal) state_[u].rhs = bestSuccessor(u);
       updateVertex(u);
     }
   }

@@ -2,6 +2,8 @@
 
 #include <catch2/catch.hpp>
 
+#include <algorithm>
+
 #include "test_grids.hpp"
 
 using namespace agv::planner;
@@ -136,6 +138,42 @@ TEST_CASE("D* Lite switches from A*-like ties to the paper's key order mid-searc
     }
     const PlanResult r = d.plan();
     const PlanResult ref = referencePlan(grid, start, goal);
+    INFO("seed " << seed);
+    REQUIRE(r.status == ref.status);
+    if (r.found()) {
+      CHECK(r.cost == ref.cost);
+      CHECK(pathCost(d.graph(), r.path) == r.cost);
+    }
+  }
+}
+
+TEST_CASE("D* Lite's first search, cut short by its budget, hands over when the start moves",
+          "[planner][dstarlite]") {
+  // The first search runs on a bucket queue keyed for the first start; a start move (and maybe a
+  // cost change) before it ends hands its open states to the heap under the new keys, and the
+  // resumed search must be optimal from the new start, in either tie order.
+  for (std::uint64_t seed = 1; seed <= 200; ++seed) {
+    OccupancyGrid grid = randomGrid(40, 30, 0.25, seed, seed % 3 == 0);
+    SplitMix64 rng(seed * 7919);
+    const Cell start{rng.below(40), rng.below(30)}, goal{rng.below(40), rng.below(30)};
+    PlannerOptions options;
+    options.canonical_path = seed % 2 == 0;
+    DStarLite d(grid, options);
+    d.setGoal(goal);
+    d.setStart(start);
+    PlanBudget budget;
+    budget.max_expansions = static_cast<std::uint64_t>(1 + rng.below(150));
+    d.plan(budget);
+    const Cell moved{std::clamp(start.x + rng.below(5) - 2, 0, 39),
+                     std::clamp(start.y + rng.below(5) - 2, 0, 29)};
+    d.setStart(moved);
+    if (seed % 4 == 1) {
+      const Cell c{rng.below(40), rng.below(30)};
+      grid.setCost(c, kLethalCost);
+      d.updateCell(c, kLethalCost);
+    }
+    const PlanResult r = d.plan();
+    const PlanResult ref = referencePlan(grid, moved, goal);
     INFO("seed " << seed);
     REQUIRE(r.status == ref.status);
     if (r.found()) {

@@ -83,6 +83,16 @@ class IndexedHeap {
       heap_.pop_back();
     }
   }
+  /// Adds `id` without restoring the heap order; call heapify() before any other operation.
+  void appendUnordered(std::uint32_t id, HeapKey key) {
+    assert(!contains(id) && "id already in heap");
+    heap_.push_back({key, id});
+    position_[id] = static_cast<std::uint32_t>(heap_.size() - 1);
+  }
+  /// Restores the heap order after appendUnordered, in O(n).
+  void heapify() {
+    for (std::size_t i = heap_.size() / 2; i-- > 0;) siftDown(i);
+  }
   /// Gives every entry the key `key_of(id)` and restores the heap order, in O(n).
   template <typename KeyOf>
   void rekey(KeyOf key_of) {
