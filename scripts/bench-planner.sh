@@ -3,7 +3,8 @@
 # A* expansions per second, D* Lite's first plan against A* (median per query and total time),
 # D* Lite state bytes per cell, and in `navigate` (sense radius 10) the planning time of D* Lite
 # and D* against A* re-planned from scratch. Figures are medians and ratios from one run.
-# Usage: scripts/bench-planner.sh [--limit N] [--nav-limit N]   (needs a Release build in build/)
+# Usage: scripts/bench-planner.sh [--limit N] [--nav-limit N]   (needs a Release build in build/;
+# AGV_PLAN=path/to/agv-plan measures another build)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 limit=0
@@ -12,11 +13,11 @@ while (($#)); do
   case "$1" in
     --limit) limit=$2; shift 2 ;;
     --nav-limit) nav_limit=$2; shift 2 ;;
-    -h|--help) sed -n '2,7p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,8p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "bench-planner.sh: unknown argument '$1'" >&2; exit 2 ;;
   esac
 done
-plan=build/bin/agv-plan
+plan=${AGV_PLAN:-build/bin/agv-plan}  # AGV_PLAN=other/agv-plan compares another build
 data=${AGV_SHARED_DATA:-../shared/data}/movingai
 [[ -x $plan ]] || { echo "build first: cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release && cmake --build build" >&2; exit 2; }
 

@@ -285,7 +285,9 @@ DriveCommand PathFollower::update(const Pose2& pose, double dt, double obstacle_
   // for a while, then turns all the same (a wall close by does not go away).
   // From a standstill even a small error is turned away first: driving it off makes an offset.
   const double turn_above = speed_ < 0.02 ? std::min(0.1, options_.rotate_in_place_rad) : options_.rotate_in_place_rad;
-  if (speed_ < 0.1 && (turning_ || std::abs(theta_err) > turn_above) && remaining > 0.3) {
+  // Short paths too: a re-plan beside the goal can leave a few decimetres that start behind the
+  // vehicle, which the tracking law would drive off in a loop.
+  if (speed_ < 0.1 && (turning_ || std::abs(theta_err) > turn_above) && remaining > options_.goal_tolerance_m) {
     turning_ = std::abs(theta_err) > 0.04;
     if (turning_) {
       speed_ = 0.0;

@@ -218,3 +218,19 @@ TEST_CASE("beside the goal at the end of the path: it approaches straight instea
   CHECK(std::abs(wrapAngle(run.end.theta)) < 0.06);
   CHECK(f.path().front().x > 2.9);  // the path followed last: the straight approach from beside the goal
 }
+
+TEST_CASE("a short path behind the vehicle (the goal 25 cm back): it turns on the spot, no loop",
+          "[planner][follower]") {
+  // A re-plan next to the goal can leave a path of a few decimetres that starts behind or beside
+  // the vehicle. Driving that off with the tracking law draws a loop half a metre wide; the
+  // vehicle must turn towards it on the spot and drive it straight.
+  for (const double theta : {0.0, std::numbers::pi / 2, -2.0}) {
+    PathFollower f;
+    f.setPath({{0, 0}, {-0.125, 0}, {-0.25, 0}}, 0.0);
+    INFO("the vehicle heading " << theta << " rad, the path going west");
+    const Run run = drive(f, {0, 0, theta}, 30.0);
+    REQUIRE(run.arrived);
+    CHECK(run.max_cross_track < 0.05);
+    CHECK(std::hypot(run.end.x + 0.25, run.end.y) < 0.06);
+  }
+}

@@ -217,7 +217,10 @@ FleetRunResult runFleet(const sim::Scenario& scenario, const FleetRunOptions& o)
         const VehicleAgent& a = runtimes[i]->agent();
         if (a.state() == AgentState::Moving && std::abs(a.commandedSpeed()) > 0.1 && a.plannedPath().size() >= 2) {
           const double e = planner::projectOnPath(a.plannedPath(), {wv.pose.x, wv.pose.y}).distance_m;
-          result.max_tracking_error_m = std::max(result.max_tracking_error_m, e);
+          if (e > result.max_tracking_error_m) {
+            result.max_tracking_error_m = e;
+            result.max_tracking_at = {sc.vehicles[i].name, t, {wv.pose.x, wv.pose.y}};
+          }
         }
       }
     });

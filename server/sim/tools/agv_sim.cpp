@@ -82,7 +82,7 @@ only. A site with "fleetMissions" ([{atS, station, vehicle, priority}]) and "fle
 vehicle, device, fault, seconds}]) is a scripted scenario: those missions are sent instead. Writes DIR/summary.json (missions {sent, completed, failed, cancelled, unfinished},
 failureReasons, missionsPerHour, missionS {median, p95, max}, waits {count, maxS}, deadlocks
 {detected, resolved}, yields, parkings, collisions {static, vehicle, moving} from the world's truth,
-maxTrackingErrorM (truth), oneWayAgainstM (truth: metres driven against a one-way aisle),
+maxTrackingErrorM (truth) and maxTrackingErrorAt {vehicle, t, x, y}, oneWayAgainstM (truth: metres driven against a one-way aisle),
 scanToCommandP99Ms, simulatedS, wallS) and DIR/trails.svg (every
 vehicle's true trail over the map, waits marked). The last line on stdout is the summary. Exit
 status: 0 every mission completed without collision, 1 not, 2 bad usage or site.)";
@@ -505,6 +505,7 @@ int fleetRun(const FleetArgs& args) {
       {"parkings", r.parkings},
       {"collisions", {{"static", r.collisions_static}, {"vehicle", r.collisions_vehicle}, {"moving", r.collisions_moving}}},
       {"maxTrackingErrorM", r.max_tracking_error_m},
+      {"maxTrackingErrorAt", {{"vehicle", r.max_tracking_at.vehicle}, {"t", r.max_tracking_at.t_s}, {"x", r.max_tracking_at.at.x}, {"y", r.max_tracking_at.at.y}}},
       {"oneWayAgainstM", r.one_way_against_m},
       {"scanToCommandP99Ms", rankPercentile(r.scan_to_command_ms, 0.99)},
       {"simulatedS", r.simulated_s},

@@ -49,6 +49,12 @@ struct FleetRunResult {
   /// another vehicle (each meeting once), with a moving obstacle.
   std::uint64_t collisions_static = 0, collisions_vehicle = 0, collisions_moving = 0;
   double max_tracking_error_m = 0.0;  ///< true pose against the path driven, while moving
+  /// Where the largest tracking error was seen: the vehicle, the simulated time, the true pose.
+  struct TrackingPeak {
+    std::string vehicle;
+    double t_s = 0.0;
+    planner::Point2 at;
+  } max_tracking_at;
   /// Metres driven against the direction of a one-way aisle (true poses inside its rectangle).
   double one_way_against_m = 0.0;
   std::vector<double> scan_to_command_ms;
