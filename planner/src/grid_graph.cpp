@@ -50,17 +50,29 @@ Cost GridGraph::maxMoveCost() const {
 }
 
 std::uint8_t GridGraph::computeMoves(Node n) const {
-  std::uint8_t mask = 0;
-  for (int d = 0; d < kDirections; ++d) {
-    if (arcCost(n, d) != kInfiniteCost) mask = static_cast<std::uint8_t>(mask | (1U << d));
+  // arcCost(n, d) finite, worked out once per neighbour: the straight moves first, then each
+  // diagonal from the two straight ones beside it (no corner cutting) and its own cell.
+  if (!passable(n)) return 0;
+  unsigned mask = 0;
+  for (int d = 0; d < kDirections; d += 2) {
+    const Node v = neighbour(n, d);
+    if (passable(v) && sameTerrain(n, v)) mask |= 1U << d;
   }
-  return mask;
+  for (int d = 1; d < kDirections; d += 2) {
+    const unsigned sides = (1U << (d - 1)) | (1U << ((d + 1) & 7));
+    if ((mask & sides) != sides) continue;
+    const Node v = neighbour(n, d);
+    if (passable(v) && sameTerrain(n, v)) mask |= 1U << d;
+  }
+  return static_cast<std::uint8_t>(mask);
 }
 
 bool GridGraph::setCost(Cell c, std::uint8_t cost) {
   std::uint8_t& slot = costs_[node(c)];
   if (slot == cost) return false;
+  const bool was_passable = passable_[slot];
   slot = cost;
+  if (was_passable == passable_[cost]) return true;  // the same moves, at another cost
   // A node's moves depend on its eight neighbours (the diagonals' corners among them).
   for (int dy = -1; dy <= 1; ++dy) {
     for (int dx = -1; dx <= 1; ++dx) {

@@ -1,7 +1,9 @@
 #include "agv/planner/planner.hpp"
 
+#include <bit>
 #include <cassert>
 #include <cmath>
+#include <limits>
 
 #include "agv/planner/astar.hpp"
 #include "agv/planner/dstar.hpp"
@@ -183,42 +185,7 @@ PlanResult Planner::plan(const PlanBudget& budget, int previous_direction) {
 }
 
 std::vector<GridGraph::Node> Planner::canonicalPath(int previous_direction) const {
-  // Greedy descent on cost-to-goal. Among successors that keep the path optimal, prefer the
-  // previous direction (fewest turns), then the direction closest to the straight line to the goal.
-  std::vector<Node> path{startNode()};
-  const Node goal = goalNode();
-  const Cell goal_cell = goal_;
-  int dir = previous_direction;
-  Node at = startNode();
-  const std::size_t limit = graph_.nodeCount();
-  while (at != goal && path.size() <= limit) {
-    const Cell here = graph_.cell(at);
-    const double gx = goal_cell.x - here.x, gy = goal_cell.y - here.y;
-    const double gnorm = std::hypot(gx, gy);
-    Cost best = kInfiniteCost;
-    double best_pref = 0.0;
-    int best_dir = -1;
-    for (int d = 0; d < GridGraph::kDirections; ++d) {
-      const Cost arc = graph_.arcCost(at, d);
-      if (arc == kInfiniteCost) continue;
-      const Cost total = addCost(arc, costToGoal(graph_.neighbour(at, d)));
-      if (total == kInfiniteCost || total > best) continue;
-      const double dx = GridGraph::kDx[static_cast<std::size_t>(d)];
-      const double dy = GridGraph::kDy[static_cast<std::size_t>(d)];
-      const double pref = d == dir ? -2.0 : -(dx * gx + dy * gy) / (std::hypot(dx, dy) * gnorm);
-      if (total < best || pref < best_pref) {
-        best = total;
-        best_pref = pref;
-        best_dir = d;
-      }
-    }
-    if (best_dir < 0) return {};
-    at = graph_.neighbour(at, best_dir);
-    dir = best_dir;
-    path.push_back(at);
-  }
-  if (at != goal) return {};
-  return path;
+  return descend(previous_direction, [this](Node n) { return costToGoal(n); });
 }
 
 }  // namespace agv::planner

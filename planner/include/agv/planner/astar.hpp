@@ -36,6 +36,9 @@ class AStar final : public Planner {
   bool search(Budget& budget) override;
   Cost costToGoal(Node node) const override;
   std::vector<Node> nativePath() const override;
+  std::vector<Node> canonicalPath(int previous_direction) const override {
+    return descend(previous_direction, [this](Node n) { return seen(n) ? g_[n] : kInfiniteCost; });
+  }
 
  private:
   using Tag = std::uint16_t;

@@ -37,6 +37,9 @@ class DStarLite final : public Planner {
   /// min(g, rhs): the loop of the optimized version may stop with the start over-consistent
   /// (rhs < g), its cost in rhs; every other state on an optimal path is consistent by then.
   Cost costToGoal(Node node) const override { return std::min(state_[node].g, state_[node].rhs); }
+  std::vector<Node> canonicalPath(int previous_direction) const override {
+    return descend(previous_direction, [this](Node n) { return std::min(state_[n].g, state_[n].rhs); });
+  }
 
  private:
   HeapKey keyOf(Node s) const { return keyAt(s, graph_.paddedX(s), graph_.paddedY(s)); }

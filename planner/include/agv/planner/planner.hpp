@@ -1,8 +1,10 @@
 #pragma once
 
+#include <bit>
 #include <chrono>
 #include <cstdint>
 #include <functional>
+#include <limits>
 #include <memory>
 #include <span>
 #include <string_view>
@@ -120,8 +122,13 @@ class Planner {
 
   GridGraph graph_;
 
+  /// The canonical path: a greedy descent on cost-to-goal. Virtual so that a planner can run
+  /// descend() with its own cost-to-goal inlined (eight lookups per cell of the path).
+  virtual std::vector<Node> canonicalPath(int previous_direction) const;
+  template <typename CostToGoal>
+  std::vector<Node> descend(int previous_direction, CostToGoal cost_to_goal) const;
+
  private:
-  std::vector<Node> canonicalPath(int previous_direction) const;
 
   PlannerOptions options_;
   OccupancyGrid geometry_;  ///< size, resolution and origin of the map (no costs), for world paths
@@ -129,6 +136,50 @@ class Planner {
   Cell goal_{};
   bool has_goal_ = false;
 };
+
+template <typename CostToGoal>
+std::vector<GridGraph::Node> Planner::descend(int previous_direction, CostToGoal cost_to_goal) const {
+  // Greedy descent on cost-to-goal. Among successors that keep the path optimal, prefer the
+  // previous direction (fewest turns), then the direction closest to the straight line to the goal.
+  std::vector<Node> path{startNode()};
+  const Node goal = goalNode();
+  const Cell goal_cell = goal_;
+  int dir = previous_direction;
+  Node at = startNode();
+  const std::size_t limit = graph_.nodeCount();
+  // The preference of a direction is minus its cosine with the straight line to the goal; the
+  // line's length is the same for all eight, so it is left out (the order is the same).
+  constexpr double kInverseLength[2] = {1.0, 0.70710678118654752440};
+  while (at != goal && path.size() <= limit) {
+    const Cell here = graph_.cell(at);
+    const double gx = goal_cell.x - here.x, gy = goal_cell.y - here.y;
+    Cost best = kInfiniteCost;
+    double best_pref = 0.0;
+    int best_dir = -1;
+    for (unsigned moves = graph_.moves(at); moves != 0; moves &= moves - 1) {
+      const int d = std::countr_zero(moves);
+      const Cost total = addCost(graph_.enterCost(graph_.neighbour(at, d), d),
+                                 cost_to_goal(graph_.neighbour(at, d)));
+      if (total == kInfiniteCost || total > best) continue;
+      const double dx = GridGraph::kDx[static_cast<std::size_t>(d)];
+      const double dy = GridGraph::kDy[static_cast<std::size_t>(d)];
+      const double pref = d == dir ? -std::numeric_limits<double>::infinity()
+                                   : -(dx * gx + dy * gy) * kInverseLength[d & 1];
+      if (total < best || pref < best_pref) {
+        best = total;
+        best_pref = pref;
+        best_dir = d;
+      }
+    }
+    if (best_dir < 0) return {};
+    at = graph_.neighbour(at, best_dir);
+    dir = best_dir;
+    path.push_back(at);
+  }
+  if (at != goal) return {};
+  return path;
+}
+
 
 enum class Algorithm { AStar, DStar, DStarLite };
 std::string_view toString(Algorithm algorithm);
