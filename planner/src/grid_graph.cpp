@@ -67,12 +67,19 @@ std::uint8_t GridGraph::computeMoves(Node n) const {
   return static_cast<std::uint8_t>(mask);
 }
 
-bool GridGraph::setCost(Cell c, std::uint8_t cost) {
-  std::uint8_t& slot = costs_[node(c)];
-  if (slot == cost) return false;
-  const bool was_passable = passable_[slot];
-  slot = cost;
-  if (was_passable == passable_[cost]) return true;  // the same moves, at another cost
+bool GridGraph::setWater(Cell c, bool water) {
+  if (water_.empty()) {
+    if (!water) return false;
+    water_.assign(costs_.size(), 0);
+  }
+  std::uint8_t& slot = water_[node(c)];
+  if ((slot != 0) == water) return false;
+  slot = water ? 1 : 0;
+  refreshMoves(c);
+  return true;
+}
+
+void GridGraph::refreshMoves(Cell c) {
   // A node's moves depend on its eight neighbours (the diagonals' corners among them).
   for (int dy = -1; dy <= 1; ++dy) {
     for (int dx = -1; dx <= 1; ++dx) {
@@ -80,6 +87,14 @@ bool GridGraph::setCost(Cell c, std::uint8_t cost) {
       if (inBounds(n)) moves_[node(n)] = computeMoves(node(n));
     }
   }
+}
+
+bool GridGraph::setCost(Cell c, std::uint8_t cost) {
+  std::uint8_t& slot = costs_[node(c)];
+  if (slot == cost) return false;
+  const bool was_passable = passable_[slot];
+  slot = cost;
+  if (was_passable != passable_[cost]) refreshMoves(c);  // else the same moves, at another cost
   return true;
 }
 

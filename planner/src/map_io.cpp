@@ -294,8 +294,14 @@ std::vector<MapPatch> readPatches(std::istream& in, const std::string& name) {
         const bool open = movingAiPassable(c, known);
         if (!known) r.fail("unknown terrain character '" + std::string(1, c) + "' in patch");
         p.costs.push_back(open ? kFreeCost : kLethalCost);
+        if (c == 'W') {
+          if (p.water.empty()) p.water.reserve(p.costs.capacity());
+          p.water.resize(p.costs.size(), 0);
+          p.water.back() = 1;
+        }
       }
     }
+    if (!p.water.empty()) p.water.resize(p.costs.size(), 0);
     patches.push_back(std::move(p));
   }
   return patches;
@@ -456,7 +462,7 @@ void writeDynamicScenario(std::ostream& scen, std::ostream& patches, const Dynam
     for (int y = 0; y < p.height; ++y) {
       for (int x = 0; x < p.width; ++x) {
         const std::uint8_t c = p.costs[static_cast<std::size_t>(y * p.width + x)];
-        patches << (c == kLethalCost ? '@' : '.');
+        patches << (c == kLethalCost ? '@' : p.isWater(x, y) ? 'W' : '.');
       }
       patches << '\n';
     }
@@ -471,6 +477,20 @@ std::vector<CellChange> patchChanges(const OccupancyGrid& grid, const MapPatch& 
       if (!grid.inBounds(c)) continue;
       const std::uint8_t cost = patch.costs[static_cast<std::size_t>(y * patch.width + x)];
       if (grid.cost(c) != cost) changes.push_back({c, cost});
+    }
+  }
+  return changes;
+}
+
+std::vector<TerrainChange> patchTerrainChanges(const OccupancyGrid& grid, const MapPatch& patch, Cell at) {
+  std::vector<TerrainChange> changes;
+  if (patch.water.empty() && !grid.hasWater()) return changes;  // land on land
+  for (int y = 0; y < patch.height; ++y) {
+    for (int x = 0; x < patch.width; ++x) {
+      const Cell c{at.x + x, at.y + y};
+      if (!grid.inBounds(c)) continue;
+      const bool water = patch.isWater(x, y);
+      if (grid.water(c) != water) changes.push_back({c, water});
     }
   }
   return changes;

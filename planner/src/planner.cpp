@@ -107,6 +107,12 @@ void Planner::setStart(Cell start) {
   if (graph_.inBounds(from) && graph_.inBounds(start)) onStartMoved(graph_.node(from));
 }
 
+bool Planner::updateWater(Cell cell, bool water) {
+  if (!graph_.inBounds(cell) || !graph_.setWater(cell, water)) return false;
+  if (has_goal_) onCostChanged(graph_.node(cell));
+  return true;
+}
+
 bool Planner::updateCell(Cell cell, std::uint8_t cost) {
   if (!graph_.inBounds(cell) || !graph_.setCost(cell, cost)) return false;
   if (has_goal_) onCostChanged(graph_.node(cell));

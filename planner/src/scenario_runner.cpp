@@ -145,6 +145,7 @@ BenchSummary runDynamic(const OccupancyGrid& base, const DynamicScenario& scenar
   OccupancyGrid current = base;
   auto planner = makePlanner(options.algorithm, base, options.planner);
   std::vector<CellChange> pending;
+  std::vector<TerrainChange> pending_water;
   std::size_t queries = 0;
   for (const DynamicEvent& e : scenario.events) queries += e.kind == DynamicEvent::Kind::Query ? 1 : 0;
   const std::size_t limit = options.limit == 0 ? queries : std::min(options.limit, queries);
@@ -156,13 +157,20 @@ BenchSummary runDynamic(const OccupancyGrid& base, const DynamicScenario& scenar
         throw MapFormatError("dynamic scenario", e.line,
                              "patch id " + std::to_string(e.patch_id) + " does not exist");
       }
-      for (const CellChange& c : patchChanges(current, scenario.patches[static_cast<std::size_t>(e.patch_id)], e.at)) {
+      const MapPatch& patch = scenario.patches[static_cast<std::size_t>(e.patch_id)];
+      for (const TerrainChange& t : patchTerrainChanges(current, patch, e.at)) {
+        current.setWater(t.cell, t.water);
+        pending_water.push_back(t);
+      }
+      for (const CellChange& c : patchChanges(current, patch, e.at)) {
         current.setCost(c.cell, c.cost);
         pending.push_back(c);
       }
       continue;
     }
     const auto t0 = Clock::now();
+    for (const TerrainChange& t : pending_water) planner->updateWater(t.cell, t.water);
+    pending_water.clear();
     planner->updateCells(pending);
     pending.clear();
     planner->setGoal(e.goal);
@@ -323,7 +331,7 @@ DynamicScenario generateDynamicScenario(const OccupancyGrid& grid, const std::st
   dyn.height = grid.height();
   // The format's map starts fully passable: patch 0 is the whole base map, pasted first.
   {
-    MapPatch base{grid.width(), grid.height(), {}};
+    MapPatch base{grid.width(), grid.height(), {}, {}};
     base.costs.reserve(grid.size());
     for (int y = 0; y < grid.height(); ++y) {
       for (int x = 0; x < grid.width(); ++x) {

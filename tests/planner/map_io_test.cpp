@@ -103,8 +103,9 @@ TEST_CASE("GPPC dynamic scenarios and patch files round-trip", "[planner][mapio]
   dyn.width = 4;
   dyn.height = 4;
   dyn.patch_file = "x.patch";
-  dyn.patches.push_back({2, 1, {kLethalCost, kFreeCost}});
-  dyn.patches.push_back({1, 2, {kLethalCost, kLethalCost}});
+  dyn.patches.push_back({2, 1, {kLethalCost, kFreeCost}, {}});
+  dyn.patches.push_back({1, 2, {kLethalCost, kLethalCost}, {}});
+  dyn.patches.push_back({3, 1, {kFreeCost, kFreeCost, kLethalCost}, {1, 0, 0}});  // "W.@"
   dyn.events.push_back({DynamicEvent::Kind::Query, 0, 0, {}, {0, 0}, {3, 3}, 4.24264069, 0});
   dyn.events.push_back({DynamicEvent::Kind::Patch, 0, 1, {2, 1}, {}, {}, 0.0, 0});
   dyn.events.push_back({DynamicEvent::Kind::Query, 0, 0, {}, {1, 1}, {3, 3}, 2.82842712, 0});
@@ -130,9 +131,12 @@ TEST_CASE("GPPC dynamic scenarios and patch files round-trip", "[planner][mapio]
   const DynamicScenario back = loadDynamicScenario(dir / "x.scen");
   CHECK(back.width == 4);
   CHECK(back.height == 4);
-  REQUIRE(back.patches.size() == 2);
+  REQUIRE(back.patches.size() == 3);
   CHECK(back.patches[0].costs == dyn.patches[0].costs);
+  CHECK(back.patches[0].water.empty());
   CHECK(back.patches[1].height == 2);
+  CHECK(back.patches[2].costs == dyn.patches[2].costs);
+  CHECK(back.patches[2].water == std::vector<std::uint8_t>{1, 0, 0});  // W, then land again
   REQUIRE(back.events.size() == 4);
   CHECK(back.events[1].kind == DynamicEvent::Kind::Patch);
   CHECK(back.events[1].at == Cell{2, 1});

@@ -107,8 +107,8 @@ TEST_CASE("dynamic scenarios: a patch that cuts the goal off, then one that open
   DynamicScenario dyn;
   dyn.width = 9;
   dyn.height = 5;
-  dyn.patches.push_back({1, 5, std::vector<std::uint8_t>(5, kLethalCost)});
-  dyn.patches.push_back({1, 1, {kFreeCost}});
+  dyn.patches.push_back({1, 5, std::vector<std::uint8_t>(5, kLethalCost), {}});
+  dyn.patches.push_back({1, 1, {kFreeCost}, {}});
   const double inf = std::numeric_limits<double>::infinity();
   using K = DynamicEvent::Kind;
   dyn.events = {{K::Query, 0, 0, {}, {0, 2}, {8, 2}, 8.0, 0.5e-8, 1},
@@ -131,6 +131,38 @@ TEST_CASE("dynamic scenarios: a patch that cuts the goal off, then one that open
   dyn.events[0].optimal_length = inf;
   const BenchSummary wrong = runDynamic(initialDynamicGrid(dyn, 0.3), dyn, BenchOptions{});
   CHECK(wrong.mismatches == 1);
+}
+
+TEST_CASE("dynamic scenarios: a patch of water is entered only from water, and a land patch "
+          "dries a cell of it", "[planner][runner]") {
+  // 9 x 5 open map. Patch 0 is a column of water across x = 4 (as a patch file writes `W`);
+  // patch 1 a land cell in it, at (4, 2).
+  DynamicScenario dyn;
+  dyn.width = 9;
+  dyn.height = 5;
+  dyn.patches.push_back({1, 5, std::vector<std::uint8_t>(5, kFreeCost), std::vector<std::uint8_t>(5, 1)});
+  dyn.patches.push_back({1, 1, {kFreeCost}, {}});
+  const double inf = std::numeric_limits<double>::infinity();
+  using K = DynamicEvent::Kind;
+  dyn.events = {{K::Query, 0, 0, {}, {0, 2}, {8, 2}, 8.0, 0.5e-8, 1},
+                {K::Patch, 1, 0, {4, 0}, {}, {}, 0.0, 0.0, 2},
+                {K::Query, 1, 0, {}, {0, 2}, {8, 2}, inf, 0.0, 3},  // land to land across water
+                {K::Query, 1, 0, {}, {4, 0}, {4, 4}, 4.0, 0.5e-8, 4},  // along the water
+                {K::Query, 1, 0, {}, {3, 0}, {4, 0}, inf, 0.0, 5},  // land into water
+                {K::Patch, 2, 1, {4, 2}, {}, {}, 0.0, 0.0, 6},
+                // Through the dry cell, straight in and out: no diagonal past a water corner.
+                {K::Query, 2, 0, {}, {0, 0}, {8, 0}, 4 + 4 * std::sqrt(2.0), 0.5e-8, 7},
+                {K::Query, 2, 0, {}, {4, 0}, {4, 4}, inf, 0.0, 8}};  // the water is cut in two
+  for (Algorithm a : allAlgorithms()) {
+    BenchOptions o;
+    o.algorithm = a;
+    o.planner.cost.cost_weight = 0.0;
+    const BenchSummary s = runDynamic(initialDynamicGrid(dyn, 0.3), dyn, o);
+    INFO(toString(a));
+    CHECK(s.queries == 6);
+    CHECK(s.solved == 3);
+    CHECK(s.mismatches == 0);
+  }
 }
 
 TEST_CASE("navigation in unknown terrain: all algorithms reach the goal at the same cost",

@@ -80,6 +80,8 @@ class GridGraph {
   /// Sets the cost of a cell; returns whether it changed. Keeps moves() true for the cell and
   /// its neighbours.
   bool setCost(Cell c, std::uint8_t cost);
+  /// Makes a cell water (Moving AI `W`) or land; returns whether it changed. Keeps moves() true.
+  bool setWater(Cell c, bool water);
   /// The moves allowed out of `n`: bit d is set when arcCost(n, d) is finite. One byte per node,
   /// kept up to date by setCost, so that a search's neighbour loop reads one byte instead of
   /// checking passability, terrain and corners cell by cell. Moves are symmetric: bit d of n is
@@ -136,6 +138,7 @@ class GridGraph {
   std::vector<std::uint8_t> moves_;  ///< per node the mask of allowed moves (see moves())
 
   std::uint8_t computeMoves(Node n) const;
+  void refreshMoves(Cell c);  ///< moves of `c` and its neighbours, after `c` changed
 };
 
 }  // namespace agv::planner

@@ -63,6 +63,12 @@ struct MapPatch {
   int width = 0;
   int height = 0;
   std::vector<std::uint8_t> costs;  ///< row-major, kFreeCost or kLethalCost
+  /// Row-major, 1 where the patch has water (`W`: passable, but only from water); empty when
+  /// it has none. A patch replaces the terrain too: its land cells turn water back into land.
+  std::vector<std::uint8_t> water;
+  bool isWater(int x, int y) const {
+    return !water.empty() && water[static_cast<std::size_t>(y * width + x)] != 0;
+  }
 };
 
 /// GPPC dynamic scenario (the GPPC 2023 dynamic track's start kit, `data/*.scen`):
@@ -113,6 +119,13 @@ void writeDynamicScenario(std::ostream& scen, std::ostream& patches, const Dynam
 /// The cells a patch changes when pasted at `at` (top-left), with their new costs (cells outside
 /// the grid are left out).
 std::vector<CellChange> patchChanges(const OccupancyGrid& grid, const MapPatch& patch, Cell at);
+/// A cell whose terrain a patch turns to water or back to land.
+struct TerrainChange {
+  Cell cell;
+  bool water = false;
+};
+/// The terrain changes placing `patch` at `at` makes on `grid` (cells outside it are ignored).
+std::vector<TerrainChange> patchTerrainChanges(const OccupancyGrid& grid, const MapPatch& patch, Cell at);
 
 // --- ROS map_server (PGM image + YAML metadata) --------------------------------------------------
 

@@ -76,6 +76,9 @@ class Planner {
   void setStart(Cell start);
   /// Reports a changed cell cost; returns whether it differed from what the planner knew.
   bool updateCell(Cell cell, std::uint8_t cost);
+  /// Reports a cell turned to water (Moving AI `W`) or back to land; returns whether it changed.
+  /// To the planners it is a change of the arcs at the cell, like a cost change.
+  bool updateWater(Cell cell, bool water);
   /// Reports many changed cells; returns how many actually changed.
   std::size_t updateCells(std::span<const CellChange> changes);
   /// Plans (or re-plans, for incremental planners) from the current start to the goal.
