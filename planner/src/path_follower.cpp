@@ -207,6 +207,13 @@ DriveCommand PathFollower::finish(double v, double omega, const Pose2& pose, dou
   return c;
 }
 
+Point2 PathFollower::projectionPoint(const PathProjection& proj) const {
+  const std::size_t i = std::min(proj.segment, path_.size() - 2);
+  const double seg = along_[i + 1] - along_[i];
+  const double t = seg > 0 ? std::clamp((proj.along_m - along_[i]) / seg, 0.0, 1.0) : 0.0;
+  return {path_[i].x + t * (path_[i + 1].x - path_[i].x), path_[i].y + t * (path_[i + 1].y - path_[i].y)};
+}
+
 DriveCommand PathFollower::update(const Pose2& pose, double dt, double obstacle_ahead_m, bool may_turn) {
   if (path_.empty()) return finish(0.0, 0.0, pose, dt);
   const Point2 here{pose.x, pose.y};
@@ -302,6 +309,20 @@ DriveCommand PathFollower::update(const Pose2& pose, double dt, double obstacle_
   }
   turning_ = false;
   turn_wait_s_ = 0.0;
+
+  // Standing, aligned, but off the path (it came to rest beside it, or the wheels ran on while
+  // the path was made): set off along a curve from where it stands into the path (half a metre
+  // on, or four times the offset), rather than drive the offset out on the way.
+  const double merge_m = std::max(0.5, 4.0 * proj.distance_m);
+  if (std::abs(speed_) < 0.02 && proj.distance_m > options_.rejoin_above_m && remaining > 2.0 * merge_m) {
+    std::vector<Point2> rest{projectionPoint(proj)};
+    for (std::size_t i = proj.segment + 1; i < path_.size(); ++i) rest.push_back(path_[i]);
+    std::vector<Point2> joined = blendInto(pose, rest, merge_m, 0.05);
+    if (!joined.empty()) {
+      replacePath(std::move(joined));
+      return update(pose, dt, obstacle_ahead_m, may_turn);
+    }
+  }
 
   // The tracking law: the curvature of the path a little ahead (the command takes effect one
   // step later) fed forward, corrected for the offset and the heading error.

@@ -234,3 +234,17 @@ TEST_CASE("a short path behind the vehicle (the goal 25 cm back): it turns on th
     CHECK(std::hypot(run.end.x + 0.25, run.end.y) < 0.06);
   }
 }
+
+TEST_CASE("standing beside its path: it sets off along a curve into it, on track from the start",
+          "[planner][follower]") {
+  // The vehicle came to rest 9 cm beside the start of its path, aligned with it (the wheels ran
+  // on while the path was made). Driving that offset out would start 9 cm off track; it plans a
+  // curve from where it stands into the path and drives that.
+  PathFollower f;
+  f.setPath(smoothPath({{0, 0}, {4, 0}}), 0.0);
+  const Run run = drive(f, {0.05, 0.09, 0.0}, 30.0);
+  REQUIRE(run.arrived);
+  CHECK(run.max_cross_track < 0.02);
+  CHECK(std::hypot(run.end.x - 4.0, run.end.y) < 0.05);
+  CHECK(f.path().front().y == Approx(0.09));  // the path driven began where the vehicle stood
+}

@@ -49,6 +49,9 @@ struct FollowerOptions {
   double k_heading = 3.5;   ///< 1/m
   double goal_tolerance_m = 0.03;
   double heading_tolerance_rad = 0.05;
+  /// Standing this far off the path or more, it sets off along a curve into the path (blendInto)
+  /// instead of driving the offset out.
+  double rejoin_above_m = 0.02;
   double rotate_in_place_rad = 0.25;  ///< slow with a heading error above this (standing: 0.1): turn on the spot first
   double turn_wait_s = 3.0;  ///< the longest wait for the sweep circle to clear before turning on the spot
   double slow_distance_m = 1.5;      ///< obstacles nearer than this ahead slow the vehicle
@@ -107,6 +110,7 @@ class PathFollower {
  private:
   DriveCommand finish(double v, double omega, const Pose2& pose, double dt,
                       std::optional<double> curvature = std::nullopt);
+  Point2 projectionPoint(const PathProjection& proj) const;  ///< the point `proj` is at
 
   FollowerOptions options_;
   std::vector<Point2> path_;
