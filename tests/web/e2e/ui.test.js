@@ -213,10 +213,17 @@ test('a mission dispatched by clicking on the map reaches completed; the vehicle
     await waitInPage(page, () => window.agvUi.map.vehicles.find((x) => x.id === 'agv-2')?.state === 'idle', null, { what: 'agv-2 idle' });
     // On the canvas, within 1 m of the goal: a footprint-sized blot of agv-2's colour, centred
     // within 0.2 m of the goal (the other vehicles stand metres away).
-    const drawn = await drawnVehicle(page, 'agv-2', 12.0, 8.4, 1.0);
+    // (Its last claims, drawn under it in its colour, may go a frame or a stream message after
+    // it turns idle: until then its fill is over them, not over the floor. Up to 5 s.)
+    const full = (d) => d.count >= 0.5 * d.size.lengthM * d.size.widthM * d.pxPerM ** 2;
+    let drawn = await drawnVehicle(page, 'agv-2', 12.0, 8.4, 1.0);
+    for (const until = Date.now() + 5000; !full(drawn) && Date.now() < until;) {
+      await page.waitForTimeout(200);
+      drawn = await drawnVehicle(page, 'agv-2', 12.0, 8.4, 1.0);
+    }
     const what = JSON.stringify(drawn);
     const { lengthM, widthM } = drawn.size;
-    assert.ok(drawn.count >= 0.5 * lengthM * widthM * drawn.pxPerM ** 2, `agv-2's colour fills its footprint around the goal: ${what}`);
+    assert.ok(full(drawn), `agv-2's colour fills its footprint around the goal: ${what}`);
     const [bx0, by0, bx1, by1] = drawn.box;
     const slack = 0.1 * drawn.pxPerM + 2;  // the heading within 0.1 rad, the outline over the fill's edge
     assert.ok(Math.abs(bx1 - bx0 + 1 - lengthM * drawn.pxPerM) <= slack && Math.abs(by1 - by0 + 1 - widthM * drawn.pxPerM) <= slack,
