@@ -101,6 +101,21 @@ TEST_CASE("dynamic scenarios: incremental planners agree with the optimum", "[pl
   CHECK(dstarlite_expansions < astar_expansions);  // it keeps its state across patches
 }
 
+/// Runs `dyn` with every algorithm (plain octile costs): `queries` queries, `solved` with a path,
+/// every length as the scenario says.
+void checkEveryAlgorithm(const DynamicScenario& dyn, std::size_t queries, std::size_t solved) {
+  for (Algorithm a : allAlgorithms()) {
+    BenchOptions o;
+    o.algorithm = a;
+    o.planner.cost.cost_weight = 0.0;
+    const BenchSummary s = runDynamic(initialDynamicGrid(dyn, 0.3), dyn, o);
+    INFO(toString(a));
+    CHECK(s.queries == queries);
+    CHECK(s.solved == solved);
+    CHECK(s.mismatches == 0);
+  }
+}
+
 TEST_CASE("dynamic scenarios: a patch that cuts the goal off, then one that opens it again",
           "[planner][runner]") {
   // 9 x 5 open map; patch 0 is a wall across column 4, patch 1 a one-cell gap in it.
@@ -116,16 +131,7 @@ TEST_CASE("dynamic scenarios: a patch that cuts the goal off, then one that open
                 {K::Query, 1, 0, {}, {0, 2}, {8, 2}, inf, 0.0, 3},
                 {K::Patch, 2, 1, {4, 4}, {}, {}, 0.0, 0.0, 4},
                 {K::Query, 2, 0, {}, {0, 2}, {8, 2}, 4 + 4 * std::sqrt(2.0), 0.5e-8, 5}};
-  for (Algorithm a : allAlgorithms()) {
-    BenchOptions o;
-    o.algorithm = a;
-    o.planner.cost.cost_weight = 0.0;
-    const BenchSummary s = runDynamic(initialDynamicGrid(dyn, 0.3), dyn, o);
-    INFO(toString(a));
-    CHECK(s.queries == 3);
-    CHECK(s.solved == 2);
-    CHECK(s.mismatches == 0);
-  }
+  checkEveryAlgorithm(dyn, 3, 2);
   // A file that expects no path where there is one is a mismatch.
   dyn.events.resize(1);
   dyn.events[0].optimal_length = inf;
@@ -153,16 +159,7 @@ TEST_CASE("dynamic scenarios: a patch of water is entered only from water, and a
                 // Through the dry cell, straight in and out: no diagonal past a water corner.
                 {K::Query, 2, 0, {}, {0, 0}, {8, 0}, 4 + 4 * std::sqrt(2.0), 0.5e-8, 7},
                 {K::Query, 2, 0, {}, {4, 0}, {4, 4}, inf, 0.0, 8}};  // the water is cut in two
-  for (Algorithm a : allAlgorithms()) {
-    BenchOptions o;
-    o.algorithm = a;
-    o.planner.cost.cost_weight = 0.0;
-    const BenchSummary s = runDynamic(initialDynamicGrid(dyn, 0.3), dyn, o);
-    INFO(toString(a));
-    CHECK(s.queries == 6);
-    CHECK(s.solved == 3);
-    CHECK(s.mismatches == 0);
-  }
+  checkEveryAlgorithm(dyn, 6, 3);
 }
 
 TEST_CASE("navigation in unknown terrain: all algorithms reach the goal at the same cost",

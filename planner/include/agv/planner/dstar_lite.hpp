@@ -5,7 +5,6 @@
 #include <vector>
 
 #include "agv/planner/bucket_queue.hpp"
-#include "agv/planner/huge_page_allocator.hpp"
 #include "agv/planner/indexed_heap.hpp"
 #include "agv/planner/planner.hpp"
 
@@ -74,7 +73,7 @@ class DStarLite final : public Planner {
     Cost g = kInfiniteCost;
     Cost rhs = kInfiniteCost;
   };
-  std::vector<State, HugePageAllocator<State>> state_;
+  std::vector<State> state_;
   IndexedHeap open_;
   /// The first search's view of a cell in 2 bits (a 512x512 map's in 64 KiB): new since the
   /// reset (g and rhs infinite), open, or closed. Most neighbours are then told apart without
