@@ -1,3 +1,8 @@
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
 #include <catch2/catch.hpp>
 #include <thread>
 
@@ -75,6 +80,35 @@ TEST_CASE("TCP on loopback: connect, exchange, peer close, refused connection", 
   listener.close();
   CHECK_THROWS_WITH(TcpStream::connect("127.0.0.1", port, 500ms), Catch::Contains("cannot connect"));
   CHECK_THROWS_WITH(TcpStream::connect("no-such-host.invalid", 1, 500ms), Catch::Contains("cannot resolve"));
+}
+
+TEST_CASE("a socket connected to itself is told apart from a real connection", "[devices][io]") {
+  // What a reconnect loop can hit while its server is down: the kernel gives the connecting
+  // socket the very port it connects to, TCP's simultaneous open joins it to itself, and the
+  // server can no longer listen there. Made here on purpose by binding that port first.
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  REQUIRE(fd >= 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  REQUIRE(::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0);
+  socklen_t len = sizeof a;
+  REQUIRE(::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len) == 0);
+  REQUIRE(::connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0);
+  CHECK(isConnectedToItself(fd));
+  CHECK_THROWS_WITH(TcpListener("127.0.0.1", ntohs(a.sin_port)), Catch::Contains("in use"));
+  ::close(fd);
+
+  TcpListener listener("127.0.0.1", 0);
+  std::unique_ptr<TcpStream> server;
+  std::thread accept([&] { server = listener.accept(2000ms); });
+  const int client = ::socket(AF_INET, SOCK_STREAM, 0);
+  a.sin_port = htons(static_cast<std::uint16_t>(listener.port()));
+  REQUIRE(::connect(client, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0);
+  accept.join();
+  CHECK_FALSE(isConnectedToItself(client));
+  CHECK_FALSE(isConnectedToItself(-1));
+  ::close(client);
 }
 
 TEST_CASE("a serial port on a pty: 19200 8E1, bytes pass unchanged", "[devices][io]") {

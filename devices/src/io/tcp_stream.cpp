@@ -16,6 +16,18 @@
 
 namespace agv::devices::io {
 
+bool isConnectedToItself(int fd) {
+  sockaddr_storage local{};
+  sockaddr_storage peer{};
+  socklen_t local_len = sizeof local;
+  socklen_t peer_len = sizeof peer;
+  if (::getsockname(fd, reinterpret_cast<sockaddr*>(&local), &local_len) != 0 ||
+      ::getpeername(fd, reinterpret_cast<sockaddr*>(&peer), &peer_len) != 0) {
+    return false;
+  }
+  return local_len == peer_len && std::memcmp(&local, &peer, local_len) == 0;
+}
+
 std::unique_ptr<TcpStream> TcpStream::connect(const std::string& host, int port,
                                               std::chrono::milliseconds timeout) {
   const std::string where = host + ":" + std::to_string(port);
@@ -46,6 +58,10 @@ std::unique_ptr<TcpStream> TcpStream::connect(const std::string& host, int port,
         r = -1;
         if (ready == 0) errno = ETIMEDOUT;
       }
+    }
+    if (r == 0 && isConnectedToItself(fd)) {
+      r = -1;
+      errno = ECONNREFUSED;
     }
     if (r == 0) {
       const int one = 1;

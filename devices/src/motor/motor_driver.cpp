@@ -3,8 +3,10 @@
 #include <modbus/modbus.h>
 
 #include <cerrno>
+#include <cstring>
 
 #include "agv/devices/io/endpoint.hpp"
+#include "agv/devices/io/tcp_stream.hpp"
 
 namespace agv::devices::motor {
 
@@ -58,6 +60,10 @@ bool MotorDriver::ensureConnected() {
   modbus_set_slave(ctx, config_.slave_id);
   if (modbus_connect(ctx) != 0) {
     fail(config_.endpoint + ": cannot connect: " + modbusError());
+    return false;
+  }
+  if (e.kind == io::Endpoint::Kind::Tcp && io::isConnectedToItself(modbus_get_socket(ctx))) {
+    fail(config_.endpoint + ": cannot connect: " + std::strerror(ECONNREFUSED));
     return false;
   }
   ++connects_;

@@ -9,6 +9,12 @@
 
 namespace agv::devices::io {
 
+/// True if a connected TCP socket's two ends are the same address and port: a connect to a port
+/// that nobody listens on, in the kernel's ephemeral range, can be given that very port as its
+/// own and "succeed" (TCP simultaneous open with itself). Such a socket holds the port against
+/// the server that wants to listen there, so connectors treat it as refused.
+bool isConnectedToItself(int fd);
+
 /// A TCP connection over POSIX sockets with poll() timeouts (no Asio: 0.2 s per TU).
 class TcpStream final : public ByteStream {
  public:
