@@ -16,7 +16,8 @@ ScanMapper::ScanMapper(const OccupancyGrid& static_map, const ScanMapperOptions&
       inflator_(options.inflation, static_map.resolution()),
       evidence_(fine_.size(), 0),
       hit_stamp_(fine_.size(), 0),
-      free_stamp_(fine_.size(), 0) {
+      free_stamp_(fine_.size(), 0),
+      moved_in_(fine_.size(), 0) {
   inflated_ = inflator_.inflate(base_);
 }
 
@@ -38,7 +39,7 @@ std::vector<CellChange> ScanMapper::forgetStale(std::uint32_t scans) {
   CellBox changed;
   std::vector<Cell> touched;
   for (std::size_t i = 0; i < fine_.size(); ++i) {
-    if (fine_.costs()[i] != kLethalCost || scan_ - hit_stamp_[i] <= scans) continue;
+    if (fine_.costs()[i] != kLethalCost || moved_in_[i] == 0 || scan_ - hit_stamp_[i] <= scans) continue;
     fine_.costs()[i] = kUnknownCost;
     evidence_[i] = 0;
     const Cell f = fine_.cellAt(i);
@@ -159,6 +160,8 @@ std::vector<CellChange> ScanMapper::integrate(const Pose2& pose, std::span<const
   std::vector<Cell> touched;
   const int cap = std::clamp(options_.max_evidence, 1, 127);
   auto set = [&](std::size_t idx, int delta) {
+    // An echo where the floor was seen free: something moved in (and may leave unseen).
+    if (delta > 0 && fine_.costs()[idx] == kFreeCost) moved_in_[idx] = 1;
     std::int8_t& e = evidence_[idx];
     e = static_cast<std::int8_t>(std::clamp(e + delta, -cap, cap));
     const std::uint8_t cost = e > 0 ? kLethalCost : kFreeCost;

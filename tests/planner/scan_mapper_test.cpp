@@ -92,6 +92,46 @@ TEST_CASE("an obstacle that moves away is cleared, the static map never is", "[p
   CHECK(mapper.obstacles().cost({70, 20}) == kLethalCost);
 }
 
+TEST_CASE("out of view, an obstacle that moved in is forgotten; one that was there when first seen is kept",
+          "[planner][mapper]") {
+  OccupancyGrid map(60, 60, 0.1);
+  ScanMapperOptions o;
+  o.max_range_m = 5.0;
+  ScanMapper mapper(map, o);
+  const double inf = std::numeric_limits<float>::infinity();
+  // Looking east along a narrow fan: the floor ahead is seen free (no echo within 5 m)...
+  std::vector<float> fan(181, 0.0f);  // 0: closer than the minimum range, ignored
+  for (int i = 80; i <= 100; ++i) fan[static_cast<std::size_t>(i)] = static_cast<float>(inf);
+  const Pose2 east{1.0, 2.0, 0.0}, north{1.0, 2.0, std::numbers::pi / 2}, away{1.0, 2.0, -3 * std::numbers::pi / 4};
+  mapper.integrate(east, fan, kMin, kInc);
+  // ... then a person steps into it, 2 m ahead (only the beams that hit are kept: the others
+  // would see the rest of the floor).
+  const auto echoesOnly = [](std::vector<float> r) {
+    for (float& x : r) x = std::isfinite(x) ? x : 0.0f;
+    return r;
+  };
+  mapper.integrate(east, echoesOnly(wallScan(2.0, 0.2)), kMin, kInc);
+  const Cell person = *map.worldToCell({3.05, 2.0});
+  REQUIRE(mapper.obstacles().cost(person) == kLethalCost);
+  // To the north, a rack that no beam had passed before: an obstacle from its first sighting.
+  mapper.integrate(north, echoesOnly(wallScan(1.5, 0.2)), kMin, kInc);
+  const Cell rack = *map.worldToCell({1.0, 3.55});
+  REQUIRE(mapper.obstacles().cost(rack) == kLethalCost);
+  // Looking south-west, both out of view: neither is seen nor passed by a beam.
+  const std::vector<float> nothing(181, static_cast<float>(inf));
+  for (int i = 0; i < 10; ++i) mapper.integrate(away, nothing, kMin, kInc);
+  CHECK(mapper.forgetStale(25).empty());  // seen 10 scans ago: not stale yet
+  CHECK(mapper.obstacles().cost(person) == kLethalCost);
+  for (int i = 0; i < 20; ++i) mapper.integrate(away, nothing, kMin, kInc);
+  const auto changes = mapper.forgetStale(25);
+  CHECK_FALSE(changes.empty());
+  CHECK(mapper.obstacles().cost(person) != kLethalCost);  // it may have walked off
+  CHECK(mapper.costs().cost(person) < kInscribedCost);
+  // The rack stays: a goal walled in by it stays walled in, however long the vehicle looks away.
+  CHECK(mapper.obstacles().cost(rack) == kLethalCost);
+  CHECK(mapper.costs().cost(rack) == kLethalCost);
+}
+
 TEST_CASE("unknown cells become known as the scanner sees them", "[planner][mapper]") {
   OccupancyGrid map(50, 50, 0.1, {}, kUnknownCost);
   ScanMapperOptions o;

@@ -322,8 +322,8 @@ void VehicleAgent::plan(bool changed) {
     blocked_since_s_ = t;
     ++blocked_episodes_;
   }
-  // Blocked again and again with paths in between that lead nowhere (obstacles forgotten out of
-  // view and found again, e.g. a goal walled in): the goal is unreachable all the same.
+  // Blocked again and again with paths in between that lead nowhere (obstacles that had moved in
+  // forgotten out of view and found again): the goal is unreachable all the same.
   if (blocked_episodes_ > config_.max_blocked_episodes) {
     state_ = AgentState::Failed;
     follower_.stop();
@@ -331,8 +331,9 @@ void VehicleAgent::plan(bool changed) {
                std::string(planner::toString(r.status)) + ")";
     return;
   }
-  // Obstacles seen earlier but out of view now (a person who crossed) may be gone: after a while
-  // forget those not seen for a second and try again.
+  // Obstacles that moved in (a person who crossed) and are out of view now may be gone: after a
+  // while forget those not seen for a second and try again. What was there when first seen (a
+  // wall round the goal) is kept.
   if (t - blocked_since_s_ > 2.0 && !forgot_) {
     forgot_ = true;
     const auto changes = mapper_.forgetStale(25);

@@ -56,9 +56,12 @@ class ScanMapper {
   std::vector<CellChange> integrate(const Pose2& vehicle_pose, std::span<const float> ranges_m,
                                     double angle_min_rad, double angle_increment_rad);
 
-  /// Forgets sensed obstacles not seen for more than `scans` scans (the static map stays): an
-  /// obstacle that moved away out of view, such as a person who crossed the path, then stops
-  /// blocking a plan. Returns the cells whose inflated cost changed.
+  /// Forgets sensed obstacles not seen for more than `scans` scans that moved in: those sensed
+  /// where the floor had been seen free before (a person who crossed the path, a trolley pushed
+  /// in). An obstacle that moved away out of view then stops blocking a plan. Obstacles that were
+  /// there when first seen (a wall, a rack, a box the map lacks) are kept, and so is the static
+  /// map: a goal walled in stays walled in however long the vehicle looks elsewhere. Returns the
+  /// cells whose inflated cost changed.
   std::vector<CellChange> forgetStale(std::uint32_t scans);
 
   /// Echoes inside these boxes are neither marked nor cleared: the beam up to them still clears
@@ -92,6 +95,7 @@ class ScanMapper {
   std::vector<std::int8_t> evidence_;  ///< per sensing cell
   std::vector<std::uint32_t> hit_stamp_;
   std::vector<std::uint32_t> free_stamp_;
+  std::vector<std::uint8_t> moved_in_;  ///< per sensing cell: once hit where it had been free
   std::uint32_t scan_ = 0;
   std::size_t last_changed_ = 0;
 };
