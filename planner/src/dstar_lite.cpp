@@ -11,22 +11,73 @@ DStarLite::DStarLite(const OccupancyGrid& grid, const PlannerOptions& options)
       open_(graph_.nodeCount()),
       marks_((graph_.nodeCount() + 3) / 4, 0),
       first_(2 * graph_.maxMoveCost()),
+      on_path_((graph_.nodeCount() + 63) / 64, 0),
       deep_ties_(!options.canonical_path) {}
 
 std::size_t DStarLite::memoryBytes() const {
   return graph_.nodeCount() * (2 * sizeof(Cost) + 2) + marks_.size() + open_.memoryBytes() + first_.memoryBytes() +
-         touched_.capacity() * sizeof(Node);
+         on_path_.size() * sizeof(std::uint64_t) + (path_.capacity() + dirty_.capacity()) * sizeof(Node);
 }
 
 void DStarLite::reset() {
-  for (Node n : touched_) state_[n].g = state_[n].rhs = kInfiniteCost;
-  touched_.clear();
+  // Only the states not new since the last reset can hold a finite g or rhs: four cells a byte,
+  // most bytes of a small search zero.
+  for (std::size_t i = 0; i < marks_.size(); ++i) {
+    if (marks_[i] == 0) continue;
+    for (Node n = static_cast<Node>(i * 4); n < std::min<std::size_t>(i * 4 + 4, state_.size()); ++n) {
+      if (mark(n) != kNewMark) state_[n] = State{};
+    }
+    marks_[i] = 0;
+  }
+  forgetPath();
   open_.clear();
   first_.clear();
   first_phase_ = false;
   km_ = 0;
   initialised_ = false;
   deep_ties_ = !options().canonical_path;
+}
+
+void DStarLite::forgetPath() const {
+  for (Node n : path_) setOnPath(n, false);
+  path_.clear();
+  dirty_.clear();
+}
+
+bool DStarLite::pathTouched() const {
+  for (Node s : dirty_) {
+    if (onPath(s)) return true;
+    for (int d = 0; d < GridGraph::kDirections; ++d) {
+      if (onPath(graph_.neighbour(s, d))) return true;
+    }
+  }
+  return false;
+}
+
+std::vector<GridGraph::Node> DStarLite::canonicalPath(int previous_direction) const {
+  const Node start = startNode();
+  // Where the start is on the kept path, entered from the direction the descent would be given.
+  std::size_t k = path_.size();
+  for (std::size_t i = 0; i < path_.size(); ++i) {
+    if (path_[i] != start) continue;
+    const int entered = i == 0 ? path_direction_ : directionOf(graph_.cell(path_[i - 1]), graph_.cell(path_[i]));
+    if (entered == previous_direction) k = i;
+    break;
+  }
+  if (k < path_.size()) {
+    for (std::size_t i = 0; i < k; ++i) setOnPath(path_[i], false);  // behind the start now
+    if (!pathTouched()) {
+      path_.erase(path_.begin(), path_.begin() + static_cast<std::ptrdiff_t>(k));
+      path_direction_ = previous_direction;
+      dirty_.clear();
+      return path_;
+    }
+  }
+  forgetPath();
+  path_ = descend(previous_direction, [this](Node n) { return std::min(state_[n].g, state_[n].rhs); });
+  for (Node n : path_) setOnPath(n, true);
+  path_direction_ = previous_direction;
+  return path_;
 }
 
 Cost DStarLite::bestSuccessor(Node s) const {
@@ -57,12 +108,14 @@ void DStarLite::onCostChanged(Node node) {
   }
   // Every arc whose cost depends on this cell starts at the cell or one of its 8 neighbours
   // (arcs into it, out of it, and the diagonals that pass its corner): recompute their rhs.
+  changed(node);
   const Node goal = goalNode();
   const auto refresh = [&](Node s) {
     if (s == goal) return;
     const Cost rhs = bestSuccessor(s);
     if (rhs == state_[s].rhs) return;
     touch(s);
+    changed(s);
     state_[s].rhs = rhs;
     updateVertex(s);
   };
@@ -112,7 +165,6 @@ bool DStarLite::firstSearch(Budget& budget) {
       if (m == kOpenMark) {
         if (via >= state_[s].rhs) continue;
       } else {  // first seen: no need to read its state, all infinite since the reset
-        touched_.push_back(s);
         setMark(s, kOpenMark);
       }
       state_[s].rhs = via;
@@ -157,6 +209,7 @@ bool DStarLite::search(Budget& budget) {
     if (!budget.spend()) return false;
     if (state_[u].g > state_[u].rhs) {
       // Over-consistent: the cost-to-goal of u is now final; relax its predecessors.
+      changed(u);
       state_[u].g = state_[u].rhs;
       open_.remove(u);
       const Cost gu = state_[u].g;
@@ -169,6 +222,7 @@ bool DStarLite::search(Budget& budget) {
         const Cost via = gu + graph_.enterCost(u, d);
         if (via < state_[s].rhs) {
           touch(s);
+          changed(s);
           state_[s].rhs = via;
           updateVertexAt(s, ux + GridGraph::kDx[static_cast<std::size_t>(d)],
                          uy + GridGraph::kDy[static_cast<std::size_t>(d)]);
@@ -177,6 +231,7 @@ bool DStarLite::search(Budget& budget) {
     } else {
       // Under-consistent: u got more expensive; predecessors that went through it look again.
       const Cost g_old = state_[u].g;
+      changed(u);
       state_[u].g = kInfiniteCost;
       const unsigned moves = graph_.moves(u);
       for (int d = 0; d < GridGraph::kDirections; ++d) {
@@ -184,6 +239,7 @@ bool DStarLite::search(Budget& budget) {
         if (s == goal || state_[s].rhs == kInfiniteCost) continue;
         const Cost arc = (moves >> d) & 1U ? graph_.enterCost(u, d) : kInfiniteCost;
         if (state_[s].rhs == addCost(arc, g_old)) {
+          changed(s);
           state_[s].rhs = bestSuccessor(s);
           updateVertex(s);
         }

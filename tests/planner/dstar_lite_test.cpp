@@ -4,6 +4,7 @@
 
 #include <algorithm>
 
+#include "agv/planner/astar.hpp"
 #include "test_grids.hpp"
 
 using namespace agv::planner;
@@ -181,4 +182,54 @@ TEST_CASE("D* Lite's first search, cut short by its budget, hands over when the 
       CHECK(pathCost(d.graph(), r.path) == r.cost);
     }
   }
+}
+
+TEST_CASE("D* Lite's re-plans along the way: the path kept where nothing next to it changed is the fresh descent",
+          "[planner][dstarlite]") {
+  // A vehicle drives its path in unknown terrain and learns the cells within a radius at every
+  // step, as navigate does. Every re-plan's path, kept in part or descended afresh, must be the one
+  // A* (canonical) finds from scratch on the same map with the same direction: the canonical path
+  // is one path, whatever planner computes it.
+  std::size_t replans = 0, checked = 0;
+  for (std::uint64_t seed = 1; seed <= 40; ++seed) {
+    const OccupancyGrid truth = randomGrid(60, 45, 0.2, seed, seed % 3 == 0);
+    SplitMix64 rng(seed * 104729);
+    OccupancyGrid known(truth.width(), truth.height());
+    PlannerOptions options;
+    options.canonical_path = true;
+    DStarLite d(known, options);
+    const Cell goal{rng.below(60), rng.below(45)};
+    Cell at{rng.below(60), rng.below(45)};
+    if (truth.cost(goal) == kLethalCost || truth.cost(at) == kLethalCost) continue;
+    d.setGoal(goal);
+    int direction = -1;
+    for (int step = 0; step < 400 && !(at == goal); ++step) {
+      const int r = 4;
+      for (int dy = -r; dy <= r; ++dy) {
+        for (int dx = -r; dx <= r; ++dx) {
+          const Cell c{at.x + dx, at.y + dy};
+          if (dx * dx + dy * dy > r * r || !truth.inBounds(c) || known.cost(c) == truth.cost(c)) continue;
+          known.setCost(c, truth.cost(c));
+          d.updateCell(c, truth.cost(c));
+        }
+      }
+      d.setStart(at);
+      const PlanResult p = d.plan({}, direction);
+      ++replans;
+      AStar fresh(known, options);
+      fresh.setGoal(goal);
+      fresh.setStart(at);
+      const PlanResult ref = fresh.plan({}, direction);
+      INFO("seed " << seed << " step " << step);
+      REQUIRE(p.status == ref.status);
+      if (!p.found()) break;
+      CHECK(p.path == ref.path);
+      CHECK(pathCost(d.graph(), p.path) == p.cost);
+      ++checked;
+      direction = directionOf(p.path[0], p.path[1]);
+      at = p.path[1];
+    }
+  }
+  CHECK(checked > 500);
+  WARN(replans << " re-plans checked");
 }

@@ -20,8 +20,8 @@ namespace agv::planner {
 /// The first search after a new goal runs as A* does (see firstSearch), at A*'s speed.
 ///
 /// State is dense: g and rhs (8 bytes each, side by side) and a heap position (4 bytes) per cell, plus one heap
-/// entry (24 bytes) per open state. Cells touched by a search are remembered so that a new goal
-/// costs time proportional to the previous search, not to the map.
+/// entry (24 bytes) per open state, 2 bits of marks and a bit for the last path. A new goal costs
+/// time proportional to the previous search (its marks say which states to clear), not to the map.
 class DStarLite final : public Planner {
  public:
   DStarLite(const OccupancyGrid& grid, const PlannerOptions& options = {});
@@ -36,9 +36,12 @@ class DStarLite final : public Planner {
   /// min(g, rhs): the loop of the optimized version may stop with the start over-consistent
   /// (rhs < g), its cost in rhs; every other state on an optimal path is consistent by then.
   Cost costToGoal(Node node) const override { return std::min(state_[node].g, state_[node].rhs); }
-  std::vector<Node> canonicalPath(int previous_direction) const override {
-    return descend(previous_direction, [this](Node n) { return std::min(state_[n].g, state_[n].rhs); });
-  }
+  /// The canonical descent, or what is left of the last one: the descent from a cell depends
+  /// only on the cost-to-goal, costs and moves of that cell's neighbours and on the direction it
+  /// was entered from, so a start moved along the last path, with nothing changed next to the
+  /// rest of it, gives that rest again (the common re-plan of a vehicle whose new obstacles lie
+  /// off its way). Bit for bit the path a fresh descent returns.
+  std::vector<Node> canonicalPath(int previous_direction) const override;
 
  private:
   HeapKey keyOf(Node s) const { return keyAt(s, graph_.paddedX(s), graph_.paddedY(s)); }
@@ -64,8 +67,30 @@ class DStarLite final : public Planner {
   void handOver();
   /// min over successors s' of c(s, s') + g(s').
   Cost bestSuccessor(Node s) const;
+  /// Marks a state whose g or rhs is about to be set, so that reset() finds it.
   void touch(Node s) {
-    if (state_[s].g == kInfiniteCost && state_[s].rhs == kInfiniteCost) touched_.push_back(s);
+    if (mark(s) == kNewMark) setMark(s, kTouchedMark);
+  }
+  /// The cost-to-goal or the cost of `s` changed: the kept path may no longer be the descent
+  /// where it passes next to `s`.
+  void changed(Node s) {
+    if (path_.empty()) return;
+    if (dirty_.size() < kMaxDirty) {
+      dirty_.push_back(s);
+    } else {
+      forgetPath();
+    }
+  }
+  void forgetPath() const;
+  /// Whether a cell next to (or on) the kept path is in dirty_.
+  bool pathTouched() const;
+  bool onPath(Node n) const { return (on_path_[n >> 6] >> (n & 63U)) & 1U; }
+  void setOnPath(Node n, bool on) const {
+    if (on) {
+      on_path_[n >> 6] |= std::uint64_t{1} << (n & 63U);
+    } else {
+      on_path_[n >> 6] &= ~(std::uint64_t{1} << (n & 63U));
+    }
   }
 
   /// g and rhs side by side: a search reads both of a cell at once, one cache line.
@@ -75,11 +100,14 @@ class DStarLite final : public Planner {
   };
   std::vector<State> state_;
   IndexedHeap open_;
-  /// The first search's view of a cell in 2 bits (a 512x512 map's in 64 KiB): new since the
-  /// reset (g and rhs infinite), open, or closed. Most neighbours are then told apart without
-  /// reading their 16-byte state.
+  /// A cell in 2 bits (a 512x512 map's in 64 KiB): new since the reset (g and rhs infinite),
+  /// open or closed in the first search, or touched by the incremental searches after it. The
+  /// first search tells most neighbours apart without reading their 16-byte state, and reset()
+  /// puts back only the states not new (no list of touched states: 4 bytes a cell less).
+  static constexpr unsigned kNewMark = 0;
   static constexpr unsigned kOpenMark = 1;
   static constexpr unsigned kClosedMark = 2;
+  static constexpr unsigned kTouchedMark = 3;
   unsigned mark(Node n) const { return (marks_[n >> 2] >> ((n & 3U) * 2)) & 3U; }
   void setMark(Node n, unsigned m) {
     std::uint8_t& byte = marks_[n >> 2];
@@ -90,8 +118,15 @@ class DStarLite final : public Planner {
   BucketQueue first_;           ///< open list of firstSearch(), while first_phase_
   bool first_phase_ = false;    ///< the first search is under way in first_
   Cost first_optimal_ = kInfiniteCost;  ///< paper order: the start's cost once final
-  std::vector<Node> touched_;
   Cost km_ = 0;
+  /// The last canonical path (from the then start to the goal), a bit per cell of it, and the
+  /// direction its descent started with; the cells changed since (bounded: past it, the path is
+  /// forgotten and the next one descended afresh).
+  static constexpr std::size_t kMaxDirty = 4096;
+  mutable std::vector<Node> path_;
+  mutable std::vector<std::uint64_t> on_path_;
+  mutable int path_direction_ = -1;
+  mutable std::vector<Node> dirty_;
   /// While no cost has changed since the goal was set, every state is over-consistent and, as in
   /// A*, any tie-break among equal k1 is exact: break ties towards the start (larger g first),
   /// which expands far fewer states. The first cost change re-keys the queue to the paper's
