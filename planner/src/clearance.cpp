@@ -14,7 +14,28 @@ double obstacleAheadM(const RangeScan& scan, const Pose2& pose, const std::vecto
   const double half = footprint.half_width_m + 0.02;
   const double mount = mount_x_m;
   const double c = std::cos(pose.theta), s = std::sin(pose.theta);
-  const PathProjection here = projectOnPath(path, {pose.x, pose.y});
+  constexpr std::size_t kWindow = 80, kChunk = 8;
+  const PathProjection here = path.size() >= 2 ? projectOnPath(path, {pose.x, pose.y}) : PathProjection{};
+  // The segments an echo is projected on (80 either side of the vehicle's), in chunks of 8 with
+  // their bounding boxes grown by the half width: an echo outside every box is farther than that
+  // from all of them, so not in the corridor, and is not projected at all (most echoes: walls to
+  // the side).
+  struct Box {
+    double x0, y0, x1, y1;
+  };
+  std::array<Box, 2 * kWindow / kChunk + 1> boxes;
+  std::size_t box_count = 0;
+  if (path.size() >= 2) {
+    const std::size_t first = here.segment > kWindow ? here.segment - kWindow : 0;
+    const std::size_t last = std::min(path.size() - 1, here.segment + kWindow);
+    for (std::size_t i = first; i < last && box_count < boxes.size(); i += kChunk) {
+      Box b{path[i].x, path[i].y, path[i].x, path[i].y};
+      for (std::size_t j = i + 1; j <= std::min(last, i + kChunk); ++j) {
+        b = {std::min(b.x0, path[j].x), std::min(b.y0, path[j].y), std::max(b.x1, path[j].x), std::max(b.y1, path[j].y)};
+      }
+      boxes[box_count++] = {b.x0 - half, b.y0 - half, b.x1 + half, b.y1 + half};
+    }
+  }
   double nearest = std::numeric_limits<double>::infinity();
   for (std::size_t i = 0; i < scan.ranges_m.size(); ++i) {
     const double r = scan.ranges_m[i];
@@ -27,7 +48,11 @@ double obstacleAheadM(const RangeScan& scan, const Pose2& pose, const std::vecto
       continue;
     }
     const Point2 w{pose.x + c * (x + mount) - s * y, pose.y + s * (x + mount) + c * y};
-    const PathProjection p = projectOnPath(path, w, here.segment, 80);
+    const bool near_path = std::any_of(boxes.begin(), boxes.begin() + static_cast<std::ptrdiff_t>(box_count), [&](const Box& b) {
+      return w.x >= b.x0 && w.x <= b.x1 && w.y >= b.y0 && w.y <= b.y1;
+    });
+    if (!near_path) continue;
+    const PathProjection p = projectOnPath(path, w, here.segment, kWindow);
     if (p.distance_m < half && p.along_m > here.along_m) nearest = std::min(nearest, std::max(0.0, p.along_m - here.along_m - mount));
   }
   return nearest;

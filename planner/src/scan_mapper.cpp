@@ -121,6 +121,24 @@ std::vector<CellChange> ScanMapper::integrate(const Pose2& pose, std::span<const
     std::fill(free_stamp_.begin(), free_stamp_.end(), 0);
     scan_ = 1;
   }
+  // Sensed cells under another vehicle of the fleet are its body, not an obstacle of the map
+  // (seen before traffic control said where it stands, e.g. at start-up): cleared, not left to
+  // block its station after it has gone.
+  std::vector<Cell> touched;
+  for (const IgnoredBox& b : ignored_) {
+    const double reach = std::hypot(b.half_length_m, b.half_width_m);
+    const auto lo = fine_.worldToCellClamped({b.centre.x - reach, b.centre.y - reach});
+    const auto hi = fine_.worldToCellClamped({b.centre.x + reach, b.centre.y + reach});
+    for (int y = std::min(lo.y, hi.y); y <= std::max(lo.y, hi.y); ++y) {
+      for (int x = std::min(lo.x, hi.x); x <= std::max(lo.x, hi.x); ++x) {
+        const std::size_t idx = fine_.index({x, y});
+        if (fine_.costs()[idx] != kLethalCost || !ignored(fine_.cellCenter({x, y}))) continue;
+        fine_.costs()[idx] = kUnknownCost;
+        evidence_[idx] = 0;
+        touched.push_back({x / k_, y / k_});
+      }
+    }
+  }
   const double c = std::cos(pose.theta), s = std::sin(pose.theta);
   const double sx = pose.x + c * options_.mount_x_m - s * options_.mount_y_m;
   const double sy = pose.y + s * options_.mount_x_m + c * options_.mount_y_m;
@@ -157,7 +175,6 @@ std::vector<CellChange> ScanMapper::integrate(const Pose2& pose, std::span<const
   }
   // Update the sensing grid (a hit in this scan wins over a pass), then the map cells above it.
   CellBox changed;
-  std::vector<Cell> touched;
   const int cap = std::clamp(options_.max_evidence, 1, 127);
   auto set = [&](std::size_t idx, int delta) {
     // An echo where the floor was seen free: something moved in (and may leave unseen).

@@ -174,6 +174,13 @@ FleetRunResult runFleet(const sim::Scenario& scenario, const FleetRunOptions& o)
 
   result.vehicles.resize(n);
   std::vector<planner::Point2> last_truth(n);
+  // Where each vehicle was last found on the path it drives (and which path that was, by its
+  // size and ends): the next step looks near there instead of along the whole path.
+  struct OnPath {
+    std::size_t size = 0, segment = 0;
+    planner::Point2 front, back;
+  };
+  std::vector<OnPath> on_path(n);
   site.withWorld([&](sim::World& world) {
     for (std::size_t i = 0; i < n; ++i) last_truth[i] = {world.vehicles()[i].pose.x, world.vehicles()[i].pose.y};
   });
@@ -216,7 +223,13 @@ FleetRunResult runFleet(const sim::Scenario& scenario, const FleetRunOptions& o)
         }
         const VehicleAgent& a = runtimes[i]->agent();
         if (a.state() == AgentState::Moving && std::abs(a.commandedSpeed()) > 0.1 && a.plannedPath().size() >= 2) {
-          const double e = planner::projectOnPath(a.plannedPath(), {wv.pose.x, wv.pose.y}).distance_m;
+          const auto& path = a.plannedPath();
+          OnPath& seen = on_path[i];
+          const bool same = seen.size == path.size() && seen.front.x == path.front().x && seen.front.y == path.front().y &&
+                            seen.back.x == path.back().x && seen.back.y == path.back().y;
+          const planner::PathProjection p = planner::projectOnPath(path, {wv.pose.x, wv.pose.y}, same ? seen.segment : 0, same ? 200 : 0);
+          seen = {path.size(), p.segment, path.front(), path.back()};
+          const double e = p.distance_m;
           if (e > result.max_tracking_error_m) {
             result.max_tracking_error_m = e;
             result.max_tracking_at = {sc.vehicles[i].name, t, {wv.pose.x, wv.pose.y}};
