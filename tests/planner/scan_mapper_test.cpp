@@ -132,6 +132,30 @@ TEST_CASE("out of view, an obstacle that moved in is forgotten; one that was the
   CHECK(mapper.costs().cost(rack) == kLethalCost);
 }
 
+TEST_CASE("what was sensed under another vehicle of the fleet is cleared once traffic control places it there",
+          "[planner][mapper]") {
+  OccupancyGrid map(60, 40, 0.1);
+  ScanMapper mapper(map, {});
+  const Pose2 pose{1.0, 2.0, 0.0};
+  // Before the fleet has said where the others stand (start-up), a vehicle 2 m ahead is an echo.
+  mapper.integrate(pose, wallScan(2.0, 0.3), kMin, kInc);
+  const Cell body = *map.worldToCell({3.05, 2.0});
+  REQUIRE(mapper.obstacles().cost(body) == kLethalCost);
+  // Now its footprint is known: its cells are its body, not an obstacle of the map, and the next
+  // scan (the same echoes) neither marks them again nor leaves them marked.
+  mapper.setIgnoredBoxes({IgnoredBox{{3.4, 2.0, 0.0}, 0.6, 0.5}});
+  const auto changes = mapper.integrate(pose, wallScan(2.0, 0.3), kMin, kInc);
+  CHECK_FALSE(changes.empty());
+  CHECK(mapper.obstacles().cost(body) != kLethalCost);
+  CHECK(mapper.costs().cost(body) < kInscribedCost);
+  // Outside the box what is sensed stays: a wall to the side, seen alike before and after.
+  mapper.setIgnoredBoxes({});
+  mapper.integrate(pose, wallScan(2.0, 0.3), kMin, kInc);
+  mapper.setIgnoredBoxes({IgnoredBox{{3.4, 4.0, 0.0}, 0.6, 0.5}});
+  mapper.integrate(pose, wallScan(2.0, 0.3), kMin, kInc);
+  CHECK(mapper.obstacles().cost(body) == kLethalCost);
+}
+
 TEST_CASE("unknown cells become known as the scanner sees them", "[planner][mapper]") {
   OccupancyGrid map(50, 50, 0.1, {}, kUnknownCost);
   ScanMapperOptions o;
