@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <bit>
+#include <limits>
 
 namespace agv::planner {
 
@@ -44,18 +45,34 @@ void DStarLite::forgetPath() const {
   dirty_.clear();
 }
 
-bool DStarLite::pathTouched() const {
+std::size_t DStarLite::lastTouchedIndex(std::size_t from) const {
+  // The last index of the kept path (from `from` on) next to a changed cell, or npos if none.
+  constexpr std::size_t kNone = std::numeric_limits<std::size_t>::max();
+  std::size_t last = kNone;
+  int hits = 0;
+  const auto see = [&](Node q) {
+    if (!onPath(q)) return true;
+    if (++hits > 64) return false;  // changed all along: descend afresh
+    const auto at = std::find(path_.begin() + static_cast<std::ptrdiff_t>(from), path_.end(), q);
+    if (at != path_.end()) {
+      const auto i = static_cast<std::size_t>(at - path_.begin());
+      last = last == kNone ? i : std::max(last, i);
+    }
+    return true;
+  };
   for (Node s : dirty_) {
-    if (onPath(s)) return true;
+    if (!see(s)) return path_.size();
     for (int d = 0; d < GridGraph::kDirections; ++d) {
-      if (onPath(graph_.neighbour(s, d))) return true;
+      if (!see(graph_.neighbour(s, d))) return path_.size();
     }
   }
-  return false;
+  return last;
 }
 
 std::vector<GridGraph::Node> DStarLite::canonicalPath(int previous_direction) const {
+  constexpr std::size_t kNone = std::numeric_limits<std::size_t>::max();
   const Node start = startNode();
+  const auto costToGoalOf = [this](Node n) { return std::min(state_[n].g, state_[n].rhs); };
   // Where the start is on the kept path, entered from the direction the descent would be given.
   std::size_t k = path_.size();
   for (std::size_t i = 0; i < path_.size(); ++i) {
@@ -64,17 +81,35 @@ std::vector<GridGraph::Node> DStarLite::canonicalPath(int previous_direction) co
     if (entered == previous_direction) k = i;
     break;
   }
+  std::vector<Node> fresh;
   if (k < path_.size()) {
     for (std::size_t i = 0; i < k; ++i) setOnPath(path_[i], false);  // behind the start now
-    if (!pathTouched()) {
+    const std::size_t last = lastTouchedIndex(k);
+    if (last == kNone) {  // nothing next to the rest changed: the rest is the descent
       path_.erase(path_.begin(), path_.begin() + static_cast<std::ptrdiff_t>(k));
       path_direction_ = previous_direction;
       dirty_.clear();
       return path_;
     }
+    if (last + 1 < path_.size()) {
+      // Changed up to `last`: descend afresh until the descent enters a cell of the kept path
+      // beyond it the way the kept path does; from there on the two are the same.
+      std::size_t joined = kNone, next = last + 1;
+      fresh = descend(previous_direction, costToGoalOf, [&](Node at, int dir) {
+        if (!onPath(at)) return false;
+        const auto it = std::find(path_.begin() + static_cast<std::ptrdiff_t>(next), path_.end(), at);
+        if (it == path_.end()) return false;
+        const auto m = static_cast<std::size_t>(it - path_.begin());
+        next = m;
+        if (directionOf(graph_.cell(path_[m - 1]), graph_.cell(path_[m])) != dir) return false;
+        joined = m;
+        return true;
+      });
+      if (joined != kNone) fresh.insert(fresh.end(), path_.begin() + static_cast<std::ptrdiff_t>(joined + 1), path_.end());
+    }
   }
   forgetPath();
-  path_ = descend(previous_direction, [this](Node n) { return std::min(state_[n].g, state_[n].rhs); });
+  path_ = fresh.empty() ? descend(previous_direction, costToGoalOf) : std::move(fresh);
   for (Node n : path_) setOnPath(n, true);
   path_direction_ = previous_direction;
   return path_;

@@ -82,8 +82,9 @@ class DStarLite final : public Planner {
     }
   }
   void forgetPath() const;
-  /// Whether a cell next to (or on) the kept path is in dirty_.
-  bool pathTouched() const;
+  /// The last index (from `from` on) of the kept path next to (or on) a cell in dirty_; npos if
+  /// none, the path's size if too many to say.
+  std::size_t lastTouchedIndex(std::size_t from) const;
   bool onPath(Node n) const { return (on_path_[n >> 6] >> (n & 63U)) & 1U; }
   void setOnPath(Node n, bool on) const {
     if (on) {

@@ -128,8 +128,13 @@ class Planner {
   /// The canonical path: a greedy descent on cost-to-goal. Virtual so that a planner can run
   /// descend() with its own cost-to-goal inlined (eight lookups per cell of the path).
   virtual std::vector<Node> canonicalPath(int previous_direction) const;
-  template <typename CostToGoal>
-  std::vector<Node> descend(int previous_direction, CostToGoal cost_to_goal) const;
+  /// `stop(node, direction)` is asked after every step: true ends the descent there (the caller
+  /// splices a known rest on); the path then ends at that node.
+  struct NeverStop {
+    bool operator()(Node, int) const { return false; }
+  };
+  template <typename CostToGoal, typename Stop = NeverStop>
+  std::vector<Node> descend(int previous_direction, CostToGoal cost_to_goal, Stop stop = {}) const;
 
  private:
 
@@ -140,8 +145,8 @@ class Planner {
   bool has_goal_ = false;
 };
 
-template <typename CostToGoal>
-std::vector<GridGraph::Node> Planner::descend(int previous_direction, CostToGoal cost_to_goal) const {
+template <typename CostToGoal, typename Stop>
+std::vector<GridGraph::Node> Planner::descend(int previous_direction, CostToGoal cost_to_goal, Stop stop) const {
   // Greedy descent on cost-to-goal. Among successors that keep the path optimal, prefer the
   // previous direction (fewest turns), then the direction closest to the straight line to the goal.
   std::vector<Node> path{startNode()};
@@ -178,6 +183,7 @@ std::vector<GridGraph::Node> Planner::descend(int previous_direction, CostToGoal
     at = graph_.neighbour(at, best_dir);
     dir = best_dir;
     path.push_back(at);
+    if (stop(at, dir)) return path;
   }
   if (at != goal) return {};
   return path;
