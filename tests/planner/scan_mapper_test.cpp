@@ -92,7 +92,7 @@ TEST_CASE("an obstacle that moves away is cleared, the static map never is", "[p
   CHECK(mapper.obstacles().cost({70, 20}) == kLethalCost);
 }
 
-TEST_CASE("out of view, an obstacle that moved in is forgotten; one that was there when first seen is kept",
+TEST_CASE("out of view, an obstacle that moved in is forgotten, one that was there when first seen is kept",
           "[planner][mapper]") {
   OccupancyGrid map(60, 60, 0.1);
   ScanMapperOptions o;
