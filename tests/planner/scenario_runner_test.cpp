@@ -1,8 +1,10 @@
 #include "agv/planner/scenario_runner.hpp"
 
 #include <catch2/catch.hpp>
+
 #include <cmath>
 #include <limits>
+#include <map>
 
 #include "agv/planner/map_generator.hpp"
 #include "test_grids.hpp"
@@ -73,6 +75,25 @@ TEST_CASE("a scenario for another map size is refused", "[planner][runner]") {
                     Catch::Contains("query is for a 10x10 map, but the map is 12x10"));
 }
 
+/// Runs `dyn` with every algorithm (plain octile costs; from the format's open start, so a first
+/// patch of the whole base map builds the map): `queries` queries, `solved` with a path, every
+/// length as the scenario says. Returns each algorithm's expansions.
+std::map<Algorithm, std::uint64_t> checkEveryAlgorithm(const DynamicScenario& dyn, std::size_t queries, std::size_t solved) {
+  std::map<Algorithm, std::uint64_t> expansions;
+  for (Algorithm a : allAlgorithms()) {
+    BenchOptions o;
+    o.algorithm = a;
+    o.planner.cost.cost_weight = 0.0;
+    const BenchSummary s = runDynamic(initialDynamicGrid(dyn, 0.3), dyn, o);
+    INFO(toString(a));
+    CHECK(s.queries == queries);
+    CHECK(s.solved == solved);
+    CHECK(s.mismatches == 0);
+    expansions[a] = s.expansions;
+  }
+  return expansions;
+}
+
 TEST_CASE("dynamic scenarios: incremental planners agree with the optimum", "[planner][runner]") {
   MapGeneratorOptions mo;
   mo.width = 128;
@@ -84,36 +105,8 @@ TEST_CASE("dynamic scenarios: incremental planners agree with the optimum", "[pl
   for (const DynamicEvent& e : dyn.events) (e.kind == DynamicEvent::Kind::Patch ? patches : queries)++;
   REQUIRE(patches > 10);
   REQUIRE(queries > patches);
-  std::uint64_t astar_expansions = 0, dstarlite_expansions = 0;
-  for (Algorithm a : allAlgorithms()) {
-    BenchOptions o;
-    o.algorithm = a;
-    o.planner.cost.cost_weight = 0.0;
-    // From the format's open start, the first patch (the whole base map) builds the map.
-    const BenchSummary s = runDynamic(initialDynamicGrid(dyn, 0.3), dyn, o);
-    INFO(toString(a));
-    CHECK(s.queries == queries);
-    CHECK(s.mismatches == 0);
-    CHECK(s.solved == queries);
-    if (a == Algorithm::AStar) astar_expansions = s.expansions;
-    if (a == Algorithm::DStarLite) dstarlite_expansions = s.expansions;
-  }
-  CHECK(dstarlite_expansions < astar_expansions);  // it keeps its state across patches
-}
-
-/// Runs `dyn` with every algorithm (plain octile costs): `queries` queries, `solved` with a path,
-/// every length as the scenario says.
-void checkEveryAlgorithm(const DynamicScenario& dyn, std::size_t queries, std::size_t solved) {
-  for (Algorithm a : allAlgorithms()) {
-    BenchOptions o;
-    o.algorithm = a;
-    o.planner.cost.cost_weight = 0.0;
-    const BenchSummary s = runDynamic(initialDynamicGrid(dyn, 0.3), dyn, o);
-    INFO(toString(a));
-    CHECK(s.queries == queries);
-    CHECK(s.solved == solved);
-    CHECK(s.mismatches == 0);
-  }
+  const auto expansions = checkEveryAlgorithm(dyn, queries, queries);
+  CHECK(expansions.at(Algorithm::DStarLite) < expansions.at(Algorithm::AStar));  // it keeps its state across patches
 }
 
 TEST_CASE("dynamic scenarios: a patch that cuts the goal off, then one that opens it again",
