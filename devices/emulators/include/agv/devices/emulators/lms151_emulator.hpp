@@ -62,11 +62,14 @@ class Lms151Emulator {
 
   /// With `triggered`: the next scan, taken at `time_s` of the simulation, goes out as soon as the
   /// stream runs (at most one is pending). Says whether it will go out: a client streams and no
-  /// fault keeps the device silent (a lockstep loop then knows whether to wait for it).
+  /// fault keeps the device silent (a lockstep loop then knows whether to wait for it). A scan
+  /// that will not go out is not queued either, so that a fault injected just before the trigger
+  /// holds it back whatever the serving thread was doing at that moment (the run replays alike).
   bool triggerScan(double time_s) {
+    const bool goes_out = streaming_ && !host_.schedule().stalled() && !host_.schedule().down();
     trigger_time_s_ = time_s;
-    trigger_pending_ = true;
-    return streaming_ && !host_.schedule().stalled() && !host_.schedule().down();
+    if (goes_out) trigger_pending_ = true;
+    return goes_out;
   }
   /// The clock fault durations are counted on (the world's time in lockstep).
   void setFaultClock(FaultSchedule::Clock clock) { host_.schedule().setClock(std::move(clock)); }
