@@ -3,12 +3,17 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
+#include <condition_variable>
 #include <cstdio>
 #include <cmath>
+#include <exception>
 #include <memory>
+#include <mutex>
 #include <random>
 #include <stdexcept>
+#include <thread>
 
 #include "agv/db/database.hpp"
 #include "agv/db/mission_store.hpp"
@@ -55,6 +60,80 @@ struct RunDatabase {
   }
 };
 
+/// Runs `fn(i)` for every i below n on a few threads, the caller's among them, and returns when
+/// every call has. The vehicles' loops of one lockstep step are independent of each other (each
+/// talks to its own emulators, the world stands still meanwhile), so running them side by side
+/// changes when they run, not what they compute. The first exception a call throws is rethrown.
+class StepPool {
+ public:
+  explicit StepPool(std::size_t threads) {
+    for (std::size_t k = 1; k < threads; ++k) helpers_.emplace_back([this](std::stop_token stop) { serve(stop); });
+  }
+  ~StepPool() {
+    for (auto& h : helpers_) h.request_stop();
+    wake_.notify_all();
+  }
+  StepPool(const StepPool&) = delete;
+  StepPool& operator=(const StepPool&) = delete;
+
+  void run(std::size_t n, const std::function<void(std::size_t)>& fn) {
+    if (helpers_.empty() || n < 2) {
+      for (std::size_t i = 0; i < n; ++i) fn(i);
+      return;
+    }
+    {
+      std::lock_guard lock(mutex_);
+      fn_ = &fn;
+      n_ = n;
+      next_ = 0;
+      busy_ = helpers_.size();
+      error_ = nullptr;
+      ++round_;
+    }
+    wake_.notify_all();
+    work();
+    std::unique_lock lock(mutex_);
+    done_.wait(lock, [&] { return busy_ == 0; });
+    fn_ = nullptr;
+    if (error_) std::rethrow_exception(std::exchange(error_, nullptr));
+  }
+
+ private:
+  void work() {
+    for (std::size_t i = next_.fetch_add(1); i < n_; i = next_.fetch_add(1)) {
+      try {
+        (*fn_)(i);
+      } catch (...) {
+        std::lock_guard lock(mutex_);
+        if (!error_) error_ = std::current_exception();
+      }
+    }
+  }
+  void serve(const std::stop_token& stop) {
+    std::uint64_t seen = 0;
+    while (true) {
+      {
+        std::unique_lock lock(mutex_);
+        wake_.wait(lock, [&] { return stop.stop_requested() || round_ != seen; });
+        if (stop.stop_requested()) return;
+        seen = round_;
+      }
+      work();
+      std::lock_guard lock(mutex_);
+      if (--busy_ == 0) done_.notify_one();
+    }
+  }
+
+  std::mutex mutex_;
+  std::condition_variable wake_, done_;
+  const std::function<void(std::size_t)>* fn_ = nullptr;
+  std::size_t n_ = 0, busy_ = 0;
+  std::atomic<std::size_t> next_{0};
+  std::uint64_t round_ = 0;
+  std::exception_ptr error_;
+  std::vector<std::jthread> helpers_;  ///< last: they stop before the state they use goes
+};
+
 }  // namespace
 
 FleetRunResult runFleet(const sim::Scenario& scenario, const FleetRunOptions& o) {
@@ -96,6 +175,9 @@ FleetRunResult runFleet(const sim::Scenario& scenario, const FleetRunOptions& o)
   }
 
   FleetRunResult result;
+  const std::size_t threads =
+      o.threads > 0 ? o.threads : std::max<std::size_t>(1, std::min<std::size_t>(n, std::thread::hardware_concurrency()));
+  StepPool pool(threads);
   const auto wall0 = WallClock::now();
   const auto stopAll = [&] {
     for (auto& r : runtimes) r->stop();
@@ -206,11 +288,13 @@ FleetRunResult runFleet(const sim::Scenario& scenario, const FleetRunOptions& o)
     clocks.setSimTime(site.time());
     const double t = clocks.simTime();
     const std::vector<bool> scanning = site.triggerScans();
-    for (std::size_t i = 0; i < n; ++i) {
+    std::vector<bool> answering(n);
+    for (std::size_t i = 0; i < n; ++i) answering[i] = site.nav200(i).answering();
+    pool.run(n, [&](std::size_t i) {
       const auto scan_wait = std::chrono::milliseconds(scanning[i] ? 1000 : 0);
-      const auto fix_wait = std::chrono::milliseconds(site.nav200(i).answering() ? 1000 : 0);
+      const auto fix_wait = std::chrono::milliseconds(answering[i] ? 1000 : 0);
       runtimes[i]->cycle(scan_wait, fix_wait);
-    }
+    });
     // The truth: contacts begun while the wheels turned, the true pose against the path driven.
     site.withWorld([&](sim::World& world) {
       for (std::size_t i = 0; i < n; ++i) {

@@ -32,20 +32,22 @@ const std::vector<VehicleEndpoints>& Site::start() {
     lc.max_range_m = world_.vehicles()[i].params.scanner_range_m;
     lms_.push_back(std::make_unique<Lms151Emulator>(lc, [this, i](const ScanRequest& r, std::vector<float>& ranges,
                                                                   std::vector<float>&) {
-      std::lock_guard lock(mutex_);
-      const SimPose s = world_.scannerPose(i);
-      const double range = world_.vehicles()[i].params.scanner_range_m;
+      std::shared_lock lock(mutex_);
+      const World& world = world_;
+      const SimPose s = world.scannerPose(i);
+      const double range = world.vehicles()[i].params.scanner_range_m;
       for (std::size_t k = 0; k < r.beams; ++k) {
         const double a = s.theta + r.angle_min_rad + static_cast<double>(k) * r.angle_increment_rad;
-        ranges[k] = static_cast<float>(world_.raycast({s.x, s.y}, a, range, i));
+        ranges[k] = static_cast<float>(world.raycast({s.x, s.y}, a, range, i));
       }
     }));
     Nav200EmulatorConfig nc = options_.nav200;
     nc.seed = options_.nav200.seed + i;
     nav_.push_back(std::make_unique<Nav200Emulator>(nc, [this, i](double) {
-      std::lock_guard lock(mutex_);
-      const SimPose p = world_.vehicles()[i].pose;
-      return PoseSample{p.x, p.y, p.theta, world_.visibleReflectors({p.x, p.y}, options_.reflector_range_m, i)};
+      std::shared_lock lock(mutex_);
+      const World& world = world_;
+      const SimPose p = world.vehicles()[i].pose;
+      return PoseSample{p.x, p.y, p.theta, world.visibleReflectors({p.x, p.y}, options_.reflector_range_m, i)};
     }));
     MotorEmulatorConfig mc;
     mc.external_clock = options_.lockstep;

@@ -41,7 +41,7 @@ Usage:
   agv-sim run --scenario FILE.json --out DIR [--seed N] [--realtime] [--algo dstarlite|dstar]
   agv-sim serve --site FILE.json [--bind ADDR] [--base-port N] [--seed N]
   agv-sim faults [--realtime] [--only NAME]
-  agv-sim fleet --site FILE.json --missions M --rate R --seed S --out DIR [--vehicles N] [--traffic on|off]
+  agv-sim fleet --site FILE.json --missions M --rate R --seed S --out DIR [--vehicles N] [--traffic on|off] [--threads N]
 
 )";
 
@@ -235,7 +235,7 @@ struct FaultsArgs {
 };
 
 struct FleetArgs {
-  std::string site, out, missions, rate, seed, vehicles, traffic = "on", time_limit;
+  std::string site, out, missions, rate, seed, vehicles, traffic = "on", time_limit, threads;
 };
 
 /// A whole number up to max, or the fallback when the option is not given (or given empty).
@@ -468,6 +468,7 @@ int fleetRun(const FleetArgs& args) {
   o.missions = unsignedArg("--missions", args.missions, 30, 100000);
   o.seed = unsignedArg("--seed", args.seed, 1, 2147483647);
   o.vehicles = unsignedArg("--vehicles", args.vehicles, 0, 1000);
+  o.threads = unsignedArg("--threads", args.threads, 0, 256);
   o.traffic = args.traffic == "on";
   // Checked by CLI11 (agv::cli::numberAbove) as the arguments were read.
   o.rate_per_min = args.rate.empty() ? 12.0 : std::stod(args.rate);
@@ -560,6 +561,8 @@ int main(int argc, char** argv) {
   fleet_cmd->add_option("--out", fleet_args.out, "directory for summary.json and trails.svg")->type_name("DIR");
   fleet_cmd->add_option("--vehicles", fleet_args.vehicles, "the first N of the site's vehicles (default all)")->type_name("N");
   fleet_cmd->add_option("--traffic", fleet_args.traffic, "traffic control (default on)")->type_name("on|off");
+  fleet_cmd->add_option("--threads", fleet_args.threads, "threads for the vehicles' loops (default one per core; the run is the same for any number)")
+      ->type_name("N");
   fleet_cmd->add_option("--time-limit", fleet_args.time_limit, "simulated seconds before the run stops")
       ->type_name("S")
       ->check(agv::cli::numberAbove(0, 864000));

@@ -26,6 +26,9 @@ struct FleetRunOptions {
   double time_limit_s = 0.0;    ///< simulated; 0 = the sending time plus 600 s
   double scan_period_s = 0.04;
   double fleet_period_s = 0.1;  ///< a fleet round this often (simulated)
+  /// Threads that run the vehicles' loops of a step side by side (the run is the same for any
+  /// number); 0 = one per core, at most one per vehicle.
+  std::size_t threads = 0;
   std::filesystem::path work_dir;  ///< where the run's database lives (removed after); empty: a temporary one
   /// About every 2 s of wall time: the simulated time and a status line.
   std::function<void(double sim_time_s, const std::string& status)> progress;

@@ -3,6 +3,7 @@
 #include <atomic>
 #include <memory>
 #include <mutex>
+#include <shared_mutex>
 #include <optional>
 #include <string_view>
 #include <chrono>
@@ -97,7 +98,8 @@ class Site {
  private:
   World world_;
   SiteOptions options_;
-  std::mutex mutex_;
+  /// The world's lock: scans and fixes read it side by side (shared), everything else holds it alone.
+  std::shared_mutex mutex_;
   std::vector<std::unique_ptr<devices::emulators::Lms151Emulator>> lms_;
   std::vector<std::unique_ptr<devices::emulators::Nav200Emulator>> nav_;
   std::vector<std::unique_ptr<devices::emulators::MotorEmulator>> motor_;
