@@ -3,7 +3,9 @@
 
 #include <catch2/catch.hpp>
 #include <cmath>
+#include <limits>
 #include <numbers>
+#include <random>
 
 using namespace agv::sim;
 using agv::planner::kLethalCost;
@@ -24,7 +26,72 @@ World room() {
   return World(g);
 }
 
+/// The first obstacle cell along a ray, walked cell by cell over the whole truth grid (the plain
+/// walk that the world's block skipping must agree with), or infinity within `max_range`.
+double walkedRay(const OccupancyGrid& g, agv::planner::Point2 from, double angle, double max_range) {
+  const double inf = std::numeric_limits<double>::infinity();
+  const double res = g.resolution();
+  const double du = std::cos(angle), dv = -std::sin(angle);
+  const double u = (from.x - g.origin().x) / res, v = g.height() - (from.y - g.origin().y) / res;
+  int cx = static_cast<int>(std::floor(u)), cy = static_cast<int>(std::floor(v));
+  const int sx = du > 0 ? 1 : -1, sy = dv > 0 ? 1 : -1;
+  const double tdx = du != 0 ? std::abs(res / du) : inf, tdy = dv != 0 ? std::abs(res / dv) : inf;
+  double tx = du != 0 ? ((sx > 0 ? (cx + 1 - u) : (u - cx)) * tdx) : inf;
+  double ty = dv != 0 ? ((sy > 0 ? (cy + 1 - v) : (v - cy)) * tdy) : inf;
+  for (double t = 0.0; t <= max_range;) {
+    if (!g.inBounds({cx, cy})) return inf;
+    if (g.cost({cx, cy}) == kLethalCost) return t;
+    if (tx < ty) {
+      t = tx;
+      tx += tdx;
+      cx += sx;
+    } else {
+      t = ty;
+      ty += tdy;
+      cy += sy;
+    }
+  }
+  return inf;
+}
+
 }  // namespace
+
+TEST_CASE("ray casting crosses open blocks in one step and finds the same first obstacle cell as the walk cell by cell",
+          "[sim][world]") {
+  // A 30 x 20 m site of 5 cm cells: no outer wall (rays leave the grid), 60 boxes of 1-9 cells
+  // scattered over it (blocks of every kind: empty, with a box in a corner, cut by a box's edge).
+  OccupancyGrid g(600, 400, 0.05);
+  std::mt19937 rng(7);
+  std::uniform_int_distribution<int> xs(0, 599), ys(0, 399), size(1, 9);
+  for (int b = 0; b < 60; ++b) {
+    const int x0 = xs(rng), y0 = ys(rng), w = size(rng), h = size(rng);
+    for (int y = y0; y < std::min(400, y0 + h); ++y) {
+      for (int x = x0; x < std::min(600, x0 + w); ++x) g.setCost({x, y}, kLethalCost);
+    }
+  }
+  World w(g);
+  w.addBox({{12.0, 8.0}, {12.6, 8.3}});  // added later: its blocks are marked too
+  std::uniform_real_distribution<double> px(0.0, 30.0), py(0.0, 20.0), angle(-std::numbers::pi, std::numbers::pi);
+  int hits = 0, misses = 0;
+  for (int i = 0; i < 20000; ++i) {
+    const agv::planner::Point2 from{px(rng), py(rng)};
+    // Axis-parallel rays too (one of the steps is infinite).
+    const double a = i % 50 == 0 ? (i / 50 % 4) * std::numbers::pi / 2 : angle(rng);
+    const double range = i % 3 == 0 ? 4.0 : 40.0;
+    const double want = walkedRay(w.truth(), from, a, range);
+    const double got = w.raycast(from, a, range);
+    INFO("ray " << i << " from (" << from.x << ", " << from.y << ") at " << a << " rad");
+    if (std::isinf(want)) {
+      REQUIRE(std::isinf(got));
+      ++misses;
+    } else {
+      REQUIRE(got == Approx(want).margin(1e-9));
+      ++hits;
+    }
+  }
+  CHECK(hits > 5000);
+  CHECK(misses > 1000);
+}
 
 TEST_CASE("ray casting finds walls, hidden boxes, moving discs and other vehicles", "[sim][world]") {
   World w = room();

@@ -69,7 +69,21 @@ std::array<Point2, 4> footprint(const SimVehicle& v) {
   return out;
 }
 
-World::World(OccupancyGrid truth) : truth_(std::move(truth)) {}
+namespace {
+
+bool stopsRay(std::uint8_t c) { return c == planner::kLethalCost || c == planner::kInscribedCost; }
+
+}  // namespace
+
+World::World(OccupancyGrid truth) { replaceTruth(std::move(truth)); }
+
+void World::markBlocks(int x0, int y0, int x1, int y1) {
+  for (int y = std::max(0, y0); y <= std::min(truth_.height() - 1, y1); ++y) {
+    for (int x = std::max(0, x0); x <= std::min(truth_.width() - 1, x1); ++x) {
+      if (stopsRay(truth_.cost({x, y}))) blocked_[static_cast<std::size_t>((y / kBlock) * blocks_x_ + x / kBlock)] = 1;
+    }
+  }
+}
 
 void World::addBox(const HiddenBox& box) {
   boxes_.push_back(box);
@@ -77,12 +91,16 @@ void World::addBox(const HiddenBox& box) {
   for (int y = std::min(a.y, b.y); y <= std::max(a.y, b.y); ++y) {
     for (int x = std::min(a.x, b.x); x <= std::max(a.x, b.x); ++x) truth_.setCost({x, y}, planner::kLethalCost);
   }
+  markBlocks(std::min(a.x, b.x), std::min(a.y, b.y), std::max(a.x, b.x), std::max(a.y, b.y));
 }
 
 void World::replaceTruth(OccupancyGrid truth) {
   truth_ = std::move(truth);
   boxes_.clear();
   moving_.clear();
+  blocks_x_ = (truth_.width() + kBlock - 1) / kBlock;
+  blocked_.assign(static_cast<std::size_t>(blocks_x_) * static_cast<std::size_t>((truth_.height() + kBlock - 1) / kBlock), 0);
+  markBlocks(0, 0, truth_.width() - 1, truth_.height() - 1);
 }
 
 void World::addMovingObstacle(MovingObstacle o) {
@@ -169,8 +187,32 @@ double World::raycast(Point2 from, double angle, double max_range, std::optional
   double t = 0.0;
   while (t <= max_range) {
     if (!truth_.inBounds({cx, cy})) break;
-    const std::uint8_t c = truth_.cost({cx, cy});
-    if (c == planner::kLethalCost || c == planner::kInscribedCost) {
+    if (blockEmpty(cx, cy)) {
+      // Out of the block in one step: the crossings of its last column and row lines are known
+      // (the next crossings plus whole cell widths); the lines crossed on the way are counted,
+      // ties broken as the cell-by-cell walk below breaks them (a row line first).
+      const int bx = cx / kBlock * kBlock, by = cy / kBlock * kBlock;
+      const int kx = sx > 0 ? bx + kBlock - cx : cx - bx + 1, ky = sy > 0 ? by + kBlock - cy : cy - by + 1;
+      const double out_x = std::isinf(tdx) ? kInf : tx + (kx - 1) * tdx;
+      const double out_y = std::isinf(tdy) ? kInf : ty + (ky - 1) * tdy;
+      if (out_x < out_y) {
+        const int m = std::min(ky - 1, ty <= out_x ? static_cast<int>(std::floor((out_x - ty) / tdy)) + 1 : 0);
+        cy += sy * m;
+        if (m > 0) ty += m * tdy;  // (an infinite step times 0 is not 0)
+        cx += sx * kx;
+        tx += kx * tdx;
+        t = out_x;
+      } else {
+        const int m = std::min(kx - 1, tx < out_y ? static_cast<int>(std::ceil((out_y - tx) / tdx)) : 0);
+        cx += sx * m;
+        if (m > 0) tx += m * tdx;
+        cy += sy * ky;
+        ty += ky * tdy;
+        t = out_y;
+      }
+      continue;
+    }
+    if (stopsRay(truth_.cost({cx, cy}))) {
       best = t;
       break;
     }

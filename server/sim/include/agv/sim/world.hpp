@@ -106,7 +106,15 @@ class World {
   const std::vector<Point2>& reflectors() const { return reflectors_; }
 
  private:
+  /// Blocks of kBlock x kBlock truth cells: whether any cell in it stops a ray. A ray crosses an
+  /// empty block in one step instead of cell by cell (most of a site is open floor).
+  static constexpr int kBlock = 8;
+  void markBlocks(int x0, int y0, int x1, int y1);
+  bool blockEmpty(int cx, int cy) const { return !blocked_[static_cast<std::size_t>((cy / kBlock) * blocks_x_ + cx / kBlock)]; }
+
   OccupancyGrid truth_;
+  int blocks_x_ = 0;
+  std::vector<char> blocked_;
   std::vector<HiddenBox> boxes_;
   std::vector<MovingObstacle> moving_;
   std::vector<Point2> reflectors_;
