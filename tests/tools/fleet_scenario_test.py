@@ -61,6 +61,12 @@ def main(argv):
         check("the scenario made a deadlock for traffic control to break", d["detected"] >= 1, str(d))
     if "--expect-wait" in flags:
         check("a vehicle waited for another", s["waits"]["count"] >= 1, str(s["waits"]))
+    w = s["waits"]
+    if w["count"] > 0:
+        lw = w["longest"]
+        check("waits: the longest is named (a vehicle of the site, whom it waited for) and lies within the run",
+              lw["vehicle"] != "" and lw["waitingFor"] not in ("", lw["vehicle"]) and
+              0 <= lw["fromS"] and lw["fromS"] + w["maxS"] <= s["simulatedS"] + 0.2, str(w))
     check("mission times: median <= p95 <= max, all positive",
           0 < s["missionS"]["median"] <= s["missionS"]["p95"] <= s["missionS"]["max"], str(s["missionS"]))
     check("the lockstep clock runs: simulated time and wall time measured", s["simulatedS"] > 0 and s["wallS"] > 0,

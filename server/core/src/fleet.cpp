@@ -791,8 +791,17 @@ void FleetManager::settleTraffic() {
     }
     if (d.waiting_for && d.waiting) view.waiting_for = in[*d.waiting_for].id;
     if (waiting) {
-      if (waiting_since_ms_.emplace(vid, now).second) ++counters_.waits;
-      counters_.max_wait_s = std::max(counters_.max_wait_s, static_cast<double>(now - waiting_since_ms_[vid]) / 1000.0);
+      const auto [since, began] = waiting_since_ms_.emplace(vid, now);
+      if (began) {
+        ++counters_.waits;
+        waiting_for_at_start_[vid] = view.waiting_for.value_or("");
+      }
+      const double waited_s = static_cast<double>(now - since->second) / 1000.0;
+      if (waited_s > counters_.max_wait_s) {
+        counters_.max_wait_s = waited_s;
+        counters_.longest_wait = {vid, waiting_for_at_start_[vid], static_cast<double>(since->second) / 1000.0,
+                                  {in[i].pose.x, in[i].pose.y}};
+      }
     } else {
       waiting_since_ms_.erase(vid);
     }

@@ -57,6 +57,13 @@ struct TrafficView {
 struct TrafficCounters {
   std::uint64_t waits = 0, yields = 0, parkings = 0, deadlocks_detected = 0, deadlocks_resolved = 0;
   double max_wait_s = 0.0;
+  /// The longest wait so far: who waited, for whom (when the wait began), from when (the fleet's
+  /// clock, seconds) and where it stood.
+  struct Wait {
+    std::string vehicle, waiting_for;
+    double from_s = 0.0;
+    planner::Point2 at;
+  } longest_wait;
 };
 
 /// The missions of a site driven by its vehicles. The fleet is told, not polled: submit() stores a
@@ -203,6 +210,7 @@ class FleetManager {
   std::map<std::string, Move> moves_;                 ///< under mutex_
   std::map<std::string, TrafficView> traffic_views_;  ///< under mutex_
   std::map<std::string, std::int64_t> idle_since_ms_, waiting_since_ms_;  ///< the round's
+  std::map<std::string, std::string> waiting_for_at_start_;  ///< whom each wait was for when it began
   std::vector<std::vector<std::string>> deadlocks_;   ///< the round's: cycles seen last round
   TrafficCounters counters_;                          ///< under mutex_
   devices::io::Worker worker_;

@@ -47,6 +47,10 @@ struct FleetRunResult {
   std::vector<double> mission_s;  ///< each completed mission, sent to completed (simulated s)
   std::uint64_t waits = 0;
   double max_wait_s = 0.0;
+  /// The longest wait: the vehicle, whom it waited for, when it began (simulated s), where.
+  std::string longest_wait_vehicle, longest_wait_for;
+  double longest_wait_from_s = 0.0;
+  planner::Point2 longest_wait_at;
   std::uint64_t yields = 0, parkings = 0, deadlocks_detected = 0, deadlocks_resolved = 0;
   /// Contacts in the world's truth begun while the vehicle drove: with static things, with
   /// another vehicle (each meeting once), with a moving obstacle.
