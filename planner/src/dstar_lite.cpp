@@ -9,7 +9,6 @@ namespace agv::planner {
 DStarLite::DStarLite(const OccupancyGrid& grid, const PlannerOptions& options)
     : Planner(grid, options),
       state_(graph_.nodeCount()),
-      open_(graph_.nodeCount()),
       marks_((graph_.nodeCount() + 3) / 4, 0),
       first_(2 * graph_.maxMoveCost()),
       on_path_((graph_.nodeCount() + 63) / 64, 0),
@@ -21,19 +20,14 @@ std::size_t DStarLite::memoryBytes() const {
 }
 
 void DStarLite::reset() {
-  // Only the states not new since the last reset can hold a finite g or rhs: four cells a byte,
-  // most bytes of a small search zero.
-  for (std::size_t i = 0; i < marks_.size(); ++i) {
-    if (marks_[i] == 0) continue;
-    for (Node n = static_cast<Node>(i * 4); n < std::min<std::size_t>(i * 4 + 4, state_.size()); ++n) {
-      if (mark(n) != kNewMark) state_[n] = State{};
-    }
-    marks_[i] = 0;
-  }
+  // Every state new again: the marks say so (stateOf), the states themselves are left as they
+  // are and made infinite when next touched.
+  std::fill(marks_.begin(), marks_.end(), std::uint8_t{0});
   forgetPath();
   open_.clear();
-  first_.clear();
+  first_.clear();  // its entries' memory kept for the next goal, as A* keeps its own
   first_phase_ = false;
+  first_done_ = false;
   km_ = 0;
   initialised_ = false;
   deep_ties_ = !options().canonical_path;
@@ -72,7 +66,7 @@ std::size_t DStarLite::lastTouchedIndex(std::size_t from) const {
 std::vector<GridGraph::Node> DStarLite::canonicalPath(int previous_direction) const {
   constexpr std::size_t kNone = std::numeric_limits<std::size_t>::max();
   const Node start = startNode();
-  const auto costToGoalOf = [this](Node n) { return std::min(state_[n].g, state_[n].rhs); };
+  const auto costToGoalOf = [this](Node n) { return costToGoal(n); };
   // Where the start is on the kept path, entered from the direction the descent would be given.
   std::size_t k = path_.size();
   for (std::size_t i = 0; i < path_.size(); ++i) {
@@ -119,9 +113,9 @@ Cost DStarLite::bestSuccessor(Node s) const {
   Cost best = kInfiniteCost;  // no moves out of a blocked cell
   for (unsigned moves = graph_.moves(s); moves != 0; moves &= moves - 1) {
     const int d = std::countr_zero(moves);
-    const Node v = graph_.neighbour(s, d);
-    if (state_[v].g == kInfiniteCost) continue;
-    best = std::min(best, state_[v].g + graph_.enterCost(v, d));
+    const Cost gv = g(graph_.neighbour(s, d));
+    if (gv == kInfiniteCost) continue;
+    best = std::min(best, gv + graph_.enterCost(graph_.neighbour(s, d), d));
   }
   return best;
 }
@@ -147,11 +141,11 @@ void DStarLite::onCostChanged(Node node) {
   const Node goal = goalNode();
   const auto refresh = [&](Node s) {
     if (s == goal) return;
-    const Cost rhs = bestSuccessor(s);
-    if (rhs == state_[s].rhs) return;
+    const Cost best = bestSuccessor(s);
+    if (best == rhs(s)) return;
     touch(s);
     changed(s);
-    state_[s].rhs = rhs;
+    state_[s].rhs = best;
     updateVertex(s);
   };
   refresh(node);
@@ -160,9 +154,11 @@ void DStarLite::onCostChanged(Node node) {
 
 void DStarLite::handOver() {
   // The states still open (rhs set, g infinite) go to the heap, each once, keyed as D* Lite keys
-  // them now (the start and k_m may have moved since they were pushed).
+  // them now (the start and k_m may have moved since they were pushed). The heap's index (4
+  // bytes a cell) is made the first time: a planner only ever asked for first plans has none.
+  if (open_.capacity() != graph_.nodeCount()) open_.resize(graph_.nodeCount());
   first_.forEach([this](Node s) {
-    if (state_[s].g == kInfiniteCost && !open_.contains(s)) open_.appendUnordered(s, keyOf(s));
+    if (g(s) == kInfiniteCost && !open_.contains(s)) open_.appendUnordered(s, keyOf(s));
   });
   open_.heapify();
   // Its entries are dead now. Keep up to a byte per cell of them for the next goal (no
@@ -173,6 +169,7 @@ void DStarLite::handOver() {
     first_.clear();
   }
   first_phase_ = false;
+  first_done_ = false;
 }
 
 bool DStarLite::firstSearch(Budget& budget) {
@@ -199,10 +196,11 @@ bool DStarLite::firstSearch(Budget& budget) {
       const Cost via = gu + graph_.enterCost(u, d);
       if (m == kOpenMark) {
         if (via >= state_[s].rhs) continue;
+        state_[s].rhs = via;
       } else {  // first seen: no need to read its state, all infinite since the reset
         setMark(s, kOpenMark);
+        state_[s] = {kInfiniteCost, via};
       }
-      state_[s].rhs = via;
       const int sx = ux + GridGraph::kDx[static_cast<std::size_t>(d)];
       const int sy = uy + GridGraph::kDy[static_cast<std::size_t>(d)];
       first_.push(s, via + graph_.octile(start_x_, start_y_, sx, sy));
@@ -212,7 +210,7 @@ bool DStarLite::firstSearch(Budget& budget) {
       first_optimal_ = gu;   // the paper's order: settle the rest of the start's f first
     }
   }
-  handOver();
+  first_done_ = true;  // handed over when the start or a cost changes
   return true;
 }
 
@@ -225,15 +223,13 @@ bool DStarLite::search(Budget& budget) {
     initialised_ = true;
     first_phase_ = true;
     first_optimal_ = kInfiniteCost;
-    touch(goal);
-    state_[goal].rhs = 0;
-    std::fill(marks_.begin(), marks_.end(), std::uint8_t{0});
-    setMark(goal, kOpenMark);
+    setMark(goal, kOpenMark);  // every other mark new since the reset
+    state_[goal] = {kInfiniteCost, 0};
     first_.clear();
     first_.push(goal, graph_.heuristic(goal, start));
   }
-  if (first_phase_) return firstSearch(budget);
-  while (!open_.empty() && (open_.topKey() < keyOf(start) || state_[start].rhs > state_[start].g)) {
+  if (first_phase_) return first_done_ || firstSearch(budget);
+  while (!open_.empty() && (open_.topKey() < keyOf(start) || rhs(start) > g(start))) {
     const Node u = open_.top();
     const HeapKey k_old = open_.topKey();
     const HeapKey k_new = keyOf(u);
@@ -255,7 +251,7 @@ bool DStarLite::search(Budget& budget) {
         const Node s = graph_.neighbour(u, d);
         if (s == goal) continue;
         const Cost via = gu + graph_.enterCost(u, d);
-        if (via < state_[s].rhs) {
+        if (via < rhs(s)) {
           touch(s);
           changed(s);
           state_[s].rhs = via;
@@ -271,7 +267,7 @@ bool DStarLite::search(Budget& budget) {
       const unsigned moves = graph_.moves(u);
       for (int d = 0; d < GridGraph::kDirections; ++d) {
         const Node s = graph_.neighbour(u, d);
-        if (s == goal || state_[s].rhs == kInfiniteCost) continue;
+        if (s == goal || rhs(s) == kInfiniteCost) continue;
         const Cost arc = (moves >> d) & 1U ? graph_.enterCost(u, d) : kInfiniteCost;
         if (state_[s].rhs == addCost(arc, g_old)) {
           changed(s);

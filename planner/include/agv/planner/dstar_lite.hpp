@@ -19,9 +19,10 @@ namespace agv::planner {
 ///
 /// The first search after a new goal runs as A* does (see firstSearch), at A*'s speed.
 ///
-/// State is dense: g and rhs (8 bytes each, side by side) and a heap position (4 bytes) per cell, plus one heap
-/// entry (24 bytes) per open state, 2 bits of marks and a bit for the last path. A new goal costs
-/// time proportional to the previous search (its marks say which states to clear), not to the map.
+/// State is dense: g and rhs (8 bytes each, side by side), 2 bits of marks and a bit for the last
+/// path per cell, the first search's queue (kept between goals, as A* keeps its own) and, from the
+/// first re-plan on, a heap position (4 bytes) per cell and a heap entry (24 bytes) per open
+/// state. A new goal clears the marks only (a 512x512 map's 64 KiB), not the states.
 class DStarLite final : public Planner {
  public:
   DStarLite(const OccupancyGrid& grid, const PlannerOptions& options = {});
@@ -35,7 +36,10 @@ class DStarLite final : public Planner {
   bool search(Budget& budget) override;
   /// min(g, rhs): the loop of the optimized version may stop with the start over-consistent
   /// (rhs < g), its cost in rhs; every other state on an optimal path is consistent by then.
-  Cost costToGoal(Node node) const override { return std::min(state_[node].g, state_[node].rhs); }
+  Cost costToGoal(Node node) const override {
+    const State st = stateOf(node);
+    return std::min(st.g, st.rhs);
+  }
   /// The canonical descent, or what is left of the last one: the descent from a cell depends
   /// only on the cost-to-goal, costs and moves of that cell's neighbours and on the direction it
   /// was entered from, so a start moved along the last path, with nothing changed next to the
@@ -47,13 +51,15 @@ class DStarLite final : public Planner {
   HeapKey keyOf(Node s) const { return keyAt(s, graph_.paddedX(s), graph_.paddedY(s)); }
   /// CalculateKey(s) for s at padded coordinates (x, y), the start at (start_x_, start_y_).
   HeapKey keyAt(Node s, int x, int y) const {
-    const Cost m = std::min(state_[s].g, state_[s].rhs);
+    const State st = stateOf(s);
+    const Cost m = std::min(st.g, st.rhs);
     if (m == kInfiniteCost) return {kInfiniteCost, kInfiniteCost};
     return {m + graph_.octile(start_x_, start_y_, x, y) + km_, deep_ties_ ? kInfiniteCost - 1 - m : m};
   }
   void updateVertex(Node s) { updateVertexAt(s, graph_.paddedX(s), graph_.paddedY(s)); }
   void updateVertexAt(Node s, int x, int y) {
-    if (state_[s].g != state_[s].rhs) {
+    const State st = stateOf(s);
+    if (st.g != st.rhs) {
       open_.upsert(s, keyAt(s, x, y));
     } else if (open_.contains(s)) {
       open_.remove(s);
@@ -61,15 +67,25 @@ class DStarLite final : public Planner {
   }
   /// The first search after a new goal, while every state is over-consistent and keys only
   /// grow: A* on a BucketQueue, which leaves g and rhs as D* Lite's own loop would. A search cut
-  /// short by its budget resumes here. When it ends, or the start or a cost changes first, the
-  /// states still open go to the heap for the incremental searches (handOver).
+  /// short by its budget resumes here. Once the start or a cost changes, the states still open
+  /// go to the heap for the incremental searches (handOver): a goal planned for once and never
+  /// re-planned (a query) never builds the heap.
   bool firstSearch(Budget& budget);
   void handOver();
   /// min over successors s' of c(s, s') + g(s').
   Cost bestSuccessor(Node s) const;
-  /// Marks a state whose g or rhs is about to be set, so that reset() finds it.
+  /// A state as the search sees it: a new one (its mark says so) is infinite, whatever its
+  /// memory still holds from before the reset.
+  struct State;
+  State stateOf(Node s) const;
+  Cost g(Node s) const { return stateOf(s).g; }
+  Cost rhs(Node s) const { return stateOf(s).rhs; }
+  /// A state whose g or rhs is about to be set: a new one is made infinite first, and marked.
   void touch(Node s) {
-    if (mark(s) == kNewMark) setMark(s, kTouchedMark);
+    if (mark(s) == kNewMark) {
+      setMark(s, kTouchedMark);
+      state_[s] = State{};
+    }
   }
   /// The cost-to-goal or the cost of `s` changed: the kept path may no longer be the descent
   /// where it passes next to `s`.
@@ -94,17 +110,19 @@ class DStarLite final : public Planner {
     }
   }
 
-  /// g and rhs side by side: a search reads both of a cell at once, one cache line.
+  /// g and rhs side by side: a search reads both of a cell at once, one cache line. Valid only
+  /// where the cell's mark is not new (see stateOf).
   struct State {
     Cost g = kInfiniteCost;
     Cost rhs = kInfiniteCost;
   };
   std::vector<State> state_;
   IndexedHeap open_;
-  /// A cell in 2 bits (a 512x512 map's in 64 KiB): new since the reset (g and rhs infinite),
-  /// open or closed in the first search, or touched by the incremental searches after it. The
-  /// first search tells most neighbours apart without reading their 16-byte state, and reset()
-  /// puts back only the states not new (no list of touched states: 4 bytes a cell less).
+  /// A cell in 2 bits (a 512x512 map's in 64 KiB): new since the reset (g and rhs infinite,
+  /// whatever state_ holds), open or closed in the first search, or touched by the incremental
+  /// searches after it. The first search tells most neighbours apart without reading their
+  /// 16-byte state, and reset() clears the marks only (no list of touched states, no state
+  /// written back).
   static constexpr unsigned kNewMark = 0;
   static constexpr unsigned kOpenMark = 1;
   static constexpr unsigned kClosedMark = 2;
@@ -117,7 +135,8 @@ class DStarLite final : public Planner {
   }
   std::vector<std::uint8_t> marks_;
   BucketQueue first_;           ///< open list of firstSearch(), while first_phase_
-  bool first_phase_ = false;    ///< the first search is under way in first_
+  bool first_phase_ = false;    ///< the first search is under way in first_, or done and not handed over
+  bool first_done_ = false;     ///< ... done (the start's cost final)
   Cost first_optimal_ = kInfiniteCost;  ///< paper order: the start's cost once final
   Cost km_ = 0;
   /// The last canonical path (from the then start to the goal), a bit per cell of it, and the
@@ -138,5 +157,7 @@ class DStarLite final : public Planner {
   int start_y_ = 0;
   bool initialised_ = false;
 };
+
+inline DStarLite::State DStarLite::stateOf(Node s) const { return mark(s) == kNewMark ? State{} : state_[s]; }
 
 }  // namespace agv::planner

@@ -37,6 +37,8 @@ class IndexedHeap {
   bool empty() const { return heap_.empty(); }
   std::size_t size() const { return heap_.size(); }
   bool contains(std::uint32_t id) const { return position_[id] != kAbsent; }
+  /// Ids it can hold (0 until resized, for a heap built only when needed).
+  std::size_t capacity() const { return position_.size(); }
   std::uint32_t top() const { return heap_.front().id; }
   HeapKey topKey() const { return heap_.front().key; }
   HeapKey keyOf(std::uint32_t id) const { return heap_[position_[id]].key; }
