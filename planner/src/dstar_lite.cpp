@@ -99,7 +99,16 @@ std::vector<GridGraph::Node> DStarLite::canonicalPath(int previous_direction) co
         joined = m;
         return true;
       });
-      if (joined != kNone) fresh.insert(fresh.end(), path_.begin() + static_cast<std::ptrdiff_t>(joined + 1), path_.end());
+      if (joined != kNone) {
+        // Spliced: only the cells of the replaced stretch change their bit, not the whole path's.
+        for (std::size_t i = k; i <= joined; ++i) setOnPath(path_[i], false);
+        for (Node n : fresh) setOnPath(n, true);
+        fresh.insert(fresh.end(), path_.begin() + static_cast<std::ptrdiff_t>(joined + 1), path_.end());
+        path_ = std::move(fresh);
+        path_direction_ = previous_direction;
+        dirty_.clear();
+        return path_;
+      }
     }
   }
   forgetPath();
