@@ -292,6 +292,19 @@ def run(tmp):
     for name in ("agvd_traffic_waits_total", "agvd_traffic_yields_total", "agvd_traffic_deadlocks_detected_total",
                  "agvd_traffic_deadlocks_resolved_total", "agvd_traffic_max_wait_seconds"):
         check(f"metrics: {name}", re.search(rf"^{name} [0-9.e+-]+$", metrics, re.M) is not None)
+    # Latencies of the loop and the fleet: every vehicle's scan-to-command p99 (real scans by now,
+    # measured, well under a second), and the choice of a vehicle for the missions assigned so far.
+    # (NaN for a vehicle that has not driven yet: the figure is of scans that led to a command.)
+    s2c = {v: float(x) for v, x in re.findall(r'^agvd_scan_to_command_seconds\{vehicle="([^"]+)",quantile="0.99"\} ([0-9.e+-]+|NaN)$',
+                                             metrics, re.M)}
+    measured = [x for x in s2c.values() if x == x]
+    check("metrics: scan-to-command p99 for every vehicle, measured for those that drove, under a second",
+          set(s2c) == set(ids) and measured and all(0 < x < 1 for x in measured), str(s2c))
+    assigned = re.search(r"^agvd_fleet_assign_seconds_count (\d+)$", metrics, re.M)
+    assign99 = re.search(r'^agvd_fleet_assign_seconds\{quantile="0.99"\} ([0-9.e+-]+)$', metrics, re.M)
+    check("metrics: the choice of a vehicle timed for the missions assigned (p99 under a second)",
+          assigned and int(assigned.group(1)) >= 1 and assign99 and 0 < float(assign99.group(1)) < 1,
+          f"{assigned and assigned.group(0)} {assign99 and assign99.group(0)}")
     documented = {f"{m.upper()} {p}" for p, ops in doc["paths"].items() for m in ops}
     check("openapi: a document with routes", len(documented) >= 20, str(sorted(documented)))
     # Every documented route was called just above: each must be counted under its own label.

@@ -76,10 +76,17 @@ HttpResponse metrics(Call& c) {
   }
   out << "# HELP agvd_replans_total Re-plans by vehicle.\n# TYPE agvd_replans_total counter\n";
   out << "# HELP agvd_last_replan_seconds The last re-plan's time by vehicle.\n# TYPE agvd_last_replan_seconds gauge\n";
+  out << "# HELP agvd_scan_to_command_seconds From a scan's arrival to the wheel command it led to, by vehicle, over its "
+         "last 4096 scans.\n# TYPE agvd_scan_to_command_seconds summary\n";
   for (auto* v : c.ctx.fleet->vehicles()) {
     const auto s = v->snapshot();
     out << "agvd_replans_total{vehicle=\"" << v->id() << "\"} " << s.replans << '\n';
     out << "agvd_last_replan_seconds{vehicle=\"" << v->id() << "\"} " << s.last_replan_us / 1e6 << '\n';
+    // NaN before the first sample (a vehicle that has not driven yet), as Prometheus has it.
+    const auto quantile = [&](double us) { return s.scan_to_command_samples == 0 ? std::string("NaN") : std::to_string(us / 1e6); };
+    out << "agvd_scan_to_command_seconds{vehicle=\"" << v->id() << "\",quantile=\"0.5\"} " << quantile(s.scan_to_command_p50_us) << '\n';
+    out << "agvd_scan_to_command_seconds{vehicle=\"" << v->id() << "\",quantile=\"0.99\"} " << quantile(s.scan_to_command_p99_us) << '\n';
+    out << "agvd_scan_to_command_seconds_count{vehicle=\"" << v->id() << "\"} " << s.scan_to_command_samples << '\n';
   }
   if (c.ctx.simulation) {
     out << "# HELP agvd_sim_contacts_total Simulation: contacts of a vehicle's footprint with the world, by what.\n"
@@ -108,6 +115,17 @@ HttpResponse metrics(Call& c) {
       << "agvd_fleet_failed_rounds_total " << c.ctx.fleet->failedRounds() << '\n';
   out << "# HELP agvd_fleet_queued Missions waiting for a vehicle.\n# TYPE agvd_fleet_queued gauge\nagvd_fleet_queued "
       << c.ctx.fleet->queued() << '\n';
+  {
+    const auto a = c.ctx.fleet->assignTimes();
+    out << "# HELP agvd_fleet_assign_seconds Choosing a vehicle for a mission (paths and expected waiting), over the last "
+           "4096 missions assigned.\n# TYPE agvd_fleet_assign_seconds summary\n"
+        << "agvd_fleet_assign_seconds{quantile=\"0.5\"} " << a.p50_ms / 1e3 << '\n'
+        << "agvd_fleet_assign_seconds{quantile=\"0.99\"} " << a.p99_ms / 1e3 << '\n'
+        << "agvd_fleet_assign_seconds_count " << a.count << '\n'
+        << "# HELP agvd_fleet_assign_max_seconds The longest choice of a vehicle for a mission since start.\n"
+           "# TYPE agvd_fleet_assign_max_seconds gauge\nagvd_fleet_assign_max_seconds "
+        << a.max_ms / 1e3 << '\n';
+  }
   {
     const server::TrafficCounters t = c.ctx.fleet->trafficCounters();
     const std::pair<const char*, std::pair<const char*, std::uint64_t>> counters[] = {

@@ -3,6 +3,7 @@
 #include "agv/planner/path_follower.hpp"
 
 #include <algorithm>
+#include <chrono>
 #include <climits>
 #include <cmath>
 #include <cstdio>
@@ -71,6 +72,11 @@ TrafficView FleetManager::traffic(const std::string& vehicle_id) const {
 TrafficCounters FleetManager::trafficCounters() const {
   std::lock_guard lock(mutex_);
   return counters_;
+}
+
+FleetManager::AssignTimes FleetManager::assignTimes() const {
+  std::lock_guard lock(mutex_);
+  return {assign_ms_.total(), assign_ms_.p50(), assign_ms_.p99(), assign_ms_.lifetimeMax()};
 }
 
 FleetManager::~FleetManager() {
@@ -438,6 +444,7 @@ void FleetManager::assign() {
       continue;
     }
     if (ready.empty()) break;  // no idle vehicle now: the rest stay queued
+    const auto chose_from = std::chrono::steady_clock::now();
     const MissionStep& target = q.steps[q.step];
     const planner::Pose2 goal{target.x, target.y, target.theta};
     std::size_t best = ready.size();
@@ -463,6 +470,11 @@ void FleetManager::assign() {
       }
     }
     if (best == ready.size()) continue;  // the vehicle it names is busy
+    {
+      const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - chose_from).count();
+      std::lock_guard lock(mutex_);
+      assign_ms_.add(ms);
+    }
     FleetVehicle* v = ready[best].first;
     char head_on[80] = "";
     if (best_head_on > 0.0) std::snprintf(head_on, sizeof head_on, ", %.1f m of it head-on on a busy vehicle's way", best_head_on);

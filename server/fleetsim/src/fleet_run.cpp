@@ -386,6 +386,10 @@ FleetRunResult runFleet(const sim::Scenario& scenario, const FleetRunOptions& o)
   result.parkings = tc.parkings;
   result.deadlocks_detected = tc.deadlocks_detected;
   result.deadlocks_resolved = tc.deadlocks_resolved;
+  const FleetManager::AssignTimes at = fleet.assignTimes();
+  result.assign_p50_ms = at.p50_ms;
+  result.assign_p99_ms = at.p99_ms;
+  result.assign_max_ms = at.max_ms;
   result.simulated_s = clocks.simTime();
   for (auto& r : runtimes) r->agent().shutdown();
   stopAll();

@@ -83,7 +83,8 @@ vehicle, device, fault, seconds}]) is a scripted scenario: those missions are se
 failureReasons, missionsPerHour, missionS {median, p95, max}, waits {count, maxS}, deadlocks
 {detected, resolved}, yields, parkings, collisions {static, vehicle, moving} from the world's truth,
 maxTrackingErrorM (truth) and maxTrackingErrorAt {vehicle, t, x, y}, oneWayAgainstM (truth: metres driven against a one-way aisle),
-scanToCommandP99Ms, simulatedS, wallS) and DIR/trails.svg (every
+scanToCommandP99Ms, assignMs {median, p99, max} (wall ms to choose a vehicle for a mission),
+simulatedS, wallS) and DIR/trails.svg (every
 vehicle's true trail over the map, waits marked). The last line on stdout is the summary. Exit
 status: 0 every mission completed without collision, 1 not, 2 bad usage or site.)";
 
@@ -517,6 +518,7 @@ int fleetRun(const FleetArgs& args) {
       {"maxTrackingErrorAt", {{"vehicle", r.max_tracking_at.vehicle}, {"t", r.max_tracking_at.t_s}, {"x", r.max_tracking_at.at.x}, {"y", r.max_tracking_at.at.y}}},
       {"oneWayAgainstM", r.one_way_against_m},
       {"scanToCommandP99Ms", rankPercentile(r.scan_to_command_ms, 0.99)},
+      {"assignMs", {{"median", r.assign_p50_ms}, {"p99", r.assign_p99_ms}, {"max", r.assign_max_ms}}},
       {"simulatedS", r.simulated_s},
       {"wallS", r.wall_s}};
   std::ofstream(fs::path(args.out) / "summary.json") << summary.dump(2) << '\n';

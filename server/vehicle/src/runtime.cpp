@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <climits>
 #include <cmath>
+#include <tuple>
 #include <cstdio>
 #include <exception>
 #include <nlohmann/json.hpp>
@@ -219,6 +220,9 @@ void VehicleRuntime::cycle(std::chrono::milliseconds scan_wait, std::chrono::mil
     agent.step(scan_wait, fix_wait);
     const auto loc = agent.localizationStatus();
     const std::optional<SimContacts> contacts = sim_probe_ ? std::optional(sim_probe_()) : std::nullopt;
+    // Percentiles sort the window: once a second at 25 Hz, outside the lock.
+    std::optional<std::pair<double, double>> s2c;
+    if (++L.cycles % 25 == 1) s2c = std::pair{agent.scanToCommandUs().p50(), agent.scanToCommandUs().p99()};
     std::lock_guard lock(mutex_);
     VehicleSnapshot& s = snapshot_;
     const std::string state_before = s.state;
@@ -247,6 +251,10 @@ void VehicleRuntime::cycle(std::chrono::milliseconds scan_wait, std::chrono::mil
       }
     }
     s.replans = agent.replans();
+    if (s2c) {
+      std::tie(s.scan_to_command_p50_us, s.scan_to_command_p99_us) = *s2c;
+      s.scan_to_command_samples = agent.scanToCommandUs().total();
+    }
     s.last_replan_us = agent.replanUs().empty() ? 0.0 : agent.replanUs().back();
     s.tracking_error_m = agent.trackingErrorM().empty() ? 0.0 : agent.trackingErrorM().back();
     s.tracking_max_m = agent.trackingMaxM();

@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "agv/db/mission_store.hpp"
+#include "agv/planner/running_stats.hpp"
 #include "agv/devices/io/worker.hpp"
 #include "agv/server/site.hpp"
 #include "agv/server/site_map.hpp"
@@ -125,6 +126,13 @@ class FleetManager {
   /// Traffic control's view of a vehicle (free, no claims when traffic control is off).
   TrafficView traffic(const std::string& vehicle_id) const;
   TrafficCounters trafficCounters() const;
+  /// How long choosing a vehicle for a mission took (the candidates' paths and expected waiting,
+  /// not the database's writes): over the last 4096 missions assigned, and the count since start.
+  struct AssignTimes {
+    std::uint64_t count = 0;
+    double p50_ms = 0.0, p99_ms = 0.0, max_ms = 0.0;
+  };
+  AssignTimes assignTimes() const;
   bool trafficEnabled() const { return traffic_config_.enabled; }
 
   static std::string encodeSteps(const std::vector<MissionStep>& steps);
@@ -213,6 +221,7 @@ class FleetManager {
   std::map<std::string, std::string> waiting_for_at_start_;  ///< whom each wait was for when it began
   std::vector<std::vector<std::string>> deadlocks_;   ///< the round's: cycles seen last round
   TrafficCounters counters_;                          ///< under mutex_
+  planner::RunningStats assign_ms_;                   ///< under mutex_
   devices::io::Worker worker_;
 };
 

@@ -65,6 +65,8 @@ struct FleetRunResult {
   /// Metres driven against the direction of a one-way aisle (true poses inside its rectangle).
   double one_way_against_m = 0.0;
   std::vector<double> scan_to_command_ms;
+  /// Choosing a vehicle for a mission (wall ms): the median and p99 over the run's last 4096, the max.
+  double assign_p50_ms = 0.0, assign_p99_ms = 0.0, assign_max_ms = 0.0;
   double simulated_s = 0.0, wall_s = 0.0;
   double first_sent_s = 0.0, last_ended_s = 0.0;
   std::vector<FleetVehicleTrace> vehicles;

@@ -37,6 +37,10 @@ struct VehicleSnapshot {  // NOLINT: a plain record
   std::vector<planner::Point2> scan;  ///< the last scan's echoes in the map frame (every 4th beam)
   std::uint64_t replans = 0;
   double last_replan_us = 0.0;
+  /// From a scan's arrival to the wheel command it led to (while driving), over the loop's last
+  /// 4096 such scans (refreshed about once a second); `samples` 0: none yet.
+  double scan_to_command_p50_us = 0.0, scan_to_command_p99_us = 0.0;
+  std::uint64_t scan_to_command_samples = 0;
   /// Distance from the path being driven: now, and the largest and RMS since the goal was set.
   double tracking_error_m = 0.0, tracking_max_m = 0.0, tracking_rms_m = 0.0;
   double length_m = 0.8, width_m = 0.6;  ///< the footprint

@@ -75,6 +75,7 @@ class VehicleRuntime final : public FleetVehicle {
     bool paused = false;
     double links_up_since = -1.0;  ///< when the links were last all up: offline after a while
     bool links_ever_up = false;
+    std::uint64_t cycles = 0;
   };
   Loop loop_state_;
   bool stepped_ = false;
