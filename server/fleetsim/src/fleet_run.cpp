@@ -380,7 +380,7 @@ FleetRunResult runFleet(const sim::Scenario& scenario, const FleetRunOptions& o)
   result.max_wait_s = tc.max_wait_s;
   result.longest_wait_vehicle = tc.longest_wait.vehicle;
   result.longest_wait_for = tc.longest_wait.waiting_for;
-  result.longest_wait_from_s = tc.longest_wait.from_s - static_cast<double>(epoch_ms) / 1000.0;
+  if (!tc.longest_wait.vehicle.empty()) result.longest_wait_from_s = tc.longest_wait.from_s - static_cast<double>(epoch_ms) / 1000.0;
   result.longest_wait_at = tc.longest_wait.at;
   result.yields = tc.yields;
   result.parkings = tc.parkings;
