@@ -100,3 +100,51 @@ TEST_CASE("site map: what the others' scanners see at a vehicle's own place does
   REQUIRE(back);
   CHECK(*back == Approx(5.0).margin(0.6));
 }
+
+TEST_CASE("site map: the paths of many starts to one goal come from one field searched back from the goal, as long as each start's own") {
+  SiteMap forward(walled(), {0.0, true}, 0.6);
+  SiteMap backward(walled(), {0.0, true}, 0.6);
+  // A vehicle's own place as the others' scanners see it: walled in by what they report.
+  std::vector<CellChange> seen;
+  for (int y = 6; y <= 8; ++y) {
+    for (int x = 1; x <= 3; ++x) seen.push_back({{x, y}, kLethalCost});
+  }
+  forward.apply(seen);
+  backward.apply(seen);
+  const Pose2 goal = at(15, 9);
+  std::vector<Pose2> starts;
+  for (int y = 0; y < 10; y += 3) {
+    for (int x = 0; x < 20; x += 4) starts.push_back(at(x, y));
+  }
+  starts.push_back(at(2, 7));   // inside what was sensed around it
+  starts.push_back(at(10, 5));  // in the wall: no path
+  const auto routes = backward.routesTo(goal, starts);
+  REQUIRE(routes.size() == starts.size());
+  CHECK(backward.fieldsComputed() == 1);
+  int compared = 0, same = 0;
+  for (std::size_t k = 0; k < starts.size(); ++k) {
+    CAPTURE(k, starts[k].x, starts[k].y);
+    const auto one = forward.route(starts[k], goal);
+    REQUIRE(routes[k].has_value() == one.has_value());
+    if (!one) continue;
+    ++compared;
+    // The same length, but for how each handles the far end's clearance (the forward field lets
+    // a path leave the start through what was sensed there and ends at the nearest cell it
+    // reached round the goal; this one the other way round): within a cell.
+    CHECK(routes[k]->length_m == Approx(one->length_m).margin(0.5));
+    if (std::abs(routes[k]->length_m - one->length_m) < 1e-3) ++same;
+    // A chain of neighbouring cells that ends at the goal's cell.
+    const auto& cells = routes[k]->cells;
+    REQUIRE_FALSE(cells.empty());
+    CHECK(cells.back() == *backward.cellAt({goal.x, goal.y}));
+    for (std::size_t i = 1; i < cells.size(); ++i) {
+      CHECK(std::max(std::abs(cells[i].x - cells[i - 1].x), std::abs(cells[i].y - cells[i - 1].y)) == 1);
+    }
+  }
+  CHECK(compared >= 15);
+  CHECK(same >= compared * 3 / 4);
+  CHECK_FALSE(routes.back().has_value());
+  // Asked again with nothing changed: the same field serves.
+  backward.routesTo(goal, starts);
+  CHECK(backward.fieldsComputed() == 1);
+}

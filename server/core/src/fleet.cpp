@@ -450,10 +450,14 @@ void FleetManager::assign() {
     std::size_t best = ready.size();
     double best_length = 0.0, best_cost = 0.0, best_head_on = 0.0;
     bool by_path = false;
+    // Every candidate's path from one field searched back from the goal (not one per vehicle).
+    std::vector<planner::Pose2> from;
+    for (const auto& r : ready) from.push_back(r.second.pose);
+    const auto routes = site_.routesTo(goal, from);
     for (std::size_t i = 0; i < ready.size(); ++i) {
       if (q.requested_vehicle && *q.requested_vehicle != ready[i].first->id()) continue;
       const planner::Pose2& at = ready[i].second.pose;
-      const auto route = site_.route(at, goal);
+      const auto& route = routes[i];
       // A vehicle with a path beats one without; without any, the nearest as the crow flies
       // (what its scanners saw may be clutter that its own planner will find a way around).
       // Among those with one: the path's length plus the expected waiting, the metres of it that

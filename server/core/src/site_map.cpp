@@ -87,9 +87,9 @@ int SiteMap::clearanceCells() const {
   return static_cast<int>(std::ceil(clearance_m_ / grid_.resolution()));
 }
 
-const SiteMap::Field& SiteMap::fieldFrom(GridGraph::Node start) {
+const SiteMap::Field& SiteMap::fieldFrom(GridGraph::Node start, bool towards) {
   for (auto it = fields_.begin(); it != fields_.end(); ++it) {
-    if (it->start == start && it->version == version_) {
+    if (it->start == start && it->towards == towards && it->version == version_) {
       fields_.splice(fields_.begin(), fields_, it);
       return fields_.front();
     }
@@ -97,8 +97,12 @@ const SiteMap::Field& SiteMap::fieldFrom(GridGraph::Node start) {
   // Dijkstra from the start over the planner's graph (its move costs, no corner cutting), the
   // metres of the cheapest path riding along. Around the start only the known map counts: what
   // the scanners saw there is the vehicle itself (the others see it as an obstacle).
+  // Towards `start` (backwards): the same moves taken the other way. A move's cost is that of
+  // entering its end cell, and a diagonal's corners are the same two cells from either end, so
+  // relaxing u from v costs what the move u -> v costs: entering v.
   Field f;
   f.start = start;
+  f.towards = towards;
   f.version = version_;
   std::vector<Cost> g(graph_.nodeCount(), planner::kInfiniteCost);
   f.metres.assign(graph_.nodeCount(), -1.0f);
@@ -130,7 +134,8 @@ const SiteMap::Field& SiteMap::fieldFrom(GridGraph::Node start) {
       if (!allowed(v)) continue;
       const bool diag = (d & 1) != 0;
       if (diag && !(allowed(graph_.neighbour(u, (d + 7) & 7)) && allowed(graph_.neighbour(u, (d + 1) & 7)))) continue;
-      const Cost step = graph_.passable(v) ? graph_.enterCost(v, d) : worst_move[diag ? 1 : 0];
+      const GridGraph::Node entered = towards ? u : v;
+      const Cost step = graph_.passable(entered) ? graph_.enterCost(entered, d) : worst_move[diag ? 1 : 0];
       const Cost gv = gu + step;
       if (gv < g[v]) {
         g[v] = gv;
@@ -144,6 +149,47 @@ const SiteMap::Field& SiteMap::fieldFrom(GridGraph::Node start) {
   fields_.push_front(std::move(f));
   while (fields_.size() > cached_fields_) fields_.pop_back();
   return fields_.front();
+}
+
+std::vector<std::optional<SiteMap::Route>> SiteMap::routesTo(const planner::Pose2& to, const std::vector<planner::Pose2>& from) {
+  std::lock_guard lock(mutex_);
+  std::vector<std::optional<Route>> out(from.size());
+  const auto b = grid_.worldToCell({to.x, to.y});
+  if (!b || !knownPassable(*b)) return out;
+  const Field& f = fieldFrom(graph_.node(*b), true);
+  const int near = clearanceCells();
+  for (std::size_t k = 0; k < from.size(); ++k) {
+    const auto a = grid_.worldToCell({from[k].x, from[k].y});
+    if (!a || !knownPassable(*a)) continue;
+    // Around the start only the known map counts (the vehicle there is what the others' scanners
+    // saw): the nearest cell the field reached within the clearance, plus the straight way.
+    std::optional<double> best;
+    planner::Cell begin = *a;
+    for (int dy = -near; dy <= near; ++dy) {
+      for (int dx = -near; dx <= near; ++dx) {
+        const planner::Cell c{a->x + dx, a->y + dy};
+        if (!grid_.inBounds(c)) continue;
+        const float m = f.metres[graph_.node(c)];
+        if (m < 0.0f) continue;
+        const double total = static_cast<double>(m) + std::hypot(dx, dy) * grid_.resolution();
+        if (!best || total < *best) {
+          best = total;
+          begin = c;
+        }
+      }
+    }
+    if (!best) continue;
+    Route r;
+    r.length_m = *best;
+    // On along the directions each cell was reached by, to the goal.
+    const GridGraph::Node goal = graph_.node(*b);
+    for (GridGraph::Node n = graph_.node(begin);; n = graph_.neighbour(n, GridGraph::opposite(f.from[n]))) {
+      r.cells.push_back(graph_.cell(n));
+      if (n == goal || r.cells.size() > graph_.nodeCount()) break;
+    }
+    out[k] = std::move(r);
+  }
+  return out;
 }
 
 std::optional<double> SiteMap::pathLength(const planner::Pose2& from, const planner::Pose2& to) {

@@ -17,9 +17,9 @@ namespace agv::server {
 /// their scanners found since (the cells they report). It answers the site-wide questions that
 /// were once asked of one vehicle: "may a vehicle stand at this pose" (the API's checks of goals
 /// and stations) and "what does the way from A to B cost" (fleet assignment). Path costs come
-/// from a cost field (Dijkstra over the planner's 8-connected graph) from the start cell, cached
-/// per start cell and dropped when the grid changes; an idle vehicle asked about every queued
-/// mission costs one field, not one A* per mission. Thread-safe.
+/// from a cost field (Dijkstra over the planner's 8-connected graph) from the start cell, or
+/// searched back from the goal cell for many starts at once (routesTo: fleet assignment), cached
+/// per cell and dropped when the grid changes. Thread-safe.
 class SiteMap {
  public:
   /// `inflated`: the known map inflated as the vehicles inflate it; `cost`: how cell costs
@@ -42,6 +42,12 @@ class SiteMap {
     std::vector<planner::Cell> cells;
   };
   std::optional<Route> route(const planner::Pose2& from, const planner::Pose2& to);
+  /// The cheapest paths from each pose of `from` to `to`, nullopt where there is none: one field
+  /// searched backwards from `to` (cached per goal cell like the others) instead of one from
+  /// every start, which is what fleet assignment asks of its idle vehicles for one mission.
+  /// Around each start, where only the known map counts, the path starts at the nearest cell
+  /// the field reached (plus the straight way there).
+  std::vector<std::optional<Route>> routesTo(const planner::Pose2& to, const std::vector<planner::Pose2>& from);
   /// Cells that changed (a vehicle's scanner): the grid takes them and the cached fields go.
   /// Returns the changes that were news (cost different from the grid's).
   std::vector<planner::CellChange> apply(const std::vector<planner::CellChange>& changes);
@@ -61,12 +67,15 @@ class SiteMap {
  private:
   struct Field {
     planner::GridGraph::Node start = 0;
+    bool towards = false;  ///< searched backwards: the paths lead from every cell to `start`
     std::uint64_t version = 0;
-    std::vector<float> metres;  ///< per graph node: length of the cheapest path from start; <0 unreachable
-    std::vector<std::uint8_t> from;  ///< per graph node: the direction its cheapest path came in by
+    std::vector<float> metres;  ///< per graph node: length of the cheapest path from start (to it, towards); <0 unreachable
+    /// per graph node: the direction its cheapest path came in by (towards: the direction from
+    /// the next cell of its path to it)
+    std::vector<std::uint8_t> from;
   };
   std::optional<Route> routeLocked(const planner::Pose2& from, const planner::Pose2& to, bool cells);
-  const Field& fieldFrom(planner::GridGraph::Node start);
+  const Field& fieldFrom(planner::GridGraph::Node start, bool towards = false);
   bool knownPassable(planner::Cell c) const;
   int clearanceCells() const;
 
