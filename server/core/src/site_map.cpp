@@ -3,8 +3,9 @@
 #include <algorithm>
 #include <cmath>
 #include <functional>
-#include <queue>
 #include <utility>
+
+#include "agv/planner/bucket_queue.hpp"
 
 namespace agv::server {
 
@@ -107,11 +108,8 @@ const SiteMap::Field& SiteMap::fieldFrom(GridGraph::Node start, bool towards) {
   std::vector<Cost> g(graph_.nodeCount(), planner::kInfiniteCost);
   f.metres.assign(graph_.nodeCount(), -1.0f);
   f.from.assign(graph_.nodeCount(), 0);
-  using Item = std::pair<Cost, GridGraph::Node>;
-  std::priority_queue<Item, std::vector<Item>, std::greater<>> open;
   g[start] = 0;
   f.metres[start] = 0.0f;
-  open.push({0, start});
   const planner::Cell sc = graph_.cell(start);
   const int near = clearanceCells();
   const auto nearStart = [&](planner::Cell c) { return std::abs(c.x - sc.x) <= near && std::abs(c.y - sc.y) <= near; };
@@ -125,10 +123,13 @@ const SiteMap::Field& SiteMap::fieldFrom(GridGraph::Node start, bool towards) {
   const double worst = 1.0 + cost_.cost_weight;
   const Cost worst_move[2] = {static_cast<Cost>(static_cast<double>(planner::kCostScale) * worst),
                               static_cast<Cost>(static_cast<double>(planner::kCostScale) * std::sqrt(2.0) * worst)};
+  // A bucket queue: every cost pushed lies within one move of the smallest open one.
+  planner::BucketQueue open(std::max(worst_move[1], 2 * graph_.maxMoveCost()));
+  open.push(start, 0);
   while (!open.empty()) {
-    const auto [gu, u] = open.top();
-    open.pop();
-    if (gu != g[u]) continue;
+    const Cost gu = open.minF();
+    const GridGraph::Node u = open.pop();
+    if (gu != g[u]) continue;  // an older entry of a cell reached more cheaply since
     for (int d = 0; d < GridGraph::kDirections; ++d) {
       const GridGraph::Node v = graph_.neighbour(u, d);
       if (!allowed(v)) continue;
@@ -141,7 +142,7 @@ const SiteMap::Field& SiteMap::fieldFrom(GridGraph::Node start, bool towards) {
         g[v] = gv;
         f.metres[v] = f.metres[u] + (diag ? diagonal : straight);
         f.from[v] = static_cast<std::uint8_t>(d);
-        open.push({gv, v});
+        open.push(v, gv);
       }
     }
   }
