@@ -206,6 +206,11 @@ if(AGV_BUILD_TOOLS)
            COMMAND ${fleet_runner} ${CMAKE_CURRENT_BINARY_DIR}/fleet/one_way_off --expect-against-one-way --
                    --site ${fleet_data}/one_way.json --time-limit 400 --traffic off)
   set_tests_properties("fleet: a one-way aisle with --traffic off: the truth check sees it driven against" PROPERTIES TIMEOUT 900)
+  # The vehicles' loops of a step run side by side: the run must not depend on it.
+  add_test(NAME "fleet: the same run on 1 and 2 threads (four vehicles at a crossing)"
+           COMMAND python3 ${CMAKE_CURRENT_SOURCE_DIR}/tools/fleet_threads_test.py $<TARGET_FILE:agv-sim>
+                   ${CMAKE_CURRENT_BINARY_DIR}/fleet/threads -- --site ${fleet_data}/crossing.json --time-limit 400)
+  set_tests_properties("fleet: the same run on 1 and 2 threads (four vehicles at a crossing)" PROPERTIES TIMEOUT 900)
   if(AGV_SANITIZE)
     set(fleet_missions 10)
   else()
