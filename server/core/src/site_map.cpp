@@ -152,33 +152,38 @@ const SiteMap::Field& SiteMap::fieldFrom(GridGraph::Node start, bool towards) {
   return fields_.front();
 }
 
+std::optional<double> SiteMap::nearestReached(const Field& f, planner::Cell around, planner::Cell& at) const {
+  const int near = clearanceCells();
+  std::optional<double> best;
+  for (int dy = -near; dy <= near; ++dy) {
+    for (int dx = -near; dx <= near; ++dx) {
+      const planner::Cell c{around.x + dx, around.y + dy};
+      if (!grid_.inBounds(c)) continue;
+      const float m = f.metres[graph_.node(c)];
+      if (m < 0.0f) continue;
+      const double total = static_cast<double>(m) + std::hypot(dx, dy) * grid_.resolution();
+      if (!best || total < *best) {
+        best = total;
+        at = c;
+      }
+    }
+  }
+  return best;
+}
+
 std::vector<std::optional<SiteMap::Route>> SiteMap::routesTo(const planner::Pose2& to, const std::vector<planner::Pose2>& from) {
   std::lock_guard lock(mutex_);
   std::vector<std::optional<Route>> out(from.size());
   const auto b = grid_.worldToCell({to.x, to.y});
   if (!b || !knownPassable(*b)) return out;
   const Field& f = fieldFrom(graph_.node(*b), true);
-  const int near = clearanceCells();
   for (std::size_t k = 0; k < from.size(); ++k) {
     const auto a = grid_.worldToCell({from[k].x, from[k].y});
     if (!a || !knownPassable(*a)) continue;
     // Around the start only the known map counts (the vehicle there is what the others' scanners
     // saw): the nearest cell the field reached within the clearance, plus the straight way.
-    std::optional<double> best;
     planner::Cell begin = *a;
-    for (int dy = -near; dy <= near; ++dy) {
-      for (int dx = -near; dx <= near; ++dx) {
-        const planner::Cell c{a->x + dx, a->y + dy};
-        if (!grid_.inBounds(c)) continue;
-        const float m = f.metres[graph_.node(c)];
-        if (m < 0.0f) continue;
-        const double total = static_cast<double>(m) + std::hypot(dx, dy) * grid_.resolution();
-        if (!best || total < *best) {
-          best = total;
-          begin = c;
-        }
-      }
-    }
+    const std::optional<double> best = nearestReached(f, *a, begin);
     if (!best) continue;
     Route r;
     r.length_m = *best;
@@ -211,22 +216,8 @@ std::optional<SiteMap::Route> SiteMap::routeLocked(const planner::Pose2& from, c
   const Field& f = fieldFrom(graph_.node(*a));
   // At the goal, too, what was sensed may be a vehicle standing there: the nearest reached cell
   // within the clearance, plus the straight way from it.
-  const int near = clearanceCells();
-  std::optional<double> best;
   planner::Cell end = *b;
-  for (int dy = -near; dy <= near; ++dy) {
-    for (int dx = -near; dx <= near; ++dx) {
-      const planner::Cell c{b->x + dx, b->y + dy};
-      if (!grid_.inBounds(c)) continue;
-      const float m = f.metres[graph_.node(c)];
-      if (m < 0.0f) continue;
-      const double total = static_cast<double>(m) + std::hypot(dx, dy) * grid_.resolution();
-      if (!best || total < *best) {
-        best = total;
-        end = c;
-      }
-    }
-  }
+  const std::optional<double> best = nearestReached(f, *b, end);
   if (!best) return std::nullopt;
   Route r;
   r.length_m = *best;

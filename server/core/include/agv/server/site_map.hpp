@@ -76,6 +76,9 @@ class SiteMap {
   };
   std::optional<Route> routeLocked(const planner::Pose2& from, const planner::Pose2& to, bool cells);
   const Field& fieldFrom(planner::GridGraph::Node start, bool towards = false);
+  /// Of the cells within the clearance of `around` that `f` reached, the one whose length plus
+  /// the straight way to `around` is least: that length, and the cell in `at`; nullopt if none.
+  std::optional<double> nearestReached(const Field& f, planner::Cell around, planner::Cell& at) const;
   bool knownPassable(planner::Cell c) const;
   int clearanceCells() const;
 
