@@ -122,9 +122,10 @@ Cost DStarLite::bestSuccessor(Node s) const {
   Cost best = kInfiniteCost;  // no moves out of a blocked cell
   for (unsigned moves = graph_.moves(s); moves != 0; moves &= moves - 1) {
     const int d = std::countr_zero(moves);
-    const Cost gv = g(graph_.neighbour(s, d));
+    const Node v = graph_.neighbour(s, d);
+    const Cost gv = g(v);
     if (gv == kInfiniteCost) continue;
-    best = std::min(best, gv + graph_.enterCost(graph_.neighbour(s, d), d));
+    best = std::min(best, gv + graph_.enterCost(v, d));
   }
   return best;
 }

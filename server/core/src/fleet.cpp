@@ -820,6 +820,7 @@ void FleetManager::settleTraffic() {
       }
     } else {
       waiting_since_ms_.erase(vid);
+      waiting_for_at_start_.erase(vid);
     }
     traffic_views_[vid] = std::move(view);
   }

@@ -70,7 +70,11 @@ class StepPool {
     for (std::size_t k = 1; k < threads; ++k) helpers_.emplace_back([this](std::stop_token stop) { serve(stop); });
   }
   ~StepPool() {
-    for (auto& h : helpers_) h.request_stop();
+    {
+      // Under the lock: a helper between its wait's check and its sleep would miss the wake.
+      std::lock_guard lock(mutex_);
+      for (auto& h : helpers_) h.request_stop();
+    }
     wake_.notify_all();
   }
   StepPool(const StepPool&) = delete;
