@@ -58,8 +58,8 @@ MqttOptions options(const agv::test::MosquittoBroker& b, std::string id) {
 
 TEST_CASE("mqtt: published messages reach a subscriber, and a retained one a subscriber that comes later") {
   agv::test::MosquittoBroker broker;
+  Inbox inbox, late_inbox;  // before the clients: their network threads write here until stopped
   MqttClient a(options(broker, "a")), b(options(broker, "b"));
-  Inbox inbox;
   b.onMessage([&](const std::string& t, const std::string& p) { inbox.add(t, p); });
   b.subscribe("uagv/v2/+/+/state", 0);
   a.start();
@@ -72,7 +72,6 @@ TEST_CASE("mqtt: published messages reach a subscriber, and a retained one a sub
 
   REQUIRE(a.publish("uagv/v2/m/s1/connection", "ONLINE", 1, true));
   MqttClient late(options(broker, "late"));
-  Inbox late_inbox;
   late.onMessage([&](const std::string& t, const std::string& p) { late_inbox.add(t, p); });
   late.subscribe("uagv/v2/m/s1/connection", 1);
   late.start();
@@ -82,9 +81,12 @@ TEST_CASE("mqtt: published messages reach a subscriber, and a retained one a sub
 
 TEST_CASE("mqtt: the broker going away and coming back: the client reconnects and subscribes again") {
   agv::test::MosquittoBroker broker;
-  MqttClient pub(options(broker, "pub")), sub(options(broker, "sub"));
+  // The inbox and counter outlive the clients: QoS 1 messages still in flight when the test
+  // ends are delivered by sub's network thread until its destructor stops it (CI once aborted
+  // on a double free when the inbox went first).
   Inbox inbox;
   std::atomic<int> downs{0};
+  MqttClient pub(options(broker, "pub")), sub(options(broker, "sub"));
   sub.onMessage([&](const std::string& t, const std::string& p) { inbox.add(t, p); });
   sub.onConnection([&](bool up) {
     if (!up) ++downs;
@@ -105,10 +107,66 @@ TEST_CASE("mqtt: the broker going away and coming back: the client reconnects an
   CHECK(inbox.at(0).second == "after");
 }
 
+TEST_CASE("mqtt: four threads publishing while the broker goes away twice: nothing breaks, and what is sent after arrives in order") {
+  agv::test::MosquittoBroker broker;
+  Inbox inbox;
+  MqttClient pub(options(broker, "busy")), sub(options(broker, "listener"));
+  sub.onMessage([&](const std::string& t, const std::string& p) { inbox.add(t, p); });
+  sub.subscribe("busy/#", 1);
+  pub.start();
+  sub.start();
+  REQUIRE(eventually([&] { return pub.connected() && sub.connected(); }));
+  std::atomic<bool> done{false};
+  std::atomic<long> accepted{0}, refused{0};
+  std::vector<std::thread> publishers;
+  for (int k = 0; k < 4; ++k) {
+    publishers.emplace_back([&, k] {
+      for (long i = 0; !done; ++i) {
+        (pub.publish("busy/" + std::to_string(k), std::to_string(i), static_cast<int>(i % 2), false) ? accepted : refused)++;
+        if (i % 64 == 0) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+      }
+    });
+  }
+  for (int round = 0; round < 2; ++round) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+    broker.stop();
+    REQUIRE(eventually([&] { return !pub.connected() && !sub.connected(); }));
+    std::this_thread::sleep_for(std::chrono::milliseconds(200));
+    broker.start();
+    REQUIRE(eventually([&] { return pub.connected() && sub.connected(); }, std::chrono::seconds(15)));
+  }
+  done = true;
+  for (auto& t : publishers) t.join();
+  CHECK(accepted > 0);
+  CHECK(refused > 0);  // while the broker was away publish said so
+  // After the storm, the link works and keeps order (one publisher, QoS 1, one topic). The
+  // QoS 1 backlog the library re-sends after a reconnect arrives first: wait for it to settle.
+  std::size_t seen = inbox.size();
+  REQUIRE(eventually([&] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+    const std::size_t now = inbox.size();
+    const bool settled = now == seen;
+    seen = now;
+    return settled;
+  }, std::chrono::seconds(30)));
+  for (int i = 0; i < 50; ++i) REQUIRE(pub.publish("busy/ordered", std::to_string(i), 1, false));
+  std::vector<std::string> ordered;
+  REQUIRE(eventually([&] {
+    ordered.clear();
+    for (std::size_t i = seen; i < inbox.size(); ++i) {
+      const auto m = inbox.at(i);
+      if (m.first == "busy/ordered") ordered.push_back(m.second);
+    }
+    return ordered.size() >= 50;
+  }));
+  REQUIRE(ordered.size() == 50);
+  for (int i = 0; i < 50; ++i) CHECK(ordered[static_cast<std::size_t>(i)] == std::to_string(i));
+}
+
 TEST_CASE("mqtt: a client's last will is published by the broker when its link is lost, not on a clean stop") {
   agv::test::MosquittoBroker broker;
-  MqttClient watcher(options(broker, "watcher"));
   Inbox inbox;
+  MqttClient watcher(options(broker, "watcher"));
   watcher.onMessage([&](const std::string& t, const std::string& p) { inbox.add(t, p); });
   watcher.subscribe("will/#", 1);
   watcher.start();
