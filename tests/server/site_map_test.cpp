@@ -148,3 +148,66 @@ TEST_CASE("site map: the paths of many starts to one goal come from one field se
   backward.routesTo(goal, starts);
   CHECK(backward.fieldsComputed() == 1);
 }
+
+TEST_CASE("site map: the cheapest of many starts to one goal is the one each start's own search finds cheapest, found early, with extra cost counted") {
+  OccupancyGrid g = walled();
+  for (int y = 0; y < 10; ++y) {  // graded floor beside the wall and in its gap: cost and metres part ways
+    g.setCost({9, y}, 120);
+    g.setCost({11, y}, 120);
+  }
+  for (int y = 0; y < 2; ++y) g.setCost({10, y}, 120);
+  SiteMap site(g, {2.0, true}, 0.6);
+  const Pose2 goal = at(15, 9);
+  std::vector<Pose2> starts;
+  for (int y = 0; y < 10; y += 3) {
+    for (int x = 0; x < 20; x += 4) starts.push_back(at(x, y));
+  }
+  starts.push_back(at(10, 5));  // in the wall: no path
+  // Each start alone: its cost, and the cells its search settled.
+  std::vector<std::optional<SiteMap::Choice>> alone;
+  for (const Pose2& s : starts) alone.push_back(site.cheapestTo(goal, {s}, nullptr));
+  CHECK_FALSE(alone.back().has_value());
+  std::size_t win = starts.size();
+  for (std::size_t k = 0; k < starts.size(); ++k) {
+    if (alone[k] && (win == starts.size() || alone[k]->cost_m < alone[win]->cost_m)) win = k;
+  }
+  REQUIRE(win < starts.size());
+  const auto all = site.cheapestTo(goal, starts, nullptr);
+  REQUIRE(all);
+  CHECK(all->index == win);
+  CHECK(all->cost_m == Approx(alone[win]->cost_m));
+  CHECK(all->extra_m == 0.0);
+  // Its path: a chain of neighbouring cells to the goal, as long as routesTo's for that start.
+  const auto routes = site.routesTo(goal, starts);
+  REQUIRE(routes[win]);
+  CHECK(all->route.length_m == Approx(routes[win]->length_m).margin(0.5));
+  CHECK(all->route.cells.back() == *site.cellAt({goal.x, goal.y}));
+  for (std::size_t i = 1; i < all->route.cells.size(); ++i) {
+    const auto a = all->route.cells[i - 1], b = all->route.cells[i];
+    CHECK(std::max(std::abs(a.x - b.x), std::abs(a.y - b.y)) == 1);
+  }
+  // Found early: no more cells settled than for the winner alone, fewer than for the farthest.
+  std::size_t farthest = 0;
+  for (const auto& c : alone) farthest = std::max(farthest, c ? c->expanded : 0);
+  CHECK(all->expanded <= alone[win]->expanded);
+  CHECK(all->expanded < farthest);
+  // The costs of a path and its metres differ on graded floor (the cost weighs it).
+  bool differ = false;
+  for (const auto& c : alone) differ = differ || (c && c->cost_m > c->route.length_m + 0.1);
+  CHECK(differ);
+  // An extra cost on the winner (waiting on its way): the next cheapest wins.
+  std::size_t second = starts.size();
+  for (std::size_t k = 0; k < starts.size(); ++k) {
+    if (k != win && alone[k] && (second == starts.size() || alone[k]->cost_m < alone[second]->cost_m)) second = k;
+  }
+  const auto other = site.cheapestTo(goal, starts, [&](std::size_t k, const SiteMap::Route&) { return k == win ? 100.0 : 0.0; });
+  REQUIRE(other);
+  CHECK(other->index == second);
+  CHECK(other->cost_m == Approx(alone[second]->cost_m));
+  const auto penalised = site.cheapestTo(goal, {starts[win]}, [](std::size_t, const SiteMap::Route&) { return 3.5; });
+  REQUIRE(penalised);
+  CHECK(penalised->extra_m == 3.5);
+  // None of them with a path: nothing.
+  CHECK_FALSE(site.cheapestTo(goal, {starts.back()}, nullptr));
+  CHECK_FALSE(site.cheapestTo({-5.0, 1.0, 0.0}, starts, nullptr));
+}

@@ -396,9 +396,8 @@ FleetManager::Ways FleetManager::busyWays(const std::vector<FleetVehicle*>& idle
   return ways;
 }
 
-double FleetManager::headOnMetres(const std::vector<planner::Cell>& cells, const Ways& ways) const {
+double FleetManager::headOnMetres(const std::vector<planner::Cell>& cells, const Ways& ways, double res) const {
   if (ways.empty()) return 0.0;
-  const double res = site_.resolution();
   double metres = 0.0;
   for (std::size_t k = 1; k < cells.size(); ++k) {
     const auto w = ways.find(cellKey(cells[k]));
@@ -437,6 +436,7 @@ void FleetManager::assign() {
   };
   // The busy vehicles' ways matter only where there is a choice.
   const Ways ways = ready.size() > 1 ? busyWays(idle) : Ways{};
+  const double res = site_.resolution();
   for (auto& q : queue) {
     if (q.steps.empty()) {
       transition(q.mission, db::MissionState::Failed, "the mission has no steps");
@@ -448,30 +448,53 @@ void FleetManager::assign() {
     const MissionStep& target = q.steps[q.step];
     const planner::Pose2 goal{target.x, target.y, target.theta};
     std::size_t best = ready.size();
-    double best_length = 0.0, best_cost = 0.0, best_head_on = 0.0;
+    double best_length = 0.0, best_head_on = 0.0;
     bool by_path = false;
-    // Every candidate's path from one field searched back from the goal (not one per vehicle).
+    // The candidates' paths from one search back from the goal: the path plus the expected
+    // waiting, the metres of it that run head-on into a busy vehicle's way (it waits there till
+    // that one has passed). A vehicle with a path beats one without.
+    std::vector<std::size_t> eligible;
     std::vector<planner::Pose2> from;
-    for (const auto& r : ready) from.push_back(r.second.pose);
-    const auto routes = site_.routesTo(goal, from);
     for (std::size_t i = 0; i < ready.size(); ++i) {
       if (q.requested_vehicle && *q.requested_vehicle != ready[i].first->id()) continue;
-      const planner::Pose2& at = ready[i].second.pose;
-      const auto& route = routes[i];
-      // A vehicle with a path beats one without; without any, the nearest as the crow flies
-      // (what its scanners saw may be clutter that its own planner will find a way around).
-      // Among those with one: the path's length plus the expected waiting, the metres of it that
-      // run head-on into a busy vehicle's way (it waits there till that one has passed).
-      const double l = route ? route->length_m : std::hypot(goal.x - at.x, goal.y - at.y);
-      const double head_on = route ? headOnMetres(route->cells, ways) : 0.0;
-      const double cost = l + head_on;
-      if (best == ready.size() || (route && !by_path) || ((route.has_value() == by_path) && cost < best_cost)) {
-        best = i;
-        best_length = l;
-        best_cost = cost;
-        best_head_on = head_on;
-        by_path = route.has_value();
+      eligible.push_back(i);
+      from.push_back(ready[i].second.pose);
+    }
+    std::optional<SiteMap::Choice> choice;
+    if (traffic_config_.assign_by_cost) {
+      // (Called under the site map's lock: nothing in it may ask the site map.)
+      choice = site_.cheapestTo(goal, from, [&](std::size_t, const SiteMap::Route& r) { return headOnMetres(r.cells, ways, res); });
+    } else {
+      // Every candidate's path from one whole field, ranked by its metres plus the waiting.
+      const auto routes = site_.routesTo(goal, from);
+      double best_total = 0.0;
+      for (std::size_t k = 0; k < routes.size(); ++k) {
+        if (!routes[k]) continue;
+        const double head_on = headOnMetres(routes[k]->cells, ways, res);
+        if (!choice || routes[k]->length_m + head_on < best_total) {
+          best_total = routes[k]->length_m + head_on;
+          choice = SiteMap::Choice{k, *routes[k], routes[k]->length_m, head_on, 0};
+        }
       }
+    }
+    if (choice) {
+      best = eligible[choice->index];
+      best_length = choice->route.length_m;
+      best_head_on = choice->extra_m;
+      by_path = true;
+    } else {
+      // No path for any: the nearest as the crow flies (what its scanners saw may be clutter
+      // that its own planner will find a way around).
+      double nearest = 0.0;
+      for (const std::size_t i : eligible) {
+        const planner::Pose2& at = ready[i].second.pose;
+        const double l = std::hypot(goal.x - at.x, goal.y - at.y);
+        if (best == ready.size() || l < nearest) {
+          best = i;
+          nearest = l;
+        }
+      }
+      best_length = nearest;
     }
     if (best == ready.size()) continue;  // the vehicle it names is busy
     {

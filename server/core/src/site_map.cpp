@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <functional>
+#include <limits>
 #include <utility>
 
 #include "agv/planner/bucket_queue.hpp"
@@ -88,23 +89,7 @@ int SiteMap::clearanceCells() const {
   return static_cast<int>(std::ceil(clearance_m_ / grid_.resolution()));
 }
 
-const SiteMap::Field& SiteMap::fieldFrom(GridGraph::Node start, bool towards) {
-  for (auto it = fields_.begin(); it != fields_.end(); ++it) {
-    if (it->start == start && it->towards == towards && it->version == version_) {
-      fields_.splice(fields_.begin(), fields_, it);
-      return fields_.front();
-    }
-  }
-  // Dijkstra from the start over the planner's graph (its move costs, no corner cutting), the
-  // metres of the cheapest path riding along. Around the start only the known map counts: what
-  // the scanners saw there is the vehicle itself (the others see it as an obstacle).
-  // Towards `start` (backwards): the same moves taken the other way. A move's cost is that of
-  // entering its end cell, and a diagonal's corners are the same two cells from either end, so
-  // relaxing u from v costs what the move u -> v costs: entering v.
-  Field f;
-  f.start = start;
-  f.towards = towards;
-  f.version = version_;
+std::size_t SiteMap::search(Field& f, GridGraph::Node start, bool towards, const std::function<bool(GridGraph::Node, Cost)>& settled) {
   std::vector<Cost> g(graph_.nodeCount(), planner::kInfiniteCost);
   f.metres.assign(graph_.nodeCount(), -1.0f);
   f.from.assign(graph_.nodeCount(), 0);
@@ -126,10 +111,13 @@ const SiteMap::Field& SiteMap::fieldFrom(GridGraph::Node start, bool towards) {
   // A bucket queue: every cost pushed lies within one move of the smallest open one.
   planner::BucketQueue open(std::max(worst_move[1], 2 * graph_.maxMoveCost()));
   open.push(start, 0);
+  std::size_t count = 0;
   while (!open.empty()) {
     const Cost gu = open.minF();
     const GridGraph::Node u = open.pop();
     if (gu != g[u]) continue;  // an older entry of a cell reached more cheaply since
+    ++count;
+    if (!settled(u, gu)) break;
     for (int d = 0; d < GridGraph::kDirections; ++d) {
       const GridGraph::Node v = graph_.neighbour(u, d);
       if (!allowed(v)) continue;
@@ -146,6 +134,27 @@ const SiteMap::Field& SiteMap::fieldFrom(GridGraph::Node start, bool towards) {
       }
     }
   }
+  return count;
+}
+
+const SiteMap::Field& SiteMap::fieldFrom(GridGraph::Node start, bool towards) {
+  for (auto it = fields_.begin(); it != fields_.end(); ++it) {
+    if (it->start == start && it->towards == towards && it->version == version_) {
+      fields_.splice(fields_.begin(), fields_, it);
+      return fields_.front();
+    }
+  }
+  // Dijkstra from the start over the planner's graph (its move costs, no corner cutting), the
+  // metres of the cheapest path riding along. Around the start only the known map counts: what
+  // the scanners saw there is the vehicle itself (the others see it as an obstacle).
+  // Towards `start` (backwards): the same moves taken the other way. A move's cost is that of
+  // entering its end cell, and a diagonal's corners are the same two cells from either end, so
+  // relaxing u from v costs what the move u -> v costs: entering v.
+  Field f;
+  f.start = start;
+  f.towards = towards;
+  f.version = version_;
+  search(f, start, towards, [](GridGraph::Node, Cost) { return true; });
   ++fields_computed_;
   fields_.push_front(std::move(f));
   while (fields_.size() > cached_fields_) fields_.pop_back();
@@ -196,6 +205,105 @@ std::vector<std::optional<SiteMap::Route>> SiteMap::routesTo(const planner::Pose
     out[k] = std::move(r);
   }
   return out;
+}
+
+std::optional<SiteMap::Choice> SiteMap::cheapestTo(const planner::Pose2& to, const std::vector<planner::Pose2>& from,
+                                                   const std::function<double(std::size_t, const Route&)>& extra) {
+  std::lock_guard lock(mutex_);
+  const auto b = grid_.worldToCell({to.x, to.y});
+  if (!b || !knownPassable(*b)) return std::nullopt;
+  const GridGraph::Node goal = graph_.node(*b);
+  const double res = grid_.resolution();
+  const double metres_per_cost = res / static_cast<double>(planner::kCostScale);  // free floor
+  const int near = clearanceCells();
+  constexpr double kNone = std::numeric_limits<double>::infinity();
+  // Each start's way in: of the cells within the clearance round it (where only the known map
+  // counts), the one whose cost plus the straight way from the start is least.
+  struct Start {
+    planner::Cell at;
+    double entry = kNone;
+    GridGraph::Node entry_node = 0;
+    bool done = false;
+  };
+  std::vector<Start> starts(from.size());
+  std::vector<std::pair<GridGraph::Node, std::size_t>> round;  // (cell near a start, which start), by cell
+  std::size_t pending = 0;
+  for (std::size_t k = 0; k < from.size(); ++k) {
+    const auto a = grid_.worldToCell({from[k].x, from[k].y});
+    if (!a || !knownPassable(*a)) {
+      starts[k].done = true;
+      continue;
+    }
+    starts[k].at = *a;
+    ++pending;
+    for (int dy = -near; dy <= near; ++dy) {
+      for (int dx = -near; dx <= near; ++dx) {
+        const planner::Cell c{a->x + dx, a->y + dy};
+        if (grid_.inBounds(c)) round.emplace_back(graph_.node(c), k);
+      }
+    }
+  }
+  std::sort(round.begin(), round.end());
+  near_start_.resize(graph_.nodeCount(), 0);
+  for (const auto& r : round) near_start_[r.first] = 1;
+
+  Field f;
+  std::optional<Choice> best;
+  double lowest_pending = kNone;  // the least entry of the starts not yet decided
+  // A start is decided once the search has settled every cell cheaper than its entry: no later
+  // cell can give it a cheaper one.
+  const auto decide = [&](double settled_up_to) {
+    if (lowest_pending > settled_up_to) return;
+    lowest_pending = kNone;
+    for (std::size_t k = 0; k < starts.size(); ++k) {
+      Start& s = starts[k];
+      if (s.done || s.entry == kNone) continue;
+      if (s.entry > settled_up_to) {
+        lowest_pending = std::min(lowest_pending, s.entry);
+        continue;
+      }
+      s.done = true;
+      --pending;
+      Route r;
+      const planner::Cell e = graph_.cell(s.entry_node);
+      r.length_m = static_cast<double>(f.metres[s.entry_node]) + std::hypot(e.x - s.at.x, e.y - s.at.y) * res;
+      // On along the directions each cell was reached by, to the goal.
+      for (GridGraph::Node n = s.entry_node;; n = graph_.neighbour(n, GridGraph::opposite(f.from[n]))) {
+        r.cells.push_back(graph_.cell(n));
+        if (n == goal || r.cells.size() > graph_.nodeCount()) break;
+      }
+      const double added = extra ? std::max(0.0, extra(k, r)) : 0.0;
+      if (!best || s.entry + added < best->cost_m + best->extra_m) {
+        best = Choice{k, std::move(r), s.entry, added, 0};
+      }
+    }
+  };
+  bool stopped = false;
+  const std::size_t expanded = search(f, goal, true, [&](GridGraph::Node u, Cost gu) {
+    const double cost = static_cast<double>(gu) * metres_per_cost;
+    decide(cost);
+    // Every start still open costs at least this much (extra adds, never takes away).
+    stopped = pending == 0 || (best && best->cost_m + best->extra_m <= cost);
+    if (stopped) return false;
+    if (near_start_[u]) {
+      const planner::Cell c = graph_.cell(u);
+      for (auto it = std::lower_bound(round.begin(), round.end(), std::make_pair(u, std::size_t{0})); it != round.end() && it->first == u; ++it) {
+        Start& s = starts[it->second];
+        if (s.done) continue;
+        const double entry = cost + std::hypot(c.x - s.at.x, c.y - s.at.y) * res;
+        if (entry < s.entry) {
+          s.entry = entry;
+          s.entry_node = u;
+          lowest_pending = std::min(lowest_pending, entry);
+        }
+      }
+    }
+    return true;
+  });
+  if (!stopped) decide(kNone);  // the search ran out: what was reached is final
+  for (const auto& r : round) near_start_[r.first] = 0;
+  if (best) best->expanded = expanded;
+  return best;
 }
 
 std::optional<double> SiteMap::pathLength(const planner::Pose2& from, const planner::Pose2& to) {

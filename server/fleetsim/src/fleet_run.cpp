@@ -211,8 +211,9 @@ FleetRunResult runFleet(const sim::Scenario& scenario, const FleetRunOptions& o)
   RunDatabase db(o.work_dir);
   const std::int64_t epoch_ms = 1'800'000'000'000;  // the run's missions are stamped from here
   const auto now_ms = [&] { return epoch_ms + static_cast<std::int64_t>(std::llround(clocks.simTime() * 1000.0)); };
-  FleetManager fleet(*db.missions, *site_map, fleet_vehicles, now_ms,
-                     trafficConfigFor(sim::siteDescription(sc, "fleet"), o.traffic));
+  FleetTrafficConfig traffic = trafficConfigFor(sim::siteDescription(sc, "fleet"), o.traffic);
+  traffic.assign_by_cost = o.assign_by_cost;
+  FleetManager fleet(*db.missions, *site_map, fleet_vehicles, now_ms, traffic);
   fleet.recover();
   std::map<std::int64_t, double> sent_at;
   std::size_t ended = 0;

@@ -42,6 +42,12 @@ struct FleetTrafficConfig {
   /// A mission paused because its vehicle went offline is queued again for another vehicle after
   /// this long (0: it waits for its vehicle).
   double reassign_offline_after_s = 60.0;
+  /// How assignment ranks idle vehicles for a mission. false (the default): by the metres of
+  /// each one's path from one whole field searched back from the goal (SiteMap::routesTo).
+  /// true: by the path's cost (the graded floor weighed), from a search that stops once no
+  /// vehicle not reached yet could beat the best (SiteMap::cheapestTo): 5-10x less work, but
+  /// warehouse10 300 missions ends in a standing gridlock with it (docs/simulation.md), so off.
+  bool assign_by_cost = false;
 };
 
 /// Traffic control as a site file declares it (parking spots, single-vehicle zones).
@@ -192,7 +198,7 @@ class FleetManager {
     return static_cast<std::uint64_t>(static_cast<std::uint32_t>(c.x)) << 32 | static_cast<std::uint32_t>(c.y);
   }
   Ways busyWays(const std::vector<FleetVehicle*>& idle) const;
-  double headOnMetres(const std::vector<planner::Cell>& cells, const Ways& ways) const;
+  double headOnMetres(const std::vector<planner::Cell>& cells, const Ways& ways, double resolution_m) const;
   /// Traffic control's round: claims settled, limits and the others' footprints to every
   /// vehicle, yields and parking started and ended.
   void settleTraffic();

@@ -1,6 +1,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <list>
 #include <mutex>
 #include <optional>
@@ -48,6 +49,22 @@ class SiteMap {
   /// Around each start, where only the known map counts, the path starts at the nearest cell
   /// the field reached (plus the straight way there).
   std::vector<std::optional<Route>> routesTo(const planner::Pose2& to, const std::vector<planner::Pose2>& from);
+  /// The one of `from` whose way to `to` costs least: the path's cost, in metres of free floor
+  /// (a cell's graded cost near obstacles weighs as the vehicles' planners weigh it), plus
+  /// `extra(k, route)` >= 0 (the fleet's expected waiting on the way). Searched back from `to`,
+  /// and stopped as soon as no start not yet reached could cost less than the best found, so a
+  /// mission near an idle vehicle costs a few hundred cells, not the whole site. Nullopt when
+  /// none of them has a path. Not cached (the search ends early). `extra` is called under the
+  /// site map's lock: it must not call the site map.
+  struct Choice {
+    std::size_t index = 0;      ///< into `from`
+    Route route;                ///< its path (length_m: metres)
+    double cost_m = 0.0;        ///< the path's cost
+    double extra_m = 0.0;       ///< what `extra` added
+    std::size_t expanded = 0;   ///< cells the search settled
+  };
+  std::optional<Choice> cheapestTo(const planner::Pose2& to, const std::vector<planner::Pose2>& from,
+                                   const std::function<double(std::size_t, const Route&)>& extra);
   /// Cells that changed (a vehicle's scanner): the grid takes them and the cached fields go.
   /// Returns the changes that were news (cost different from the grid's).
   std::vector<planner::CellChange> apply(const std::vector<planner::CellChange>& changes);
@@ -76,6 +93,11 @@ class SiteMap {
   };
   std::optional<Route> routeLocked(const planner::Pose2& from, const planner::Pose2& to, bool cells);
   const Field& fieldFrom(planner::GridGraph::Node start, bool towards = false);
+  /// Dijkstra from `start` into `f` (its metres and directions), calling `settled(node, cost)`
+  /// for every node as its cost becomes final, cheapest first; it stops when that returns false.
+  /// Returns the nodes settled.
+  std::size_t search(Field& f, planner::GridGraph::Node start, bool towards,
+                     const std::function<bool(planner::GridGraph::Node, planner::Cost)>& settled);
   /// Of the cells within the clearance of `around` that `f` reached, the one whose length plus
   /// the straight way to `around` is least: that length, and the cell in `at`; nullopt if none.
   std::optional<double> nearestReached(const Field& f, planner::Cell around, planner::Cell& at) const;
@@ -91,6 +113,7 @@ class SiteMap {
   std::uint64_t version_ = 0;
   std::size_t cached_fields_;
   std::list<Field> fields_;        ///< most recently used first
+  std::vector<std::uint8_t> near_start_;  ///< cheapestTo's scratch: cells round a start (kept zero)
   std::uint64_t fields_computed_ = 0;
 };
 
