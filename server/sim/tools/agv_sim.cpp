@@ -576,7 +576,7 @@ int main(int argc, char** argv) {
   fleet_cmd->add_option("--traffic", fleet_args.traffic, "traffic control (default on)")->type_name("on|off");
   fleet_cmd->add_option("--assign", fleet_args.assign,
                         "how assignment ranks idle vehicles: length (default: the path's metres, one whole field per mission) or cost (the path's "
-                        "cost, a search that stops early: faster, but see docs/traffic.md)")
+                        "cost, a search that stops early: faster, but see docs/simulation.md)")
       ->type_name("length|cost");
   fleet_cmd->add_option("--threads", fleet_args.threads, "threads for the vehicles' loops (default one per core; the run is the same for any number)")
       ->type_name("N");
