@@ -466,15 +466,20 @@ void FleetManager::assign() {
       choice = site_.cheapestTo(goal, from, [&](std::size_t, const SiteMap::Route& r) { return headOnMetres(r.cells, ways, res); });
     } else {
       // Every candidate's path from one whole field, ranked by its metres plus the waiting.
-      const auto routes = site_.routesTo(goal, from);
-      double best_total = 0.0;
+      auto routes = site_.routesTo(goal, from);
+      std::optional<std::size_t> pick;
+      double pick_head_on = 0.0;
       for (std::size_t k = 0; k < routes.size(); ++k) {
         if (!routes[k]) continue;
         const double head_on = headOnMetres(routes[k]->cells, ways, res);
-        if (!choice || routes[k]->length_m + head_on < best_total) {
-          best_total = routes[k]->length_m + head_on;
-          choice = SiteMap::Choice{k, *routes[k], routes[k]->length_m, head_on, 0};
+        if (!pick || routes[k]->length_m + head_on < routes[*pick]->length_m + pick_head_on) {
+          pick = k;
+          pick_head_on = head_on;
         }
+      }
+      if (pick) {
+        const double length = routes[*pick]->length_m;
+        choice = SiteMap::Choice{*pick, std::move(*routes[*pick]), length, pick_head_on, 0};
       }
     }
     if (choice) {

@@ -161,6 +161,17 @@ const SiteMap::Field& SiteMap::fieldFrom(GridGraph::Node start, bool towards) {
   return fields_.front();
 }
 
+std::vector<planner::Cell> SiteMap::backTo(const Field& f, GridGraph::Node from, std::optional<GridGraph::Node> start) const {
+  // Along the directions each cell was reached by, to the search's start.
+  const GridGraph::Node end = start.value_or(f.start);
+  std::vector<planner::Cell> cells;
+  for (GridGraph::Node n = from;; n = graph_.neighbour(n, GridGraph::opposite(f.from[n]))) {
+    cells.push_back(graph_.cell(n));
+    if (n == end || cells.size() > graph_.nodeCount()) break;
+  }
+  return cells;
+}
+
 std::optional<double> SiteMap::nearestReached(const Field& f, planner::Cell around, planner::Cell& at) const {
   const int near = clearanceCells();
   std::optional<double> best;
@@ -196,12 +207,7 @@ std::vector<std::optional<SiteMap::Route>> SiteMap::routesTo(const planner::Pose
     if (!best) continue;
     Route r;
     r.length_m = *best;
-    // On along the directions each cell was reached by, to the goal.
-    const GridGraph::Node goal = graph_.node(*b);
-    for (GridGraph::Node n = graph_.node(begin);; n = graph_.neighbour(n, GridGraph::opposite(f.from[n]))) {
-      r.cells.push_back(graph_.cell(n));
-      if (n == goal || r.cells.size() > graph_.nodeCount()) break;
-    }
+    r.cells = backTo(f, graph_.node(begin));
     out[k] = std::move(r);
   }
   return out;
@@ -267,11 +273,7 @@ std::optional<SiteMap::Choice> SiteMap::cheapestTo(const planner::Pose2& to, con
       Route r;
       const planner::Cell e = graph_.cell(s.entry_node);
       r.length_m = static_cast<double>(f.metres[s.entry_node]) + std::hypot(e.x - s.at.x, e.y - s.at.y) * res;
-      // On along the directions each cell was reached by, to the goal.
-      for (GridGraph::Node n = s.entry_node;; n = graph_.neighbour(n, GridGraph::opposite(f.from[n]))) {
-        r.cells.push_back(graph_.cell(n));
-        if (n == goal || r.cells.size() > graph_.nodeCount()) break;
-      }
+      r.cells = backTo(f, s.entry_node, goal);
       const double added = extra ? std::max(0.0, extra(k, r)) : 0.0;
       if (!best || s.entry + added < best->cost_m + best->extra_m) {
         best = Choice{k, std::move(r), s.entry, added, 0};
@@ -330,12 +332,7 @@ std::optional<SiteMap::Route> SiteMap::routeLocked(const planner::Pose2& from, c
   Route r;
   r.length_m = *best;
   if (cells) {
-    // Back from the end along the directions each cell was reached by.
-    const GridGraph::Node start = graph_.node(*a);
-    for (GridGraph::Node n = graph_.node(end);; n = graph_.neighbour(n, GridGraph::opposite(f.from[n]))) {
-      r.cells.push_back(graph_.cell(n));
-      if (n == start || r.cells.size() > graph_.nodeCount()) break;
-    }
+    r.cells = backTo(f, graph_.node(end));
     std::reverse(r.cells.begin(), r.cells.end());
   }
   return r;

@@ -101,6 +101,10 @@ class SiteMap {
   /// Of the cells within the clearance of `around` that `f` reached, the one whose length plus
   /// the straight way to `around` is least: that length, and the cell in `at`; nullopt if none.
   std::optional<double> nearestReached(const Field& f, planner::Cell around, planner::Cell& at) const;
+  /// The cells from `from` back to the search's start (`start`, when `f` was not given one),
+  /// along the directions each was reached by.
+  std::vector<planner::Cell> backTo(const Field& f, planner::GridGraph::Node from,
+                                    std::optional<planner::GridGraph::Node> start = std::nullopt) const;
   bool knownPassable(planner::Cell c) const;
   int clearanceCells() const;
 
