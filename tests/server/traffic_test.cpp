@@ -203,6 +203,66 @@ TEST_CASE("traffic: head-on in a one-lane aisle: a deadlock at once, the lower p
   CHECK(r.vehicles[1].claimed_ahead_m < 3.0 - 0.8);
 }
 
+TEST_CASE("traffic: head-on, one that failed lately to make way for the other is not asked again: the other makes way") {
+  OccupancyGrid g = hall(80, 20);
+  for (int x = 20; x < 60; ++x) {
+    for (int y = 0; y < 20; ++y) {
+      if (y < 8 || y > 12) g.setCost({x, y}, kLethalCost);
+    }
+  }
+  TrafficControl tc(g);
+  const double ay = g.cellCenter({0, 10}).y;
+  std::vector<TrafficInput> in{driving("high", {9.0, ay}, {20.0, ay}, 5, 1), driving("low", {12.0, ay}, {2.0, ay}, 0, 2)};
+  in[1].failed_to_yield_to = {0};
+  const TrafficRound r = tc.settle(in);
+  requireExclusive(r, tc.claims());
+  REQUIRE(r.deadlocks.size() == 1);
+  CHECK_FALSE(r.vehicles[1].yield_to);
+  REQUIRE(r.vehicles[0].yield_to == 1u);
+  REQUIRE(r.vehicles[0].aside);
+  // Out of the aisle the way "high" came from (west of x = 6, "low" drives on to x = 2 only at
+  // the aisle's mouth), or off its axis.
+  const Point2 aside = *r.vehicles[0].aside;
+  CHECK((aside.x < 6.0 || std::abs(aside.y - ay) > 1.5));
+  // One that failed for a third vehicle, not in the cycle, is asked as before.
+  in.push_back(idle("far", {3.0, 3.0}));
+  in[1].failed_to_yield_to = {2};
+  const TrafficRound r2 = tc.settle(in);
+  REQUIRE(r2.deadlocks.size() == 1);
+  CHECK(r2.vehicles[1].yield_to == 0u);
+  CHECK_FALSE(r2.vehicles[0].yield_to);
+}
+
+TEST_CASE("traffic: a place aside is one the vehicle's claim can reach past the others, not only its centre") {
+  // A wall across the hall at x = 10 m with a gap 2.4 m wide; another vehicle stands in the gap,
+  // leaving slots either side that a centre fits through but a claim (half width + margin) does not.
+  OccupancyGrid g = hall(60, 40);
+  const int wall = 33, gap_lo = 16, gap_hi = 23;  // cells 16..23: y 4.8 .. 7.2 m
+  for (int y = 0; y < 40; ++y) {
+    if (y < gap_lo || y > gap_hi) g.setCost({wall, y}, kLethalCost);
+  }
+  TrafficControl tc(g);
+  const double gy = (g.cellCenter({0, gap_lo}).y + g.cellCenter({0, gap_hi}).y) / 2;
+  TrafficInput v = idle("v", {6.0, gy});
+  TrafficInput plug = idle("plug", {g.cellCenter({wall, 0}).x, gy});
+  plug.pose.theta = 0.0;  // lengthwise through the gap: its claim is 1.3 m wide of the 2.4 m
+  tc.settle({v, plug});
+  // Every cell west of the wall is to be kept clear: the only places are beyond the gap.
+  std::vector<std::size_t> west;
+  for (int y = 0; y < 40; ++y) {
+    for (int x = 0; x < wall; ++x) west.push_back(g.index({x, y}));
+  }
+  const auto loose = tc.aside(v, west, 0, TrafficControl::AsideWalk::Squeeze);
+  REQUIRE(loose.has_value());
+  CHECK(loose->x > g.cellCenter({wall, 0}).x);
+  CHECK_FALSE(tc.aside(v, west, 0, TrafficControl::AsideWalk::Clear).has_value());
+  // With the gap free, the strict walk finds the same side.
+  tc.settle({v});
+  const auto strict = tc.aside(v, west, 0, TrafficControl::AsideWalk::Clear);
+  REQUIRE(strict.has_value());
+  CHECK(strict->x > g.cellCenter({wall, 0}).x);
+}
+
 TEST_CASE("traffic: at a crossing the higher priority goes first, the other waits short of it, no deadlock") {
   TrafficControl tc(hall(60, 60));
   std::vector<TrafficInput> in{driving("east", {3.0, 9.0}, {15.0, 9.0}, 1, 2), driving("north", {9.0, 7.0}, {9.0, 16.0}, 3, 1)};

@@ -610,13 +610,18 @@ void FleetManager::settleTraffic() {
       t.priority = m->second.yield ? m->second.yield->priority : INT64_MIN + 1;
     }
   }
-  const TrafficRound round = traffic_->settle(in);
   const auto index = [&](const std::string& id) -> std::optional<std::size_t> {
     for (std::size_t i = 0; i < n; ++i) {
       if (in[i].id == id) return i;
     }
     return std::nullopt;
   };
+  std::erase_if(failed_yields_, [&](const auto& f) { return f.second <= now; });
+  for (const auto& [pair, until] : failed_yields_) {
+    const auto y = index(pair.first), to = index(pair.second);
+    if (y && to) in[*y].failed_to_yield_to.push_back(*to);
+  }
+  const TrafficRound round = traffic_->settle(in);
 
   // Deadlocks: each cycle counted when it appears, and as resolved when it is gone.
   std::vector<std::vector<std::string>> cycles;
@@ -648,6 +653,7 @@ void FleetManager::settleTraffic() {
     std::sort(y.from_cells.begin(), y.from_cells.end());
     y.from_cells.erase(std::unique(y.from_cells.begin(), y.from_cells.end()), y.from_cells.end());
     y.since_ms = now;
+    y.through = d.aside_through;
     // Facing the way it drives there (no turn at the end), or as it stands when it stays.
     const double dx = d.aside->x - in[i].pose.x, dy = d.aside->y - in[i].pose.y;
     const planner::Pose2 target{d.aside->x, d.aside->y, std::hypot(dx, dy) > 0.3 ? std::atan2(dy, dx) : in[i].pose.theta};
@@ -686,6 +692,24 @@ void FleetManager::settleTraffic() {
   // no goal any more, or the wait ran out. A move ends when its goal does.
   {
     std::lock_guard lock(mutex_);
+    const std::int64_t timeout_ms = static_cast<std::int64_t>(traffic_config_.yield_timeout_s * 1000);
+    const auto yieldOf = [&](const std::string& vid) -> const Yield* {
+      if (const auto it = active_.find(vid); it != active_.end() && it->second.yield) return &*it->second.yield;
+      if (const auto it = moves_.find(vid); it != moves_.end() && it->second.yield) return &*it->second.yield;
+      return nullptr;
+    };
+    // A yield that did not get the yielder out of the way: it ran out of time, its way aside
+    // could not be driven, or it stands held up by the very one it makes way for (unless that one
+    // makes way for it meanwhile). Remembered, so that the other makes way first next time.
+    const auto gaveUp = [&](const std::string& vid, const Yield& y, const GoalResult& r) {
+      const auto self = index(vid), to = index(y.to);
+      const Yield* back = yieldOf(y.to);
+      const bool futile = self && to && round.vehicles[*self].waiting_for == *to && now - y.since_ms > 10000;
+      const bool mutual = back && back->to == vid;  // the other makes way for it meanwhile: not futile yet
+      const bool failed = now - y.since_ms > timeout_ms || (r.goal == y.goal && r.failed) || (futile && !mutual);
+      if (failed) failed_yields_[{vid, y.to}] = now + timeout_ms;
+      return failed;
+    };
     for (auto& [vid, a] : active_) {
       if (!a.yield) continue;
       const auto to = index(a.yield->to);
@@ -693,8 +717,7 @@ void FleetManager::settleTraffic() {
       const GoalResult yr = yv ? yv->goalResult() : GoalResult{};
       // A way aside that could not be driven ends the yield too: traffic control finds another
       // from where it is if it is still in the way.
-      bool done = !to || !in[*to].driving || now - a.yield->since_ms > static_cast<std::int64_t>(traffic_config_.yield_timeout_s * 1000) ||
-                  (yr.goal == a.yield->goal && yr.failed);
+      bool done = !to || !in[*to].driving || gaveUp(vid, *a.yield, yr);
       if (!done) {
         const auto way = traffic_->sweptCells(in[*to].path, 1e9, in[*to].half_length_m, in[*to].half_width_m);
         done = !intersects(way, a.yield->from_cells);
@@ -711,7 +734,7 @@ void FleetManager::settleTraffic() {
       const auto r = v ? v->goalResult() : GoalResult{};
       // A move held up longer than a yield may last is given up (the vehicle stops where it is;
       // traffic control sends it elsewhere if it is still in the way).
-      const bool stale = it->second.yield && now - it->second.since_ms > static_cast<std::int64_t>(traffic_config_.yield_timeout_s * 1000);
+      const bool stale = it->second.yield && (now - it->second.since_ms > timeout_ms || gaveUp(it->first, *it->second.yield, r));
       const bool replaced = r.goal != it->second.goal;  // halted (a stop), or another goal since
       const bool ended = r.goal == it->second.goal && (r.arrived || r.failed);
       if (v && stale && !ended && !replaced) v->halt();
@@ -728,16 +751,17 @@ void FleetManager::settleTraffic() {
   // closed). One that yields plans round the others' places (obstacles for its planner), so that
   // its way aside does not lead through them.
   {
-    std::map<std::string, std::pair<bool, bool>> goal_and_yield;  // vehicle -> (has a goal, yields)
+    std::map<std::string, std::optional<Yield>> goal_and_yield;  // vehicle with a goal -> its yield
     {
       std::lock_guard lock(mutex_);
-      for (const auto& [vid, a] : active_) goal_and_yield[vid] = {true, a.yield.has_value()};
-      for (const auto& [vid, m] : moves_) goal_and_yield[vid] = {true, m.yield.has_value()};
+      for (const auto& [vid, a] : active_) goal_and_yield[vid] = a.yield;
+      for (const auto& [vid, m] : moves_) goal_and_yield[vid] = m.yield;
     }
     for (std::size_t i = 0; i < n; ++i) {
       const auto gy = goal_and_yield.find(in[i].id);
-      const bool has_goal = gy != goal_and_yield.end() && gy->second.first;
-      const bool yielding = gy != goal_and_yield.end() && gy->second.second;
+      const bool has_goal = gy != goal_and_yield.end();
+      const Yield* yield = has_goal && gy->second ? &*gy->second : nullptr;
+      const bool yielding = yield != nullptr;
       std::vector<planner::IgnoredBox> others;
       std::vector<planner::Cell> obstacles;
       const auto own = traffic_->footprintCells(in[i].pose, in[i].half_length_m, in[i].half_width_m);
@@ -747,7 +771,7 @@ void FleetManager::settleTraffic() {
       for (std::size_t j = 0; j < n; ++j) {
         if (j == i) continue;
         others.push_back({in[j].pose, in[j].half_length_m + 0.2, in[j].half_width_m + 0.2});
-        if (!yielding) continue;
+        if (!yielding || (yield->through && in[j].id != yield->to)) continue;
         for (const std::size_t c : traffic_->footprintCells(in[j].pose, in[j].half_length_m, in[j].half_width_m)) {
           if (std::find(own.begin(), own.end(), c) == own.end()) obstacles.push_back(traffic_->grid().cellAt(c));
         }

@@ -235,11 +235,23 @@ std::vector<std::size_t> TrafficControl::zoneCellsOf(std::size_t index) const {
 }
 
 std::optional<planner::Point2> TrafficControl::aside(const TrafficInput& v, const std::vector<std::size_t>& keep_clear,
-                                                     std::uint32_t self, std::size_t max_cells) const {
+                                                     std::uint32_t self, AsideWalk walk, std::size_t max_cells) const {
   const auto start = grid_.worldToCell({v.pose.x, v.pose.y});
   if (!start) return std::nullopt;
   std::vector<char> avoid(grid_.size(), 0);
   for (const std::size_t c : keep_clear) avoid[c] = 1;
+  // Where its centre may not pass when the walk keeps clear: too near a cell another holds for
+  // its own claim to keep off. Its own cells stay open, so it can leave where it stands when
+  // another stands close.
+  std::vector<char> near(grid_.size(), 0);
+  if (walk == AsideWalk::Clear) {
+    std::vector<std::size_t> held;
+    for (std::size_t i = 0; i < grid_.size(); ++i) {
+      const std::uint32_t o = table_.owner(i);
+      if (o != ClaimTable::kNone && o != self) held.push_back(i);
+    }
+    for (const std::size_t c : grown(held, v.half_width_m + options_.margin_m)) near[c] = 1;
+  }
   // Standing there in any heading: the square of its half diagonal.
   const double r = std::hypot(v.half_length_m, v.half_width_m);
   std::vector<char> seen(grid_.size(), 0);
@@ -250,7 +262,8 @@ std::optional<planner::Point2> TrafficControl::aside(const TrafficInput& v, cons
     if (!grid_.inBounds(c)) return false;
     const std::size_t i = grid_.index(c);
     const std::uint32_t o = table_.owner(i);
-    return grid_.cost(c) < planner::kInscribedCost && (o == ClaimTable::kNone || o == self);
+    if (grid_.cost(c) >= planner::kInscribedCost) return false;
+    return walk == AsideWalk::Through || o == self || (o == ClaimTable::kNone && !near[i]);
   };
   while (!open.empty() && walked++ < max_cells) {
     const planner::Cell c = open.front();
@@ -292,6 +305,29 @@ std::optional<planner::Point2> TrafficControl::aside(const TrafficInput& v, cons
     }
   }
   return std::nullopt;
+}
+
+std::vector<std::size_t> TrafficControl::grown(const std::vector<std::size_t>& cells, double radius_m) const {
+  std::vector<std::size_t> out;
+  if (grid_.width() <= 0 || cells.empty()) return out;
+  const double res = grid_.resolution();
+  const int reach = static_cast<int>(std::ceil(radius_m / res));
+  const double r2 = (radius_m / res) * (radius_m / res);
+  std::vector<char> mark(grid_.size(), 0);
+  for (const std::size_t i : cells) {
+    const planner::Cell c = grid_.cellAt(i);
+    for (int dy = -reach; dy <= reach; ++dy) {
+      for (int dx = -reach; dx <= reach; ++dx) {
+        const planner::Cell n{c.x + dx, c.y + dy};
+        if (dx * dx + dy * dy > r2 || !grid_.inBounds(n)) continue;
+        mark[grid_.index(n)] = 1;
+      }
+    }
+  }
+  for (std::size_t i = 0; i < mark.size(); ++i) {
+    if (mark[i]) out.push_back(i);
+  }
+  return out;
 }
 
 TrafficRound TrafficControl::settle(const std::vector<TrafficInput>& in) {
@@ -418,19 +454,47 @@ TrafficRound TrafficControl::settle(const std::vector<TrafficInput>& in) {
       std::vector<std::size_t> cycle(from, walk.end());
       round.deadlocks.push_back(cycle);
       for (const std::size_t c : cycle) round.vehicles[c].in_deadlock = true;
-      std::vector<std::size_t> by_priority = cycle;
-      std::sort(by_priority.begin(), by_priority.end(), [&](std::size_t a, std::size_t b) { return before(b, a); });
-      for (const std::size_t c : by_priority) {
-        // It yields to whoever in the cycle waits on it.
-        std::size_t waiter = c;
+      // Lowest priority first; one that failed lately to make way for the one waiting on it
+      // goes last, and that one (whom it could not get out of the way of) first.
+      const auto waiterOf = [&](std::size_t c) {
         for (const std::size_t w : cycle) {
-          if (next[w] == c) waiter = w;
+          if (next[w] == c) return w;
         }
-        TrafficDecision& d = round.vehicles[c];
-        d.yield_to = waiter;
-        d.aside = aside(in[c], sweptCells(in[waiter].path, 1e9, in[waiter].half_length_m, in[waiter].half_width_m), id(c));
-        if (d.aside) break;
-        d.yield_to.reset();
+        return c;
+      };
+      const auto failed = [&](std::size_t c) {
+        const auto& f = in[c].failed_to_yield_to;
+        return std::find(f.begin(), f.end(), waiterOf(c)) != f.end();
+      };
+      const auto failedFor = [&](std::size_t c) {
+        return std::any_of(cycle.begin(), cycle.end(), [&](std::size_t o) {
+          const auto& f = in[o].failed_to_yield_to;
+          return o != c && waiterOf(o) == c && std::find(f.begin(), f.end(), c) != f.end();
+        });
+      };
+      std::vector<std::size_t> by_priority = cycle;
+      std::sort(by_priority.begin(), by_priority.end(), [&](std::size_t a, std::size_t b) {
+        const int ra = failedFor(a) ? 0 : failed(a) ? 2 : 1, rb = failedFor(b) ? 0 : failed(b) ? 2 : 1;
+        if (ra != rb) return ra < rb;
+        return before(b, a);
+      });
+      // It yields to whoever in the cycle waits on it: first to a place it can drive to with its
+      // claim clear of all others, failing that to one its centre can reach past them, failing
+      // that to one beyond others (in its way there, they are asked to make way for it in turn:
+      // a column backs out one by one).
+      bool placed = false;
+      for (const AsideWalk how : {AsideWalk::Clear, AsideWalk::Squeeze, AsideWalk::Through}) {
+        for (const std::size_t c : by_priority) {
+          const std::size_t waiter = waiterOf(c);
+          TrafficDecision& d = round.vehicles[c];
+          d.yield_to = waiter;
+          d.aside = aside(in[c], sweptCells(in[waiter].path, 1e9, in[waiter].half_length_m, in[waiter].half_width_m), id(c), how);
+          d.aside_through = how == AsideWalk::Through;
+          placed = d.aside.has_value();
+          if (placed) break;
+          d.yield_to.reset();
+        }
+        if (placed) break;
       }
     } else if (!next[v] && !in[v].driving && in[v].online && !waiters[v].empty() && !round.vehicles[v].yield_to) {
       yielders.push_back(v);
@@ -451,7 +515,11 @@ TrafficRound TrafficControl::settle(const std::vector<TrafficInput>& in) {
     }
     sortUnique(keep);
     TrafficDecision& d = round.vehicles[y];
-    d.aside = aside(in[y], keep, id(y));
+    for (const AsideWalk how : {AsideWalk::Clear, AsideWalk::Squeeze, AsideWalk::Through}) {
+      if (d.aside) break;
+      d.aside = aside(in[y], keep, id(y), how);
+      d.aside_through = how == AsideWalk::Through;
+    }
     if (d.aside) d.yield_to = top;  // else it stays (boxed in), and the waiter waits
   }
   return round;

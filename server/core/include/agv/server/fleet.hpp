@@ -160,6 +160,9 @@ class FleetManager {
     std::int64_t priority = 0;  ///< inherited from the one it yields to
     std::vector<std::size_t> from_cells;
     std::int64_t since_ms = 0;
+    /// Its way aside leads through others (they make way in turn): its planner keeps off only
+    /// the one it yields to.
+    bool through = false;
   };
   /// A move of a vehicle without a mission: out of the way, or to a parking spot.
   struct Move {
@@ -223,6 +226,9 @@ class FleetManager {
   std::uint64_t traffic_grid_version_ = ~std::uint64_t{0};
   std::map<std::string, Move> moves_;                 ///< under mutex_
   std::map<std::string, TrafficView> traffic_views_;  ///< under mutex_
+  /// (yielder, the one it yielded to) -> until when (ms): a yield that ended without getting the
+  /// yielder out of the other's way. Traffic control asks the other to make way next time.
+  std::map<std::pair<std::string, std::string>, std::int64_t> failed_yields_;
   std::map<std::string, std::int64_t> idle_since_ms_, waiting_since_ms_;  ///< the round's
   std::map<std::string, std::string> waiting_for_at_start_;  ///< whom each wait was for when it began
   std::vector<std::vector<std::string>> deadlocks_;   ///< the round's: cycles seen last round

@@ -107,6 +107,10 @@ struct TrafficInput {
   /// has the lowest priority of all.
   std::int64_t priority = 0;
   std::int64_t age = 0;
+  /// Vehicles (indices into the inputs) it tried to make way for lately and could not (the way
+  /// aside ran out of time or led through them). In a deadlock with one of them, another of
+  /// the cycle makes way instead, the one it failed for first of all.
+  std::vector<std::size_t> failed_to_yield_to;
 };
 
 enum class TrafficState { Free, Waiting, Yielding, Parking };
@@ -131,6 +135,8 @@ struct TrafficDecision {
   /// when none was found (it then waits).
   std::optional<std::size_t> yield_to;
   std::optional<planner::Point2> aside;
+  /// The way to `aside` leads through others' cells (AsideWalk::Through): they make way in turn.
+  bool aside_through = false;
   /// Cells of the vehicle it yields to that it must keep clear of (that vehicle's remaining way).
   bool in_deadlock = false;
 };
@@ -160,17 +166,26 @@ class TrafficControl {
   /// The cells swept along `path` from its start over `length_m` (every sample_m).
   std::vector<std::size_t> sweptCells(const std::vector<planner::Point2>& path, double length_m, double half_length_m,
                                       double half_width_m) const;
-  /// A free cell centre for `vehicle` to stand at off `keep_clear` (cells), nearest to it by a
-  /// breadth-first walk over passable cells not held by others, nullopt when there is none
-  /// within `max_cells` cells of walk.
   /// The cells a vehicle at `pose` may not drive into for the one-way aisles: of each aisle, the
   /// mouth it would enter against the direction (the far one from outside, the near one from
   /// inside). Ascending, without the cells under the vehicle's own footprint.
   std::vector<std::size_t> oneWayBarriers(const planner::Pose2& pose, double half_length_m, double half_width_m) const;
   /// The one-way aisle (index into the options) that `p` lies in, if any.
   std::optional<std::size_t> oneWayAisleAt(const planner::Point2& p) const;
+  /// How the walk to a place aside may pass the others.
+  enum class AsideWalk {
+    Clear,    ///< keeping the vehicle's claim (half width plus the margin) off every cell another holds
+    Squeeze,  ///< over cells no other holds (its centre gets through; its claim may wait on the way)
+    Through,  ///< over others' cells too: those in its way aside are asked to make way in turn
+  };
+  /// A free cell centre for `vehicle` to stand at off `keep_clear` (cells), nearest to it by a
+  /// breadth-first walk over passable cells as `walk` allows, nullopt when there is none within
+  /// `max_cells` cells of walk. The place itself is held by no other.
   std::optional<planner::Point2> aside(const TrafficInput& vehicle, const std::vector<std::size_t>& keep_clear,
-                                       std::uint32_t self, std::size_t max_cells = 4000) const;
+                                       std::uint32_t self, AsideWalk walk = AsideWalk::Clear, std::size_t max_cells = 4000) const;
+  /// `cells` grown by `radius_m`: every cell whose centre lies within that distance of one of
+  /// them (ascending). Where a vehicle's centre may not go when its claim must keep off them.
+  std::vector<std::size_t> grown(const std::vector<std::size_t>& cells, double radius_m) const;
 
  private:
   std::vector<std::size_t> zoneCellsOf(std::size_t index) const;
