@@ -186,6 +186,7 @@ if(AGV_BUILD_TOOLS)
   set(fleet_runner python3 ${CMAKE_CURRENT_SOURCE_DIR}/tools/fleet_scenario_test.py $<TARGET_FILE:agv-sim>)
   foreach(scenario IN ITEMS
       "head_on|two vehicles head-on in a one-lane aisle|--expect-deadlock"
+      "column|two columns of two head-on in a one-lane aisle|--expect-deadlock"
       "crossing|four vehicles at a crossing in a cycle|--expect-wait"
       "station_held|a station held by a parked vehicle|--expect-wait"
       "dead_end|a dead end with a vehicle inside|--expect-wait"

@@ -72,6 +72,8 @@ Options:
   --site FILE        the simulated site (default docker/scenarios/warehouse.json)
   --seed N           noise seed of the simulated devices (default 1)
   --traffic on|off   traffic control among the vehicles: claims, waits, yields, parking (default on)
+  --assign length|cost  rank the idle vehicles for a mission by their path's metres from one field per
+                     mission (default), or by its cost from a search that stops at the best (docs/api.md)
   --broker URL       the MQTT broker of the site's VDA 5050 vehicles (default tcp://127.0.0.1:1883)
   --vda5050          with --sim: every vehicle an agv-vehicle process (VDA 5050 over MQTT) behind a
                      Mosquitto that agvd starts on a free loopback port (unless --broker is given)
@@ -110,6 +112,7 @@ struct Args {
   std::string web_root = std::string(AGV_SOURCE_DIR) + "/web";
   std::string log_format = "text";
   bool traffic = true;
+  bool assign_by_cost = false;
   std::uint32_t seed = 1;
   std::string tls_cert, tls_key;
   int http_threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
@@ -173,6 +176,8 @@ Args parse(int argc, char** argv) {
   app.add_flag("--vda5050", a.vda5050);
   std::string traffic = "on";
   app.add_option("--traffic", traffic);
+  std::string assign = "length";
+  app.add_option("--assign", assign);
   // Numbers as text, checked below with agvd's own messages.
   std::map<std::string, std::string> numbers;
   for (const char* flag : {"--port", "--seed", "--http-threads", "--api-workers", "--max-connections", "--header-timeout",
@@ -186,6 +191,8 @@ Args parse(int argc, char** argv) {
   }
   if (traffic != "on" && traffic != "off") throw std::invalid_argument("--traffic must be on or off, got '" + traffic + "'");
   a.traffic = traffic == "on";
+  if (assign != "length" && assign != "cost") throw std::invalid_argument("--assign must be length or cost, got '" + assign + "'");
+  a.assign_by_cost = assign == "cost";
   const auto given = [&](const char* flag) { return app.count(flag) > 0; };
   if (given("--port")) a.port = parseInt("--port", numbers["--port"], 0, 65535);
   if (given("--seed")) a.seed = static_cast<std::uint32_t>(parseInt("--seed", numbers["--seed"], 0, 2147483647));
@@ -433,6 +440,7 @@ int run(const Args& args) {
   }
   server::FleetTrafficConfig fleet_config = server::trafficConfigFor(site, args.traffic);
   fleet_config.reassign_offline_after_s = args.reassign_offline_s;
+  fleet_config.assign_by_cost = args.assign_by_cost;
   server::FleetManager fleet(missions, *site_map, raw, nowMs, fleet_config);
   fleet.onError([&log](const std::string& line) { log.log("error", line); });
   fleet.onEvent([&log](const db::MissionEvent& e, const db::Mission& m) {

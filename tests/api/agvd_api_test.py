@@ -605,8 +605,10 @@ def run(tmp):
     check("--config with a bad URI: refused with the key", r.returncode == 2 and "devices.nav200" in r.stderr, r.stderr)
     r = subprocess.run([AGVD, "--port", "http"], capture_output=True, text=True, timeout=30)
     check("a bad flag value: status 2 and why", r.returncode == 2 and "--port must be" in r.stderr, r.stderr)
+    r = subprocess.run([AGVD, "--assign", "fastest"], capture_output=True, text=True, timeout=30)
+    check("--assign of neither length nor cost: status 2 and why", r.returncode == 2 and "--assign must be length or cost, got 'fastest'" in r.stderr, r.stderr)
     r = subprocess.run([AGVD, "--help"], capture_output=True, text=True, timeout=30)
-    check("--help", r.returncode == 0 and "--data-dir" in r.stdout)
+    check("--help", r.returncode == 0 and "--data-dir" in r.stdout and "--assign length|cost" in r.stdout)
 
     # AGV_ADMIN_KEY is taken as the admin key
     b2 = Agvd(AGVD, os.path.join(tmp, "data2"), env={"AGV_ADMIN_KEY": "let-me-in"})

@@ -6,9 +6,11 @@
 
 #include <string>
 
+#include "agv/server/fleet.hpp"
 #include "agv/sim/scenario_file.hpp"
 #include "agv/sim/runner.hpp"
 #include "agv/sim/scenario.hpp"
+#include "agv/sim/sim_control.hpp"
 
 using namespace agv;
 
@@ -170,7 +172,8 @@ TEST_CASE("scenario files: read, and bad ones refused with the key") {
   refuses(R"({"generate": {"width": 30, "height": 20}, "vehicle": {"start": [1, 1, 0]}, "hiddenBoxes": [{"min": [2, 2], "max": [1, 3]}]})", "max must be greater");
   refuses(R"({"map": "missing.map", "vehicle": {"start": [1, 1, 0]}})", "missing.map");
   const std::string v = R"("generate": {"width": 30, "height": 20}, "vehicle": {"start": [1, 1, 0]})";
-  refuses("{" + v + R"(, "zones": [{"type": "narrow", "min": [1, 1], "max": [2, 2]}]})", "zones[0].type: 'narrow' is not a zone type");
+  refuses("{" + v + R"(, "zones": [{"type": "narrow", "min": [1, 1], "max": [2, 2]}]})",
+          "zones[0].type: 'narrow' is not a zone type (singleVehicle, oneWay, sameDirection)");
   refuses("{" + v + R"(, "zones": [{"type": "oneWay", "min": [1, 1], "max": [2, 2]}]})", "zones[0].direction: missing");
   refuses("{" + v + R"(, "zones": [{"type": "oneWay", "direction": "north", "min": [1, 1], "max": [2, 2]}]})",
           "zones[0].direction: 'north' is not a direction");
@@ -179,4 +182,13 @@ TEST_CASE("scenario files: read, and bad ones refused with the key") {
   REQUIRE(one_way.zones.size() == 1);
   CHECK(one_way.zones[0].type == agv::server::SiteZone::Type::OneWay);
   CHECK(one_way.zones[0].direction.y == -1.0);
+  const auto lane = parseScenario("{" + v + R"(, "zones": [{"name": "aisle 1", "type": "sameDirection", "min": [1, 1], "max": [9, 2.5]}]})",
+                                  "site.json", ".");
+  REQUIRE(lane.zones.size() == 1);
+  CHECK(lane.zones[0].type == agv::server::SiteZone::Type::SameDirection);
+  CHECK(lane.zones[0].name == "aisle 1");
+  const auto config = agv::server::trafficConfigFor(agv::sim::siteDescription(lane, "lane"));
+  REQUIRE(config.options.same_direction_zones.size() == 1);
+  CHECK(config.options.same_direction_zones[0].x1 == 9.0);
+  CHECK(config.options.single_vehicle_zones.empty());
 }

@@ -332,6 +332,54 @@ TEST_CASE("traffic: a single-vehicle zone is held whole by the vehicle inside, t
   CHECK(r.vehicles[1].waiting);
 }
 
+TEST_CASE("traffic: a same-direction zone: one following another may enter it, one coming the other way waits outside") {
+  // A lane 1.5 m wide along y = 9 from x = 9 to x = 21 in an open hall (a one-lane aisle of racks).
+  TrafficOptions o;
+  o.same_direction_zones.push_back(TrafficZone{"lane", 9.0, 8.25, 21.0, 9.75});
+  TrafficControl tc(hall(100, 60), o);
+  const auto& g = tc.grid();
+  const auto inLane = [&](const std::vector<std::size_t>& cells) {
+    return std::any_of(cells.begin(), cells.end(), [&](std::size_t c) {
+      const Point2 m = g.cellCenter(g.cellAt(c));
+      return m.x >= 9.0 && m.x <= 21.0 && m.y >= 8.25 && m.y <= 9.75;
+    });
+  };
+  // "east" drives in the lane towards +x; "west" comes towards it from beyond the far end, its
+  // look-ahead reaching into the lane; "follower" comes behind "east".
+  std::vector<TrafficInput> in{driving("east", {12.0, 9.0}, {28.0, 9.0}, 0, 1), driving("west", {22.5, 9.0}, {2.0, 9.0}, 5, 2),
+                               driving("follower", {6.0, 9.0}, {28.0, 9.0}, 0, 3)};
+  TrafficRound r = tc.settle(in);
+  requireExclusive(r, tc.claims());
+  // The higher-priority "west" still waits outside for "east", which is in the lane already.
+  CHECK(r.vehicles[1].waiting_for == 0u);
+  CHECK_FALSE(inLane(r.vehicles[1].cells));
+  CHECK(r.vehicles[1].claimed_ahead_m < 22.5 - 21.0);
+  // The follower enters behind it (up to the cells "east" holds).
+  CHECK(inLane(r.vehicles[2].cells));
+  // Without the zone, "west" claims into the lane towards "east" (the head-on the zone prevents).
+  TrafficControl plain(hall(100, 60));
+  const TrafficRound p = plain.settle(in);
+  CHECK(inLane(p.vehicles[1].cells));
+  // With the lane empty, the first to claim into it (in order of priority) sets its way: "west"
+  // enters from the east end, and "east" now waits outside at the west end.
+  in[0].pose = {6.0, 9.0, 0.0};
+  in[0].path = line({6.0, 9.0}, {28.0, 9.0});
+  in[1].pose = {22.8, 9.0, M_PI};
+  in[1].path = line({22.8, 9.0}, {2.0, 9.0});
+  in.pop_back();
+  r = tc.settle(in);
+  requireExclusive(r, tc.claims());
+  CHECK(inLane(r.vehicles[1].cells));
+  CHECK(r.vehicles[0].waiting_for == 1u);
+  CHECK_FALSE(inLane(r.vehicles[0].cells));
+  // No place aside in it: standing there would close it.
+  TrafficInput v = idle("v", {15.0, 9.0});
+  tc.settle({v});
+  const auto aside = tc.aside(v, {}, 0);
+  REQUIRE(aside.has_value());
+  CHECK_FALSE(inLane(tc.footprintCells({aside->x, aside->y, 0.0}, 0.0, 0.0)));
+}
+
 TEST_CASE("traffic: a one-way aisle is closed at its far mouth from outside and at its near mouth from inside") {
   TrafficOptions o;
   o.one_way_aisles.push_back(agv::server::OneWayAisle{"aisle", 9.0, 6.0, 15.0, 7.5, 1.0, 0.0});  // driven towards +x

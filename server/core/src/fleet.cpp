@@ -21,6 +21,8 @@ FleetTrafficConfig trafficConfigFor(const SiteDescription& site, bool enabled) {
   for (const auto& z : site.zones) {
     if (z.type == SiteZone::Type::OneWay) {
       c.options.one_way_aisles.push_back({z.name, z.min.x, z.min.y, z.max.x, z.max.y, z.direction.x, z.direction.y});
+    } else if (z.type == SiteZone::Type::SameDirection) {
+      c.options.same_direction_zones.push_back({z.name, z.min.x, z.min.y, z.max.x, z.max.y});
     } else {
       c.options.single_vehicle_zones.push_back({z.name, z.min.x, z.min.y, z.max.x, z.max.y});
     }

@@ -196,13 +196,14 @@ SiteDescription parseSite(const std::string& text, const std::string& where, con
     for (std::size_t i = 0; i < a.size(); ++i) {
       const std::string w = where + ".zones[" + std::to_string(i) + "]";
       const std::string type = stringOr(a[i], "type", "singleVehicle", w);
-      if (type != "singleVehicle" && type != "oneWay") {
-        throw SiteError(w + ".type: '" + type + "' is not a zone type (singleVehicle, oneWay)");
+      if (type != "singleVehicle" && type != "oneWay" && type != "sameDirection") {
+        throw SiteError(w + ".type: '" + type + "' is not a zone type (singleVehicle, oneWay, sameDirection)");
       }
       const auto lo = numbers(need(a[i], "min", w), 2, w + ".min");
       const auto hi = numbers(need(a[i], "max", w), 2, w + ".max");
       if (!(lo[0] < hi[0] && lo[1] < hi[1])) throw SiteError(w + ": min must be below max in x and y");
       SiteZone z{stringOr(a[i], "name", numbered("zone ", i + 1), w), {lo[0], lo[1]}, {hi[0], hi[1]}};
+      if (type == "sameDirection") z.type = SiteZone::Type::SameDirection;
       if (type == "oneWay") {
         z.type = SiteZone::Type::OneWay;
         const std::string d = stringOr(a[i], "direction", "", w);

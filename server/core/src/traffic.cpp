@@ -110,6 +110,21 @@ void TrafficControl::setGrid(planner::OccupancyGrid grid) {
     }
     zone_cells_.push_back(std::move(cells));
   }
+  lane_of_.assign(grid_.size(), -1);
+  lane_axis_.clear();
+  for (const auto& z : options_.same_direction_zones) {
+    const auto lane = static_cast<std::int32_t>(lane_axis_.size());
+    lane_axis_.push_back(std::abs(z.x1 - z.x0) >= std::abs(z.y1 - z.y0) ? planner::Point2{1.0, 0.0} : planner::Point2{0.0, 1.0});
+    for (int y = 0; y < grid_.height(); ++y) {
+      for (int x = 0; x < grid_.width(); ++x) {
+        const planner::Point2 c = grid_.cellCenter({x, y});
+        if (c.x >= std::min(z.x0, z.x1) && c.x <= std::max(z.x0, z.x1) && c.y >= std::min(z.y0, z.y1) &&
+            c.y <= std::max(z.y0, z.y1) && lane_of_[grid_.index({x, y})] < 0) {
+          lane_of_[grid_.index({x, y})] = lane;
+        }
+      }
+    }
+  }
   // One-way aisles: the rows of cells at each end, across the direction (a wall at either mouth
   // closes the aisle wall to wall: the 8-connected graph cannot cut past a whole row).
   mouths_.clear();
@@ -271,7 +286,8 @@ std::optional<planner::Point2> TrafficControl::aside(const TrafficInput& v, cons
     const planner::Point2 m = grid_.cellCenter(c);
     // A place to stand and turn in: the square about it (with the margin) off the other's way and
     // held by no other, and the square itself (without) clear of obstacles.
-    // Not touching a single-vehicle zone either: standing there would hold the zone. And not
+    // Not touching a single-vehicle or same-direction zone either: standing there would hold
+    // the zone, or stand in the way of all that comes through. And not
     // where it stands: it is asked because it is in someone's way (its cells, with the claims'
     // rounding, reach the other's), so it moves at least a metre.
     // Not in a one-way aisle: it would stand in the way of all that comes through.
@@ -279,7 +295,7 @@ std::optional<planner::Point2> TrafficControl::aside(const TrafficInput& v, cons
     if (ok) {
       for (const std::size_t f : footprintCells({m.x, m.y, 0.0}, r, r)) {
         const std::uint32_t o = table_.owner(f);
-        if (avoid[f] || zone_of_[f] >= 0 || (o != ClaimTable::kNone && o != self)) {
+        if (avoid[f] || zone_of_[f] >= 0 || lane_of_[f] >= 0 || (o != ClaimTable::kNone && o != self)) {
           ok = false;
           break;
         }
@@ -373,8 +389,47 @@ TrafficRound TrafficControl::settle(const std::vector<TrafficInput>& in) {
     }
   }
 
+  // Same-direction zones: the way each is driven this round (+1 or -1 along its axis, 0 not
+  // yet), and by whom first. A vehicle driving in one sets its way first (in order of priority).
+  std::vector<int> lane_way(lane_axis_.size(), 0);
+  std::vector<std::uint32_t> lane_by(lane_axis_.size(), ClaimTable::kNone);
+  const auto wayAlong = [&](std::int32_t lane, double theta) {
+    const planner::Point2& a = lane_axis_[static_cast<std::size_t>(lane)];
+    const double along = std::cos(theta) * a.x + std::sin(theta) * a.y;
+    return std::abs(along) < 0.5 ? 0 : (along > 0 ? 1 : -1);  // across it (at a mouth): neither way
+  };
+  // The lane `cells` would be driven against at heading `theta`, by whom it is driven; or kNone.
+  const auto against = [&](const std::vector<std::size_t>& cells, double theta) {
+    for (const std::size_t c : cells) {
+      const std::int32_t l = lane_of_[c];
+      if (l < 0) continue;
+      const int way = wayAlong(l, theta);
+      if (way != 0 && lane_way[static_cast<std::size_t>(l)] == -way) return lane_by[static_cast<std::size_t>(l)];
+    }
+    return ClaimTable::kNone;
+  };
+  const auto take = [&](const std::vector<std::size_t>& cells, double theta, std::size_t i) {
+    for (const std::size_t c : cells) {
+      const std::int32_t l = lane_of_[c];
+      if (l < 0 || lane_way[static_cast<std::size_t>(l)] != 0) continue;
+      const int way = wayAlong(l, theta);
+      if (way == 0) continue;
+      lane_way[static_cast<std::size_t>(l)] = way;
+      lane_by[static_cast<std::size_t>(l)] = id(i);
+    }
+  };
+  if (!lane_axis_.empty()) {
+    for (const std::size_t i : order) {
+      if (!in[i].driving || in[i].path.size() < 2) continue;
+      const auto along = arcLengths(in[i].path);
+      const planner::Pose2 p = poseAt(in[i].path, along, std::min(0.5, along.back()));
+      if (against(bodies[i], p.theta) == ClaimTable::kNone) take(bodies[i], p.theta, i);
+    }
+  }
+
   // 2 and 3. Along the path: the braking distance (taken as far as it is free), then the
-  //    look-ahead in order of priority; each claim ends before the first sample another holds.
+  //    look-ahead in order of priority; each claim ends before the first sample another holds
+  //    (or a same-direction zone driven the other way).
   struct Walk {
     std::vector<double> along;
     double braking = 0.0, limit = 0.0, reached = 0.0;
@@ -387,13 +442,20 @@ TrafficRound TrafficControl::settle(const std::vector<TrafficInput>& in) {
     const double total = w.along.back();
     for (double s = w.reached + options_.sample_m; w.open; s += options_.sample_m) {
       const double at = std::min(s, std::min(upto, total));
-      const auto cells = withZones(footprintCells(poseAt(in[i].path, w.along, at), in[i].half_length_m, in[i].half_width_m));
-      std::uint32_t blocker = ClaimTable::kNone;
+      const planner::Pose2 p = poseAt(in[i].path, w.along, at);
+      const auto cells = withZones(footprintCells(p, in[i].half_length_m, in[i].half_width_m));
+      std::uint32_t blocker = lane_axis_.empty() ? ClaimTable::kNone : against(cells, p.theta);
+      if (blocker != ClaimTable::kNone && blocker != id(i)) {
+        d.waiting_for = blocker;
+        w.open = false;
+        break;
+      }
       if (!table_.claimAll(cells, id(i), &blocker)) {
         d.waiting_for = blocker;
         w.open = false;
         break;
       }
+      if (!lane_axis_.empty()) take(cells, p.theta, i);
       w.reached = at;
       if (at >= total) {
         d.whole_path = true;

@@ -50,7 +50,7 @@ struct SiteVehicle {
 /// dead end: one vehicle in it at a time) or a one-way aisle (driven only along `direction`; its
 /// rectangle spans the aisle from wall to wall, its mouths are its two ends across `direction`).
 struct SiteZone {
-  enum class Type { SingleVehicle, OneWay };
+  enum class Type { SingleVehicle, OneWay, SameDirection };
   std::string name;
   planner::Point2 min, max;  ///< opposite corners (metres)
   Type type = Type::SingleVehicle;
@@ -68,7 +68,8 @@ struct SiteDescription {
   double blocked_timeout_s = 10.0;  ///< no path this long: a vehicle gives up
   /// Where idle vehicles wait (site file "parking": [{"name", "pose"}]), and the zones that
   /// traffic control honours ("zones": [{"name", "type": "singleVehicle", "min", "max"}] or
-  /// {"name", "type": "oneWay", "direction": "+x" | "-x" | "+y" | "-y", "min", "max"}).
+  /// {"name", "type": "oneWay", "direction": "+x" | "-x" | "+y" | "-y", "min", "max"} or
+  /// {"name", "type": "sameDirection", "min", "max"}: a one-lane aisle driven one way at a time).
   std::vector<SiteStation> parking;
   std::vector<SiteZone> zones;
 };

@@ -15,7 +15,9 @@
 //     sample whose cells another holds. Claims come from reported progress, not a clock, so a
 //     late vehicle keeps what it has not passed and a released cell is free for the next claimant.
 //  4. Single-vehicle zones are one token: the first vehicle to claim a cell of the zone holds all
-//     of it.
+//     of it. Same-direction zones (one-lane aisles) are driven one way at a time: the first
+//     vehicle to claim into one sets the way along it, and none may claim into it the other way
+//     until it is empty of that way's vehicles.
 //  5. One-way aisles are driven one way only: for a vehicle outside one its far mouth is a wall,
 //     for a vehicle inside its near mouth (the vehicle's planner gets them as obstacles), so a
 //     vehicle enters at the near end and leaves at the far one, and two never meet head-on in it.
@@ -89,6 +91,11 @@ struct TrafficOptions {
   double lookahead_m = 2.0;      ///< claimed beyond the braking distance (the next decision point)
   double sample_m = 0.1;         ///< footprints along the path, this far apart
   std::vector<TrafficZone> single_vehicle_zones;
+  /// One-lane aisles driven one way at a time (openTCS's "same direction only" block): the first
+  /// vehicle to claim into one (in order of priority) sets the way it is driven along its long
+  /// axis; others may follow it in that way, none may claim into it the other way meanwhile, so
+  /// two never meet head-on in it.
+  std::vector<TrafficZone> same_direction_zones;
   std::vector<OneWayAisle> one_way_aisles;
 };
 
@@ -195,6 +202,8 @@ class TrafficControl {
   ClaimTable table_;
   std::vector<std::int32_t> zone_of_;  ///< per cell: the single-vehicle zone it belongs to, or -1
   std::vector<std::vector<std::size_t>> zone_cells_;
+  std::vector<std::int32_t> lane_of_;  ///< per cell: the same-direction zone it belongs to, or -1
+  std::vector<planner::Point2> lane_axis_;  ///< per same-direction zone: the unit vector of its long side
   struct Mouths {
     std::vector<std::size_t> entry, exit;  ///< the aisle's first and last row of cells along its direction
   };
