@@ -26,6 +26,18 @@ namespace {
 /// An open hall of w x h cells of 0.3 m.
 OccupancyGrid hall(int w, int h) { return OccupancyGrid(w, h, 0.3); }
 
+/// An aisle 1.5 m wide (5 cells, rows 8..12) along y = 3 from x = 6 to 18 m, walls either side,
+/// open halls at both ends.
+OccupancyGrid oneLaneAisle() {
+  OccupancyGrid g = hall(80, 20);
+  for (int x = 20; x < 60; ++x) {
+    for (int y = 0; y < 20; ++y) {
+      if (y < 8 || y > 12) g.setCost({x, y}, kLethalCost);
+    }
+  }
+  return g;
+}
+
 /// A straight path from a to b, a point every 0.05 m.
 std::vector<Point2> line(Point2 a, Point2 b) {
   std::vector<Point2> out;
@@ -177,13 +189,7 @@ TEST_CASE("traffic: random fleets: claims never overlap, every chain of waits en
 }
 
 TEST_CASE("traffic: head-on in a one-lane aisle: a deadlock at once, the lower priority backs out of the other's way") {
-  // An aisle 1.5 m wide (5 cells) along y = 3, walls either side, open halls at both ends.
-  OccupancyGrid g = hall(80, 20);
-  for (int x = 20; x < 60; ++x) {
-    for (int y = 0; y < 20; ++y) {
-      if (y < 8 || y > 12) g.setCost({x, y}, kLethalCost);
-    }
-  }
+  const OccupancyGrid g = oneLaneAisle();
   TrafficControl tc(g);
   const double ay = g.cellCenter({0, 10}).y;
   std::vector<TrafficInput> in{driving("high", {9.0, ay}, {20.0, ay}, 5, 1), driving("low", {12.0, ay}, {2.0, ay}, 0, 2)};
@@ -204,12 +210,7 @@ TEST_CASE("traffic: head-on in a one-lane aisle: a deadlock at once, the lower p
 }
 
 TEST_CASE("traffic: head-on, one that failed lately to make way for the other is not asked again: the other makes way") {
-  OccupancyGrid g = hall(80, 20);
-  for (int x = 20; x < 60; ++x) {
-    for (int y = 0; y < 20; ++y) {
-      if (y < 8 || y > 12) g.setCost({x, y}, kLethalCost);
-    }
-  }
+  const OccupancyGrid g = oneLaneAisle();
   TrafficControl tc(g);
   const double ay = g.cellCenter({0, 10}).y;
   std::vector<TrafficInput> in{driving("high", {9.0, ay}, {20.0, ay}, 5, 1), driving("low", {12.0, ay}, {2.0, ay}, 0, 2)};
