@@ -655,6 +655,7 @@ void FleetManager::settleTraffic() {
     std::sort(y.from_cells.begin(), y.from_cells.end());
     y.from_cells.erase(std::unique(y.from_cells.begin(), y.from_cells.end()), y.from_cells.end());
     y.since_ms = now;
+    y.placed_ms = now;
     y.through = d.aside_through;
     // Facing the way it drives there (no turn at the end), or as it stands when it stays.
     const double dx = d.aside->x - in[i].pose.x, dy = d.aside->y - in[i].pose.y;
@@ -668,7 +669,7 @@ void FleetManager::settleTraffic() {
     const auto standing = [&](const std::optional<Yield>& prev) {
       if (!prev) return true;
       if (here) return false;
-      return (last.goal == prev->goal && (last.arrived || last.failed)) || (d.waiting && now - prev->since_ms > 5000);
+      return (last.goal == prev->goal && (last.arrived || last.failed)) || (d.waiting && now - prev->placed_ms > 5000);
     };
     if (const auto it = active_.find(vid); it != active_.end()) {
       if (!standing(it->second.yield) || it->second.paused_offline || it->second.paused_operator || it->second.paused_error) continue;

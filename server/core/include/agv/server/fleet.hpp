@@ -159,7 +159,8 @@ class FleetManager {
     std::string to;
     std::int64_t priority = 0;  ///< inherited from the one it yields to
     std::vector<std::size_t> from_cells;
-    std::int64_t since_ms = 0;
+    std::int64_t since_ms = 0;  ///< when it began yielding to `to` (kept when re-placed)
+    std::int64_t placed_ms = 0;  ///< when it was sent to its present place aside
     /// Its way aside leads through others (they make way in turn): its planner keeps off only
     /// the one it yields to.
     bool through = false;
