@@ -754,17 +754,23 @@ void FleetManager::settleTraffic() {
   // closed). One that yields plans round the others' places (obstacles for its planner), so that
   // its way aside does not lead through them.
   {
-    std::map<std::string, std::optional<Yield>> goal_and_yield;  // vehicle with a goal -> its yield
+    // Vehicle with a goal -> whether it yields, to whom, and by a way through others.
+    struct Giving {
+      bool yields = false, through = false;
+      std::string to;
+    };
+    std::map<std::string, Giving> goal_and_yield;
     {
       std::lock_guard lock(mutex_);
-      for (const auto& [vid, a] : active_) goal_and_yield[vid] = a.yield;
-      for (const auto& [vid, m] : moves_) goal_and_yield[vid] = m.yield;
+      const auto giving = [](const std::optional<Yield>& y) { return y ? Giving{true, y->through, y->to} : Giving{}; };
+      for (const auto& [vid, a] : active_) goal_and_yield[vid] = giving(a.yield);
+      for (const auto& [vid, m] : moves_) goal_and_yield[vid] = giving(m.yield);
     }
     for (std::size_t i = 0; i < n; ++i) {
       const auto gy = goal_and_yield.find(in[i].id);
       const bool has_goal = gy != goal_and_yield.end();
-      const Yield* yield = has_goal && gy->second ? &*gy->second : nullptr;
-      const bool yielding = yield != nullptr;
+      const Giving give = has_goal ? gy->second : Giving{};
+      const bool yielding = give.yields;
       std::vector<planner::IgnoredBox> others;
       std::vector<planner::Cell> obstacles;
       const auto own = traffic_->footprintCells(in[i].pose, in[i].half_length_m, in[i].half_width_m);
@@ -774,7 +780,7 @@ void FleetManager::settleTraffic() {
       for (std::size_t j = 0; j < n; ++j) {
         if (j == i) continue;
         others.push_back({in[j].pose, in[j].half_length_m + 0.2, in[j].half_width_m + 0.2});
-        if (!yielding || (yield->through && in[j].id != yield->to)) continue;
+        if (!yielding || (give.through && in[j].id != give.to)) continue;
         for (const std::size_t c : traffic_->footprintCells(in[j].pose, in[j].half_length_m, in[j].half_width_m)) {
           if (std::find(own.begin(), own.end(), c) == own.end()) obstacles.push_back(traffic_->grid().cellAt(c));
         }
