@@ -187,6 +187,7 @@ if(AGV_BUILD_TOOLS)
   foreach(scenario IN ITEMS
       "head_on|two vehicles head-on in a one-lane aisle|--expect-deadlock"
       "column|two columns of two head-on in a one-lane aisle|--expect-deadlock"
+      "wide_aisle|two vehicles head-on in an aisle wide enough for two pass each other there (--pass on)|--expect-deadlock,--max-mission-s,35"
       "crossing|four vehicles at a crossing in a cycle|--expect-wait"
       "station_held|a station held by a parked vehicle|--expect-wait"
       "dead_end|a dead end with a vehicle inside|--expect-wait"
@@ -197,9 +198,14 @@ if(AGV_BUILD_TOOLS)
     list(GET parts 0 file)
     list(GET parts 1 what)
     list(GET parts 2 expect)
+    string(REPLACE "," ";" expect "${expect}")  # several flags
+    set(extra)
+    if(what MATCHES "--pass on")
+      set(extra --pass on)
+    endif()
     add_test(NAME "fleet: ${what}: every mission completed, no contact"
              COMMAND ${fleet_runner} ${CMAKE_CURRENT_BINARY_DIR}/fleet/${file} ${expect} --
-                     --site ${fleet_data}/${file}.json --time-limit 400)
+                     --site ${fleet_data}/${file}.json --time-limit 400 ${extra})
     set_tests_properties("fleet: ${what}: every mission completed, no contact" PROPERTIES TIMEOUT 900)
   endforeach()
   # The control of the one-way check: without traffic control the shortest way is against it.

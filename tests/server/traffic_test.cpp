@@ -8,6 +8,8 @@
 #include <random>
 #include <set>
 
+#include "agv/planner/inflation.hpp"
+#include "agv/planner/planner.hpp"
 #include "agv/server/traffic.hpp"
 
 using agv::planner::kLethalCost;
@@ -36,6 +38,20 @@ OccupancyGrid oneLaneAisle() {
     }
   }
   return g;
+}
+
+/// An aisle 3 m wide (10 cells, rows 7..16) from x = 6 to 18 m, walls either side, open halls
+/// at both ends; inflated as the site map is (a vehicle's centre keeps 0.55 m off a wall).
+OccupancyGrid wideAisle() {
+  OccupancyGrid g = hall(80, 24);
+  for (int x = 20; x < 60; ++x) {
+    for (int y = 0; y < 24; ++y) {
+      if (y < 7 || y > 16) g.setCost({x, y}, kLethalCost);
+    }
+  }
+  agv::planner::InflationOptions o;
+  o.inscribed_radius_m = 0.55;
+  return agv::planner::Inflator(o, 0.3).inflate(g);
 }
 
 /// A straight path from a to b, a point every 0.05 m.
@@ -421,4 +437,65 @@ TEST_CASE("traffic: a one-way aisle is closed at its far mouth from outside and 
     REQUIRE(aside.has_value());
     CHECK_FALSE(tc.oneWayAisleAt(*aside).has_value());
   }
+}
+
+TEST_CASE("traffic: head-on in an aisle wide enough for two: one stands aside, the other drives round it, claims apart") {
+  const OccupancyGrid g = wideAisle();
+  TrafficOptions pass;
+  pass.pass_by = true;
+  TrafficControl tc(g, pass);
+  const double ay = g.cellCenter({0, 12}).y;
+  std::vector<TrafficInput> in{driving("high", {8.0, ay}, {22.0, ay}, 5, 1), driving("low", {12.0, ay}, {2.0, ay}, 0, 2)};
+  // Off (the default), it backs out of the other's whole way as before.
+  TrafficControl off(g);
+  const TrafficRound r0 = off.settle(in);
+  REQUIRE(r0.vehicles[1].aside);
+  CHECK_FALSE(r0.vehicles[1].aside_theta);
+  CHECK(r0.vehicles[1].pass_cells.empty());
+  const TrafficRound r = tc.settle(in);
+  requireExclusive(r, tc.claims());
+  REQUIRE(r.deadlocks.size() == 1);
+  REQUIRE(r.vehicles[1].yield_to == 0u);
+  REQUIRE(r.vehicles[1].aside);
+  REQUIRE(r.vehicles[1].aside_theta);
+  REQUIRE_FALSE(r.vehicles[1].pass_cells.empty());
+  CHECK_FALSE(r.vehicles[0].aside_theta);
+  // It stays in the aisle, off its middle, heading along it.
+  const Point2 at = *r.vehicles[1].aside;
+  CHECK(at.x > 6.0);
+  CHECK(at.x < 18.0);
+  CHECK(std::abs(at.y - ay) > 0.5);
+  CHECK(std::abs(std::sin(*r.vehicles[1].aside_theta)) < 0.1);
+
+  // "low" stands there; "high" plans round the cells it was given (as its planner does) and
+  // drives on: its claim reaches past "low" with no cell in common, and nobody waits.
+  OccupancyGrid round_low = g;
+  for (const std::size_t c : r.vehicles[1].pass_cells) round_low.setCost(g.cellAt(c), kLethalCost);
+  auto planner = agv::planner::makePlanner(agv::planner::Algorithm::AStar, round_low, {});
+  planner->setGoal(*g.worldToCell({22.0, ay}));
+  planner->setStart(*g.worldToCell({8.0, ay}));
+  const auto plan = planner->plan();
+  REQUIRE(plan.found());
+  in[1] = idle("low", at);
+  in[1].pose.theta = *r.vehicles[1].aside_theta;
+  const auto path = plan.world_path;
+  for (std::size_t k = 0; k < path.size(); k += 4) {
+    in[0].path.assign(path.begin() + static_cast<std::ptrdiff_t>(k), path.end());
+    in[0].pose = {path[k].x, path[k].y, k + 1 < path.size() ? std::atan2(path[k + 1].y - path[k].y, path[k + 1].x - path[k].x) : 0.0};
+    const TrafficRound step = tc.settle(in);
+    requireExclusive(step, tc.claims());
+    INFO("high at " << path[k].x << ", " << path[k].y);
+    REQUIRE_FALSE(step.vehicles[0].waiting);
+    CHECK(step.deadlocks.empty());
+  }
+
+  // In a one-lane aisle no such place lies in the aisle: it backs out of it first.
+  const OccupancyGrid narrow = oneLaneAisle();
+  TrafficControl one(narrow, pass);
+  const double ny = narrow.cellCenter({0, 10}).y;
+  const TrafficRound r2 = one.settle({driving("high", {9.0, ny}, {20.0, ny}, 5, 1), driving("low", {12.0, ny}, {2.0, ny}, 0, 2)});
+  REQUIRE(r2.vehicles[1].aside);
+  const Point2 out = *r2.vehicles[1].aside;
+  INFO("aside at " << out.x << ", " << out.y);
+  CHECK((out.x > 18.0 || std::abs(out.y - ny) > 1.5));
 }

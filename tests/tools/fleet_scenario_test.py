@@ -4,8 +4,10 @@ wrote against the world's truth and the summary's contract (issue 16): every mis
 completed, none failed or is left, no contact of any kind while driving, every deadlock found was
 resolved, the keys of summary.json as documented, and trails.svg with a trail per vehicle.
 
-Usage: fleet_scenario_test.py AGV_SIM OUT_DIR [--expect-deadlock] [--expect-wait] [--expect-against-one-way] -- ARGS...
-(ARGS go to `agv-sim fleet`, which gets --out OUT_DIR added)."""
+Usage: fleet_scenario_test.py AGV_SIM OUT_DIR [--expect-deadlock] [--expect-wait] [--expect-against-one-way]
+                              [--max-mission-s S] -- ARGS...
+(ARGS go to `agv-sim fleet`, which gets --out OUT_DIR added). --max-mission-s: no mission took longer
+(simulated seconds, which the lockstep clock makes the same on every run)."""
 
 import json
 import os
@@ -67,6 +69,9 @@ def main(argv):
         check("waits: the longest is named (a vehicle of the site, whom it waited for) and lies within the run",
               lw["vehicle"] != "" and lw["waitingFor"] not in ("", lw["vehicle"]) and
               0 <= lw["fromS"] and lw["fromS"] + w["maxS"] <= s["simulatedS"] + 0.2, str(w))
+    if "--max-mission-s" in flags:
+        limit = float(flags[flags.index("--max-mission-s") + 1])
+        check(f"no mission took longer than {limit:g} s (simulated)", s["missionS"]["max"] <= limit, str(s["missionS"]))
     check("mission times: median <= p95 <= max, all positive",
           0 < s["missionS"]["median"] <= s["missionS"]["p95"] <= s["missionS"]["max"], str(s["missionS"]))
     check("the lockstep clock runs: simulated time and wall time measured", s["simulatedS"] > 0 and s["wallS"] > 0,

@@ -605,6 +605,7 @@ void FleetManager::settleTraffic() {
     const bool has_goal = a != active.end() || m != moves.end();
     t.driving = has_goal && t.online && (s.state == "moving" || s.state == "blocked") && s.path.size() >= 2;
     if (t.driving) t.path = aheadOf(s.pose, s.path);
+    t.yielding = (a != active.end() && a->second.yield) || (m != moves.end() && m->second.yield);
     if (a != active.end()) {
       t.priority = a->second.yield ? a->second.yield->priority : a->second.priority;
       t.age = a->second.mission;
@@ -619,6 +620,12 @@ void FleetManager::settleTraffic() {
     return std::nullopt;
   };
   std::erase_if(failed_yields_, [&](const auto& f) { return f.second <= now; });
+  for (std::size_t i = 0; i < n; ++i) {
+    const auto a = active.find(in[i].id);
+    const auto m = moves.find(in[i].id);
+    const std::optional<Yield>* y = a != active.end() ? &a->second.yield : m != moves.end() ? &m->second.yield : nullptr;
+    if (y && *y) in[i].yielding_to = index((*y)->to);
+  }
   for (const auto& [pair, until] : failed_yields_) {
     const auto y = index(pair.first), to = index(pair.second);
     if (y && to) in[*y].failed_to_yield_to.push_back(*to);
@@ -657,9 +664,12 @@ void FleetManager::settleTraffic() {
     y.since_ms = now;
     y.placed_ms = now;
     y.through = d.aside_through;
-    // Facing the way it drives there (no turn at the end), or as it stands when it stays.
+    y.pass_cells = d.pass_cells;
+    // Facing the way it drives there (no turn at the end), or as it stands when it stays; one
+    // that stands for the other to pass it, as traffic control says (along the other's way).
     const double dx = d.aside->x - in[i].pose.x, dy = d.aside->y - in[i].pose.y;
-    const planner::Pose2 target{d.aside->x, d.aside->y, std::hypot(dx, dy) > 0.3 ? std::atan2(dy, dx) : in[i].pose.theta};
+    const double theta = d.aside_theta ? *d.aside_theta : std::hypot(dx, dy) > 0.3 ? std::atan2(dy, dx) : in[i].pose.theta;
+    const planner::Pose2 target{d.aside->x, d.aside->y, theta};
     std::lock_guard lock(mutex_);
     // One that yields already goes on to a new place only once it stands at the last one (in
     // another's way there: a new waiter, or the same one further on).
@@ -760,11 +770,23 @@ void FleetManager::settleTraffic() {
       std::string to;
     };
     std::map<std::string, Giving> goal_and_yield;
+    std::map<std::string, std::vector<std::size_t>> pass_round;  // vehicle -> cells to keep its centre off
     {
       std::lock_guard lock(mutex_);
-      const auto giving = [](const std::optional<Yield>& y) { return y ? Giving{true, y->through, y->to} : Giving{}; };
-      for (const auto& [vid, a] : active_) goal_and_yield[vid] = giving(a.yield);
-      for (const auto& [vid, m] : moves_) goal_and_yield[vid] = giving(m.yield);
+      const auto giving = [&](std::optional<Yield>& y) {
+        if (!y) return Giving{};
+        // The other finds no way round the place (its own map knows more than the site's): it
+        // is let plan as before, and waits for the place to clear.
+        const auto to = index(y->to);
+        if (to && snaps[*to].state == "blocked") y->pass_cells.clear();
+        if (!y->pass_cells.empty()) {
+          auto& cells = pass_round[y->to];
+          cells.insert(cells.end(), y->pass_cells.begin(), y->pass_cells.end());
+        }
+        return Giving{true, y->through, y->to};
+      };
+      for (auto& [vid, a] : active_) goal_and_yield[vid] = giving(a.yield);
+      for (auto& [vid, m] : moves_) goal_and_yield[vid] = giving(m.yield);
     }
     for (std::size_t i = 0; i < n; ++i) {
       const auto gy = goal_and_yield.find(in[i].id);
@@ -776,6 +798,12 @@ void FleetManager::settleTraffic() {
       const auto own = traffic_->footprintCells(in[i].pose, in[i].half_length_m, in[i].half_width_m);
       for (const std::size_t c : traffic_->oneWayBarriers(in[i].pose, in[i].half_length_m, in[i].half_width_m)) {
         obstacles.push_back(traffic_->grid().cellAt(c));
+      }
+      // Round one that stands aside for it to pass.
+      if (const auto p = pass_round.find(in[i].id); p != pass_round.end()) {
+        for (const std::size_t c : p->second) {
+          if (std::find(own.begin(), own.end(), c) == own.end()) obstacles.push_back(traffic_->grid().cellAt(c));
+        }
       }
       for (std::size_t j = 0; j < n; ++j) {
         if (j == i) continue;

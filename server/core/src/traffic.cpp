@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 #include <deque>
+#include <iterator>
+#include <limits>
 #include <numeric>
 
 namespace agv::server {
@@ -250,7 +252,8 @@ std::vector<std::size_t> TrafficControl::zoneCellsOf(std::size_t index) const {
 }
 
 std::optional<planner::Point2> TrafficControl::aside(const TrafficInput& v, const std::vector<std::size_t>& keep_clear,
-                                                     std::uint32_t self, AsideWalk walk, std::size_t max_cells) const {
+                                                     std::uint32_t self, AsideWalk walk, std::size_t max_cells,
+                                                     const std::function<bool(const planner::Point2&)>& accept) const {
   const auto start = grid_.worldToCell({v.pose.x, v.pose.y});
   if (!start) return std::nullopt;
   std::vector<char> avoid(grid_.size(), 0);
@@ -310,7 +313,7 @@ std::optional<planner::Point2> TrafficControl::aside(const TrafficInput& v, cons
         }
       }
     }
-    if (ok) return m;
+    if (ok && (!accept || accept(m))) return m;
     for (int dy = -1; dy <= 1; ++dy) {
       for (int dx = -1; dx <= 1; ++dx) {
         const planner::Cell n{c.x + dx, c.y + dy};
@@ -344,6 +347,71 @@ std::vector<std::size_t> TrafficControl::grown(const std::vector<std::size_t>& c
     if (mark[i]) out.push_back(i);
   }
   return out;
+}
+
+std::optional<TrafficControl::Pass> TrafficControl::passBy(const TrafficInput& v, std::uint32_t self, const TrafficInput& other,
+                                                         std::uint32_t other_id, std::size_t max_cells) const {
+  if (other.path.size() < 2 || grid_.width() <= 0) return std::nullopt;
+  const auto from = grid_.worldToCell({other.pose.x, other.pose.y});
+  if (!from) return std::nullopt;
+  // Its centre this far off every cell of the place's footprint keeps its own claim (half length
+  // or width plus the margin, with the cells' rounding) off them in any heading.
+  const double res = grid_.resolution();
+  const double reach = std::max(other.half_length_m, other.half_width_m) + options_.margin_m + 0.5 * res * std::sqrt(2.0);
+  std::optional<Pass> found;
+  std::vector<char> blocked(grid_.size(), 0), seen(grid_.size(), 0);
+  std::deque<planner::Cell> open;
+  const auto drivable = [&](std::size_t i) {
+    const std::uint32_t o = table_.owner(i);
+    return grid_.costs()[i] < planner::kInscribedCost && !blocked[i] && (o == ClaimTable::kNone || o == self || o == other_id);
+  };
+  const auto passes = [&](const planner::Point2& m) {
+    Pass p{m, v.pose.theta, grown(footprintCells({m.x, m.y, v.pose.theta}, v.half_length_m, v.half_width_m), reach)};
+    std::fill(blocked.begin(), blocked.end(), 0);
+    for (const std::size_t c : p.cells) blocked[c] = 1;
+    if (blocked[grid_.index(*from)]) return false;
+    // The goal: the first point of its way past the place (beyond where the way comes nearest
+    // to it), clear of it. None when its way ends before: the place would stand in its way.
+    std::size_t nearest = 0;
+    double best = std::numeric_limits<double>::infinity();
+    for (std::size_t i = 0; i < other.path.size(); ++i) {
+      const double d = std::hypot(other.path[i].x - m.x, other.path[i].y - m.y);
+      if (d < best) {
+        best = d;
+        nearest = i;
+      }
+    }
+    std::optional<std::size_t> goal;
+    for (std::size_t i = nearest + 1; i < other.path.size() && !goal; ++i) {
+      const auto c = grid_.worldToCell(other.path[i]);
+      if (c && drivable(grid_.index(*c)) && std::hypot(other.path[i].x - m.x, other.path[i].y - m.y) > reach + 1.0) {
+        goal = grid_.index(*c);
+      }
+    }
+    if (!goal) return false;
+    std::fill(seen.begin(), seen.end(), 0);
+    open.assign(1, *from);
+    seen[grid_.index(*from)] = 1;
+    for (std::size_t walked = 0; !open.empty() && walked < 8 * max_cells; ++walked) {
+      const planner::Cell c = open.front();
+      open.pop_front();
+      if (grid_.index(c) == *goal) {
+        found = std::move(p);
+        return true;
+      }
+      for (int dy = -1; dy <= 1; ++dy) {
+        for (int dx = -1; dx <= 1; ++dx) {
+          const planner::Cell n{c.x + dx, c.y + dy};
+          if ((dx == 0 && dy == 0) || !grid_.inBounds(n) || seen[grid_.index(n)] || !drivable(grid_.index(n))) continue;
+          seen[grid_.index(n)] = 1;
+          open.push_back(n);
+        }
+      }
+    }
+    return false;
+  };
+  aside(v, footprintCells(other.pose, other.half_length_m, other.half_width_m), self, AsideWalk::Clear, max_cells, passes);
+  return found;
 }
 
 TrafficRound TrafficControl::settle(const std::vector<TrafficInput>& in) {
@@ -540,12 +608,36 @@ TrafficRound TrafficControl::settle(const std::vector<TrafficInput>& in) {
         if (ra != rb) return ra < rb;
         return before(b, a);
       });
+      // Not one that another makes way for already, to that one (two making way for each other
+      // stand still), unless that leaves none.
+      std::vector<std::size_t> givers;
+      std::copy_if(by_priority.begin(), by_priority.end(), std::back_inserter(givers),
+                   [&](std::size_t c) { return in[waiterOf(c)].yielding_to != c; });
+      if (options_.pass_by && !givers.empty()) by_priority = std::move(givers);
       // It yields to whoever in the cycle waits on it: first to a place it can drive to with its
       // claim clear of all others, failing that to one its centre can reach past them, failing
       // that to one beyond others (in its way there, they are asked to make way for it in turn:
       // a column backs out one by one).
+      // Best of all, two meeting head-on where neither makes way for another already: one
+      // stands aside where the other can drive round it (an aisle wide enough for two), the
+      // other re-plans round its place, and both go on.
       bool placed = false;
+      const bool fresh = options_.pass_by && cycle.size() == 2 && !in[cycle[0]].yielding && !in[cycle[1]].yielding;
+      for (const std::size_t c : fresh ? by_priority : std::vector<std::size_t>{}) {
+        const std::size_t waiter = waiterOf(c);
+        if (!in[c].online) continue;
+        if (auto p = passBy(in[c], id(c), in[waiter], id(waiter))) {
+          TrafficDecision& d = round.vehicles[c];
+          d.yield_to = waiter;
+          d.aside = p->at;
+          d.aside_theta = p->theta;
+          d.pass_cells = std::move(p->cells);
+          placed = true;
+          break;
+        }
+      }
       for (const AsideWalk how : {AsideWalk::Clear, AsideWalk::Squeeze, AsideWalk::Through}) {
+        if (placed) break;
         for (const std::size_t c : by_priority) {
           const std::size_t waiter = waiterOf(c);
           TrafficDecision& d = round.vehicles[c];

@@ -213,6 +213,7 @@ FleetRunResult runFleet(const sim::Scenario& scenario, const FleetRunOptions& o)
   const auto now_ms = [&] { return epoch_ms + static_cast<std::int64_t>(std::llround(clocks.simTime() * 1000.0)); };
   FleetTrafficConfig traffic = trafficConfigFor(sim::siteDescription(sc, "fleet"), o.traffic);
   traffic.assign_by_cost = o.assign_by_cost;
+  traffic.options.pass_by = o.pass_by;
   FleetManager fleet(*db.missions, *site_map, fleet_vehicles, now_ms, traffic);
   fleet.recover();
   std::map<std::int64_t, double> sent_at;

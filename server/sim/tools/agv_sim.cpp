@@ -41,7 +41,7 @@ Usage:
   agv-sim run --scenario FILE.json --out DIR [--seed N] [--realtime] [--algo dstarlite|dstar]
   agv-sim serve --site FILE.json [--bind ADDR] [--base-port N] [--seed N]
   agv-sim faults [--realtime] [--only NAME]
-  agv-sim fleet --site FILE.json --missions M --rate R --seed S --out DIR [--vehicles N] [--traffic on|off] [--assign length|cost] [--threads N]
+  agv-sim fleet --site FILE.json --missions M --rate R --seed S --out DIR [--vehicles N] [--traffic on|off] [--assign length|cost] [--pass on|off] [--threads N]
 
 )";
 
@@ -236,7 +236,7 @@ struct FaultsArgs {
 };
 
 struct FleetArgs {
-  std::string site, out, missions, rate, seed, vehicles, traffic = "on", time_limit, threads, assign = "length";
+  std::string site, out, missions, rate, seed, vehicles, traffic = "on", time_limit, threads, assign = "length", pass = "off";
 };
 
 /// A whole number up to max, or the fallback when the option is not given (or given empty).
@@ -473,6 +473,8 @@ int fleetRun(const FleetArgs& args) {
   o.traffic = args.traffic == "on";
   if (args.assign != "length" && args.assign != "cost") throw std::invalid_argument("--assign must be length or cost, got '" + args.assign + "'");
   o.assign_by_cost = args.assign == "cost";
+  if (args.pass != "on" && args.pass != "off") throw std::invalid_argument("--pass must be on or off, got '" + args.pass + "'");
+  o.pass_by = args.pass == "on";
   // Checked by CLI11 (agv::cli::numberAbove) as the arguments were read.
   o.rate_per_min = args.rate.empty() ? 12.0 : std::stod(args.rate);
   if (!args.time_limit.empty()) o.time_limit_s = std::stod(args.time_limit);
@@ -500,6 +502,7 @@ int fleetRun(const FleetArgs& args) {
       {"seed", o.seed},
       {"traffic", o.traffic ? "on" : "off"},
       {"assign", args.assign},
+      {"pass", args.pass},
       {"missions", {{"sent", r.sent}, {"completed", r.completed}, {"failed", r.failed}, {"cancelled", r.cancelled}, {"unfinished", r.unfinished}}},
       {"failureReasons", reasons},
       {"missionsPerHour", span_h > 0 ? static_cast<double>(r.completed) / span_h : 0.0},
@@ -578,6 +581,10 @@ int main(int argc, char** argv) {
                         "how assignment ranks idle vehicles: length (default: the path's metres, one whole field per mission) or cost (the path's "
                         "cost, a search that stops early: faster, but see docs/simulation.md)")
       ->type_name("length|cost");
+  fleet_cmd->add_option("--pass", fleet_args.pass,
+                        "two meeting head-on where the aisle is wide enough: one stands aside, the other drives round it (default off: "
+                        "see docs/simulation.md)")
+      ->type_name("on|off");
   fleet_cmd->add_option("--threads", fleet_args.threads, "threads for the vehicles' loops (default one per core; the run is the same for any number)")
       ->type_name("N");
   fleet_cmd->add_option("--time-limit", fleet_args.time_limit, "simulated seconds before the run stops")

@@ -164,6 +164,9 @@ class FleetManager {
     /// Its way aside leads through others (they make way in turn): its planner keeps off only
     /// the one it yields to.
     bool through = false;
+    /// It stands aside for `to` to drive round it: where `to`'s centre may not go meanwhile
+    /// (TrafficDecision::pass_cells), obstacles for its planner. Empty otherwise.
+    std::vector<std::size_t> pass_cells;
   };
   /// A move of a vehicle without a mission: out of the way, or to a parking spot.
   struct Move {

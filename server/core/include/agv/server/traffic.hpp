@@ -25,12 +25,15 @@
 //     at most one edge out of each vehicle: following it ends at a vehicle that is driving (the
 //     waiter waits), at an idle one (which yields, inheriting the waiter's priority, by moving to
 //     a free cell off the waiter's way), or in a cycle (a deadlock, found at once): the vehicle of
-//     lowest priority in the cycle yields in the same way.
+//     lowest priority in the cycle yields, best by standing aside where the one waiting on it can
+//     drive round it (passBy: that one's planner gets the place as obstacles), else in the same
+//     way as an idle one.
 //
 // Pure and deterministic: no clock, no threads; the fleet calls it under its own lock.
 
 #include <cstddef>
 #include <cstdint>
+#include <functional>
 #include <optional>
 #include <string>
 #include <vector>
@@ -97,6 +100,10 @@ struct TrafficOptions {
   /// two never meet head-on in it.
   std::vector<TrafficZone> same_direction_zones;
   std::vector<OneWayAisle> one_way_aisles;
+  /// Deadlocks of two broken by passing (passBy) where the aisle allows, and no vehicle of a
+  /// cycle asked to make way for one making way for it. Off by default: on warehouse10 it
+  /// helps some runs and stalls others (docs/simulation.md).
+  bool pass_by = false;
 };
 
 /// What one vehicle reported, as traffic control sees it.
@@ -118,6 +125,10 @@ struct TrafficInput {
   /// aside ran out of time or led through them). In a deadlock with one of them, another of
   /// the cycle makes way instead, the one it failed for first of all.
   std::vector<std::size_t> failed_to_yield_to;
+  /// It makes way for another already (a yield under way), and for whom (index into the inputs)
+  /// when that one is on the site.
+  bool yielding = false;
+  std::optional<std::size_t> yielding_to;
 };
 
 enum class TrafficState { Free, Waiting, Yielding, Parking };
@@ -144,6 +155,11 @@ struct TrafficDecision {
   std::optional<planner::Point2> aside;
   /// The way to `aside` leads through others' cells (AsideWalk::Through): they make way in turn.
   bool aside_through = false;
+  /// It makes way by standing aside where the other can drive past it (in an aisle wide enough
+  /// for two): the heading to stand at there, and the cells the other's centre must keep off to
+  /// pass with their claims apart (its planner gets them as obstacles). Unset and empty otherwise.
+  std::optional<double> aside_theta;
+  std::vector<std::size_t> pass_cells;
   /// Cells of the vehicle it yields to that it must keep clear of (that vehicle's remaining way).
   bool in_deadlock = false;
 };
@@ -188,8 +204,22 @@ class TrafficControl {
   /// A free cell centre for `vehicle` to stand at off `keep_clear` (cells), nearest to it by a
   /// breadth-first walk over passable cells as `walk` allows, nullopt when there is none within
   /// `max_cells` cells of walk. The place itself is held by no other.
+  /// `accept`, when given, must also take the place (it is asked in the order of the walk).
   std::optional<planner::Point2> aside(const TrafficInput& vehicle, const std::vector<std::size_t>& keep_clear,
-                                       std::uint32_t self, AsideWalk walk = AsideWalk::Clear, std::size_t max_cells = 4000) const;
+                                       std::uint32_t self, AsideWalk walk = AsideWalk::Clear, std::size_t max_cells = 4000,
+                                       const std::function<bool(const planner::Point2&)>& accept = {}) const;
+  /// A place for `vehicle` to stand at (heading as it does), near where it is and reached with
+  /// its claim clear of others, such that `other` can drive round it to its way beyond: from
+  /// where `other` stands, over passable cells no third vehicle holds, its centre keeping far
+  /// enough off the place's footprint for their claims to stay apart. Tried before backing out
+  /// of the way altogether, so that two meeting head-on in a wide aisle pass each other.
+  struct Pass {
+    planner::Point2 at;
+    double theta = 0.0;
+    std::vector<std::size_t> cells;  ///< where `other`'s centre may not go meanwhile (ascending)
+  };
+  std::optional<Pass> passBy(const TrafficInput& vehicle, std::uint32_t self, const TrafficInput& other,
+                             std::uint32_t other_id, std::size_t max_cells = 600) const;
   /// `cells` grown by `radius_m`: every cell whose centre lies within that distance of one of
   /// them (ascending). Where a vehicle's centre may not go when its claim must keep off them.
   std::vector<std::size_t> grown(const std::vector<std::size_t>& cells, double radius_m) const;

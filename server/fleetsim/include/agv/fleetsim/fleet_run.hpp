@@ -24,6 +24,7 @@ struct FleetRunOptions {
   std::uint32_t seed = 1;       ///< the stations drawn and the devices' noise
   bool traffic = true;          ///< traffic control on (off: vehicles see each other only by laser)
   bool assign_by_cost = false;  ///< FleetTrafficConfig::assign_by_cost
+  bool pass_by = false;         ///< TrafficOptions::pass_by
   double time_limit_s = 0.0;    ///< simulated; 0 = the sending time plus 600 s
   double scan_period_s = 0.04;
   double fleet_period_s = 0.1;  ///< a fleet round this often (simulated)
