@@ -651,7 +651,10 @@ TrafficRound TrafficControl::settle(const std::vector<TrafficInput>& in) {
         if (placed) break;
       }
     } else if (!next[v] && !in[v].driving && in[v].online && !waiters[v].empty() && !round.vehicles[v].yield_to) {
-      yielders.push_back(v);
+      // Not to one that makes way for it already (with pass_by): that one is placed anew.
+      const bool mutual = options_.pass_by && std::any_of(waiters[v].begin(), waiters[v].end(),
+                                                          [&](std::size_t w) { return in[w].yielding_to == v; });
+      if (!mutual) yielders.push_back(v);
     }
     for (const std::size_t w : walk) state[w] = 2;
   }
