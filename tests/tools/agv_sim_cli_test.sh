@@ -92,5 +92,11 @@ check "usage error" "[[ $? -eq 2 ]]"
 "$sim" run --scenario "$root/docker/scenarios/random.json" --seed x --out "$tmp/x" 2>"$tmp/seed.err"
 check "a bad seed is named" "[[ $? -eq 2 ]] && grep -q -- '--seed must be' '$tmp/seed.err'"
 
+"$sim" fleet --site "$root/tests/data/fleet/wide_aisle.json" --pass maybe --out "$tmp/pass" 2>"$tmp/pass.err" >/dev/null
+status=$?
+check "fleet: a bad --pass is named" "[[ $status -eq 2 ]] && grep -q -e \"--pass must be on or off, got .maybe.\" \"$tmp/pass.err\""
+"$sim" fleet --help >"$tmp/fleet.help"
+check "fleet --help names --pass" "grep -q -- '--pass on|off' '$tmp/fleet.help'"
+
 echo "$passes passed, $failures failed"
 ((failures == 0))
