@@ -101,8 +101,8 @@ struct TrafficOptions {
   std::vector<TrafficZone> same_direction_zones;
   std::vector<OneWayAisle> one_way_aisles;
   /// Deadlocks of two broken by passing (passBy) where the aisle allows, and no vehicle of a
-  /// cycle asked to make way for one making way for it. Off by default: on warehouse10 it
-  /// helps some runs and stalls others (docs/simulation.md).
+  /// cycle asked to make way for one making way for it. Off by default: it helps two meeting
+  /// in a wide aisle, but on warehouse10 it completes fewer missions (docs/simulation.md).
   bool pass_by = false;
 };
 
