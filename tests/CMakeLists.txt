@@ -187,7 +187,7 @@ if(AGV_BUILD_TOOLS)
   foreach(scenario IN ITEMS
       "head_on|two vehicles head-on in a one-lane aisle|--expect-deadlock"
       "column|two columns of two head-on in a one-lane aisle|--expect-deadlock"
-      "wide_aisle|two vehicles head-on in an aisle wide enough for two pass each other there (--pass on)|--expect-deadlock,--max-mission-s,35"
+      "wide_aisle|two vehicles head-on in an aisle wide enough for two pass each other there (--pass on)|--expect-deadlock,--max-mission-s,35|--pass,on"
       "crossing|four vehicles at a crossing in a cycle|--expect-wait"
       "station_held|a station held by a parked vehicle|--expect-wait"
       "dead_end|a dead end with a vehicle inside|--expect-wait"
@@ -199,9 +199,11 @@ if(AGV_BUILD_TOOLS)
     list(GET parts 1 what)
     list(GET parts 2 expect)
     string(REPLACE "," ";" expect "${expect}")  # several flags
-    set(extra)
-    if(what MATCHES "--pass on")
-      set(extra --pass on)
+    set(extra)  # more arguments for agv-sim fleet, if a fourth field gives them
+    list(LENGTH parts fields)
+    if(fields GREATER 3)
+      list(GET parts 3 extra)
+      string(REPLACE "," ";" extra "${extra}")
     endif()
     add_test(NAME "fleet: ${what}: every mission completed, no contact"
              COMMAND ${fleet_runner} ${CMAKE_CURRENT_BINARY_DIR}/fleet/${file} ${expect} --

@@ -69,6 +69,9 @@ def main(argv):
         check("waits: the longest is named (a vehicle of the site, whom it waited for) and lies within the run",
               lw["vehicle"] != "" and lw["waitingFor"] not in ("", lw["vehicle"]) and
               0 <= lw["fromS"] and lw["fromS"] + w["maxS"] <= s["simulatedS"] + 0.2, str(w))
+    if "--pass" in args:
+        want = args[args.index("--pass") + 1]
+        check(f"summary.json says pass {want}", s.get("pass") == want, str(s.get("pass")))
     if "--max-mission-s" in flags:
         limit = float(flags[flags.index("--max-mission-s") + 1])
         check(f"no mission took longer than {limit:g} s (simulated)", s["missionS"]["max"] <= limit, str(s["missionS"]))

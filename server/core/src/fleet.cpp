@@ -666,7 +666,7 @@ void FleetManager::settleTraffic() {
     y.through = d.aside_through;
     y.pass_cells = d.pass_cells;
     // Facing the way it drives there (no turn at the end), or as it stands when it stays; one
-    // that stands for the other to pass it, as traffic control says (along the other's way).
+    // that stands for the other to pass it, as it stands (traffic control's heading).
     const double dx = d.aside->x - in[i].pose.x, dy = d.aside->y - in[i].pose.y;
     const double theta = d.aside_theta ? *d.aside_theta : std::hypot(dx, dy) > 0.3 ? std::atan2(dy, dx) : in[i].pose.theta;
     const planner::Pose2 target{d.aside->x, d.aside->y, theta};

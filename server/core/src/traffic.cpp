@@ -354,8 +354,9 @@ std::optional<TrafficControl::Pass> TrafficControl::passBy(const TrafficInput& v
   if (other.path.size() < 2 || grid_.width() <= 0) return std::nullopt;
   const auto from = grid_.worldToCell({other.pose.x, other.pose.y});
   if (!from) return std::nullopt;
-  // Its centre this far off every cell of the place's footprint keeps its own claim (half length
-  // or width plus the margin, with the cells' rounding) off them in any heading.
+  // Its centre this far off every cell of the place's footprint keeps its claim's sides and ends
+  // (half width or length plus the margin, with the cells' rounding) off them; where it turns,
+  // its corners reach further, and its claim then waits for the place as any claim does.
   const double res = grid_.resolution();
   const double reach = std::max(other.half_length_m, other.half_width_m) + options_.margin_m + 0.5 * res * std::sqrt(2.0);
   std::optional<Pass> found;
@@ -610,10 +611,12 @@ TrafficRound TrafficControl::settle(const std::vector<TrafficInput>& in) {
       });
       // Not one that another makes way for already, to that one (two making way for each other
       // stand still), unless that leaves none.
-      std::vector<std::size_t> givers;
-      std::copy_if(by_priority.begin(), by_priority.end(), std::back_inserter(givers),
-                   [&](std::size_t c) { return in[waiterOf(c)].yielding_to != c; });
-      if (options_.pass_by && !givers.empty()) by_priority = std::move(givers);
+      if (options_.pass_by) {
+        std::vector<std::size_t> givers;
+        std::copy_if(by_priority.begin(), by_priority.end(), std::back_inserter(givers),
+                     [&](std::size_t c) { return in[waiterOf(c)].yielding_to != c; });
+        if (!givers.empty()) by_priority = std::move(givers);
+      }
       // It yields to whoever in the cycle waits on it: first to a place it can drive to with its
       // claim clear of all others, failing that to one its centre can reach past them, failing
       // that to one beyond others (in its way there, they are asked to make way for it in turn:
@@ -651,7 +654,8 @@ TrafficRound TrafficControl::settle(const std::vector<TrafficInput>& in) {
         if (placed) break;
       }
     } else if (!next[v] && !in[v].driving && in[v].online && !waiters[v].empty() && !round.vehicles[v].yield_to) {
-      // Not to one that makes way for it already (with pass_by): that one is placed anew.
+      // Not to one that makes way for it already (with pass_by): that yield ends, or gives up
+      // as futile, first.
       const bool mutual = options_.pass_by && std::any_of(waiters[v].begin(), waiters[v].end(),
                                                           [&](std::size_t w) { return in[w].yielding_to == v; });
       if (!mutual) yielders.push_back(v);

@@ -100,8 +100,8 @@ struct TrafficOptions {
   /// two never meet head-on in it.
   std::vector<TrafficZone> same_direction_zones;
   std::vector<OneWayAisle> one_way_aisles;
-  /// Deadlocks of two broken by passing (passBy) where the aisle allows, and no vehicle of a
-  /// cycle asked to make way for one making way for it. Off by default: it helps two meeting
+  /// Deadlocks of two broken by passing (passBy) where the aisle allows; no vehicle of a cycle
+  /// asked to make way for one making way for it, and no idle vehicle either. Off by default: it helps two meeting
   /// in a wide aisle, but on warehouse10 it completes fewer missions (docs/simulation.md).
   bool pass_by = false;
 };
@@ -149,8 +149,8 @@ struct TrafficDecision {
   /// path and within its braking distance plus the look-ahead.
   bool waiting = false;
   /// It must get out of the way of `yield_to` (an idle vehicle in a waiter's way, or the
-  /// lowest-priority vehicle of a deadlock): `aside` is a free cell off the other's way, nullopt
-  /// when none was found (it then waits).
+  /// lowest-priority vehicle of a deadlock): `aside` is a free cell off the other's way (or, with
+  /// `pass_cells`, one the other drives round), nullopt when none was found (it then waits).
   std::optional<std::size_t> yield_to;
   std::optional<planner::Point2> aside;
   /// The way to `aside` leads through others' cells (AsideWalk::Through): they make way in turn.
