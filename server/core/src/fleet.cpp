@@ -605,7 +605,6 @@ void FleetManager::settleTraffic() {
     const bool has_goal = a != active.end() || m != moves.end();
     t.driving = has_goal && t.online && (s.state == "moving" || s.state == "blocked") && s.path.size() >= 2;
     if (t.driving) t.path = aheadOf(s.pose, s.path);
-    t.yielding = (a != active.end() && a->second.yield) || (m != moves.end() && m->second.yield);
     if (a != active.end()) {
       t.priority = a->second.yield ? a->second.yield->priority : a->second.priority;
       t.age = a->second.mission;
@@ -620,11 +619,13 @@ void FleetManager::settleTraffic() {
     return std::nullopt;
   };
   std::erase_if(failed_yields_, [&](const auto& f) { return f.second <= now; });
+  // Who makes way for whom already (the inputs above do not know one another's indices yet).
   for (std::size_t i = 0; i < n; ++i) {
     const auto a = active.find(in[i].id);
     const auto m = moves.find(in[i].id);
     const std::optional<Yield>* y = a != active.end() ? &a->second.yield : m != moves.end() ? &m->second.yield : nullptr;
-    if (y && *y) in[i].yielding_to = index((*y)->to);
+    in[i].yielding = y && *y;
+    if (in[i].yielding) in[i].yielding_to = index((*y)->to);
   }
   for (const auto& [pair, until] : failed_yields_) {
     const auto y = index(pair.first), to = index(pair.second);

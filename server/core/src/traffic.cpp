@@ -626,8 +626,9 @@ TrafficRound TrafficControl::settle(const std::vector<TrafficInput>& in) {
       // other re-plans round its place, and both go on.
       bool placed = false;
       const bool fresh = options_.pass_by && cycle.size() == 2 && !in[cycle[0]].yielding && !in[cycle[1]].yielding;
-      for (const std::size_t c : fresh ? by_priority : std::vector<std::size_t>{}) {
+      for (const std::size_t c : by_priority) {
         const std::size_t waiter = waiterOf(c);
+        if (!fresh) break;
         if (!in[c].online) continue;
         if (auto p = passBy(in[c], id(c), in[waiter], id(waiter))) {
           TrafficDecision& d = round.vehicles[c];
