@@ -179,8 +179,15 @@ TEST_CASE("traffic: random fleets: claims never overlap, every chain of waits en
       if (d.yield_to) {
         ++yields;
         REQUIRE(*d.yield_to != i);
-        // It yields to one that waits on it.
-        REQUIRE(r.vehicles[*d.yield_to].waiting_for == i);
+        // It yields to one that waits on it; or, waiting on an idle one that is boxed in behind
+        // it, it backs off for that one to leave.
+        if (d.way_out) {
+          REQUIRE(d.waiting_for == *d.yield_to);
+          REQUIRE_FALSE(in[*d.yield_to].driving);
+          REQUIRE(r.vehicles[*d.yield_to].yield_to == i);
+        } else {
+          REQUIRE(r.vehicles[*d.yield_to].waiting_for == i);
+        }
         REQUIRE(d.aside);
       }
       // The claim along the path never passes the path's end, and stops where it says.
@@ -248,6 +255,63 @@ TEST_CASE("traffic: head-on, one that failed lately to make way for the other is
   REQUIRE(r2.deadlocks.size() == 1);
   CHECK(r2.vehicles[1].yield_to == 0u);
   CHECK_FALSE(r2.vehicles[0].yield_to);
+}
+
+TEST_CASE("traffic: a dead end held from inside, its mouth held from outside: the one outside makes way, not through itself") {
+  // A one-lane aisle from x = 6 m into a dead end at x = 18 m, its east half a single-vehicle
+  // zone. "inside" has done its work there and must leave west; "mouth" waits to enter, with an
+  // idle "behind" in the aisle at its back. The one inside has the lower priority, but its only
+  // way out leads through "mouth", the very one it would make way for: it is not sent that way.
+  OccupancyGrid g = oneLaneAisle();
+  for (int x = 60; x < 80; ++x) {
+    for (int y = 0; y < 20; ++y) g.setCost({x, y}, kLethalCost);
+  }
+  TrafficOptions o;
+  o.single_vehicle_zones.push_back(TrafficZone{"dead end", 12.0, 2.4, 18.0, 3.9});
+  TrafficControl tc(g, o);
+  const double ay = g.cellCenter({0, 10}).y;
+  std::vector<TrafficInput> in{driving("inside", {13.0, ay}, {2.0, ay}, 0, 2, 0.0),
+                               driving("mouth", {10.6, ay}, {16.0, ay}, 5, 1, 0.0), idle("behind", {7.4, ay})};
+  const TrafficRound r = tc.settle(in);
+  requireExclusive(r, tc.claims());
+  REQUIRE(r.deadlocks.size() == 1);
+  CHECK(r.vehicles[0].waiting_for == 1u);
+  CHECK(r.vehicles[1].waiting_for == 0u);
+  CHECK_FALSE(r.vehicles[0].yield_to);
+  REQUIRE(r.vehicles[1].yield_to == 0u);
+  REQUIRE(r.vehicles[1].aside);
+  // Back out of the aisle, past "behind" (which is asked to make way in turn), off the way out.
+  CHECK(r.vehicles[1].aside_through);
+  const Point2 aside = *r.vehicles[1].aside;
+  CHECK((aside.x < 6.0 && std::abs(aside.y - ay) > 1.0));
+  // The walk that would pass through "mouth" finds nothing for "inside"; one that may pass
+  // through it does (the place aside it used to be sent to).
+  std::vector<std::size_t> way = tc.sweptCells(in[1].path, 1e9, in[1].half_length_m, in[1].half_width_m);
+  CHECK_FALSE(tc.aside(in[0], way, 0, TrafficControl::AsideWalk::Through, 4000, {}, 1).has_value());
+  CHECK(tc.aside(in[0], way, 0, TrafficControl::AsideWalk::Through).has_value());
+
+  // Idle inside, boxed in by the one at the mouth that waits for it: that one backs off out of
+  // the aisle, clear of the way out, and the one inside then leaves past it to a place outside.
+  in[0] = idle("inside", {13.0, ay});
+  in.pop_back();
+  const TrafficRound b = tc.settle(in);
+  requireExclusive(b, tc.claims());
+  CHECK(b.deadlocks.empty());
+  REQUIRE(b.vehicles[1].waiting_for == 0u);
+  REQUIRE(b.vehicles[1].yield_to == 0u);
+  CHECK(b.vehicles[1].way_out);
+  REQUIRE(b.vehicles[1].aside);
+  REQUIRE(b.vehicles[0].yield_to == 1u);
+  REQUIRE(b.vehicles[0].aside);
+  const Point2 back = *b.vehicles[1].aside, out = *b.vehicles[0].aside;
+  CHECK(back.x < 6.0);
+  CHECK(out.x < 6.0);
+  // Apart: both stand in the hall with their claims off each other.
+  CHECK(std::hypot(back.x - out.x, back.y - out.y) > 1.5);
+  // Without the one at the mouth in the way there is no backing off: the one inside goes.
+  in[1] = driving("mouth", {3.0, ay - 1.8}, {16.0, ay}, 5, 1, 0.0);
+  const TrafficRound c = tc.settle(in);
+  CHECK_FALSE(c.vehicles[1].way_out);
 }
 
 TEST_CASE("traffic: a place aside is one the vehicle's claim can reach past the others, not only its centre") {

@@ -257,6 +257,7 @@ void FleetManager::tick() {
     ++rounds_;
   }
   driveActive();
+  handOver();
   assign();
   settleTraffic();
 }
@@ -371,6 +372,69 @@ void FleetManager::driveActive() {
       it->second.offline_since_ms = a.offline_since_ms;
       it->second.paused_error = a.paused_error;
     }
+  }
+}
+
+void FleetManager::handOver() {
+  if (!traffic_) return;  // without traffic control the vehicles know of each other by laser only
+  std::vector<std::pair<std::string, Active>> active;
+  std::vector<std::string> free;  // neither a mission nor a move
+  std::map<std::string, std::string> waits_for;  // by the last round of traffic control
+  {
+    std::lock_guard lock(mutex_);
+    active.assign(active_.begin(), active_.end());
+    for (auto* v : vehicles_) {
+      if (!active_.count(v->id()) && !moves_.count(v->id())) free.push_back(v->id());
+    }
+    for (const auto& [id, view] : traffic_views_) {
+      if (view.waiting_for) waits_for[id] = *view.waiting_for;
+    }
+  }
+  if (free.empty()) return;
+  std::vector<std::pair<FleetVehicle*, VehicleSnapshot>> standing;
+  for (const auto& id : free) {
+    FleetVehicle* w = vehicle(id);
+    if (!w || !w->online()) continue;
+    auto snap = w->snapshot();
+    if (snap.state == "idle" && snap.localized) standing.emplace_back(w, std::move(snap));
+  }
+  for (const auto& [vid, a] : active) {
+    if (a.yield || a.paused_offline || a.paused_operator || a.paused_error || a.requested_vehicle) continue;
+    // Only one held up by it (another on its way there may find it gone by the time it comes),
+    // and only in a single-vehicle zone: elsewhere the one standing makes way as any idle
+    // vehicle does, while in a dead end it would have to drive out for the other to drive in.
+    const auto held_by = waits_for.find(vid);
+    if (held_by == waits_for.end()) continue;
+    const MissionStep& s = a.steps.at(a.step);
+    const auto& zones = traffic_->options().single_vehicle_zones;
+    if (std::none_of(zones.begin(), zones.end(), [&](const TrafficZone& z) {
+          return s.x >= std::min(z.x0, z.x1) && s.x <= std::max(z.x0, z.x1) && s.y >= std::min(z.y0, z.y1) &&
+                 s.y <= std::max(z.y0, z.y1);
+        })) {
+      continue;
+    }
+    const auto at = std::find_if(standing.begin(), standing.end(), [&](const auto& w) {
+      return w.first->id() == held_by->second && std::hypot(w.second.pose.x - s.x, w.second.pose.y - s.y) < 0.5;
+    });
+    if (at == standing.end()) continue;
+    FleetVehicle* w = at->first;
+    char why[200];
+    std::snprintf(why, sizeof why, "%s stands idle at step %zu's place: handed over from %s", w->id().c_str(), a.step + 1,
+                  vid.c_str());
+    if (!transition(a.mission, db::MissionState::Active, why, w->id())) continue;  // final meanwhile
+    {
+      std::lock_guard lock(mutex_);
+      const auto it = active_.find(vid);
+      // Cancelled since the copy above: its cancel has taken it off, nothing to hand over.
+      if (it == active_.end() || it->second.mission != a.mission || active_.count(w->id()) || moves_.count(w->id())) continue;
+      Active moved = it->second;
+      active_.erase(it);
+      moved.yield.reset();
+      moved.goal = w->goTo({s.x, s.y, s.theta});
+      active_[w->id()] = std::move(moved);
+    }
+    if (FleetVehicle* v = vehicle(vid)) v->halt();
+    standing.erase(at);
   }
 }
 
@@ -666,6 +730,7 @@ void FleetManager::settleTraffic() {
     y.placed_ms = now;
     y.through = d.aside_through;
     y.pass_cells = d.pass_cells;
+    y.way_out = d.way_out;
     // Facing the way it drives there (no turn at the end), or as it stands when it stays; one
     // that stands for the other to pass it, as it stands (traffic control's heading).
     const double dx = d.aside->x - in[i].pose.x, dy = d.aside->y - in[i].pose.y;
@@ -731,8 +796,11 @@ void FleetManager::settleTraffic() {
       const GoalResult yr = yv ? yv->goalResult() : GoalResult{};
       // A way aside that could not be driven ends the yield too: traffic control finds another
       // from where it is if it is still in the way.
-      bool done = !to || !in[*to].driving || gaveUp(vid, *a.yield, yr);
-      if (!done) {
+      // One backing off for another to leave a dead end waits for it to find its way out.
+      const bool awaited = to && !in[*to].driving && a.yield->way_out && in[*to].online &&
+                           (active_.count(a.yield->to) > 0 || moves_.count(a.yield->to) > 0);
+      bool done = !to || (!in[*to].driving && !awaited) || gaveUp(vid, *a.yield, yr);
+      if (!done && !awaited) {
         const auto way = traffic_->sweptCells(in[*to].path, 1e9, in[*to].half_length_m, in[*to].half_width_m);
         done = !intersects(way, a.yield->from_cells);
       }

@@ -253,7 +253,8 @@ std::vector<std::size_t> TrafficControl::zoneCellsOf(std::size_t index) const {
 
 std::optional<planner::Point2> TrafficControl::aside(const TrafficInput& v, const std::vector<std::size_t>& keep_clear,
                                                      std::uint32_t self, AsideWalk walk, std::size_t max_cells,
-                                                     const std::function<bool(const planner::Point2&)>& accept) const {
+                                                     const std::function<bool(const planner::Point2&)>& accept,
+                                                     std::uint32_t making_way_for, std::vector<std::size_t>* route) const {
   const auto start = grid_.worldToCell({v.pose.x, v.pose.y});
   if (!start) return std::nullopt;
   std::vector<char> avoid(grid_.size(), 0);
@@ -261,27 +262,32 @@ std::optional<planner::Point2> TrafficControl::aside(const TrafficInput& v, cons
   // Where its centre may not pass when the walk keeps clear: too near a cell another holds for
   // its own claim to keep off. Its own cells stay open, so it can leave where it stands when
   // another stands close.
+  // A Through walk passes others, but not (with its body) the one it makes way for.
   std::vector<char> near(grid_.size(), 0);
-  if (walk == AsideWalk::Clear) {
+  const bool through = walk == AsideWalk::Through;
+  if (walk == AsideWalk::Clear || (through && making_way_for != ClaimTable::kNone)) {
     std::vector<std::size_t> held;
     for (std::size_t i = 0; i < grid_.size(); ++i) {
       const std::uint32_t o = table_.owner(i);
-      if (o != ClaimTable::kNone && o != self) held.push_back(i);
+      if (o != ClaimTable::kNone && o != self && (!through || o == making_way_for)) held.push_back(i);
     }
-    for (const std::size_t c : grown(held, v.half_width_m + options_.margin_m)) near[c] = 1;
+    for (const std::size_t c : grown(held, v.half_width_m + (through ? 0.0 : options_.margin_m))) near[c] = 1;
   }
   // Standing there in any heading: the square of its half diagonal.
   const double r = std::hypot(v.half_length_m, v.half_width_m);
-  std::vector<char> seen(grid_.size(), 0);
+  // Per cell: the one it was reached from (the start its own), kUnseen before.
+  constexpr std::size_t kUnseen = std::numeric_limits<std::size_t>::max();
+  std::vector<std::size_t> from(grid_.size(), kUnseen);
   std::deque<planner::Cell> open{*start};
-  seen[grid_.index(*start)] = 1;
+  from[grid_.index(*start)] = grid_.index(*start);
   std::size_t walked = 0;
   const auto passable = [&](planner::Cell c) {
     if (!grid_.inBounds(c)) return false;
     const std::size_t i = grid_.index(c);
     const std::uint32_t o = table_.owner(i);
     if (grid_.cost(c) >= planner::kInscribedCost) return false;
-    return walk == AsideWalk::Through || o == self || (o == ClaimTable::kNone && !near[i]);
+    if (through) return !near[i] || o == self;
+    return o == self || (o == ClaimTable::kNone && !near[i]);
   };
   while (!open.empty() && walked++ < max_cells) {
     const planner::Cell c = open.front();
@@ -313,12 +319,22 @@ std::optional<planner::Point2> TrafficControl::aside(const TrafficInput& v, cons
         }
       }
     }
-    if (ok && (!accept || accept(m))) return m;
+    if (ok && (!accept || accept(m))) {
+      if (route) {
+        route->clear();
+        for (std::size_t i = grid_.index(c);; i = from[i]) {
+          route->push_back(i);
+          if (from[i] == i) break;
+        }
+        std::reverse(route->begin(), route->end());
+      }
+      return m;
+    }
     for (int dy = -1; dy <= 1; ++dy) {
       for (int dx = -1; dx <= 1; ++dx) {
         const planner::Cell n{c.x + dx, c.y + dy};
-        if ((dx == 0 && dy == 0) || !passable(n) || seen[grid_.index(n)]) continue;
-        seen[grid_.index(n)] = 1;
+        if ((dx == 0 && dy == 0) || !passable(n) || from[grid_.index(n)] != kUnseen) continue;
+        from[grid_.index(n)] = grid_.index(c);
         open.push_back(n);
       }
     }
@@ -646,7 +662,8 @@ TrafficRound TrafficControl::settle(const std::vector<TrafficInput>& in) {
           const std::size_t waiter = waiterOf(c);
           TrafficDecision& d = round.vehicles[c];
           d.yield_to = waiter;
-          d.aside = aside(in[c], sweptCells(in[waiter].path, 1e9, in[waiter].half_length_m, in[waiter].half_width_m), id(c), how);
+          d.aside = aside(in[c], sweptCells(in[waiter].path, 1e9, in[waiter].half_length_m, in[waiter].half_width_m), id(c), how,
+                          4000, {}, id(waiter));
           d.aside_through = how == AsideWalk::Through;
           placed = d.aside.has_value();
           if (placed) break;
@@ -679,10 +696,47 @@ TrafficRound TrafficControl::settle(const std::vector<TrafficInput>& in) {
     TrafficDecision& d = round.vehicles[y];
     for (const AsideWalk how : {AsideWalk::Clear, AsideWalk::Squeeze, AsideWalk::Through}) {
       if (d.aside) break;
-      d.aside = aside(in[y], keep, id(y), how);
+      d.aside = aside(in[y], keep, id(y), how, 4000, {}, id(top));
       d.aside_through = how == AsideWalk::Through;
     }
-    if (d.aside) d.yield_to = top;  // else it stays (boxed in), and the waiter waits
+    if (d.aside) {
+      d.yield_to = top;
+      continue;
+    }
+    // Boxed in by the one it would make way for (in a dead end whose mouth that one stands in):
+    // that one backs off first, clear of its way out, and it then leaves past it. Else it stays,
+    // and the waiter waits.
+    // Its way out (a walk through that one), that one's place off it, then its own place off
+    // that one's way back in, and that one's place again off the way to it: taken only when the
+    // two agree (each place off the other's way).
+    TrafficDecision& t = round.vehicles[top];
+    if (!in[top].online || t.yield_to) continue;
+    const double reach_y = std::hypot(in[y].half_length_m, in[y].half_width_m) + options_.margin_m;
+    const double reach_t = std::hypot(in[top].half_length_m, in[top].half_width_m) + options_.margin_m;
+    const auto backOff = [&](const std::vector<std::size_t>& way_out, std::vector<std::size_t>& back_route) {
+      std::optional<planner::Point2> p;
+      for (const AsideWalk how : {AsideWalk::Clear, AsideWalk::Squeeze}) {
+        if (!p) p = aside(in[top], grown(way_out, reach_y), id(top), how, 4000, {}, id(y), &back_route);
+      }
+      return p;
+    };
+    std::vector<std::size_t> route, back_route;
+    if (!aside(in[y], keep, id(y), AsideWalk::Through, 4000, {}, ClaimTable::kNone, &route) || !backOff(route, back_route)) continue;
+    std::vector<std::size_t> off = grown(back_route, reach_t);
+    off.insert(off.end(), keep.begin(), keep.end());
+    sortUnique(off);
+    const auto out = aside(in[y], off, id(y), AsideWalk::Through, 4000, {}, ClaimTable::kNone, &route);
+    if (!out) continue;
+    const auto back = backOff(route, back_route);
+    if (!back) continue;
+    const auto way_in = grown(back_route, reach_t);
+    if (std::binary_search(way_in.begin(), way_in.end(), grid_.index(*grid_.worldToCell(*out)))) continue;
+    t.aside = back;
+    t.yield_to = y;
+    t.way_out = true;
+    d.yield_to = top;
+    d.aside = out;
+    d.aside_through = true;
   }
   return round;
 }

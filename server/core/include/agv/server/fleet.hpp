@@ -167,6 +167,9 @@ class FleetManager {
     /// It stands aside for `to` to drive round it: where `to`'s centre may not go meanwhile
     /// (TrafficDecision::pass_cells), obstacles for its planner. Empty otherwise.
     std::vector<std::size_t> pass_cells;
+    /// It backs off for `to` to leave a dead end (TrafficDecision::way_out): it lasts while `to`
+    /// has a goal, even before `to` has a path.
+    bool way_out = false;
   };
   /// A move of a vehicle without a mission: out of the way, or to a parking spot.
   struct Move {
@@ -196,6 +199,11 @@ class FleetManager {
                   std::optional<std::int64_t> step = std::nullopt);
   void enqueue(const db::Mission& m);
   void driveActive();
+  /// A mission whose vehicle waits for another that stands idle at the mission's next stop, in a
+  /// single-vehicle zone (a dead end), goes to that one: it is there already, and would have to
+  /// drive out for the other to drive in. The one that was on its way stops and is free for the
+  /// next. Not a mission that names its vehicle.
+  void handOver();
   void assign();
   /// Expected waiting in assignment: the cells near the rest of every busy vehicle's way (not
   /// one of `idle`), with the way's direction there; and the metres of a route (cells) that run

@@ -160,8 +160,10 @@ struct TrafficDecision {
   /// pass with their claims apart (its planner gets them as obstacles). Unset and empty otherwise.
   std::optional<double> aside_theta;
   std::vector<std::size_t> pass_cells;
-  /// Cells of the vehicle it yields to that it must keep clear of (that vehicle's remaining way).
-  bool in_deadlock = false;
+  /// It backs off for an idle vehicle boxed in behind it (`yield_to`, in a dead end whose mouth
+  /// it stands in), clear of that one's way out: that one has no path until it has backed off.
+  bool way_out = false;
+  bool in_deadlock = false;  ///< it is in a cycle of the wait-for graph
 };
 
 struct TrafficRound {
@@ -205,9 +207,15 @@ class TrafficControl {
   /// breadth-first walk over passable cells as `walk` allows, nullopt when there is none within
   /// `max_cells` cells of walk. The place itself is held by no other.
   /// `accept`, when given, must also take the place (it is asked in the order of the walk).
+  /// `making_way_for`, when given, is the vehicle it makes way for: no walk leads through what
+  /// that one holds, not even Through (the yielder's planner keeps off it, and it does not move
+  /// for the one making way for it). `route`, when given, gets the cells of the walk from where
+  /// it stands to the place (both included).
   std::optional<planner::Point2> aside(const TrafficInput& vehicle, const std::vector<std::size_t>& keep_clear,
                                        std::uint32_t self, AsideWalk walk = AsideWalk::Clear, std::size_t max_cells = 4000,
-                                       const std::function<bool(const planner::Point2&)>& accept = {}) const;
+                                       const std::function<bool(const planner::Point2&)>& accept = {},
+                                       std::uint32_t making_way_for = ClaimTable::kNone,
+                                       std::vector<std::size_t>* route = nullptr) const;
   /// A place for `vehicle` to stand at (heading as it does), near where it is and reached with
   /// its claim clear of others, such that `other` can drive round it to its way beyond: from
   /// where `other` stands, over passable cells no third vehicle holds, its centre keeping far
