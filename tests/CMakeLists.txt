@@ -192,7 +192,7 @@ if(AGV_BUILD_TOOLS)
       "station_held|a station held by a parked vehicle|--expect-wait"
       "dead_end|a dead end with a vehicle inside|--expect-wait"
       "dead_end_boxed|a dead end with an idle vehicle boxed in by the one at its mouth that waits for it|--expect-wait,--max-mission-s,120"
-      "dead_end_handover|a mission to the end of a dead end where another stands idle is handed over to that one|--expect-wait,--max-mission-s,20"
+      "dead_end_handover|a mission to the end of a dead end where another stands idle is handed over to that one|--expect-wait,--expect-handover,--max-mission-s,20"
       "offline|a vehicle going offline in an aisle|--expect-wait"
       "person|a person standing in an aisle|"
       "one_way|a one-way aisle driven one way only, the way back round by the other|")

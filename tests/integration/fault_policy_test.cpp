@@ -130,3 +130,30 @@ TEST_CASE("a person pacing across the way: the mission completes or fails with a
   WARN("person pacing across aisle B: " << (r.reached_goal ? "arrived" : "failed: " + r.failure_reason) << " after " << r.duration_s
                                         << " s");
 }
+
+TEST_CASE("a passage the planner allows but the vehicle cannot turn into: it takes the way ahead as impassable and goes round",
+          "[integration][faults]") {
+  // The shipped warehouse's west corridor is 0.9 m wide (the planner's inflation lets a centre
+  // through it) and meets aisle B at a right angle, where a vehicle 0.8 m x 0.6 m cannot turn
+  // into it. From B-west to A-west the shortest way leads through it; it failed the goal after
+  // 30 s without progress (fleet runs of the 3-vehicle site, seeds 4 and 6).
+  sim::Scenario sc = server::loadScenario(AGV_SOURCE_DIR "/docker/scenarios/warehouse.json", 1);
+  sim::VehicleSpec v = sc.vehicles.at(1);
+  v.start = {2.0, 8.4, 0.0};                 // B-west
+  v.goal = sim::SimPose{2.0, 4.8, 0.0};      // A-west
+  sc.vehicles = {v};
+  sc.boxes.clear();
+  sc.timeout_s = 120.0;
+  server::SimRunOptions o;
+  o.seed = 1;
+  std::string log;
+  o.log = [&](std::size_t, double, const std::string& line) { log += line + "\n"; };
+  const auto r = server::runScenario(sc, o).vehicles.at(0);
+  INFO(r.failure_reason << " after " << r.duration_s << " s\n" << log);
+  CHECK(r.reached_goal);
+  CHECK(r.collisions == 0);
+  // It went round: the corridor was taken as impassable, and the way driven is the long one
+  // (east round the rack row, about 12 m, against 4 m through the corridor).
+  CHECK(log.find("taken as impassable") != std::string::npos);
+  CHECK(r.path_length_m > 8.0);
+}

@@ -430,64 +430,47 @@ TEST_CASE("fleet: traffic: head-on, the newer mission's vehicle yields out of th
   CHECK(fleet.trafficCounters().deadlocks_resolved == 1);
 }
 
-TEST_CASE("fleet: traffic: a mission to a dead end where another stands idle is handed over to it, unless it names its vehicle") {
-  // (20, 6) lies in a single-vehicle zone (a dead end); with `zone` false, in the open.
-  const auto run = [](bool zone) {
-    Site site;
-    FakeVehicle near("agv-1", {5, 6, 0}), far("agv-2", {14, 6, 0});
-    server::FleetTrafficConfig tc;
-    if (zone) tc.options.single_vehicle_zones.push_back({"bay", 18.5, 4.5, 25.0, 7.5});
-    FleetManager fleet(*site.store, site.map, {&near, &far}, site.now(), tc);
-    // agv-2 is busy driving to (20, 6) when a mission to the same place comes: agv-1 gets it.
-    const auto first = fleet.submit(mission({{20, 6, 0, {}}}, 0, std::nullopt, std::string("agv-2"))).first;
-    fleet.tick();
-    const auto second = fleet.submit(mission({{20, 6, 0, {}}})).first;
-    fleet.tick();
-    REQUIRE(fleet.missionOf("agv-1") == second.id);
-    REQUIRE(near.goals.size() == 1);
-    // agv-1 comes up behind agv-2, which is about to arrive: agv-1 waits for it.
-    near.setPose({17, 6, 0});
-    near.setPath(straight({17, 6}, {20, 6}));
-    far.setPose({19.5, 6, 0});
-    far.setPath(straight({19.5, 6}, {20, 6}));
-    fleet.tick();
-    REQUIRE(fleet.traffic("agv-1").waiting_for == std::optional<std::string>("agv-2"));
-    CHECK(fleet.missionOf("agv-1") == second.id);
-    // agv-2 arrives and stands idle there.
-    far.arrive();
-    fleet.tick();
-    CHECK(stateOf(site, first.id) == "completed");
-    if (!zone) {
-      // In the open it makes way instead, and the mission stays with agv-1.
-      CHECK(fleet.missionOf("agv-1") == second.id);
-      CHECK(near.halts == 0);
-      CHECK(fleet.traffic("agv-2").state == server::TrafficState::Yielding);
-      return;
-    }
-    // In the dead end the second mission is its now, and agv-1 stops.
-    CHECK(fleet.missionOf("agv-2") == second.id);
-    CHECK_FALSE(fleet.missionOf("agv-1"));
-    CHECK(near.halts == 1);
-    REQUIRE(far.goals.size() == 2);
-    CHECK(far.goals.back().x == 20.0);
-    const auto m = site.store->get(second.id);
-    CHECK(m->vehicle_id == std::optional<std::string>("agv-2"));
-    CHECK(m->state == "active");
-    CHECK(site.store->events(second.id).back().reason == "agv-2 stands idle at step 1's place: handed over from agv-1");
-    far.arrive();
-    fleet.tick();
-    CHECK(stateOf(site, second.id) == "completed");
-    // One that names its vehicle stays with it, waiting.
-    const auto named = fleet.submit(mission({{20, 6, 0, {}}}, 0, std::nullopt, std::string("agv-1"))).first;
-    fleet.tick();
-    fleet.tick();
-    REQUIRE(fleet.traffic("agv-1").waiting_for == std::optional<std::string>("agv-2"));
-    fleet.tick();
-    CHECK(fleet.missionOf("agv-1") == named.id);
-    CHECK_FALSE(fleet.missionOf("agv-2"));
-  };
-  SECTION("in a dead end") { run(true); }
-  SECTION("in the open") { run(false); }
+TEST_CASE("fleet: traffic: a mission to where another vehicle stands idle is handed over to it, unless it names its vehicle") {
+  Site site;
+  FakeVehicle near("agv-1", {5, 6, 0}), far("agv-2", {14, 6, 0});
+  FleetManager fleet(*site.store, site.map, {&near, &far}, site.now());
+  // agv-2 is busy driving to (20, 6) when a mission to the same place comes: agv-1 gets it.
+  const auto first = fleet.submit(mission({{20, 6, 0, {}}}, 0, std::nullopt, std::string("agv-2"))).first;
+  fleet.tick();
+  const auto second = fleet.submit(mission({{20, 6, 0, {}}})).first;
+  fleet.tick();
+  REQUIRE(fleet.missionOf("agv-1") == second.id);
+  REQUIRE(near.goals.size() == 1);
+  near.setPose({12, 6, 0});
+  near.setPath(straight({12, 6}, {20, 6}));
+  far.setPose({19.5, 6, 0});
+  far.setPath(straight({19.5, 6}, {20, 6}));
+  fleet.tick();
+  CHECK(fleet.missionOf("agv-1") == second.id);  // agv-2 is not there yet
+  // agv-2 arrives and stands idle there: the second mission is its now, and agv-1 stops.
+  far.arrive();
+  fleet.tick();
+  CHECK(stateOf(site, first.id) == "completed");
+  CHECK(fleet.missionOf("agv-2") == second.id);
+  CHECK_FALSE(fleet.missionOf("agv-1"));
+  CHECK(near.halts == 1);
+  REQUIRE(far.goals.size() == 2);
+  CHECK(far.goals.back().x == 20.0);
+  const auto m = site.store->get(second.id);
+  CHECK(m->vehicle_id == std::optional<std::string>("agv-2"));
+  CHECK(m->state == "active");
+  CHECK(site.store->events(second.id).back().reason == "agv-2 stands idle at step 1's place: handed over from agv-1");
+  CHECK(fleet.trafficCounters().handovers == 1);
+  far.arrive();
+  fleet.tick();
+  CHECK(stateOf(site, second.id) == "completed");
+  // One that names its vehicle stays with it.
+  const auto named = fleet.submit(mission({{20, 6, 0, {}}}, 0, std::nullopt, std::string("agv-1"))).first;
+  fleet.tick();
+  fleet.tick();
+  CHECK(fleet.missionOf("agv-1") == named.id);
+  CHECK_FALSE(fleet.missionOf("agv-2"));
+  CHECK(near.halts == 1);
 }
 
 TEST_CASE("fleet: a mission whose vehicle stays offline is queued again after a while and driven by another") {

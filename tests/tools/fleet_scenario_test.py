@@ -5,7 +5,7 @@ completed, none failed or is left, no contact of any kind while driving, every d
 resolved, the keys of summary.json as documented, and trails.svg with a trail per vehicle.
 
 Usage: fleet_scenario_test.py AGV_SIM OUT_DIR [--expect-deadlock] [--expect-wait] [--expect-against-one-way]
-                              [--max-mission-s S] -- ARGS...
+                              [--expect-handover] [--max-mission-s S] -- ARGS...
 (ARGS go to `agv-sim fleet`, which gets --out OUT_DIR added). --max-mission-s: no mission took longer
 (simulated seconds, which the lockstep clock makes the same on every run)."""
 
@@ -63,6 +63,9 @@ def main(argv):
         check("the scenario made a deadlock for traffic control to break", d["detected"] >= 1, str(d))
     if "--expect-wait" in flags:
         check("a vehicle waited for another", s["waits"]["count"] >= 1, str(s["waits"]))
+    if "--expect-handover" in flags:
+        check("a mission was handed over to a vehicle standing idle at its next stop", s.get("handovers", 0) >= 1,
+              str(s.get("handovers")))
     w = s["waits"]
     if w["count"] > 0:
         lw = w["longest"]

@@ -132,6 +132,7 @@ HttpResponse metrics(Call& c) {
         {"agvd_traffic_waits_total", {"Times a vehicle stopped at its claim's end for another.", t.waits}},
         {"agvd_traffic_yields_total", {"Times a vehicle moved out of another's way.", t.yields}},
         {"agvd_traffic_parkings_total", {"Times an idle vehicle went to a parking spot.", t.parkings}},
+        {"agvd_traffic_handovers_total", {"Missions handed over to a vehicle standing idle at their next stop.", t.handovers}},
         {"agvd_traffic_deadlocks_detected_total", {"Cycles found in the wait-for graph.", t.deadlocks_detected}},
         {"agvd_traffic_deadlocks_resolved_total", {"Cycles of the wait-for graph that ended.", t.deadlocks_resolved}}};
     for (const auto& [name, help] : counters) {

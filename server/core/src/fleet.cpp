@@ -379,15 +379,11 @@ void FleetManager::handOver() {
   if (!traffic_) return;  // without traffic control the vehicles know of each other by laser only
   std::vector<std::pair<std::string, Active>> active;
   std::vector<std::string> free;  // neither a mission nor a move
-  std::map<std::string, std::string> waits_for;  // by the last round of traffic control
   {
     std::lock_guard lock(mutex_);
     active.assign(active_.begin(), active_.end());
     for (auto* v : vehicles_) {
       if (!active_.count(v->id()) && !moves_.count(v->id())) free.push_back(v->id());
-    }
-    for (const auto& [id, view] : traffic_views_) {
-      if (view.waiting_for) waits_for[id] = *view.waiting_for;
     }
   }
   if (free.empty()) return;
@@ -400,21 +396,11 @@ void FleetManager::handOver() {
   }
   for (const auto& [vid, a] : active) {
     if (a.yield || a.paused_offline || a.paused_operator || a.paused_error || a.requested_vehicle) continue;
-    // Only one held up by it (another on its way there may find it gone by the time it comes),
-    // and only in a single-vehicle zone: elsewhere the one standing makes way as any idle
-    // vehicle does, while in a dead end it would have to drive out for the other to drive in.
-    const auto held_by = waits_for.find(vid);
-    if (held_by == waits_for.end()) continue;
+    // Another stands idle where it is going: that one serves it at once (and would be in its way
+    // there, in a dead end the whole way in and out).
     const MissionStep& s = a.steps.at(a.step);
-    const auto& zones = traffic_->options().single_vehicle_zones;
-    if (std::none_of(zones.begin(), zones.end(), [&](const TrafficZone& z) {
-          return s.x >= std::min(z.x0, z.x1) && s.x <= std::max(z.x0, z.x1) && s.y >= std::min(z.y0, z.y1) &&
-                 s.y <= std::max(z.y0, z.y1);
-        })) {
-      continue;
-    }
     const auto at = std::find_if(standing.begin(), standing.end(), [&](const auto& w) {
-      return w.first->id() == held_by->second && std::hypot(w.second.pose.x - s.x, w.second.pose.y - s.y) < 0.5;
+      return std::hypot(w.second.pose.x - s.x, w.second.pose.y - s.y) < 0.5;
     });
     if (at == standing.end()) continue;
     FleetVehicle* w = at->first;
@@ -435,6 +421,8 @@ void FleetManager::handOver() {
     }
     if (FleetVehicle* v = vehicle(vid)) v->halt();
     standing.erase(at);
+    std::lock_guard lock(mutex_);
+    ++counters_.handovers;
   }
 }
 
@@ -720,6 +708,9 @@ void FleetManager::settleTraffic() {
     Yield y;
     y.to = in[*d.yield_to].id;
     y.priority = in[*d.yield_to].priority == INT64_MAX ? INT64_MAX : in[*d.yield_to].priority + 1;
+    // One backing off for another to leave a dead end goes first (the other, making way for it,
+    // gets its priority + 1): its claim away from the mouth comes before the other's way out.
+    if (d.way_out) y.priority = in[i].priority >= INT64_MAX - 2 ? INT64_MAX : in[i].priority + 2;
     // Where it stands and where it was about to drive: it goes on once the other's way is clear of both.
     y.from_cells = traffic_->footprintCells(in[i].pose, in[i].half_length_m, in[i].half_width_m);
     const auto ahead = traffic_->sweptCells(in[i].path, 4.0, in[i].half_length_m, in[i].half_width_m);

@@ -703,14 +703,17 @@ TrafficRound TrafficControl::settle(const std::vector<TrafficInput>& in) {
       d.yield_to = top;
       continue;
     }
-    // Boxed in by the one it would make way for (in a dead end whose mouth that one stands in):
+    // Boxed in by the one it would make way for, in a dead end whose mouth that one stands in:
     // that one backs off first, clear of its way out, and it then leaves past it. Else it stays,
     // and the waiter waits.
     // Its way out (a walk through that one), that one's place off it, then its own place off
     // that one's way back in, and that one's place again off the way to it: taken only when the
     // two agree (each place off the other's way).
+    // Only out of a single-vehicle zone (a dead end): elsewhere the waiter has others at its
+    // back as often as not, and waits.
     TrafficDecision& t = round.vehicles[top];
-    if (!in[top].online || t.yield_to) continue;
+    const bool in_zone = std::any_of(bodies[y].begin(), bodies[y].end(), [&](std::size_t c) { return zone_of_[c] >= 0; });
+    if (!in_zone || !in[top].online || t.yield_to) continue;
     const double reach_y = std::hypot(in[y].half_length_m, in[y].half_width_m) + options_.margin_m;
     const double reach_t = std::hypot(in[top].half_length_m, in[top].half_width_m) + options_.margin_m;
     const auto backOff = [&](const std::vector<std::size_t>& way_out, std::vector<std::size_t>& back_route) {

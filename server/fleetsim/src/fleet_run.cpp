@@ -390,6 +390,7 @@ FleetRunResult runFleet(const sim::Scenario& scenario, const FleetRunOptions& o)
   result.longest_wait_at = tc.longest_wait.at;
   result.yields = tc.yields;
   result.parkings = tc.parkings;
+  result.handovers = tc.handovers;
   result.deadlocks_detected = tc.deadlocks_detected;
   result.deadlocks_resolved = tc.deadlocks_resolved;
   const FleetManager::AssignTimes at = fleet.assignTimes();

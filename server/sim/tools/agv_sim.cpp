@@ -81,7 +81,7 @@ the first N of the site's vehicles; --traffic off leaves the vehicles to see eac
 only. A site with "fleetMissions" ([{atS, station, vehicle, priority}]) and "fleetFaults" ([{atS,
 vehicle, device, fault, seconds}]) is a scripted scenario: those missions are sent instead. Writes DIR/summary.json (missions {sent, completed, failed, cancelled, unfinished},
 failureReasons, missionsPerHour, missionS {median, p95, max}, waits {count, maxS}, deadlocks
-{detected, resolved}, yields, parkings, collisions {static, vehicle, moving} from the world's truth,
+{detected, resolved}, yields, parkings, handovers, collisions {static, vehicle, moving} from the world's truth,
 maxTrackingErrorM (truth) and maxTrackingErrorAt {vehicle, t, x, y}, oneWayAgainstM (truth: metres driven against a one-way aisle),
 scanToCommandP99Ms, assignMs {median, p99, max} (wall ms to choose a vehicle for a mission),
 simulatedS, wallS) and DIR/trails.svg (every
@@ -519,6 +519,7 @@ int fleetRun(const FleetArgs& args) {
       {"deadlocks", {{"detected", r.deadlocks_detected}, {"resolved", r.deadlocks_resolved}}},
       {"yields", r.yields},
       {"parkings", r.parkings},
+      {"handovers", r.handovers},
       {"collisions", {{"static", r.collisions_static}, {"vehicle", r.collisions_vehicle}, {"moving", r.collisions_moving}}},
       {"maxTrackingErrorM", r.max_tracking_error_m},
       {"maxTrackingErrorAt", {{"vehicle", r.max_tracking_at.vehicle}, {"t", r.max_tracking_at.t_s}, {"x", r.max_tracking_at.at.x}, {"y", r.max_tracking_at.at.y}}},

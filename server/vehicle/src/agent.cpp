@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cstdio>
 #include <limits>
+#include <utility>
 
 #include "agv/planner/path_join.hpp"
 
@@ -62,6 +63,7 @@ void VehicleAgent::restart() {
 
 void VehicleAgent::startFromMap() {
   mapper_ = planner::ScanMapper(config_.map, config_.mapper);
+  impasse_cells_.clear();
   resetPlanner();
   follower_ = planner::PathFollower(config_.follower);
   goal_.reset();
@@ -83,6 +85,7 @@ void VehicleAgent::resetPlanner() {
   planner_ = planner::makePlanner(config_.algorithm, mapper_.costs(), po);
   std::vector<planner::CellChange> overlay;
   for (const auto& c : traffic_cells_) overlay.push_back({c, planner::kLethalCost});
+  for (const auto& c : impasse_cells_) overlay.push_back({c, planner::kLethalCost});
   if (!overlay.empty()) planner_->updateCells(overlay);
 }
 
@@ -94,7 +97,9 @@ void VehicleAgent::setTrafficObstacles(std::vector<planner::Cell> cells) {
   if (cells == traffic_cells_) return;
   std::vector<planner::CellChange> changes;
   for (const auto& c : traffic_cells_) {
-    if (!std::binary_search(cells.begin(), cells.end(), c, less)) changes.push_back({c, mapper_.costs().cost(c)});
+    if (std::binary_search(cells.begin(), cells.end(), c, less)) continue;
+    const bool impasse = std::binary_search(impasse_cells_.begin(), impasse_cells_.end(), c, less);
+    changes.push_back({c, impasse ? planner::kLethalCost : mapper_.costs().cost(c)});
   }
   for (const auto& c : cells) {
     if (!std::binary_search(traffic_cells_.begin(), traffic_cells_.end(), c, less)) changes.push_back({c, planner::kLethalCost});
@@ -116,7 +121,54 @@ std::vector<planner::CellChange> VehicleAgent::forPlanner(std::vector<planner::C
 
 bool VehicleAgent::trafficCell(const planner::Cell& c) const {
   const auto less = [](const planner::Cell& a, const planner::Cell& b) { return a.y != b.y ? a.y < b.y : a.x < b.x; };
-  return std::binary_search(traffic_cells_.begin(), traffic_cells_.end(), c, less);
+  return std::binary_search(traffic_cells_.begin(), traffic_cells_.end(), c, less) ||
+         std::binary_search(impasse_cells_.begin(), impasse_cells_.end(), c, less);
+}
+
+void VehicleAgent::markImpasse(const planner::Pose2& p) {
+  const auto& path = follower_.path();
+  if (path.size() < 2 || !goal_) return;
+  const auto less = [](const planner::Cell& a, const planner::Cell& b) { return a.y != b.y ? a.y < b.y : a.x < b.x; };
+  const planner::OccupancyGrid& g = mapper_.costs();
+  const auto own = g.worldToCell({p.x, p.y});
+  const auto goal = g.worldToCell({goal_->x, goal_->y});
+  // From a cell beyond the vehicle's own to 1.5 m on, and never the goal's cell or its neighbours
+  // (a goal in a tight spot stays reachable: the goal then fails, as it would have).
+  const planner::PathProjection at = planner::projectOnPath(path, {p.x, p.y});
+  double along = 0.0;
+  std::vector<planner::Cell> cells;
+  for (std::size_t k = at.segment + 1; k < path.size(); ++k) {
+    along += std::hypot(path[k].x - path[k - 1].x, path[k].y - path[k - 1].y);
+    if (along > 1.5) break;
+    const auto c = g.worldToCell(path[k]);
+    if (!c || along < 0.3 || (own && *c == *own)) continue;
+    if (goal && std::abs(c->x - goal->x) <= 1 && std::abs(c->y - goal->y) <= 1) continue;
+    cells.push_back(*c);
+  }
+  std::sort(cells.begin(), cells.end(), less);
+  cells.erase(std::unique(cells.begin(), cells.end()), cells.end());
+  std::vector<planner::CellChange> changes;
+  for (const auto& c : cells) {
+    if (std::binary_search(impasse_cells_.begin(), impasse_cells_.end(), c, less)) continue;
+    changes.push_back({c, planner::kLethalCost});
+  }
+  if (changes.empty() || !own) return;
+  // Only where a way round is left: else the goal would fail for want of a path, where driving
+  // on may still get through.
+  planner_->updateCells(changes);
+  planner_->setStart(*own);
+  if (!planner_->plan().found()) {
+    for (auto& ch : changes) ch.cost = trafficCell(ch.cell) ? planner::kLethalCost : g.cost(ch.cell);
+    planner_->updateCells(changes);
+    log("escape: no way round the way ahead");
+    return;
+  }
+  impasse_cells_.insert(impasse_cells_.end(), cells.begin(), cells.end());
+  std::sort(impasse_cells_.begin(), impasse_cells_.end(), less);
+  impasse_cells_.erase(std::unique(impasse_cells_.begin(), impasse_cells_.end()), impasse_cells_.end());
+  follower_ = planner::PathFollower(config_.follower);
+  planned_since_goal_ = false;
+  log("escape: " + std::to_string(changes.size()) + " cells of the way ahead taken as impassable; re-planning round them");
 }
 
 bool VehicleAgent::linksUp() const {
@@ -135,6 +187,15 @@ void VehicleAgent::log(const std::string& line) const {
 
 void VehicleAgent::setGoal(const planner::Pose2& goal) {
   goal_ = goal;
+  // A new goal: the last one's impasse is the map's again (unless traffic control holds it).
+  if (!impasse_cells_.empty()) {
+    std::vector<planner::CellChange> back;
+    const std::vector<planner::Cell> cells = std::exchange(impasse_cells_, {});
+    for (const planner::Cell& c : cells) {
+      if (!trafficCell(c)) back.push_back(planner::CellChange{c, mapper_.costs().cost(c)});
+    }
+    if (planner_ && !back.empty()) planner_->updateCells(back);
+  }
   tracking_error_m_.clear();
   failure_.clear();
   state_ = AgentState::Localizing;
@@ -576,6 +637,7 @@ bool VehicleAgent::watchProgress(double t, const planner::Pose2& p) {
     return true;
   }
   if (stage == 2) {
+    markImpasse(p);           // while the path it could not drive is still the follower's
     mapper_.forgetStale(25);  // the fresh planner reads the whole grid: no changes to hand on
     resetPlanner();
     if (const auto cell = mapper_.costs().worldToCell({goal_->x, goal_->y})) planner_->setGoal(*cell);

@@ -63,6 +63,7 @@ struct TrafficView {
 /// The traffic figures since the fleet started (/metrics).
 struct TrafficCounters {
   std::uint64_t waits = 0, yields = 0, parkings = 0, deadlocks_detected = 0, deadlocks_resolved = 0;
+  std::uint64_t handovers = 0;  ///< missions handed over to a vehicle standing idle at their next stop
   double max_wait_s = 0.0;
   /// The longest wait so far: who waited, for whom (when the wait began), from when (the fleet's
   /// clock, seconds) and where it stood.
@@ -199,10 +200,10 @@ class FleetManager {
                   std::optional<std::int64_t> step = std::nullopt);
   void enqueue(const db::Mission& m);
   void driveActive();
-  /// A mission whose vehicle waits for another that stands idle at the mission's next stop, in a
-  /// single-vehicle zone (a dead end), goes to that one: it is there already, and would have to
-  /// drive out for the other to drive in. The one that was on its way stops and is free for the
-  /// next. Not a mission that names its vehicle.
+  /// A mission whose next stop is where another vehicle stands idle (within 0.5 m) goes to that
+  /// one: it is there already, and would be in the way there (in a dead end it would have to
+  /// drive out for the other to drive in). The one that was on its way stops and is free for the
+  /// next. Not a mission that names its vehicle, nor one whose vehicle makes way meanwhile.
   void handOver();
   void assign();
   /// Expected waiting in assignment: the cells near the rest of every busy vehicle's way (not

@@ -160,8 +160,9 @@ struct TrafficDecision {
   /// pass with their claims apart (its planner gets them as obstacles). Unset and empty otherwise.
   std::optional<double> aside_theta;
   std::vector<std::size_t> pass_cells;
-  /// It backs off for an idle vehicle boxed in behind it (`yield_to`, in a dead end whose mouth
-  /// it stands in), clear of that one's way out: that one has no path until it has backed off.
+  /// It backs off for an idle vehicle boxed in behind it (`yield_to`, in a single-vehicle zone
+  /// whose mouth it stands in), clear of that one's way out: that one has no path until it has
+  /// backed off.
   bool way_out = false;
   bool in_deadlock = false;  ///< it is in a cycle of the wait-for graph
 };

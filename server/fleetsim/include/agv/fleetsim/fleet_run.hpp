@@ -54,6 +54,7 @@ struct FleetRunResult {
   double longest_wait_from_s = 0.0;
   planner::Point2 longest_wait_at;
   std::uint64_t yields = 0, parkings = 0, deadlocks_detected = 0, deadlocks_resolved = 0;
+  std::uint64_t handovers = 0;  ///< missions handed over to a vehicle standing idle at their next stop
   /// Contacts in the world's truth begun while the vehicle drove: with static things, with
   /// another vehicle (each meeting once), with a moving obstacle.
   std::uint64_t collisions_static = 0, collisions_vehicle = 0, collisions_moving = 0;

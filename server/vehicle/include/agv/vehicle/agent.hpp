@@ -43,8 +43,9 @@ struct FaultPolicy {
   double position_lost_fail_s = 10.0;
   /// Progress: the vehicle's position leaving a circle of this radius. None for
   /// `progress_alarm_s` (device holds not counted): the `noProgress` alarm and an escape, one
-  /// stage every `escape_stage_s` (wait standing, back off, re-plan from scratch); none for
-  /// `progress_fail_s`: the goal fails.
+  /// stage every `escape_stage_s` (wait standing, back off, re-plan from scratch with the way
+  /// ahead taken as impassable where a way round is left); none for `progress_fail_s`: the goal
+  /// fails.
   double progress_radius_m = 0.5;
   double progress_alarm_s = 10.0;
   double escape_stage_s = 3.0;
@@ -274,6 +275,11 @@ class VehicleAgent {
   TrafficRoom trafficRoom(const planner::Pose2& pose);
   int escapes_ = 0;
   double escape_wait_until_s_ = -1.0;
+  /// The escape's re-plan: cells of the way ahead where the vehicle could not get through
+  /// (a passage its planner allows but its body does not turn into), obstacles for its planner
+  /// until the goal changes. Sorted as traffic_cells_.
+  std::vector<planner::Cell> impasse_cells_;
+  void markImpasse(const planner::Pose2& pose);
   std::uint64_t replans_at_anchor_ = 0;
 };
 
