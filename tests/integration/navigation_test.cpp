@@ -6,6 +6,8 @@
 #include <thread>
 
 #include "agv/vehicle/agent.hpp"
+#include "agv/sim/runner.hpp"
+#include "agv/sim/scenario_file.hpp"
 #include "agv/sim/site.hpp"
 
 using namespace agv;
@@ -114,4 +116,39 @@ TEST_CASE("a hidden obstacle on the planned path is discovered and driven around
   CHECK_FALSE(agent.scanToCommandUs().empty());
   // The box is now on the vehicle's map.
   CHECK(agent.mapper().obstacles().cost(*agent.mapper().obstacles().worldToCell({5.65, 3.0})) == planner::kLethalCost);
+}
+
+TEST_CASE("a new goal at full speed: the vehicle stops and drives the new path from where it stands",
+          "[integration][navigation]") {
+  // A dispatcher redirects a vehicle under way (a mission handed over, a yield): at 1 m/s along
+  // aisle B of the shipped warehouse it is sent back west, or into the cross aisle just ahead.
+  // Planned at once from where it was told, the new path began some 10 cm behind the vehicle,
+  // which was still rolling to a stop: up to 9.5 cm of tracking error against the truth (8 cm in
+  // fleet runs of warehouse10, seed 3). Planned once the wheels stand, the path begins under it.
+  sim::Scenario sc = server::loadScenario(AGV_SOURCE_DIR "/docker/scenarios/warehouse.json", 1);
+  sim::VehicleSpec v = sc.vehicles.at(1);
+  v.start = {2.0, 8.4, 0.0};              // B-west
+  v.goal = sim::SimPose{16.5, 8.4, 0.0};  // B-east
+  sc.vehicles = {v};
+  sc.boxes.clear();
+  sc.moving.clear();
+  sc.timeout_s = 60.0;
+  const planner::Pose2 back_west{4.0, 8.4, 3.1416}, cross_west{7.2, 6.6, 1.5708};
+  for (const planner::Pose2& goal : {back_west, cross_west}) {
+    server::SimRunOptions o;
+    o.seed = 1;
+    o.goal_changes = {{5.0, 0, goal}};
+    const auto r = server::runScenario(sc, o).vehicles.at(0);
+    double at_change = 0.0;
+    for (const auto& s : r.truth) {
+      if (s.t_s <= 5.0) at_change = s.speed_m_s;
+    }
+    INFO("new goal (" << goal.x << ", " << goal.y << "): " << (r.reached_goal ? "arrived" : r.failure_reason) << " after " << r.duration_s
+                      << " s, max cross-track " << r.truth_figures.max_cross_track_m << " m, speed at the change " << at_change);
+    REQUIRE(at_change > 0.9);  // it was under way at full speed
+    CHECK(r.reached_goal);
+    CHECK(r.collisions == 0);
+    CHECK(r.truth_figures.goal_error_m < 0.1);
+    CHECK(r.truth_figures.max_cross_track_m <= 0.05);
+  }
 }

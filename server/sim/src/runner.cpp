@@ -332,6 +332,9 @@ SimRunResult runScenario(const sim::Scenario& sc, const SimRunOptions& o) {
       sim_time = site.time();
       clocks.setSimTime(sim_time);
       if (o.on_step) o.on_step(sim_time, site);
+      for (const auto& g : o.goal_changes) {
+        if (g.vehicle < agents.size() && g.at_s <= sim_time && g.at_s > sim_time - o.scan_period_s) agents[g.vehicle]->setGoal(g.goal);
+      }
       const std::vector<bool> scanning = site.triggerScans();
       done = 0;
       for (std::size_t i = 0; i < agents.size(); ++i) {

@@ -206,6 +206,9 @@ void VehicleAgent::setGoal(const planner::Pose2& goal) {
     return;
   }
   planner_->setGoal(*cell);
+  // Under way, the vehicle is stopped (at the board's deceleration) and plans the new goal from
+  // where it comes to stand: planned from where it was told, the path would begin behind it.
+  settling_ = follower_.hasPath() && std::abs(follower_.speed()) > 0.05;
   follower_ = planner::PathFollower(config_.follower);
   planned_since_goal_ = false;
   blocked_episodes_ = 0;
@@ -436,6 +439,7 @@ void VehicleAgent::readMotor(double t) {
     if (std::abs(dl) + std::abs(dr) > 1e-4) dead_reckoned_s_ += std::max(0.0, t - last_odometry_s_);
   }
   last_odometry_s_ = t;
+  wheel_speed_m_s_ = std::max(std::abs(m->left_speed_m_s), std::abs(m->right_speed_m_s));
   last_left_ = m->left_distance_m;
   last_right_ = m->right_distance_m;
   have_odometry_ = true;
@@ -734,6 +738,13 @@ void VehicleAgent::step(std::chrono::milliseconds timeout, std::chrono::millisec
     follower_.stop();
     command(-0.1, -0.1);
     return;
+  }
+  if (settling_) {
+    if (wheel_speed_m_s_ > 0.02 && now_s - goal_set_s_ < 2.0) {
+      command(0.0, 0.0);
+      return;
+    }
+    settling_ = false;
   }
   // A path crossed by newly seen obstacles is re-planned; the start is always the vehicle's cell.
   // (and when the vehicle has braked to take a new path that it could not join at speed).

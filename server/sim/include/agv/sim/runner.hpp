@@ -26,6 +26,14 @@ struct SimRunOptions {
   /// Called before every step of the loops with the run's time (the world's in lockstep; from
   /// the first vehicle's thread in real time): a test injects faults or drops boxes here.
   std::function<void(double t_s, sim::Site& site)> on_step;
+  /// New goals under way, as a dispatcher redirects a vehicle: at `at_s` (lockstep only) the
+  /// vehicle's loop is given `goal` in place of the one it drives to.
+  struct GoalChange {
+    double at_s = 0.0;
+    std::size_t vehicle = 0;
+    planner::Pose2 goal;
+  };
+  std::vector<GoalChange> goal_changes;
   /// The loops' fault reactions and link changes, as they happen (time on the run's clock).
   std::function<void(std::size_t vehicle, double t_s, const std::string& line)> log;
   /// Called about every 2 s of wall time with the simulated time and the vehicles' states.
