@@ -122,9 +122,10 @@ TEST_CASE("a new goal at full speed: the vehicle stops and drives the new path f
           "[integration][navigation]") {
   // A dispatcher redirects a vehicle under way (a mission handed over, a yield): at 1 m/s along
   // aisle B of the shipped warehouse it is sent back west, or into the cross aisle just ahead.
-  // Planned at once from where it was told, the new path began some 10 cm behind the vehicle,
-  // which was still rolling to a stop: up to 9.5 cm of tracking error against the truth (8 cm in
-  // fleet runs of warehouse10, seed 3). Planned once the wheels stand, the path begins under it.
+  // Planned at once from where it was told and driven at once, the new path began some 10 cm
+  // behind the vehicle, which was still rolling to a stop: up to 9.5 cm of tracking error against
+  // the truth (8 cm in fleet runs of warehouse10, seed 3). Driven once the wheels stand, from
+  // where they stand, the path begins under it.
   sim::Scenario sc = server::loadScenario(AGV_SOURCE_DIR "/docker/scenarios/warehouse.json", 1);
   sim::VehicleSpec v = sc.vehicles.at(1);
   v.start = {2.0, 8.4, 0.0};              // B-west

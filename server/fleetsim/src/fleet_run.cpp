@@ -312,7 +312,7 @@ FleetRunResult runFleet(const sim::Scenario& scenario, const FleetRunOptions& o)
           trail.push_back({wv.pose.x, wv.pose.y});
         }
         const VehicleAgent& a = runtimes[i]->agent();
-        if (a.state() == AgentState::Moving && std::abs(a.commandedSpeed()) > 0.1 && a.plannedPath().size() >= 2) {
+        if (a.state() == AgentState::Moving && !a.settling() && std::abs(a.commandedSpeed()) > 0.1 && a.plannedPath().size() >= 2) {
           const auto& path = a.plannedPath();
           OnPath& seen = on_path[i];
           const bool same = seen.size == path.size() && seen.front.x == path.front().x && seen.front.y == path.front().y &&

@@ -149,7 +149,7 @@ void observe(sim::Site& site, std::size_t i, const VehicleAgent& agent, double t
     f.rms_localization_error_m = std::sqrt(w.localization_sq / static_cast<double>(f.localization_samples));
   }
   const auto& path = agent.plannedPath();
-  if (agent.state() == AgentState::Moving && !path.empty()) {
+  if (agent.state() == AgentState::Moving && !agent.settling() && !path.empty()) {
     const double d = distanceToPath(path, {pose.x, pose.y});
     f.max_cross_track_m = std::max(f.max_cross_track_m, d);
     w.cross_track_sq += d * d;

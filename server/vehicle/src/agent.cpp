@@ -206,8 +206,8 @@ void VehicleAgent::setGoal(const planner::Pose2& goal) {
     return;
   }
   planner_->setGoal(*cell);
-  // Under way, the vehicle is stopped (at the board's deceleration) and plans the new goal from
-  // where it comes to stand: planned from where it was told, the path would begin behind it.
+  // Under way, the vehicle is stopped (at the board's deceleration) and drives the new goal's
+  // path from where it comes to stand: planned from where it was told, it begins behind it.
   settling_ = follower_.hasPath() && std::abs(follower_.speed()) > 0.05;
   follower_ = planner::PathFollower(config_.follower);
   planned_since_goal_ = false;
@@ -739,19 +739,23 @@ void VehicleAgent::step(std::chrono::milliseconds timeout, std::chrono::millisec
     command(-0.1, -0.1);
     return;
   }
-  if (settling_) {
-    if (wheel_speed_m_s_ > 0.02 && now_s - goal_set_s_ < 2.0) {
-      command(0.0, 0.0);
-      return;
-    }
+  // A new goal given under way: planned at once (traffic control sees where it goes), driven
+  // once the wheels stand, from where they stand (the path began where the vehicle was told).
+  bool from_here = false;
+  if (settling_ && (wheel_speed_m_s_ <= 0.02 || now_s - goal_set_s_ >= 2.0)) {
     settling_ = false;
+    const auto& path = follower_.path();
+    if (!path.empty() && std::hypot(path.front().x - pose_now.x, path.front().y - pose_now.y) > 0.03) {
+      follower_.brake();
+      from_here = true;
+    }
   }
   // A path crossed by newly seen obstacles is re-planned; the start is always the vehicle's cell.
   // (and when the vehicle has braked to take a new path that it could not join at speed).
-  plan(!changes.empty() || traffic_cells_changed_ || state_ == AgentState::Blocked ||
+  plan(!changes.empty() || traffic_cells_changed_ || state_ == AgentState::Blocked || from_here ||
        (follower_.braking() && follower_.speed() < 0.05));
   traffic_cells_changed_ = false;
-  if (state_ != AgentState::Moving) {
+  if (state_ != AgentState::Moving || settling_) {
     command(0.0, 0.0);
     return;
   }

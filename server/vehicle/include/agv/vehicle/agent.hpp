@@ -165,6 +165,9 @@ class VehicleAgent {
   devices::LinkState motorLink() const { return io_.motor().state; }
 
   AgentState state() const { return state_; }
+  /// A new goal was given under way and the wheels still roll out: its path is planned, but
+  /// driven only from where they stand (not yet the path being driven).
+  bool settling() const { return settling_; }
   const std::string& failureReason() const { return failure_; }
   const planner::Pose2& pose() const { return localization_.pose(); }
   planner::LocalizationStatus localizationStatus() const;
