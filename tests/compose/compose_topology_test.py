@@ -13,6 +13,7 @@ Usage: compose_topology_test.py BUILD_BIN_DIR
 import http.client
 import json
 import os
+import random
 import re
 import shutil
 import signal
@@ -54,13 +55,28 @@ def with_arg(cmd, flag, value):
     return out
 
 
+_PORTS = random.Random()
+_HANDED_OUT = set()  # the ports of one run never overlap: none is bound until its service starts
+
+
+def ephemeral_range():
+    try:
+        with open("/proc/sys/net/ipv4/ip_local_port_range") as f:
+            low, high = (int(x) for x in f.read().split())
+        return low, high
+    except (OSError, ValueError):
+        return 32768, 60999
+
+
 def free_ports(n):
-    """A base port with n free consecutive ports after it."""
+    """A base port with n free consecutive ports after it, below the kernel's ephemeral range:
+    while the world is down, agvd's drivers reconnect to its ports, and a connect's own source
+    port (drawn from that range) can be one of them (even connected to itself), so that the
+    world, started again, could not listen there."""
+    low, _ = ephemeral_range()
     for _ in range(200):
-        with socket.socket() as s:
-            s.bind(("127.0.0.1", 0))
-            base = s.getsockname()[1]
-        if base + n >= 65000:
+        base = _PORTS.randrange(10000, max(10001, low - n - 1))
+        if any(p in _HANDED_OUT for p in range(base, base + n)):
             continue
         try:
             socks = []
@@ -71,6 +87,7 @@ def free_ports(n):
                 socks.append(s)
             for s in socks:
                 s.close()
+            _HANDED_OUT.update(range(base, base + n))
             return base
         except OSError:
             for s in socks:
