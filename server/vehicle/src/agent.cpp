@@ -740,19 +740,16 @@ void VehicleAgent::step(std::chrono::milliseconds timeout, std::chrono::millisec
     return;
   }
   // A new goal given under way: planned at once (traffic control sees where it goes), driven
-  // once the wheels stand, from where they stand (the path began where the vehicle was told).
-  bool from_here = false;
+  // once the wheels stand, from where they stand (the path began where the vehicle was told):
+  // braked, standing, it takes a new path from here, as after a turn it could not make at speed.
   if (settling_ && (wheel_speed_m_s_ <= 0.02 || now_s - goal_set_s_ >= 2.0)) {
     settling_ = false;
     const auto& path = follower_.path();
-    if (!path.empty() && std::hypot(path.front().x - pose_now.x, path.front().y - pose_now.y) > 0.03) {
-      follower_.brake();
-      from_here = true;
-    }
+    if (!path.empty() && std::hypot(path.front().x - pose_now.x, path.front().y - pose_now.y) > 0.03) follower_.brake();
   }
   // A path crossed by newly seen obstacles is re-planned; the start is always the vehicle's cell.
   // (and when the vehicle has braked to take a new path that it could not join at speed).
-  plan(!changes.empty() || traffic_cells_changed_ || state_ == AgentState::Blocked || from_here ||
+  plan(!changes.empty() || traffic_cells_changed_ || state_ == AgentState::Blocked ||
        (follower_.braking() && follower_.speed() < 0.05));
   traffic_cells_changed_ = false;
   if (state_ != AgentState::Moving || settling_) {

@@ -227,7 +227,7 @@ class VehicleAgent {
   double goal_set_s_ = 0.0;
   bool forgot_ = false;
   bool planned_since_goal_ = false;
-  bool settling_ = false;  ///< a new goal given under way: no plan until the wheels stand
+  bool settling_ = false;  ///< a new goal given under way: planned, not driven until the wheels stand
   double wheel_speed_m_s_ = 0.0;  ///< the faster wheel's speed, as the board last reported it
   int blocked_episodes_ = 0;
   planner::PlanStatus last_status_ = planner::PlanStatus::Found;
