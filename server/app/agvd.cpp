@@ -460,12 +460,12 @@ int run(const Args& args) {
       r.refused = "the site's VDA 5050 vehicles keep maps of their own (VDA 5050 2.0 sends none)";
       return r;
     }
+    // Queued missions too: one being assigned is still queued until its vehicle drives it, and
+    // one assigned after the switch would have been accepted against the other map.
     std::string busy;
-    for (auto* v : fleet.vehicles()) {
-      if (fleet.missionOf(v->id())) busy += (busy.empty() ? "" : ", ") + v->id();
-    }
+    for (const auto& what : fleet.unfinished()) busy += (busy.empty() ? "" : "; ") + what;
     if (!busy.empty()) {
-      r.refused = "vehicles with a mission: " + busy + " (cancel or finish them first)";
+      r.refused = "missions not finished: " + busy + " (cancel or finish them first)";
       return r;
     }
     planner::OccupancyGrid known(static_cast<int>(m.width), static_cast<int>(m.height), m.resolution, {m.origin_x, m.origin_y});

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """A map imported and activated the way an integrator does it, against agvd --sim on the shipped
 warehouse: POST /api/v1/maps (Moving AI text: the warehouse with a block where station B-east
-stands), then POST /api/v1/maps/{id}/activate: admin only; 409 while a vehicle has a mission; 422
+stands), then POST /api/v1/maps/{id}/activate: admin only; 409 while a mission is queued or driven; 422
 listing the station the new map blocks, unless {"force": true}; then the site map, the vehicles and
 the simulated world drive it (a goal in the new block refused, a mission completed), the stream
 sends a fresh grid snapshot of it, the session and the map list say which map is active, and the
@@ -97,7 +97,9 @@ def run(tmp):
     s, _, running = a.call("POST", "/api/v1/missions", key=okey, body={"station": "A-east", "vehicleId": "agv-1"})
     wait_for(lambda: a.call("GET", f"/api/v1/missions/{running['id']}", key=okey)[2]["state"] in ("assigned", "active"), 10)
     s, _, b = a.call("POST", f"/api/v1/maps/{new}/activate", key=ADMIN, body={"force": True})
-    check("activate while a vehicle has a mission: 409 naming it", s == 409 and "agv-1" in b.get("detail", ""), str(b))
+    now = a.call("GET", f"/api/v1/missions/{running['id']}", key=okey)[2]
+    check("activate while a vehicle has a mission: 409 naming it", s == 409 and "agv-1" in b.get("detail", ""),
+          f"{b} (the mission: {now.get('state')}, {now.get('events')})")
     a.call("POST", f"/api/v1/missions/{running['id']}/cancel", key=okey)
     check("the mission cancelled, its vehicle idle again",
           bool(wait_for(lambda: a.call("GET", "/api/v1/vehicles/agv-1", key=okey)[2]["state"] == "idle", 30)))

@@ -277,6 +277,32 @@ TEST_CASE("fleet: cancel takes a mission out of the queue or off its vehicle, an
   CHECK(stateOf(site, waiting.id) == "cancelled");
 }
 
+TEST_CASE("fleet: a mission is unfinished in every instant until final, the instant of its assignment too") {
+  Site site;
+  FakeVehicle v("agv-1", {3, 3, 0}), w("agv-2", {27, 9, 0});
+  FleetManager fleet(*site.store, site.map, {&v, &w}, site.now());
+  // What a map switch asks at the instant the assignment is written (the mission's "assigned"
+  // event), before the vehicle drives it: agvd refused a switch on missionOf alone, and let one
+  // through in that instant under load.
+  std::vector<std::string> at_assignment;
+  bool driven_then = true;
+  fleet.onEvent([&](const db::MissionEvent& e, const db::Mission&) {
+    if (e.state != "assigned") return;
+    at_assignment = fleet.unfinished();
+    driven_then = fleet.missionOf("agv-1").has_value();
+  });
+  const auto driving = fleet.submit(mission({{6, 3, 0, {}}}, 0, std::nullopt, std::string("agv-1"))).first;
+  CHECK(fleet.unfinished() == std::vector<std::string>{"mission " + std::to_string(driving.id) + ", queued for agv-1"});
+  fleet.tick();
+  CHECK_FALSE(driven_then);
+  CHECK(at_assignment == std::vector<std::string>{"mission " + std::to_string(driving.id) + ", queued for agv-1"});
+  CHECK(fleet.unfinished() == std::vector<std::string>{"agv-1 (mission " + std::to_string(driving.id) + ")"});
+  v.arrive();
+  fleet.tick();
+  CHECK(stateOf(site, driving.id) == "completed");
+  CHECK(fleet.unfinished().empty());
+}
+
 TEST_CASE("fleet: an idempotent replay queues nothing twice") {
   Site site;
   FakeVehicle v("agv-1", {3, 3, 0});

@@ -128,7 +128,7 @@ HttpResponse import(Call& c) {
   return r;
 }
 
-// The vehicles drive map {id} from now on: refused while a vehicle has a mission (409), and
+// The vehicles drive map {id} from now on: refused while a mission is queued or driven (409), and
 // while a station or a vehicle would stand in an obstacle of it (422, each listed) unless
 // {"force": true}.
 HttpResponse activate(Call& c) {
@@ -168,7 +168,7 @@ void addMapRoutes(RouteTable& t) {
   t.add("GET", "/api/v1/maps/{id}", Access::Viewer, "one map's metadata", get);
   t.add("GET", "/api/v1/maps/{id}/grid", Access::Viewer, "the grid: one cost byte per cell, rows from the top", grid);
   t.add("POST", "/api/v1/maps/{id}/activate", Access::Admin,
-        "the vehicles drive this map from now on (409 while missions run; 422 listing stations and vehicles in its obstacles, unless force)",
+        "the vehicles drive this map from now on (409 while missions are queued or run; 422 listing stations and vehicles in its obstacles, unless force)",
         activate);
 }
 

@@ -115,6 +115,16 @@ std::size_t FleetManager::queued() const {
   return queue_.size();
 }
 
+std::vector<std::string> FleetManager::unfinished() const {
+  std::lock_guard lock(mutex_);
+  std::vector<std::string> out;
+  for (const auto& [vid, a] : active_) out.push_back(vid + " (mission " + std::to_string(a.mission) + ")");
+  for (const auto& q : queue_) {
+    out.push_back("mission " + std::to_string(q.mission) + ", queued" + (q.requested_vehicle ? " for " + *q.requested_vehicle : ""));
+  }
+  return out;
+}
+
 std::uint64_t FleetManager::rounds() const {
   std::lock_guard lock(mutex_);
   return rounds_;

@@ -122,6 +122,10 @@ class FleetManager {
   const SiteMap& siteMap() const { return site_; }
   /// Missions waiting for a vehicle.
   std::size_t queued() const;
+  /// Every mission not final, as an operator reads it ("agv-1 (mission 5)", "mission 6, queued
+  /// for agv-2"), taken under one lock: a mission being assigned is in the queue until it is
+  /// driven, so none falls between the two.
+  std::vector<std::string> unfinished() const;
   /// Rounds run so far, and rounds whose work threw (logged, counted; the next round retries).
   std::uint64_t rounds() const;
   std::uint64_t failedRounds() const;
