@@ -3,7 +3,9 @@
 // its map, adds it from its scans, re-plans incrementally and reaches the goal without collision.
 #include <catch2/catch.hpp>
 #include <cmath>
+#include <optional>
 #include <thread>
+#include <vector>
 
 #include "agv/vehicle/agent.hpp"
 #include "agv/sim/runner.hpp"
@@ -134,19 +136,25 @@ TEST_CASE("a new goal at full speed: the vehicle stops and drives the new path f
   sc.boxes.clear();
   sc.moving.clear();
   sc.timeout_s = 60.0;
+  // Halted first (a cancel, a yield) and given the new goal while its wheels still roll out: the
+  // same, though its follower stands by then.
   const planner::Pose2 back_west{4.0, 8.4, 3.1416}, cross_west{7.2, 6.6, 1.5708};
-  for (const planner::Pose2& goal : {back_west, cross_west}) {
+  using Changes = std::vector<server::SimRunOptions::GoalChange>;
+  for (const Changes& changes : {Changes{{5.0, 0, back_west}}, Changes{{5.0, 0, cross_west}},
+                                 Changes{{5.0, 0, std::nullopt}, {5.04, 0, back_west}}}) {
     server::SimRunOptions o;
     o.seed = 1;
-    o.goal_changes = {{5.0, 0, goal}};
+    o.goal_changes = changes;
     const auto r = server::runScenario(sc, o).vehicles.at(0);
+    const planner::Pose2 goal = *changes.back().goal;
     double at_change = 0.0;
     for (const auto& s : r.truth) {
-      if (s.t_s <= 5.0) at_change = s.speed_m_s;
+      if (s.t_s <= changes.back().at_s) at_change = s.speed_m_s;
     }
-    INFO("new goal (" << goal.x << ", " << goal.y << "): " << (r.reached_goal ? "arrived" : r.failure_reason) << " after " << r.duration_s
-                      << " s, max cross-track " << r.truth_figures.max_cross_track_m << " m, speed at the change " << at_change);
-    REQUIRE(at_change > 0.9);  // it was under way at full speed
+    INFO("new goal (" << goal.x << ", " << goal.y << ")" << (changes.size() > 1 ? " after a halt" : "") << ": "
+                      << (r.reached_goal ? "arrived" : r.failure_reason) << " after " << r.duration_s << " s, max cross-track "
+                      << r.truth_figures.max_cross_track_m << " m, speed at the change " << at_change);
+    REQUIRE(at_change > 0.8);  // it was under way (rolling out, after the halt)
     CHECK(r.reached_goal);
     CHECK(r.collisions == 0);
     CHECK(r.truth_figures.goal_error_m < 0.1);

@@ -333,7 +333,12 @@ SimRunResult runScenario(const sim::Scenario& sc, const SimRunOptions& o) {
       clocks.setSimTime(sim_time);
       if (o.on_step) o.on_step(sim_time, site);
       for (const auto& g : o.goal_changes) {
-        if (g.vehicle < agents.size() && g.at_s <= sim_time && g.at_s > sim_time - o.scan_period_s) agents[g.vehicle]->setGoal(g.goal);
+        if (g.vehicle >= agents.size() || g.at_s > sim_time || g.at_s <= sim_time - o.scan_period_s) continue;
+        if (g.goal) {
+          agents[g.vehicle]->setGoal(*g.goal);
+        } else {
+          agents[g.vehicle]->clearGoal();
+        }
       }
       const std::vector<bool> scanning = site.triggerScans();
       done = 0;

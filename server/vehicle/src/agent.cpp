@@ -208,7 +208,9 @@ void VehicleAgent::setGoal(const planner::Pose2& goal) {
   planner_->setGoal(*cell);
   // Under way, the vehicle is stopped (at the board's deceleration) and drives the new goal's
   // path from where it comes to stand: planned from where it was told, it begins behind it.
-  settling_ = follower_.hasPath() && std::abs(follower_.speed()) > 0.05;
+  // Under way is the follower driving, or the wheels still rolling out (halted just before, as a
+  // cancel or a yield halts it, or backing off).
+  settling_ = (follower_.hasPath() && std::abs(follower_.speed()) > 0.05) || wheel_speed_m_s_ > 0.05;
   follower_ = planner::PathFollower(config_.follower);
   planned_since_goal_ = false;
   blocked_episodes_ = 0;

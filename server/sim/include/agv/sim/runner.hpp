@@ -3,6 +3,7 @@
 #include <chrono>
 #include <cstdint>
 #include <functional>
+#include <optional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -31,7 +32,7 @@ struct SimRunOptions {
   struct GoalChange {
     double at_s = 0.0;
     std::size_t vehicle = 0;
-    planner::Pose2 goal;
+    std::optional<planner::Pose2> goal;  ///< none: halted (the goal dropped), as a cancel does
   };
   std::vector<GoalChange> goal_changes;
   /// The loops' fault reactions and link changes, as they happen (time on the run's clock).
