@@ -50,3 +50,27 @@ TEST_CASE("keys compare lexicographically", "[planner][heap]") {
   CHECK(HeapKey{2, 0} < HeapKey{2, 1});
   CHECK_FALSE(HeapKey{2, 1} < HeapKey{2, 1});
 }
+
+TEST_CASE("indexed heap: entries appended unordered, then heapified or re-keyed, pop in key order", "[planner][heap]") {
+  // Sizes round full levels (1, 3, 7, 15 entries fill them): the last parent with one child or
+  // two, a heap of one (no parent at all), none.
+  for (const std::uint32_t n : {0U, 1U, 2U, 3U, 4U, 7U, 8U, 15U, 16U, 1000U}) {
+    IndexedHeap heap(n);
+    SplitMix64 rng(n + 7);
+    for (std::uint32_t i = 0; i < n; ++i) heap.appendUnordered(i, {static_cast<std::uint64_t>(rng.below(30)), static_cast<std::uint64_t>(rng.below(30))});
+    heap.heapify();
+    HeapKey last{0, 0};
+    for (std::uint32_t i = 0; i < n; ++i) {
+      const HeapKey k = heap.topKey();
+      INFO("size " << n << ", pop " << i);
+      REQUIRE_FALSE(k < last);
+      last = k;
+      heap.pop();
+    }
+    CHECK(heap.empty());
+    // Re-keyed: every entry's new key counts down with its id, so they pop highest id first.
+    for (std::uint32_t i = 0; i < n; ++i) heap.insert(i, {static_cast<std::uint64_t>(rng.below(30)), 0});
+    heap.rekey([n](std::uint32_t id) { return HeapKey{n - id, 0}; });
+    for (std::uint32_t i = n; i-- > 0;) REQUIRE(heap.pop() == i);
+  }
+}
