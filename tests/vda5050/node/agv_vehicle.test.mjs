@@ -35,7 +35,10 @@ test("agv-vehicle --sim speaks VDA 5050 2.0.0 with vda-5050-lib's master control
 
     // Connection ONLINE (retained, QoS 1), the factsheet (retained), a state with its position.
     await until(() => connection.includes("agv-1:ONLINE"), 30000, "agv-1 ONLINE");
-    const online = sniffer.of("agv-1", "connection").find((m) => m.obj?.connectionState === "ONLINE");
+    // The sniffer is a client of its own: the broker hands it the message in its own time.
+    const connectionAtSniffer = (state) =>
+      until(() => sniffer.of("agv-1", "connection").find((m) => m.obj?.connectionState === state), 10000, `${state} at the sniffer`);
+    const online = await connectionAtSniffer("ONLINE");
     assert.equal(online.retain, true, "connection is retained");
     assert.equal(online.qos, 1, "connection goes with QoS 1");
     await until(() => sniffer.of("agv-1", "factsheet").length > 0, 10000, "a factsheet");
@@ -131,7 +134,7 @@ test("agv-vehicle --sim speaks VDA 5050 2.0.0 with vda-5050-lib's master control
     // Killed: the broker publishes the last will, retained.
     await stopVehicle(proc, "SIGKILL");
     await until(() => connection.includes("agv-1:CONNECTIONBROKEN"), 10000, "CONNECTIONBROKEN");
-    const will = sniffer.of("agv-1", "connection").find((m) => m.obj?.connectionState === "CONNECTIONBROKEN");
+    const will = await connectionAtSniffer("CONNECTIONBROKEN");
     assert.equal(will.retain, true);
 
     // Every message it published is valid against the 2.0.0 schemas, and state came at least
