@@ -60,12 +60,16 @@ JSON
 "$sim" run --scenario "$tmp/short.json" --realtime --out "$tmp/rt" >"$tmp/rt.out" 2>&1
 check "real time: reached, and it took real time" "[[ \$? -eq 0 && \$(key $tmp/rt/summary.json \"['realtime']\") == true ]] && python3 -c \"import json; d=json.load(open('$tmp/rt/summary.json')); assert d['wallTimeS'] >= d['durationS'] * 0.9\""
 
-# serve: the world's emulators on fixed ports; the device tool reads each of them.
-port=$((20000 + RANDOM % 20000))
+# serve: the world's emulators on fixed ports; the device tool reads each of them. The ports lie
+# below the kernel's ephemeral range (32768 up by default), where no connection of another
+# process on the machine (an in-process fleet run's drivers, say) holds one as its own.
+low=$(cut -f1 /proc/sys/net/ipv4/ip_local_port_range 2>/dev/null || echo 32768)
+port=$((10000 + RANDOM % (low - 10000 - 8)))
 "$sim" serve --site "$root/docker/scenarios/warehouse.json" --bind 127.0.0.1 --base-port $port >"$tmp/serve.out" 2>"$tmp/serve.err" &
 serve_pid=$!
 for _ in $(seq 1 100); do grep -q '^ready' "$tmp/serve.out" 2>/dev/null && break; sleep 0.1; done
 check "serve: ready with one line per vehicle" "grep -q '^ready' $tmp/serve.out && grep -q '\"lms151\":\"tcp://127.0.0.1:$port\"' $tmp/serve.out"
+grep -q '^ready' "$tmp/serve.out" || { echo "agv-sim serve said:"; cat "$tmp/serve.err"; } >&2
 check "serve: the LMS151 streams a scan" "$devtool probe tcp://127.0.0.1:$port lms151 --count 1 --timeout 5 | grep -q beams"
 check "serve: the NAV200 gives a pose" "$devtool probe tcp://127.0.0.1:$((port + 1)) nav200 --count 1 --timeout 5 | grep -q '\"x'"
 check "serve: the motor board answers" "$devtool probe tcp://127.0.0.1:$((port + 2)) motor --count 1 --timeout 5 | grep -qi 'left'"
