@@ -218,11 +218,11 @@ if(AGV_BUILD_TOOLS)
                    --site ${fleet_data}/one_way.json --time-limit 400 --traffic off)
   set_tests_properties("fleet: a one-way aisle with --traffic off: the truth check sees it driven against" PROPERTIES TIMEOUT 900)
   # The vehicles' loops of a step run side by side: the run must not depend on it.
-  # Assignment by path cost from a search that stops early (--assign cost, off by default).
-  add_test(NAME "fleet: four vehicles at a crossing, assigned by path cost: every mission completed, no contact"
-           COMMAND ${fleet_runner} ${CMAKE_CURRENT_BINARY_DIR}/fleet/crossing_cost --
-                   --site ${fleet_data}/crossing.json --time-limit 400 --assign cost)
-  set_tests_properties("fleet: four vehicles at a crossing, assigned by path cost: every mission completed, no contact" PROPERTIES TIMEOUT 900)
+  # Assignment by path length from a field of the whole map (--assign length; cost is the default).
+  add_test(NAME "fleet: four vehicles at a crossing, assigned by path length: every mission completed, no contact"
+           COMMAND ${fleet_runner} ${CMAKE_CURRENT_BINARY_DIR}/fleet/crossing_length --
+                   --site ${fleet_data}/crossing.json --time-limit 400 --assign length)
+  set_tests_properties("fleet: four vehicles at a crossing, assigned by path length: every mission completed, no contact" PROPERTIES TIMEOUT 900)
   add_test(NAME "fleet: the same run on 1 and 2 threads (four vehicles at a crossing)"
            COMMAND python3 ${CMAKE_CURRENT_SOURCE_DIR}/tools/fleet_threads_test.py $<TARGET_FILE:agv-sim>
                    ${CMAKE_CURRENT_BINARY_DIR}/fleet/threads -- --site ${fleet_data}/crossing.json --time-limit 400)

@@ -72,8 +72,9 @@ Options:
   --site FILE        the simulated site (default docker/scenarios/warehouse.json)
   --seed N           noise seed of the simulated devices (default 1)
   --traffic on|off   traffic control among the vehicles: claims, waits, yields, parking (default on)
-  --assign length|cost  rank the idle vehicles for a mission by their path's metres from one field per
-                     mission (default), or by its cost from a search that stops at the best (docs/api.md)
+  --assign length|cost  rank the idle vehicles for a mission by their path's cost plus the expected
+                     waiting, from a search that stops at the best (cost, the default), or by its
+                     metres from a field of the whole map per mission (length; docs/api.md)
   --broker URL       the MQTT broker of the site's VDA 5050 vehicles (default tcp://127.0.0.1:1883)
   --vda5050          with --sim: every vehicle an agv-vehicle process (VDA 5050 over MQTT) behind a
                      Mosquitto that agvd starts on a free loopback port (unless --broker is given)
@@ -176,7 +177,7 @@ Args parse(int argc, char** argv) {
   app.add_flag("--vda5050", a.vda5050);
   std::string traffic = "on";
   app.add_option("--traffic", traffic);
-  std::string assign = "length";
+  std::string assign = "cost";
   app.add_option("--assign", assign);
   // Numbers as text, checked below with agvd's own messages.
   std::map<std::string, std::string> numbers;

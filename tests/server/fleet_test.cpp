@@ -1,5 +1,5 @@
 // The fleet manager with fake vehicles: round by round (tick), no threads of its own, a real
-// SQLite file. Priority, deadline and age; assignment by path length on the site map; step
+// SQLite file. Priority, deadline and age; assignment by path cost (or length) on the site map; step
 // completion and failure; pause while offline; cancel; a restart requeues what was interrupted.
 #include <catch2/catch.hpp>
 
@@ -559,6 +559,12 @@ TEST_CASE("fleet: traffic: an idle vehicle parks at the nearest free spot after 
 }
 
 TEST_CASE("fleet: assignment counts the expected waiting: the nearer vehicle whose way runs head-on into a busy one's is passed over") {
+  // Both rankings: by cost from a search that stops at the best (the default), and by metres
+  // from a field of the whole map.
+  const bool by_cost = GENERATE(true, false);
+  INFO((by_cost ? "--assign cost" : "--assign length"));
+  server::FleetTrafficConfig tc;
+  tc.assign_by_cost = by_cost;
   // Two lanes, 3 m wide, a wall between them from x = 0 to 24 m (open beyond): the upper lane at
   // y = 6, the lower at y = 2.
   planner::OccupancyGrid g(100, 40, 0.3);
@@ -574,7 +580,7 @@ TEST_CASE("fleet: assignment counts the expected waiting: the nearer vehicle who
   // head-on into agv-3 for 16 m of them; agv-2's way round the wall is longer (about 24 m) but
   // follows agv-3's direction.
   FakeVehicle near("agv-1", {1.5, 6, 0}), round("agv-2", {8, 2, 0}), busy("agv-3", {23, 6, 3.14159});
-  FleetManager fleet(*site.store, lanes, {&near, &round, &busy}, site.now());
+  FleetManager fleet(*site.store, lanes, {&near, &round, &busy}, site.now(), tc);
   const auto first = fleet.submit(mission({{4, 6, 3.14159, {}}}, 0, std::nullopt, std::string("agv-3"))).first;
   fleet.tick();
   REQUIRE(fleet.missionOf("agv-3") == first.id);
@@ -590,7 +596,7 @@ TEST_CASE("fleet: assignment counts the expected waiting: the nearer vehicle who
   // Without the busy vehicle's way (it has arrived), the nearer vehicle serves.
   Site quiet;
   FakeVehicle near2("agv-1", {1.5, 6, 0}), round2("agv-2", {8, 2, 0});
-  FleetManager fleet2(*quiet.store, lanes, {&near2, &round2}, quiet.now());
+  FleetManager fleet2(*quiet.store, lanes, {&near2, &round2}, quiet.now(), tc);
   const auto m2 = fleet2.submit(mission({{20, 6, 0, {}}})).first;
   fleet2.tick();
   CHECK(fleet2.missionOf("agv-1") == m2.id);

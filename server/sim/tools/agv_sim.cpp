@@ -236,7 +236,7 @@ struct FaultsArgs {
 };
 
 struct FleetArgs {
-  std::string site, out, missions, rate, seed, vehicles, traffic = "on", time_limit, threads, assign = "length", pass = "off";
+  std::string site, out, missions, rate, seed, vehicles, traffic = "on", time_limit, threads, assign = "cost", pass = "off";
 };
 
 /// A whole number up to max, or the fallback when the option is not given (or given empty).
@@ -579,8 +579,8 @@ int main(int argc, char** argv) {
   fleet_cmd->add_option("--vehicles", fleet_args.vehicles, "the first N of the site's vehicles (default all)")->type_name("N");
   fleet_cmd->add_option("--traffic", fleet_args.traffic, "traffic control (default on)")->type_name("on|off");
   fleet_cmd->add_option("--assign", fleet_args.assign,
-                        "how assignment ranks idle vehicles: length (default: the path's metres, one whole field per mission) or cost (the path's "
-                        "cost, a search that stops early: faster, but see docs/simulation.md)")
+                        "how assignment ranks idle vehicles: cost (default: the path's cost plus the expected waiting, from a search that "
+                        "stops at the best) or length (the path's metres, from a field of the whole map per mission: 5-10x the work)")
       ->type_name("length|cost");
   fleet_cmd->add_option("--pass", fleet_args.pass,
                         "two meeting head-on where the aisle is wide enough: one stands aside, the other drives round it (default off: "

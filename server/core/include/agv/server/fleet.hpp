@@ -42,12 +42,13 @@ struct FleetTrafficConfig {
   /// A mission paused because its vehicle went offline is queued again for another vehicle after
   /// this long (0: it waits for its vehicle).
   double reassign_offline_after_s = 60.0;
-  /// How assignment ranks idle vehicles for a mission. false (the default): by the metres of
-  /// each one's path from one whole field searched back from the goal (SiteMap::routesTo).
-  /// true: by the path's cost (the graded floor weighed), from a search that stops once no
-  /// vehicle not reached yet could beat the best (SiteMap::cheapestTo): 5-10x less work, but
-  /// warehouse10 300 missions ends in a standing gridlock with it (docs/simulation.md), so off.
-  bool assign_by_cost = false;
+  /// How assignment ranks idle vehicles for a mission. true (the default): by the path's cost
+  /// (the graded floor weighed) plus the expected waiting, from a search back from the goal that
+  /// stops once no vehicle not reached yet could beat the best (SiteMap::cheapestTo): well under
+  /// a millisecond a mission on hall20's 20 vehicles. false: by the metres of each one's path
+  /// from one whole field searched back from the goal (SiteMap::routesTo), 5-10x the work: a
+  /// field of the whole map each time the site map has changed (docs/simulation.md).
+  bool assign_by_cost = true;
 };
 
 /// Traffic control as a site file declares it (parking spots, single-vehicle zones).

@@ -23,7 +23,7 @@ struct FleetRunOptions {
   double rate_per_min = 12.0;   ///< missions sent per simulated minute
   std::uint32_t seed = 1;       ///< the stations drawn and the devices' noise
   bool traffic = true;          ///< traffic control on (off: vehicles see each other only by laser)
-  bool assign_by_cost = false;  ///< FleetTrafficConfig::assign_by_cost
+  bool assign_by_cost = true;   ///< FleetTrafficConfig::assign_by_cost
   bool pass_by = false;         ///< TrafficOptions::pass_by
   double time_limit_s = 0.0;    ///< simulated; 0 = the sending time plus 600 s
   double scan_period_s = 0.04;
