@@ -12,7 +12,9 @@ DStarLite::DStarLite(const OccupancyGrid& grid, const PlannerOptions& options)
       marks_((graph_.nodeCount() + 3) / 4, 0),
       first_(2 * graph_.maxMoveCost()),
       on_path_((graph_.nodeCount() + 63) / 64, 0),
-      deep_ties_(!options.canonical_path) {}
+      deep_ties_(!options.canonical_path) {
+  if (options.replanning) open_.resize(graph_.nodeCount());
+}
 
 std::size_t DStarLite::memoryBytes() const {
   return graph_.nodeCount() * (2 * sizeof(Cost) + 2) + marks_.size() + open_.memoryBytes() + first_.memoryBytes() +
@@ -165,7 +167,8 @@ void DStarLite::onCostChanged(Node node) {
 void DStarLite::handOver() {
   // The states still open (rhs set, g infinite) go to the heap, each once, keyed as D* Lite keys
   // them now (the start and k_m may have moved since they were pushed). The heap's index (4
-  // bytes a cell) is made the first time: a planner only ever asked for first plans has none.
+  // bytes a cell) is made the first time unless the planner was made for re-planning
+  // (PlannerOptions::replanning): a planner only ever asked for first plans has none.
   if (open_.capacity() != graph_.nodeCount()) open_.resize(graph_.nodeCount());
   first_.forEach([this](Node s) {
     if (g(s) == kInfiniteCost && !open_.contains(s)) open_.appendUnordered(s, keyOf(s));

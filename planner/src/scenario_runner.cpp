@@ -222,6 +222,7 @@ NavigateReport runNavigate(const OccupancyGrid& truth, const std::vector<Scenari
       PlannerOptions popts;
       popts.cost = options.cost;
       popts.canonical_path = true;
+      popts.replanning = true;  // made as a vehicle's is: what re-planning needs from the start
       auto planner = makePlanner(options.algorithms[ai], known, popts);
       Cell pos = q.start;
       int previous_direction = -1;
@@ -252,13 +253,19 @@ NavigateReport runNavigate(const OccupancyGrid& truth, const std::vector<Scenari
         cost += arc;
         pos = next;
         previous_direction = d;
+        // The start's move is planner work too (D* Lite's k_m, its first search's hand-over to
+        // the heap): timed with the re-plan it precedes, or alone when nothing changed.
+        t0 = Clock::now();
         planner->setStart(pos);
+        const double moved_us = microsSince(t0);
         sense(known, pos);
-        if (!changes.empty()) {
+        if (changes.empty()) {
+          s.total_plan_ms += moved_us / 1000.0;
+        } else {
           t0 = Clock::now();
           planner->updateCells(changes);
           plan = planner->plan({}, previous_direction);
-          const double us = microsSince(t0);
+          const double us = moved_us + microsSince(t0);
           s.total_plan_ms += us / 1000.0;
           s.expansions += plan.expansions;
           replan_us[ai].push_back(us);

@@ -92,6 +92,32 @@ TEST_CASE("D* Lite state stays within 32 bytes per cell", "[planner][dstarlite]"
   CHECK(per_cell <= 32.0);
 }
 
+
+TEST_CASE("D* Lite made for re-planning has its heap index from the start, one for queries only at its first re-plan",
+          "[planner][dstarlite]") {
+  const OccupancyGrid grid = randomGrid(128, 128, 0.1, 3, false);
+  const auto planned = [&](bool replanning) {
+    PlannerOptions options;
+    options.replanning = replanning;
+    auto d = std::make_unique<DStarLite>(grid, options);
+    d->setGoal({127, 127});
+    d->setStart({0, 0});
+    REQUIRE(d->plan().found());
+    return d;
+  };
+  const auto index = grid.size() * sizeof(std::uint32_t);  // at least a cell's 4 bytes
+  auto queries = planned(false);
+  auto vehicle = planned(true);
+  // After one plan: the same search, the index only where re-planning was announced.
+  CHECK(vehicle->memoryBytes() >= queries->memoryBytes() + index);
+  // The first re-plan makes it for the other; from then on both hold the same.
+  for (DStarLite* d : {queries.get(), vehicle.get()}) {
+    d->setStart({1, 1});
+    d->updateCell({5, 5}, kLethalCost);
+    REQUIRE(d->plan().found());
+  }
+  CHECK(queries->memoryBytes() == vehicle->memoryBytes());
+}
 TEST_CASE("D* Lite resumes a search cut short by its budget", "[planner][dstarlite]") {
   OccupancyGrid grid(150, 150);
   DStarLite d(grid);

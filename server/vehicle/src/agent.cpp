@@ -82,6 +82,7 @@ void VehicleAgent::resetPlanner() {
   planner::PlannerOptions po;
   po.cost.cost_weight = config_.cost_weight;
   po.cost.unknown_is_free = true;
+  po.replanning = true;  // it re-plans with every scan: no allocation at the first re-plan
   planner_ = planner::makePlanner(config_.algorithm, mapper_.costs(), po);
   std::vector<planner::CellChange> overlay;
   for (const auto& c : traffic_cells_) overlay.push_back({c, planner::kLethalCost});

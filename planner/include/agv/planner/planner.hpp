@@ -55,6 +55,12 @@ struct PlannerOptions {
   /// direction, then the direction closest to the goal) instead of each algorithm's own pointers.
   /// Every optimal planner then returns the very same path. D* Lite always does this.
   bool canonical_path = false;
+  /// The planner will be told of start moves and cost changes and re-plan (a vehicle's, or
+  /// `agv-plan navigate`'s): it makes its re-planning state with the rest at construction, so
+  /// that its first re-plan does not (D* Lite's heap index, 4 bytes a cell, 1 MB of a 512 x 512
+  /// map: 1.1 ms of page faults on our 2-core machine). Off (single queries, `agv-plan bench`),
+  /// that state is made at the first re-plan, and never if none comes.
+  bool replanning = false;
 };
 
 /// The interface of all grid planners. A planner keeps its own copy of the grid costs, searches
