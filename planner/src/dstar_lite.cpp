@@ -12,13 +12,14 @@ DStarLite::DStarLite(const OccupancyGrid& grid, const PlannerOptions& options)
       marks_((graph_.nodeCount() + 3) / 4, 0),
       first_(2 * graph_.maxMoveCost()),
       on_path_((graph_.nodeCount() + 63) / 64, 0),
+      dirty_bits_((graph_.nodeCount() + 63) / 64, 0),
       deep_ties_(!options.canonical_path) {
   if (options.replanning) open_.resize(graph_.nodeCount());
 }
 
 std::size_t DStarLite::memoryBytes() const {
   return graph_.nodeCount() * (2 * sizeof(Cost) + 2) + marks_.size() + open_.memoryBytes() + first_.memoryBytes() +
-         on_path_.size() * sizeof(std::uint64_t) + (path_.capacity() + dirty_.capacity()) * sizeof(Node);
+         (on_path_.size() + dirty_bits_.size()) * sizeof(std::uint64_t) + (path_.capacity() + dirty_.capacity()) * sizeof(Node);
 }
 
 void DStarLite::reset() {
@@ -38,7 +39,7 @@ void DStarLite::reset() {
 void DStarLite::forgetPath() const {
   for (Node n : path_) setOnPath(n, false);
   path_.clear();
-  dirty_.clear();
+  clearDirty();
 }
 
 std::size_t DStarLite::lastTouchedIndex(std::size_t from) const {
@@ -84,7 +85,7 @@ std::vector<GridGraph::Node> DStarLite::canonicalPath(int previous_direction) co
     if (last == kNone) {  // nothing next to the rest changed: the rest is the descent
       path_.erase(path_.begin(), path_.begin() + static_cast<std::ptrdiff_t>(k));
       path_direction_ = previous_direction;
-      dirty_.clear();
+      clearDirty();
       return path_;
     }
     if (last + 1 < path_.size()) {
@@ -108,7 +109,7 @@ std::vector<GridGraph::Node> DStarLite::canonicalPath(int previous_direction) co
         fresh.insert(fresh.end(), path_.begin() + static_cast<std::ptrdiff_t>(joined + 1), path_.end());
         path_ = std::move(fresh);
         path_direction_ = previous_direction;
-        dirty_.clear();
+        clearDirty();
         return path_;
       }
     }

@@ -37,11 +37,6 @@ void OccupancyGrid::setWater(Cell c, bool water) {
   water_[index(c)] = water ? 1 : 0;
 }
 
-Point2 OccupancyGrid::cellCenter(Cell c) const {
-  return {origin_.x + (c.x + 0.5) * resolution_m_,
-          origin_.y + (height_ - 1 - c.y + 0.5) * resolution_m_};
-}
-
 std::optional<Cell> OccupancyGrid::worldToCell(Point2 p) const {
   const double fx = std::floor((p.x - origin_.x) / resolution_m_);
   const double fy = std::floor((p.y - origin_.y) / resolution_m_);

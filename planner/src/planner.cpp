@@ -182,9 +182,22 @@ PlanResult Planner::plan(const PlanBudget& budget, int previous_direction) {
   std::vector<Node> nodes;
   if (!options_.canonical_path) nodes = nativePath();
   if (nodes.empty()) nodes = canonicalPath(previous_direction);
-  result.path.reserve(nodes.size());
-  for (Node n : nodes) result.path.push_back(graph_.cell(n));
-  result.world_path = toWorld(geometry_, result.path);
+  // Cells and world points: the first node's cell by division, each next one by the step from
+  // the one before (a path's nodes are neighbours), no division per cell.
+  result.path.resize(nodes.size());
+  result.world_path.resize(nodes.size());
+  Cell c = graph_.cell(nodes.front());
+  const std::int64_t stride = graph_.stride();
+  for (std::size_t i = 0; i < nodes.size(); ++i) {
+    if (i > 0) {
+      const std::int64_t step = static_cast<std::int64_t>(nodes[i]) - static_cast<std::int64_t>(nodes[i - 1]);
+      const int dy = step > 1 ? 1 : step < -1 ? -1 : 0;
+      c = {c.x + static_cast<int>(step - dy * stride), c.y + dy};
+      assert(c == graph_.cell(nodes[i]) && "a path's nodes are neighbours");
+    }
+    result.path[i] = c;
+    result.world_path[i] = geometry_.cellCenter(c);
+  }
   result.status = PlanStatus::Found;
   assert(pathCost(graph_, result.path) == result.cost && "planner returned a non-optimal path");
   return result;

@@ -90,25 +90,32 @@ class DStarLite final : public Planner {
   /// The cost-to-goal or the cost of `s` changed: the kept path may no longer be the descent
   /// where it passes next to `s`.
   void changed(Node s) {
-    if (path_.empty()) return;
+    if (path_.empty() || bit(dirty_bits_, s)) return;  // listed once, however often it changes
     if (dirty_.size() < kMaxDirty) {
+      setBit(dirty_bits_, s, true);
       dirty_.push_back(s);
     } else {
       forgetPath();
     }
   }
+  void clearDirty() const {
+    for (Node s : dirty_) setBit(dirty_bits_, s, false);
+    dirty_.clear();
+  }
   void forgetPath() const;
   /// The last index (from `from` on) of the kept path next to (or on) a cell in dirty_; npos if
   /// none, the path's size if too many to say.
   std::size_t lastTouchedIndex(std::size_t from) const;
-  bool onPath(Node n) const { return (on_path_[n >> 6] >> (n & 63U)) & 1U; }
-  void setOnPath(Node n, bool on) const {
+  static bool bit(const std::vector<std::uint64_t>& bits, Node n) { return (bits[n >> 6] >> (n & 63U)) & 1U; }
+  static void setBit(std::vector<std::uint64_t>& bits, Node n, bool on) {
     if (on) {
-      on_path_[n >> 6] |= std::uint64_t{1} << (n & 63U);
+      bits[n >> 6] |= std::uint64_t{1} << (n & 63U);
     } else {
-      on_path_[n >> 6] &= ~(std::uint64_t{1} << (n & 63U));
+      bits[n >> 6] &= ~(std::uint64_t{1} << (n & 63U));
     }
   }
+  bool onPath(Node n) const { return bit(on_path_, n); }
+  void setOnPath(Node n, bool on) const { setBit(on_path_, n, on); }
 
   /// g and rhs side by side: a search reads both of a cell at once, one cache line. Valid only
   /// where the cell's mark is not new (see stateOf).
@@ -147,6 +154,7 @@ class DStarLite final : public Planner {
   mutable std::vector<std::uint64_t> on_path_;
   mutable int path_direction_ = -1;
   mutable std::vector<Node> dirty_;
+  mutable std::vector<std::uint64_t> dirty_bits_;  ///< a bit per cell: in dirty_
   /// While no cost has changed since the goal was set, every state is over-consistent and, as in
   /// A*, any tie-break among equal k1 is exact: break ties towards the start (larger g first),
   /// which expands far fewer states. The first cost change re-keys the queue to the paper's

@@ -58,6 +58,8 @@ class GridGraph {
 
   int width() const { return width_; }
   int height() const { return height_; }
+  /// Node indices per row (the padded width): neighbour(n, d) - n is dy * stride() + dx.
+  int stride() const { return stride_; }
   /// Number of node indices (the padded grid).
   std::size_t nodeCount() const { return costs_.size(); }
   const CostOptions& options() const { return options_; }

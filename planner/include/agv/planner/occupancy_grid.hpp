@@ -92,7 +92,9 @@ class OccupancyGrid {
   bool hasWater() const { return !water_.empty(); }
 
   /// World coordinates of the centre of `c`.
-  Point2 cellCenter(Cell c) const;
+  Point2 cellCenter(Cell c) const {  // inline: a planner's every path cell goes through it
+    return {origin_.x + (c.x + 0.5) * resolution_m_, origin_.y + (height_ - 1 - c.y + 0.5) * resolution_m_};
+  }
   /// The cell that contains world point `p`, or nothing if it lies outside the grid.
   std::optional<Cell> worldToCell(Point2 p) const;
   /// As worldToCell, but clamped to the grid; `p` outside gives the nearest border cell.
