@@ -211,3 +211,38 @@ TEST_CASE("site map: the cheapest of many starts to one goal is the one each sta
   CHECK_FALSE(site.cheapestTo(goal, {starts.back()}, nullptr));
   CHECK_FALSE(site.cheapestTo({-5.0, 1.0, 0.0}, starts, nullptr));
 }
+
+TEST_CASE("site map: one site map's searches, one after another, answer as a fresh site map does (the scratch kept between them)") {
+  OccupancyGrid g = walled();
+  SiteMap kept(g, {1.0, true}, 0.6);
+  std::vector<Pose2> starts;
+  for (int y = 0; y < 10; y += 3) {
+    for (int x = 0; x < 20; x += 5) starts.push_back(at(x, y));
+  }
+  // Goals near and far of the starts: searches stopped early (the cheapest found) and searches
+  // that run over the map, in turn; then the grid changes (a new wall) and it goes on.
+  const std::vector<Pose2> goals{at(19, 9), at(1, 1), at(12, 0), at(19, 0), at(0, 9), at(19, 9)};
+  for (int round = 0; round < 2; ++round) {
+    if (round == 1) {
+      std::vector<CellChange> wall;
+      for (int x = 12; x < 20; ++x) wall.push_back({{x, 4}, kLethalCost});
+      kept.apply(wall);
+      for (const CellChange& c : wall) g.setCost(c.cell, c.cost);
+    }
+    for (const Pose2& goal : goals) {
+      SiteMap fresh(g, {1.0, true}, 0.6);
+      const auto a = kept.cheapestTo(goal, starts, nullptr);
+      const auto b = fresh.cheapestTo(goal, starts, nullptr);
+      INFO("round " << round << ", goal (" << goal.x << ", " << goal.y << ")");
+      REQUIRE(a.has_value() == b.has_value());
+      if (!a) continue;
+      CHECK(a->index == b->index);
+      CHECK(a->cost_m == b->cost_m);
+      CHECK(a->expanded == b->expanded);
+      CHECK(a->route.cells == b->route.cells);
+      // A whole field between them (routesTo) does not disturb the next.
+      const auto routes = kept.routesTo(goal, starts);
+      REQUIRE(routes[a->index]);
+    }
+  }
+}

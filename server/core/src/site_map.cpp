@@ -89,11 +89,29 @@ int SiteMap::clearanceCells() const {
   return static_cast<int>(std::ceil(clearance_m_ / grid_.resolution()));
 }
 
-std::size_t SiteMap::search(Field& f, GridGraph::Node start, bool towards, const std::function<bool(GridGraph::Node, Cost)>& settled) {
-  std::vector<Cost> g(graph_.nodeCount(), planner::kInfiniteCost);
-  f.metres.assign(graph_.nodeCount(), -1.0f);
-  f.from.assign(graph_.nodeCount(), 0);
-  g[start] = 0;
+std::size_t SiteMap::search(Field& f, GridGraph::Node start, bool towards, const std::function<bool(GridGraph::Node, Cost)>& settled,
+                            bool whole) {
+  const std::size_t nodes = graph_.nodeCount();
+  if (whole) {
+    f.metres.assign(nodes, -1.0f);
+    f.from.assign(nodes, 0);
+  } else if (f.metres.size() != nodes) {
+    f.metres.resize(nodes);
+    f.from.resize(nodes);
+  }
+  if (stamp_.size() != nodes) {
+    stamp_.assign(nodes, 0);
+    g_.resize(nodes);
+    generation_ = 0;
+  }
+  if (++generation_ == 0) {  // wrapped: every old stamp could pass for the new generation
+    std::fill(stamp_.begin(), stamp_.end(), 0U);
+    generation_ = 1;
+  }
+  const std::uint32_t gen = generation_;
+  const auto g = [&](GridGraph::Node v) { return stamp_[v] == gen ? g_[v] : planner::kInfiniteCost; };
+  stamp_[start] = gen;
+  g_[start] = 0;
   f.metres[start] = 0.0f;
   const planner::Cell sc = graph_.cell(start);
   const int near = clearanceCells();
@@ -108,14 +126,17 @@ std::size_t SiteMap::search(Field& f, GridGraph::Node start, bool towards, const
   const double worst = 1.0 + cost_.cost_weight;
   const Cost worst_move[2] = {static_cast<Cost>(static_cast<double>(planner::kCostScale) * worst),
                               static_cast<Cost>(static_cast<double>(planner::kCostScale) * std::sqrt(2.0) * worst)};
-  // A bucket queue: every cost pushed lies within one move of the smallest open one.
-  planner::BucketQueue open(std::max(worst_move[1], 2 * graph_.maxMoveCost()));
+  // A bucket queue: every cost pushed lies within one move of the smallest open one. Its span
+  // depends on the cost options only, the same for every search.
+  if (!open_) open_.emplace(std::max(worst_move[1], 2 * graph_.maxMoveCost()));
+  planner::BucketQueue& open = *open_;
+  open.clear();
   open.push(start, 0);
   std::size_t count = 0;
   while (!open.empty()) {
     const Cost gu = open.minF();
     const GridGraph::Node u = open.pop();
-    if (gu != g[u]) continue;  // an older entry of a cell reached more cheaply since
+    if (gu != g_[u]) continue;  // an older entry of a cell reached more cheaply since (u is stamped)
     ++count;
     if (!settled(u, gu)) break;
     for (int d = 0; d < GridGraph::kDirections; ++d) {
@@ -126,8 +147,9 @@ std::size_t SiteMap::search(Field& f, GridGraph::Node start, bool towards, const
       const GridGraph::Node entered = towards ? u : v;
       const Cost step = graph_.passable(entered) ? graph_.enterCost(entered, d) : worst_move[diag ? 1 : 0];
       const Cost gv = gu + step;
-      if (gv < g[v]) {
-        g[v] = gv;
+      if (gv < g(v)) {
+        stamp_[v] = gen;
+        g_[v] = gv;
         f.metres[v] = f.metres[u] + (diag ? diagonal : straight);
         f.from[v] = static_cast<std::uint8_t>(d);
         open.push(v, gv);
@@ -253,7 +275,9 @@ std::optional<SiteMap::Choice> SiteMap::cheapestTo(const planner::Pose2& to, con
   near_start_.resize(graph_.nodeCount(), 0);
   for (const auto& r : round) near_start_[r.first] = 1;
 
-  Field f;
+  // The field is scratch: written where the search reaches, read only there (the starts' entry
+  // cells and the ways back from them).
+  Field& f = scratch_;
   std::optional<Choice> best;
   double lowest_pending = kNone;  // the least entry of the starts not yet decided
   // A start is decided once the search has settled every cell cheaper than its entry: no later
@@ -301,7 +325,7 @@ std::optional<SiteMap::Choice> SiteMap::cheapestTo(const planner::Pose2& to, con
       }
     }
     return true;
-  });
+  }, false);
   if (!stopped) decide(kNone);  // the search ran out: what was reached is final
   for (const auto& r : round) near_start_[r.first] = 0;
   if (best) best->expanded = expanded;

@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "agv/planner/bucket_queue.hpp"
 #include "agv/planner/grid_graph.hpp"
 #include "agv/planner/localization.hpp"
 #include "agv/planner/occupancy_grid.hpp"
@@ -95,9 +96,11 @@ class SiteMap {
   const Field& fieldFrom(planner::GridGraph::Node start, bool towards = false);
   /// Dijkstra from `start` into `f` (its metres and directions), calling `settled(node, cost)`
   /// for every node as its cost becomes final, cheapest first; it stops when that returns false.
-  /// Returns the nodes settled.
+  /// Returns the nodes settled. `whole`: every node of `f` written (-1: not reached), for a field
+  /// that is kept; else only the nodes reached are (a search that stops early: its cost is the
+  /// cells it reached, not the map's).
   std::size_t search(Field& f, planner::GridGraph::Node start, bool towards,
-                     const std::function<bool(planner::GridGraph::Node, planner::Cost)>& settled);
+                     const std::function<bool(planner::GridGraph::Node, planner::Cost)>& settled, bool whole = true);
   /// Of the cells within the clearance of `around` that `f` reached, the one whose length plus
   /// the straight way to `around` is least: that length, and the cell in `at`; nullopt if none.
   std::optional<double> nearestReached(const Field& f, planner::Cell around, planner::Cell& at) const;
@@ -118,6 +121,14 @@ class SiteMap {
   std::size_t cached_fields_;
   std::list<Field> fields_;        ///< most recently used first
   std::vector<std::uint8_t> near_start_;  ///< cheapestTo's scratch: cells round a start (kept zero)
+  /// search()'s scratch, kept between searches: the cost of each node reached, valid where its
+  /// stamp is the search's generation (no array of the map's size to fill per search); the open
+  /// list; cheapestTo's field, written only where reached.
+  std::vector<planner::Cost> g_;
+  std::vector<std::uint32_t> stamp_;
+  std::uint32_t generation_ = 0;
+  std::optional<planner::BucketQueue> open_;
+  Field scratch_;
   std::uint64_t fields_computed_ = 0;
 };
 
