@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """The fleet simulation is the same run on any number of threads: `agv-sim fleet` with --threads 1
 and with --threads 2 on one site and seed must write the same summary.json, figure for figure,
-but for what the wall clock measures (wallS, scanToCommandP99Ms, assignMs).
+but for what the clocks measure (wallS, scanToCommandP99Ms, assignMs, assignCpuMs).
 
 Usage: fleet_threads_test.py AGV_SIM OUT_DIR -- ARGS...   (ARGS go to `agv-sim fleet`)"""
 
@@ -14,7 +14,7 @@ import sys
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "support"))
 from agvd_harness import check  # noqa: E402
 
-WALL = {"wallS", "scanToCommandP99Ms", "assignMs"}
+WALL = {"wallS", "scanToCommandP99Ms", "assignMs", "assignCpuMs"}
 
 
 def run(agv_sim, out, threads, args):

@@ -124,7 +124,13 @@ HttpResponse metrics(Call& c) {
         << "agvd_fleet_assign_seconds_count " << a.count << '\n'
         << "# HELP agvd_fleet_assign_max_seconds The longest choice of a vehicle for a mission since start.\n"
            "# TYPE agvd_fleet_assign_max_seconds gauge\nagvd_fleet_assign_max_seconds "
-        << a.max_ms / 1e3 << '\n';
+        << a.max_ms / 1e3 << '\n'
+        << "# HELP agvd_fleet_assign_cpu_seconds The fleet worker's CPU time for choosing a vehicle for a mission (the work, "
+           "without the waits of a busy machine), over the last 4096 missions assigned.\n"
+           "# TYPE agvd_fleet_assign_cpu_seconds summary\n"
+        << "agvd_fleet_assign_cpu_seconds{quantile=\"0.5\"} " << a.cpu_p50_ms / 1e3 << '\n'
+        << "agvd_fleet_assign_cpu_seconds{quantile=\"0.99\"} " << a.cpu_p99_ms / 1e3 << '\n'
+        << "agvd_fleet_assign_cpu_seconds_count " << a.count << '\n';
   }
   {
     const server::TrafficCounters t = c.ctx.fleet->trafficCounters();

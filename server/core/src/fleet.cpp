@@ -7,12 +7,23 @@
 #include <climits>
 #include <cmath>
 #include <cstdio>
+#include <ctime>
 #include <nlohmann/json.hpp>
-
 
 namespace agv::server {
 
 using json = nlohmann::json;
+
+namespace {
+
+/// The calling thread's CPU time, in milliseconds.
+double threadCpuMs() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) * 1e3 + static_cast<double>(ts.tv_nsec) / 1e6;
+}
+
+}  // namespace
 
 FleetTrafficConfig trafficConfigFor(const SiteDescription& site, bool enabled) {
   FleetTrafficConfig c;
@@ -78,7 +89,8 @@ TrafficCounters FleetManager::trafficCounters() const {
 
 FleetManager::AssignTimes FleetManager::assignTimes() const {
   std::lock_guard lock(mutex_);
-  return {assign_ms_.total(), assign_ms_.p50(), assign_ms_.p99(), assign_ms_.lifetimeMax()};
+  return {assign_ms_.total(), assign_ms_.p50(), assign_ms_.p99(), assign_ms_.lifetimeMax(),
+          assign_cpu_ms_.p50(), assign_cpu_ms_.p99(), assign_cpu_ms_.lifetimeMax()};
 }
 
 FleetManager::~FleetManager() {
@@ -509,6 +521,7 @@ void FleetManager::assign() {
     }
     if (ready.empty()) break;  // no idle vehicle now: the rest stay queued
     const auto chose_from = std::chrono::steady_clock::now();
+    const double cpu_from = threadCpuMs();
     const MissionStep& target = q.steps[q.step];
     const planner::Pose2 goal{target.x, target.y, target.theta};
     std::size_t best = ready.size();
@@ -568,8 +581,10 @@ void FleetManager::assign() {
     if (best == ready.size()) continue;  // the vehicle it names is busy
     {
       const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - chose_from).count();
+      const double cpu_ms = threadCpuMs() - cpu_from;
       std::lock_guard lock(mutex_);
       assign_ms_.add(ms);
+      assign_cpu_ms_.add(cpu_ms);
     }
     FleetVehicle* v = ready[best].first;
     char head_on[80] = "";

@@ -397,6 +397,9 @@ FleetRunResult runFleet(const sim::Scenario& scenario, const FleetRunOptions& o)
   result.assign_p50_ms = at.p50_ms;
   result.assign_p99_ms = at.p99_ms;
   result.assign_max_ms = at.max_ms;
+  result.assign_cpu_p50_ms = at.cpu_p50_ms;
+  result.assign_cpu_p99_ms = at.cpu_p99_ms;
+  result.assign_cpu_max_ms = at.cpu_max_ms;
   result.simulated_s = clocks.simTime();
   for (auto& r : runtimes) r->agent().shutdown();
   stopAll();

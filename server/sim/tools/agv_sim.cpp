@@ -84,6 +84,7 @@ failureReasons, missionsPerHour, missionS {median, p95, max}, waits {count, maxS
 {detected, resolved}, yields, parkings, handovers, collisions {static, vehicle, moving} from the world's truth,
 maxTrackingErrorM (truth) and maxTrackingErrorAt {vehicle, t, x, y}, oneWayAgainstM (truth: metres driven against a one-way aisle),
 scanToCommandP99Ms, assignMs {median, p99, max} (wall ms to choose a vehicle for a mission),
+assignCpuMs {median, p99, max} (the fleet worker's CPU ms for it),
 simulatedS, wallS) and DIR/trails.svg (every
 vehicle's true trail over the map, waits marked). The last line on stdout is the summary. Exit
 status: 0 every mission completed without collision, 1 not, 2 bad usage or site.)";
@@ -526,6 +527,7 @@ int fleetRun(const FleetArgs& args) {
       {"oneWayAgainstM", r.one_way_against_m},
       {"scanToCommandP99Ms", rankPercentile(r.scan_to_command_ms, 0.99)},
       {"assignMs", {{"median", r.assign_p50_ms}, {"p99", r.assign_p99_ms}, {"max", r.assign_max_ms}}},
+      {"assignCpuMs", {{"median", r.assign_cpu_p50_ms}, {"p99", r.assign_cpu_p99_ms}, {"max", r.assign_cpu_max_ms}}},
       {"simulatedS", r.simulated_s},
       {"wallS", r.wall_s}};
   std::ofstream(fs::path(args.out) / "summary.json") << summary.dump(2) << '\n';

@@ -140,9 +140,12 @@ class FleetManager {
   TrafficCounters trafficCounters() const;
   /// How long choosing a vehicle for a mission took (the candidates' paths and expected waiting,
   /// not the database's writes): over the last 4096 missions assigned, and the count since start.
+  /// Wall time (the latency, with whatever else the machine runs) and the fleet worker's own CPU
+  /// time (the work itself: a loaded machine does not change it).
   struct AssignTimes {
     std::uint64_t count = 0;
     double p50_ms = 0.0, p99_ms = 0.0, max_ms = 0.0;
+    double cpu_p50_ms = 0.0, cpu_p99_ms = 0.0, cpu_max_ms = 0.0;
   };
   AssignTimes assignTimes() const;
   bool trafficEnabled() const { return traffic_config_.enabled; }
@@ -252,6 +255,7 @@ class FleetManager {
   std::vector<std::vector<std::string>> deadlocks_;   ///< the round's: cycles seen last round
   TrafficCounters counters_;                          ///< under mutex_
   planner::RunningStats assign_ms_;                   ///< under mutex_
+  planner::RunningStats assign_cpu_ms_;               ///< under mutex_
   devices::io::Worker worker_;
 };
 

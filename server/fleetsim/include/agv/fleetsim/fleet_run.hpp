@@ -70,6 +70,8 @@ struct FleetRunResult {
   std::vector<double> scan_to_command_ms;
   /// Choosing a vehicle for a mission (wall ms): the median and p99 over the run's last 4096, the max.
   double assign_p50_ms = 0.0, assign_p99_ms = 0.0, assign_max_ms = 0.0;
+  /// ... and the fleet worker's CPU ms for it (the work, whatever else the machine runs).
+  double assign_cpu_p50_ms = 0.0, assign_cpu_p99_ms = 0.0, assign_cpu_max_ms = 0.0;
   double simulated_s = 0.0, wall_s = 0.0;
   double first_sent_s = 0.0, last_ended_s = 0.0;
   std::vector<FleetVehicleTrace> vehicles;
