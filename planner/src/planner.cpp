@@ -182,6 +182,10 @@ PlanResult Planner::plan(const PlanBudget& budget, int previous_direction) {
   std::vector<Node> nodes;
   if (!options_.canonical_path) nodes = nativePath();
   if (nodes.empty()) nodes = canonicalPath(previous_direction);
+  if (nodes.empty()) {  // no descent to the goal (costs-to-goal that do not lead there)
+    result.status = PlanStatus::NoPath;
+    return result;
+  }
   // Cells and world points: the first node's cell by division, each next one by the step from
   // the one before (a path's nodes are neighbours), no division per cell.
   result.path.resize(nodes.size());

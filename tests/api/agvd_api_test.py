@@ -305,12 +305,14 @@ def run(tmp):
     check("metrics: the choice of a vehicle timed for the missions assigned (p99 under a second)",
           assigned and int(assigned.group(1)) >= 1 and assign99 and 0 < float(assign99.group(1)) < 1,
           f"{assigned and assigned.group(0)} {assign99 and assign99.group(0)}")
-    cpu_count = re.search(r"^agvd_fleet_assign_cpu_seconds_count (\d+)$", metrics, re.M)
-    cpu50 = re.search(r'^agvd_fleet_assign_cpu_seconds\{quantile="0.5"\} ([0-9.e+-]+)$', metrics, re.M)
-    check("metrics: ... and its CPU time, for as many, no more than the wall time's p99",
-          cpu_count and assigned and cpu_count.group(1) == assigned.group(1) and cpu50 and assign99
-          and 0 < float(cpu50.group(1)) <= float(assign99.group(1)),
-          f"{cpu_count and cpu_count.group(0)} {cpu50 and cpu50.group(0)}")
+    # Each choice's CPU time lies within its wall time, so every quantile of the one within the
+    # other's (1 us of slack for the two clocks).
+    quantiles = {(kind, q): float(x) for kind, q, x in re.findall(
+        r'^agvd_fleet_assign_(seconds|cpu_seconds)\{quantile="(0.5|0.99)"\} ([0-9.e+-]+)$', metrics, re.M)}
+    check("metrics: ... and its CPU time, measured, each quantile within the wall time's",
+          len(quantiles) == 4 and quantiles[("cpu_seconds", "0.5")] > 0
+          and all(quantiles[("cpu_seconds", q)] <= quantiles[("seconds", q)] + 1e-6 for q in ("0.5", "0.99")),
+          str(quantiles))
     documented = {f"{m.upper()} {p}" for p, ops in doc["paths"].items() for m in ops}
     check("openapi: a document with routes", len(documented) >= 20, str(sorted(documented)))
     # Every documented route was called just above: each must be counted under its own label.

@@ -245,4 +245,17 @@ TEST_CASE("site map: one site map's searches, one after another, answer as a fre
       REQUIRE(routes[a->index]);
     }
   }
+  // A new map of another size (an activated map): the scratch is made again for it.
+  OccupancyGrid wider(30, 12, 0.5);
+  for (int y = 0; y < 9; ++y) wider.setCost({20, y}, kLethalCost);
+  kept.reset(wider);
+  SiteMap fresh(wider, {1.0, true}, 0.6);
+  const Pose2 goal{wider.cellCenter({28, 1}).x, wider.cellCenter({28, 1}).y, 0.0};
+  const auto a = kept.cheapestTo(goal, starts, nullptr);
+  const auto b = fresh.cheapestTo(goal, starts, nullptr);
+  REQUIRE(a);
+  REQUIRE(b);
+  CHECK(a->index == b->index);
+  CHECK(a->cost_m == b->cost_m);
+  CHECK(a->route.cells == b->route.cells);
 }

@@ -44,9 +44,11 @@ def main(argv):
         return check.summary()
     check("summary.json has every key of the contract", all(k in s for k in KEYS), str(sorted(s)))
     wall, cpu = s.get("assignMs", {}), s.get("assignCpuMs", {})
-    check("the choice of a vehicle timed in wall and CPU time, the CPU time's median within the wall time's max",
-          {"median", "p99", "max"} <= set(wall) and {"median", "p99", "max"} <= set(cpu)
-          and 0 <= cpu["median"] <= wall["max"], f"{wall} {cpu}")
+    # Each choice's CPU time lies within its wall time: so does every order statistic (1 us of
+    # slack for the two clocks), and some CPU time was measured.
+    check("the choice of a vehicle timed in wall and CPU time, each figure of the CPU time within the wall time's",
+          {"median", "p99", "max"} <= set(wall) and {"median", "p99", "max"} <= set(cpu) and cpu["max"] > 0
+          and all(cpu[k] <= wall[k] + 1e-3 for k in ("median", "p99", "max")), f"{wall} {cpu}")
     m = s["missions"]
     check("missions: every one sent was completed", m["sent"] > 0 and m["completed"] == m["sent"], str(m))
     check("missions: none failed, cancelled or left", m["failed"] == 0 and m["cancelled"] == 0 and m["unfinished"] == 0,

@@ -580,8 +580,9 @@ void FleetManager::assign() {
     }
     if (best == ready.size()) continue;  // the vehicle it names is busy
     {
-      const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - chose_from).count();
+      // The CPU time's span lies inside the wall time's: never more than it.
       const double cpu_ms = threadCpuMs() - cpu_from;
+      const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - chose_from).count();
       std::lock_guard lock(mutex_);
       assign_ms_.add(ms);
       assign_cpu_ms_.add(cpu_ms);
