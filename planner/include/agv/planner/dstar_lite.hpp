@@ -19,10 +19,11 @@ namespace agv::planner {
 ///
 /// The first search after a new goal runs as A* does (see firstSearch), at A*'s speed.
 ///
-/// State is dense: g and rhs (8 bytes each, side by side), 2 bits of marks and a bit for the last
-/// path per cell, the first search's queue (kept between goals, as A* keeps its own) and, from the
-/// first re-plan on, a heap position (4 bytes) per cell and a heap entry (24 bytes) per open
-/// state. A new goal clears the marks only (a 512x512 map's 64 KiB), not the states.
+/// State is dense: g and rhs (8 bytes each, side by side), 2 bits of marks, a bit for the last
+/// path and a bit for the cells changed since it per cell, the first search's queue (kept between
+/// goals, as A* keeps its own) and, from the first re-plan on (from construction when made for
+/// re-planning: PlannerOptions::replanning), a heap position (4 bytes) per cell and a heap entry
+/// (24 bytes) per open state. A new goal clears the marks only (a 512x512 map's 64 KiB), not the states.
 class DStarLite final : public Planner {
  public:
   DStarLite(const OccupancyGrid& grid, const PlannerOptions& options = {});
