@@ -2,6 +2,7 @@
 #include <catch2/catch.hpp>
 
 #include <cmath>
+#include <random>
 
 #include "agv/server/site_map.hpp"
 
@@ -258,4 +259,54 @@ TEST_CASE("site map: one site map's searches, one after another, answer as a fre
   CHECK(a->index == b->index);
   CHECK(a->cost_m == b->cost_m);
   CHECK(a->route.cells == b->route.cells);
+}
+
+TEST_CASE("site map: the cheapest start found by A* towards the starts is the one Dijkstra round the goal finds, from fewer cells") {
+  // Random floors of walls and graded cells, random goals and sets of starts, with and without
+  // an extra cost per start: the guided search must choose as the plain one does (the same
+  // cost; the same start unless two cost the same), and settle fewer cells over all.
+  std::mt19937 rng(7);
+  std::size_t guided_cells = 0, plain_cells = 0, chosen = 0;
+  for (int trial = 0; trial < 60; ++trial) {
+    OccupancyGrid g(48, 32, 0.3);
+    std::uniform_int_distribution<int> x_of(0, 47), y_of(0, 31), kind(0, 9);
+    for (int y = 0; y < 32; ++y) {
+      for (int x = 0; x < 48; ++x) {
+        const int k = kind(rng);
+        if (k == 0) g.setCost({x, y}, kLethalCost);
+        if (k == 1) g.setCost({x, y}, 90);
+      }
+    }
+    for (int y = 4; y < 28; ++y) g.setCost({24, y}, kLethalCost);  // a long wall: ways round it
+    SiteMap guided(g, {2.0, true}, 0.3);
+    SiteMap plain(g, {2.0, true}, 0.3);
+    plain.guideChoices(false);
+    const auto pose = [&](int x, int y) {
+      const auto p = g.cellCenter({x, y});
+      return Pose2{p.x, p.y, 0.0};
+    };
+    const Pose2 goal = pose(x_of(rng), y_of(rng));
+    std::vector<Pose2> starts;
+    const int n = 1 + trial % 12;
+    for (int k = 0; k < n; ++k) starts.push_back(pose(x_of(rng), y_of(rng)));
+    const bool with_extra = trial % 2 == 1;
+    const auto extra = [&](std::size_t k, const SiteMap::Route&) { return with_extra ? 1.5 * static_cast<double>(k % 3) : 0.0; };
+    const auto a = guided.cheapestTo(goal, starts, extra);
+    const auto b = plain.cheapestTo(goal, starts, extra);
+    INFO("trial " << trial);
+    REQUIRE(a.has_value() == b.has_value());
+    if (!a) continue;
+    ++chosen;
+    CHECK(a->cost_m + a->extra_m == Approx(b->cost_m + b->extra_m).epsilon(1e-9));
+    if (a->index != b->index) {  // a tie: each start's own cost says so
+      const auto ra = plain.cheapestTo(goal, {starts[a->index]}, nullptr);
+      REQUIRE(ra);
+      CHECK(ra->cost_m + extra(a->index, ra->route) == Approx(b->cost_m + b->extra_m).epsilon(1e-9));
+    }
+    CHECK(a->route.cells.back() == *guided.cellAt({goal.x, goal.y}));
+    guided_cells += a->expanded;
+    plain_cells += b->expanded;
+  }
+  CHECK(chosen > 40);
+  CHECK(guided_cells < plain_cells);
 }

@@ -89,8 +89,9 @@ int SiteMap::clearanceCells() const {
   return static_cast<int>(std::ceil(clearance_m_ / grid_.resolution()));
 }
 
-std::size_t SiteMap::search(Field& f, GridGraph::Node start, bool towards, const std::function<bool(GridGraph::Node, Cost)>& settled,
-                            bool whole) {
+std::size_t SiteMap::search(Field& f, GridGraph::Node start, bool towards,
+                            const std::function<bool(GridGraph::Node, Cost, Cost)>& settled, bool whole,
+                            const std::function<Cost(GridGraph::Node)>& heuristic) {
   const std::size_t nodes = graph_.nodeCount();
   if (whole) {
     f.metres.assign(nodes, -1.0f);
@@ -102,6 +103,7 @@ std::size_t SiteMap::search(Field& f, GridGraph::Node start, bool towards, const
   if (stamp_.size() != nodes) {
     stamp_.assign(nodes, 0);
     g_.resize(nodes);
+    h_.resize(nodes);
     generation_ = 0;
   }
   if (++generation_ == 0) {  // wrapped: every old stamp could pass for the new generation
@@ -109,9 +111,10 @@ std::size_t SiteMap::search(Field& f, GridGraph::Node start, bool towards, const
     generation_ = 1;
   }
   const std::uint32_t gen = generation_;
-  const auto g = [&](GridGraph::Node v) { return stamp_[v] == gen ? g_[v] : planner::kInfiniteCost; };
+  const bool informed = static_cast<bool>(heuristic);
   stamp_[start] = gen;
   g_[start] = 0;
+  h_[start] = informed ? heuristic(start) : 0;
   f.metres[start] = 0.0f;
   const planner::Cell sc = graph_.cell(start);
   const int near = clearanceCells();
@@ -128,17 +131,20 @@ std::size_t SiteMap::search(Field& f, GridGraph::Node start, bool towards, const
                               static_cast<Cost>(static_cast<double>(planner::kCostScale) * std::sqrt(2.0) * worst)};
   // A bucket queue: every cost pushed lies within one move of the smallest open one. Its span
   // depends on the cost options only, the same for every search.
-  if (!open_) open_.emplace(std::max(worst_move[1], 2 * graph_.maxMoveCost()));
+  // With a consistent heuristic a key exceeds the smallest by at most a move plus the
+  // heuristic's rise along it (at most another move).
+  if (!open_) open_.emplace(2 * std::max(worst_move[1], graph_.maxMoveCost()));
   planner::BucketQueue& open = *open_;
   open.clear();
-  open.push(start, 0);
+  open.push(start, h_[start]);
   std::size_t count = 0;
   while (!open.empty()) {
-    const Cost gu = open.minF();
+    const Cost key = open.minF();
     const GridGraph::Node u = open.pop();
-    if (gu != g_[u]) continue;  // an older entry of a cell reached more cheaply since (u is stamped)
+    const Cost gu = g_[u];  // u is stamped: it was pushed
+    if (key != gu + h_[u]) continue;  // an older entry of a cell reached more cheaply since
     ++count;
-    if (!settled(u, gu)) break;
+    if (!settled(u, gu, key)) break;
     for (int d = 0; d < GridGraph::kDirections; ++d) {
       const GridGraph::Node v = graph_.neighbour(u, d);
       if (!allowed(v)) continue;
@@ -147,12 +153,16 @@ std::size_t SiteMap::search(Field& f, GridGraph::Node start, bool towards, const
       const GridGraph::Node entered = towards ? u : v;
       const Cost step = graph_.passable(entered) ? graph_.enterCost(entered, d) : worst_move[diag ? 1 : 0];
       const Cost gv = gu + step;
-      if (gv < g(v)) {
-        stamp_[v] = gen;
+      const bool first = stamp_[v] != gen;
+      if (first || gv < g_[v]) {
+        if (first) {
+          stamp_[v] = gen;
+          h_[v] = informed ? heuristic(v) : 0;
+        }
         g_[v] = gv;
         f.metres[v] = f.metres[u] + (diag ? diagonal : straight);
         f.from[v] = static_cast<std::uint8_t>(d);
-        open.push(v, gv);
+        open.push(v, gv + h_[v]);
       }
     }
   }
@@ -176,7 +186,7 @@ const SiteMap::Field& SiteMap::fieldFrom(GridGraph::Node start, bool towards) {
   f.start = start;
   f.towards = towards;
   f.version = version_;
-  search(f, start, towards, [](GridGraph::Node, Cost) { return true; });
+  search(f, start, towards, [](GridGraph::Node, Cost, Cost) { return true; });
   ++fields_computed_;
   fields_.push_front(std::move(f));
   while (fields_.size() > cached_fields_) fields_.pop_back();
@@ -235,6 +245,11 @@ std::vector<std::optional<SiteMap::Route>> SiteMap::routesTo(const planner::Pose
   return out;
 }
 
+void SiteMap::guideChoices(bool on) {
+  std::lock_guard lock(mutex_);
+  guided_ = on;
+}
+
 std::optional<SiteMap::Choice> SiteMap::cheapestTo(const planner::Pose2& to, const std::vector<planner::Pose2>& from,
                                                    const std::function<double(std::size_t, const Route&)>& extra) {
   std::lock_guard lock(mutex_);
@@ -280,8 +295,8 @@ std::optional<SiteMap::Choice> SiteMap::cheapestTo(const planner::Pose2& to, con
   Field& f = scratch_;
   std::optional<Choice> best;
   double lowest_pending = kNone;  // the least entry of the starts not yet decided
-  // A start is decided once the search has settled every cell cheaper than its entry: no later
-  // cell can give it a cheaper one.
+  // A start is decided once its entry is at most the search's bound: no cell settled later can
+  // give it a cheaper one.
   const auto decide = [&](double settled_up_to) {
     if (lowest_pending > settled_up_to) return;
     lowest_pending = kNone;
@@ -304,12 +319,31 @@ std::optional<SiteMap::Choice> SiteMap::cheapestTo(const planner::Pose2& to, con
       }
     }
   };
+  // A* towards the nearest start: a start's cost is at least the octile distance to one of the
+  // cells round it, so at least the octile distance to it less that of the round's corner. The
+  // least of these over the starts is a consistent lower bound (each is; the least of such is),
+  // and the search then reaches out towards the vehicles instead of round the goal alike.
+  std::vector<std::pair<int, int>> targets;  // the starts' padded coordinates
+  for (const Start& s : starts) {
+    if (s.done) continue;
+    const GridGraph::Node n = graph_.node(s.at);
+    targets.emplace_back(graph_.paddedX(n), graph_.paddedY(n));
+  }
+  const Cost corner = graph_.octile(0, 0, near, near);
+  const auto heuristic = [&](GridGraph::Node n) {
+    const int x = graph_.paddedX(n), y = graph_.paddedY(n);
+    Cost least = planner::kInfiniteCost;
+    for (const auto& [tx, ty] : targets) least = std::min(least, graph_.octile(x, y, tx, ty));
+    return least > corner ? least - corner : Cost{0};
+  };
   bool stopped = false;
-  const std::size_t expanded = search(f, goal, true, [&](GridGraph::Node u, Cost gu) {
+  const std::size_t expanded = search(f, goal, true, [&](GridGraph::Node u, Cost gu, Cost bound) {
     const double cost = static_cast<double>(gu) * metres_per_cost;
-    decide(cost);
+    // Every way to a start through a cell not yet settled costs at least this much.
+    const double settled_up_to = static_cast<double>(bound) * metres_per_cost;
+    decide(settled_up_to);
     // Every start still open costs at least this much (extra adds, never takes away).
-    stopped = pending == 0 || (best && best->cost_m + best->extra_m <= cost);
+    stopped = pending == 0 || (best && best->cost_m + best->extra_m <= settled_up_to);
     if (stopped) return false;
     if (near_start_[u]) {
       const planner::Cell c = graph_.cell(u);
@@ -325,7 +359,7 @@ std::optional<SiteMap::Choice> SiteMap::cheapestTo(const planner::Pose2& to, con
       }
     }
     return true;
-  }, false);
+  }, false, guided_ ? std::function<Cost(GridGraph::Node)>(heuristic) : nullptr);
   if (!stopped) decide(kNone);  // the search ran out: what was reached is final
   for (const auto& r : round) near_start_[r.first] = 0;
   if (best) best->expanded = expanded;

@@ -66,6 +66,9 @@ class SiteMap {
   };
   std::optional<Choice> cheapestTo(const planner::Pose2& to, const std::vector<planner::Pose2>& from,
                                    const std::function<double(std::size_t, const Route&)>& extra);
+  /// cheapestTo's search: A* towards the nearest start (true, the default), or Dijkstra round
+  /// the goal alike in every direction (false: the same choice from more cells; for comparison).
+  void guideChoices(bool on);
   /// Cells that changed (a vehicle's scanner): the grid takes them and the cached fields go.
   /// Returns the changes that were news (cost different from the grid's).
   std::vector<planner::CellChange> apply(const std::vector<planner::CellChange>& changes);
@@ -94,13 +97,17 @@ class SiteMap {
   };
   std::optional<Route> routeLocked(const planner::Pose2& from, const planner::Pose2& to, bool cells);
   const Field& fieldFrom(planner::GridGraph::Node start, bool towards = false);
-  /// Dijkstra from `start` into `f` (its metres and directions), calling `settled(node, cost)`
-  /// for every node as its cost becomes final, cheapest first; it stops when that returns false.
-  /// Returns the nodes settled. `whole`: every node of `f` written (-1: not reached), for a field
-  /// that is kept; else only the nodes reached are (a search that stops early: its cost is the
-  /// cells it reached, not the map's).
+  /// Dijkstra from `start` into `f` (its metres and directions), calling `settled(node, cost,
+  /// bound)` for every node as its cost becomes final; it stops when that returns false. Returns
+  /// the nodes settled. `whole`: every node of `f` written (-1: not reached), for a field that is
+  /// kept; else only the nodes reached are (a search that stops early: its cost is the cells it
+  /// reached, not the map's).
+  /// With a `heuristic` (a consistent lower bound of the cost from a node on to the search's
+  /// targets), A*: nodes come in order of cost plus heuristic, `bound`, and no way to a target
+  /// through a node settled later costs less than the last bound. Without, bound is the cost.
   std::size_t search(Field& f, planner::GridGraph::Node start, bool towards,
-                     const std::function<bool(planner::GridGraph::Node, planner::Cost)>& settled, bool whole = true);
+                     const std::function<bool(planner::GridGraph::Node, planner::Cost, planner::Cost)>& settled,
+                     bool whole = true, const std::function<planner::Cost(planner::GridGraph::Node)>& heuristic = {});
   /// Of the cells within the clearance of `around` that `f` reached, the one whose length plus
   /// the straight way to `around` is least: that length, and the cell in `at`; nullopt if none.
   std::optional<double> nearestReached(const Field& f, planner::Cell around, planner::Cell& at) const;
@@ -125,9 +132,11 @@ class SiteMap {
   /// stamp is the search's generation (no array of the map's size to fill per search); the open
   /// list; cheapestTo's field, written only where reached.
   std::vector<planner::Cost> g_;
+  std::vector<planner::Cost> h_;  ///< the heuristic of each node reached, where stamped (an A* search)
   std::vector<std::uint32_t> stamp_;
   std::uint32_t generation_ = 0;
   std::optional<planner::BucketQueue> open_;
+  bool guided_ = true;  ///< see guideChoices()
   Field scratch_;
   std::uint64_t fields_computed_ = 0;
 };
