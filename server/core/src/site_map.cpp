@@ -25,6 +25,16 @@ void SiteMap::reset(planner::OccupancyGrid inflated) {
   graph_ = GridGraph(grid_, cost_);
   ++version_;
   fields_.clear();
+  // The searches' scratch, made (its pages written) with the map and not at the first choice
+  // of a vehicle: on the 100 m hall its 2.5 MB of page faults took 5.9 ms of that choice.
+  const std::size_t nodes = graph_.nodeCount();
+  stamp_.assign(nodes, 0);
+  generation_ = 0;
+  g_.assign(nodes, 0);
+  h_.assign(nodes, 0);
+  scratch_.metres.assign(nodes, 0.0f);
+  scratch_.from.assign(nodes, 0);
+  near_start_.assign(nodes, 0);
 }
 
 std::optional<std::string> SiteMap::blocked(const planner::Pose2& p) const {
