@@ -285,10 +285,15 @@ TEST_CASE("site map: the cheapest start found by A* towards the starts is the on
       const auto p = g.cellCenter({x, y});
       return Pose2{p.x, p.y, 0.0};
     };
-    const Pose2 goal = pose(x_of(rng), y_of(rng));
+    const auto anywhere = [&] {  // x drawn before y, whatever the compiler's order of arguments
+      const int x = x_of(rng);
+      const int y = y_of(rng);
+      return pose(x, y);
+    };
+    const Pose2 goal = anywhere();
     std::vector<Pose2> starts;
     const int n = 1 + trial % 12;
-    for (int k = 0; k < n; ++k) starts.push_back(pose(x_of(rng), y_of(rng)));
+    for (int k = 0; k < n; ++k) starts.push_back(anywhere());
     const bool with_extra = trial % 2 == 1;
     const auto extra = [&](std::size_t k, const SiteMap::Route&) { return with_extra ? 1.5 * static_cast<double>(k % 3) : 0.0; };
     const auto a = guided.cheapestTo(goal, starts, extra);

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <functional>
 #include <limits>
+#include <stdexcept>
 #include <utility>
 
 #include "agv/planner/bucket_queue.hpp"
@@ -15,6 +16,8 @@ using planner::GridGraph;
 
 SiteMap::SiteMap(planner::OccupancyGrid inflated, planner::CostOptions cost, double clearance_m, std::size_t cached_fields)
     : cost_(cost), clearance_m_(clearance_m), cached_fields_(std::max<std::size_t>(1, cached_fields)) {
+  // A negative weight makes moves cheaper than their length: the searches' bounds would fail.
+  if (cost.cost_weight < 0.0) throw std::invalid_argument("site map: the cost weight must not be negative");
   reset(std::move(inflated));
 }
 
@@ -137,12 +140,15 @@ std::size_t SiteMap::search(Field& f, GridGraph::Node start, bool towards,
   const float straight = static_cast<float>(grid_.resolution());
   const float diagonal = static_cast<float>(grid_.resolution() * std::sqrt(2.0));
   const double worst = 1.0 + cost_.cost_weight;
-  const Cost worst_move[2] = {static_cast<Cost>(static_cast<double>(planner::kCostScale) * worst),
-                              static_cast<Cost>(static_cast<double>(planner::kCostScale) * std::sqrt(2.0) * worst)};
-  // A bucket queue: every cost pushed lies within one move of the smallest open one. Its span
-  // depends on the cost options only, the same for every search.
-  // With a consistent heuristic a key exceeds the smallest by at most a move plus the
-  // heuristic's rise along it (at most another move).
+  // Never less than the octile distance of the move (rounded, then at least it): a heuristic
+  // of octile distances stays consistent over these moves too.
+  const Cost worst_move[2] = {
+      std::max(static_cast<Cost>(std::llround(static_cast<double>(planner::kCostScale) * worst)), graph_.octile(0, 0, 1, 0)),
+      std::max(static_cast<Cost>(std::llround(static_cast<double>(planner::kCostScale) * std::sqrt(2.0) * worst)),
+               graph_.octile(0, 0, 1, 1))};
+  // A bucket queue: every key pushed lies within a move plus the heuristic's rise along it (at
+  // most another move) of the smallest open one. Its span depends on the cost options only, the
+  // same for every search.
   if (!open_) open_.emplace(2 * std::max(worst_move[1], graph_.maxMoveCost()));
   planner::BucketQueue& open = *open_;
   open.clear();
@@ -296,6 +302,7 @@ std::optional<SiteMap::Choice> SiteMap::cheapestTo(const planner::Pose2& to, con
       }
     }
   }
+  if (pending == 0) return std::nullopt;  // none on the map's free floor: no way for any
   std::sort(round.begin(), round.end());
   near_start_.resize(graph_.nodeCount(), 0);
   for (const auto& r : round) near_start_[r.first] = 1;

@@ -67,7 +67,8 @@ class SiteMap {
   std::optional<Choice> cheapestTo(const planner::Pose2& to, const std::vector<planner::Pose2>& from,
                                    const std::function<double(std::size_t, const Route&)>& extra);
   /// cheapestTo's search: A* towards the nearest start (true, the default), or Dijkstra round
-  /// the goal alike in every direction (false: the same choice from more cells; for comparison).
+  /// the goal alike in every direction (false: a start of the same cost from more cells; for
+  /// comparison. Among paths of equal cost the two may keep different ones).
   void guideChoices(bool on);
   /// Cells that changed (a vehicle's scanner): the grid takes them and the cached fields go.
   /// Returns the changes that were news (cost different from the grid's).
