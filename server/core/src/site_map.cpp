@@ -1,6 +1,7 @@
 #include "agv/server/site_map.hpp"
 
 #include <algorithm>
+#include <cassert>
 #include <cmath>
 #include <functional>
 #include <limits>
@@ -113,12 +114,7 @@ std::size_t SiteMap::search(Field& f, GridGraph::Node start, bool towards,
     f.metres.resize(nodes);
     f.from.resize(nodes);
   }
-  if (stamp_.size() != nodes) {
-    stamp_.assign(nodes, 0);
-    g_.resize(nodes);
-    h_.resize(nodes);
-    generation_ = 0;
-  }
+  assert(stamp_.size() == nodes && "the scratch is made with the map (reset)");
   if (++generation_ == 0) {  // wrapped: every old stamp could pass for the new generation
     std::fill(stamp_.begin(), stamp_.end(), 0U);
     generation_ = 1;
@@ -304,7 +300,6 @@ std::optional<SiteMap::Choice> SiteMap::cheapestTo(const planner::Pose2& to, con
   }
   if (pending == 0) return std::nullopt;  // none on the map's free floor: no way for any
   std::sort(round.begin(), round.end());
-  near_start_.resize(graph_.nodeCount(), 0);
   for (const auto& r : round) near_start_[r.first] = 1;
 
   // The field is scratch: written where the search reaches, read only there (the starts' entry
