@@ -14,7 +14,7 @@ DStarLite::DStarLite(const OccupancyGrid& grid, const PlannerOptions& options)
       on_path_((graph_.nodeCount() + 63) / 64, 0),
       dirty_bits_((graph_.nodeCount() + 63) / 64, 0),
       deep_ties_(!options.canonical_path) {
-  if (options.replanning) open_.resize(graph_.nodeCount());
+  if (options.replanning) open_.reserve(kReservedEntries);
 }
 
 std::size_t DStarLite::memoryBytes() const {
@@ -145,8 +145,14 @@ void DStarLite::onCostChanged(Node node) {
   if (!initialised_) return;
   if (first_phase_) handOver();
   if (deep_ties_) {
+    // The dead entries go while their keys can still be read the old way; the live ones are
+    // keyed the paper's way.
+    open_.rebuild([this](const KeyHeap::Entry& e) { return live(e); });
     deep_ties_ = false;
-    open_.rekey([this](std::uint32_t s) { return keyOf(s); });
+    open_.rebuild([this](KeyHeap::Entry& e) {
+      e.key = keyOf(e.id);
+      return true;
+    });
   }
   // Every arc whose cost depends on this cell starts at the cell or one of its 8 neighbours
   // (arcs into it, out of it, and the diagonals that pass its corner): recompute their rhs.
@@ -158,23 +164,25 @@ void DStarLite::onCostChanged(Node node) {
     if (best == rhs(s)) return;
     touch(s);
     changed(s);
+    const State before = state_[s];
     state_[s].rhs = best;
-    updateVertex(s);
+    updateVertex(s, before);
   };
   refresh(node);
   for (int d = 0; d < GridGraph::kDirections; ++d) refresh(graph_.neighbour(node, d));
 }
 
 void DStarLite::handOver() {
-  // The states still open (rhs set, g infinite) go to the heap, each once, keyed as D* Lite keys
-  // them now (the start and k_m may have moved since they were pushed). The heap's index (4
-  // bytes a cell) is made the first time unless the planner was made for re-planning
-  // (PlannerOptions::replanning): a planner only ever asked for first plans has none.
-  if (open_.capacity() != graph_.nodeCount()) open_.resize(graph_.nodeCount());
+  // The states still open (rhs set, g infinite) go to the heap, each once (their mark says so
+  // after the first), keyed as D* Lite keys them now (the start and k_m may have moved since
+  // they were pushed).
   first_.forEach([this](Node s) {
-    if (g(s) == kInfiniteCost && !open_.contains(s)) open_.appendUnordered(s, keyOf(s));
+    if (mark(s) != kOpenMark) return;
+    setMark(s, kTouchedMark);
+    open_.appendUnordered(s, keyOf(s));
   });
   open_.heapify();
+  compact_at_ = std::max(kMinCompaction, 2 * open_.size());
   // Its entries are dead now. Keep up to a byte per cell of them for the next goal (no
   // re-growing); give back what a long search took beyond that.
   if (first_.memoryBytes() > graph_.nodeCount()) {
@@ -243,20 +251,41 @@ bool DStarLite::search(Budget& budget) {
     first_.push(goal, graph_.heuristic(goal, start));
   }
   if (first_phase_) return first_done_ || firstSearch(budget);
-  while (!open_.empty() && (open_.topKey() < keyOf(start) || rhs(start) > g(start))) {
-    const Node u = open_.top();
-    const HeapKey k_old = open_.topKey();
+  if (open_.size() > compact_at_) {  // dead entries pile up where no search goes: drop them
+    open_.rebuild([this](const KeyHeap::Entry& e) { return live(e); });
+    compact_at_ = std::max(kMinCompaction, 2 * open_.size());
+  }
+  // The top's entry is given up once its state is being expanded; the first entry pushed after
+  // takes its place (one sift instead of two).
+  bool top_given_up = false;
+  const auto enqueue = [&](Node s, HeapKey key) {
+    if (top_given_up) {
+      open_.replaceTop(s, key);
+      top_given_up = false;
+    } else {
+      open_.push(s, key);
+    }
+  };
+  while (!open_.empty()) {
+    const KeyHeap::Entry top = open_.top();
+    if (!live(top)) {
+      open_.pop();
+      continue;
+    }
+    const State at_start = stateOf(start);
+    if (!(top.key < keyOf(start) || at_start.rhs > at_start.g)) break;
+    const Node u = top.id;
     const HeapKey k_new = keyOf(u);
-    if (k_old < k_new) {
-      open_.upsert(u, k_new);
+    if (top.key < k_new) {  // keyed before the start moved: a lower bound, keyed again
+      open_.replaceTop(u, k_new);
       continue;
     }
     if (!budget.spend()) return false;
+    top_given_up = true;
     if (state_[u].g > state_[u].rhs) {
       // Over-consistent: the cost-to-goal of u is now final; relax its predecessors.
       changed(u);
       state_[u].g = state_[u].rhs;
-      open_.remove(u);
       const Cost gu = state_[u].g;
       const int ux = graph_.paddedX(u), uy = graph_.paddedY(u);
       // Moves are symmetric: the predecessors of u are the cells u can move to.
@@ -265,12 +294,15 @@ bool DStarLite::search(Budget& budget) {
         const Node s = graph_.neighbour(u, d);
         if (s == goal) continue;
         const Cost via = gu + graph_.enterCost(u, d);
-        if (via < rhs(s)) {
+        const State before = stateOf(s);
+        if (via < before.rhs) {
           touch(s);
           changed(s);
           state_[s].rhs = via;
-          updateVertexAt(s, ux + GridGraph::kDx[static_cast<std::size_t>(d)],
-                         uy + GridGraph::kDy[static_cast<std::size_t>(d)]);
+          if (needsEntry(before, state_[s])) {
+            enqueue(s, keyAt(s, ux + GridGraph::kDx[static_cast<std::size_t>(d)],
+                             uy + GridGraph::kDy[static_cast<std::size_t>(d)]));
+          }
         }
       }
     } else {
@@ -285,12 +317,18 @@ bool DStarLite::search(Budget& budget) {
         const Cost arc = (moves >> d) & 1U ? graph_.enterCost(u, d) : kInfiniteCost;
         if (state_[s].rhs == addCost(arc, g_old)) {
           changed(s);
+          const State before = state_[s];
           state_[s].rhs = bestSuccessor(s);
-          updateVertex(s);
+          if (needsEntry(before, state_[s])) enqueue(s, keyOf(s));
         }
       }
       if (u != goal) state_[u].rhs = bestSuccessor(u);
-      updateVertex(u);
+      // u's entry is dead now (g went up): a new one if it is still inconsistent.
+      if (state_[u].g != state_[u].rhs) enqueue(u, keyOf(u));
+    }
+    if (top_given_up) {
+      open_.pop();
+      top_given_up = false;
     }
   }
   return true;

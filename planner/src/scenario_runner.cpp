@@ -232,8 +232,11 @@ NavigateReport runNavigate(const OccupancyGrid& truth, const std::vector<Scenari
       planner->setStart(pos);
       planner->updateCells(changes);
       PlanResult plan = planner->plan({}, previous_direction);
-      s.total_plan_ms += microsSince(t0) / 1000.0;
+      const double first_ms = microsSince(t0) / 1000.0;
+      s.total_plan_ms += first_ms;
+      s.first_plan_ms += first_ms;
       s.expansions += plan.expansions;
+      s.first_expansions += plan.expansions;
       std::size_t along = 0;
       Cost cost = 0;
       std::size_t steps = 0;

@@ -331,9 +331,10 @@ int cmdNavigate(const NavigateArgs& args) {
   for (const NavigateSummary& s : report.algorithms) {
     JsonObject a;
     a.add("queries", s.queries).add("reached", s.reached).add("replans", s.replans)
-        .add("totalPlanMs", s.total_plan_ms).add("medianReplanUs", s.median_replan_us)
+        .add("totalPlanMs", s.total_plan_ms).add("firstPlanMs", s.first_plan_ms)
+        .add("medianReplanUs", s.median_replan_us)
         .add("p99ReplanUs", s.p99_replan_us).add("expansions", s.expansions)
-        .add("travelledCells", s.travelled_cells);
+        .add("firstExpansions", s.first_expansions).add("travelledCells", s.travelled_cells);
     if (s.algorithm != "astar" && s.speedup_vs_astar > 0) a.add("speedupVsAstar", s.speedup_vs_astar);
     algos.add(s.algorithm, a);
     all_reached = all_reached && s.reached == s.queries;

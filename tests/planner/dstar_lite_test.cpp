@@ -93,31 +93,28 @@ TEST_CASE("D* Lite state stays within 32 bytes per cell", "[planner][dstarlite]"
 }
 
 
-TEST_CASE("D* Lite made for re-planning has its heap index from the start, one for queries only at its first re-plan",
+TEST_CASE("D* Lite keeps no heap index per cell: a re-planned 512x512 planner holds under 21 bytes a cell",
           "[planner][dstarlite]") {
-  const OccupancyGrid grid = randomGrid(128, 128, 0.1, 3, false);
-  const auto planned = [&](bool replanning) {
+  // g and rhs (16 bytes), the graph's cost and moves (2), marks and path bits (0.5), the first
+  // search's queue kept (at most 1) and the heap's entries: an index of 4 bytes a cell, as the
+  // heap had before, would not fit.
+  const OccupancyGrid grid = randomGrid(512, 512, 0.1, 8, false);
+  for (const bool replanning : {false, true}) {
     PlannerOptions options;
     options.replanning = replanning;
-    auto d = std::make_unique<DStarLite>(grid, options);
-    d->setGoal({127, 127});
-    d->setStart({0, 0});
-    REQUIRE(d->plan().found());
-    return d;
-  };
-  const auto index = grid.size() * sizeof(std::uint32_t);  // at least a cell's 4 bytes
-  auto queries = planned(false);
-  auto vehicle = planned(true);
-  // After one plan: the same search, the index only where re-planning was announced.
-  CHECK(vehicle->memoryBytes() >= queries->memoryBytes() + index);
-  // The first re-plan makes it for the other; from then on both hold the same.
-  for (DStarLite* d : {queries.get(), vehicle.get()}) {
-    d->setStart({1, 1});
-    d->updateCell({5, 5}, kLethalCost);
-    REQUIRE(d->plan().found());
+    DStarLite d(grid, options);
+    d.setGoal({511, 511});
+    d.setStart({0, 0});
+    REQUIRE(d.plan().found());
+    d.setStart({1, 1});
+    d.updateCell({40, 40}, kLethalCost);
+    REQUIRE(d.plan().found());
+    const double per_cell = static_cast<double>(d.memoryBytes()) / static_cast<double>(grid.size());
+    INFO("replanning " << replanning << ": " << per_cell << " bytes a cell");
+    CHECK(per_cell < 21.0);
   }
-  CHECK(queries->memoryBytes() == vehicle->memoryBytes());
 }
+
 TEST_CASE("D* Lite resumes a search cut short by its budget", "[planner][dstarlite]") {
   OccupancyGrid grid(150, 150);
   DStarLite d(grid);

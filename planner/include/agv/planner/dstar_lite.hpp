@@ -5,7 +5,7 @@
 #include <vector>
 
 #include "agv/planner/bucket_queue.hpp"
-#include "agv/planner/indexed_heap.hpp"
+#include "agv/planner/key_heap.hpp"
 #include "agv/planner/planner.hpp"
 
 namespace agv::planner {
@@ -21,9 +21,10 @@ namespace agv::planner {
 ///
 /// State is dense: g and rhs (8 bytes each, side by side), 2 bits of marks, a bit for the last
 /// path and a bit for the cells changed since it per cell, the first search's queue (kept between
-/// goals, as A* keeps its own) and, from the first re-plan on (from construction when made for
-/// re-planning: PlannerOptions::replanning), a heap position (4 bytes) per cell and a heap entry
-/// (24 bytes) per open state. A new goal clears the marks only (a 512x512 map's 64 KiB), not the states.
+/// goals, as A* keeps its own) and, from the first re-plan on, a heap entry (24 bytes) per open
+/// state and per dead entry not yet dropped. The heap has no index by cell: an entry whose state
+/// changed is left where it is and skipped when it comes up (see live()). A new goal clears the
+/// marks only (a 512x512 map's 64 KiB), not the states.
 class DStarLite final : public Planner {
  public:
   DStarLite(const OccupancyGrid& grid, const PlannerOptions& options = {});
@@ -57,15 +58,23 @@ class DStarLite final : public Planner {
     if (m == kInfiniteCost) return {kInfiniteCost, kInfiniteCost};
     return {m + graph_.octile(start_x_, start_y_, x, y) + km_, deep_ties_ ? kInfiniteCost - 1 - m : m};
   }
-  void updateVertex(Node s) { updateVertexAt(s, graph_.paddedX(s), graph_.paddedY(s)); }
-  void updateVertexAt(Node s, int x, int y) {
-    const State st = stateOf(s);
-    if (st.g != st.rhs) {
-      open_.upsert(s, keyAt(s, x, y));
-    } else if (open_.contains(s)) {
-      open_.remove(s);
-    }
+  /// The cost-to-goal (min(g, rhs)) an entry was pushed with: k2 holds it in either tie order.
+  Cost entryCost(const HeapKey& key) const { return deep_ties_ ? kInfiniteCost - 1 - key.k2 : key.k2; }
+  /// An entry stands for its state while the state is inconsistent with the cost-to-goal it was
+  /// pushed with: each change of that cost while inconsistent pushes a new entry, so a live
+  /// entry's key is the state's key as the paper keeps it (exact, or a lower bound once the start
+  /// moved), and a dead one is skipped. Two live entries of one state expand it once: the
+  /// expansion changes its cost-to-goal or makes it consistent.
+  bool live(const KeyHeap::Entry& e) const {
+    const State st = stateOf(e.id);
+    return st.g != st.rhs && std::min(st.g, st.rhs) == entryCost(e.key);
   }
+  /// UpdateVertex's insert: a state that became inconsistent, or whose cost-to-goal changed
+  /// while inconsistent, needs a new entry (its old one, if any, is dead now). The paper's
+  /// removal of a consistent state is left to live().
+  struct State;
+  static bool needsEntry(const State& before, const State& after);
+  void updateVertex(Node s, const State& before);
   /// The first search after a new goal, while every state is over-consistent and keys only
   /// grow: A* on a BucketQueue, which leaves g and rhs as D* Lite's own loop would. A search cut
   /// short by its budget resumes here. Once the start or a cost changes, the states still open
@@ -77,7 +86,6 @@ class DStarLite final : public Planner {
   Cost bestSuccessor(Node s) const;
   /// A state as the search sees it: a new one (its mark says so) is infinite, whatever its
   /// memory still holds from before the reset.
-  struct State;
   State stateOf(Node s) const;
   Cost g(Node s) const { return stateOf(s).g; }
   Cost rhs(Node s) const { return stateOf(s).rhs; }
@@ -125,7 +133,13 @@ class DStarLite final : public Planner {
     Cost rhs = kInfiniteCost;
   };
   std::vector<State> state_;
-  IndexedHeap open_;
+  KeyHeap open_;
+  /// The heap is rebuilt with its live entries only when it grows past this (dead entries
+  /// pile up beyond the start's key, where no search goes): twice its size after the last
+  /// rebuild, and at least kMinCompaction.
+  static constexpr std::size_t kMinCompaction = 4096;
+  static constexpr std::size_t kReservedEntries = 4096;  ///< made for re-planning: reserved at construction
+  std::size_t compact_at_ = kMinCompaction;
   /// A cell in 2 bits (a 512x512 map's in 64 KiB): new since the reset (g and rhs infinite,
   /// whatever state_ holds), open or closed in the first search, or touched by the incremental
   /// searches after it. The first search tells most neighbours apart without reading their
@@ -168,5 +182,14 @@ class DStarLite final : public Planner {
 };
 
 inline DStarLite::State DStarLite::stateOf(Node s) const { return mark(s) == kNewMark ? State{} : state_[s]; }
+
+inline bool DStarLite::needsEntry(const State& before, const State& after) {
+  return after.g != after.rhs &&
+         (before.g == before.rhs || std::min(before.g, before.rhs) != std::min(after.g, after.rhs));
+}
+
+inline void DStarLite::updateVertex(Node s, const State& before) {
+  if (needsEntry(before, state_[s])) open_.push(s, keyOf(s));
+}
 
 }  // namespace agv::planner

@@ -94,6 +94,8 @@ struct NavigateSummary {
   std::size_t reached = 0;
   std::uint64_t replans = 0;  ///< plans after the first of each query (one per sensing that changed the map)
   double total_plan_ms = 0.0;  ///< all plan calls including the first, and the map updates
+  double first_plan_ms = 0.0;  ///< of which the first plan of each query (with its map update)
+  std::uint64_t first_expansions = 0;  ///< expansions of the first plans (of `expansions`)
   double median_replan_us = 0.0;
   double p99_replan_us = 0.0;
   std::uint64_t expansions = 0;

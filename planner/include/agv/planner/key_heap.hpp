@@ -1,0 +1,88 @@
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+#include "agv/planner/indexed_heap.hpp"
+
+namespace agv::planner {
+
+/// Binary min-heap of (HeapKey, id) entries with no index by id: no decrease-key and no removal
+/// but at the top. A caller whose entry goes stale pushes a new one and skips the old one when
+/// it comes up (lazy deletion), as D* Lite's loop does. Without the index, a sift moves entries
+/// of the heap's own array only: no write into a per-id array at each level, and no 4 bytes a
+/// cell. Not thread-safe.
+class KeyHeap {
+ public:
+  struct Entry {
+    HeapKey key;
+    std::uint32_t id;
+  };
+
+  bool empty() const { return heap_.empty(); }
+  /// Entries, stale ones included.
+  std::size_t size() const { return heap_.size(); }
+  void clear() { heap_.clear(); }
+  /// clear(), and gives the entries' memory back.
+  void release() { std::vector<Entry>().swap(heap_); }
+  void reserve(std::size_t entries) { heap_.reserve(entries); }
+  const Entry& top() const { return heap_.front(); }
+  std::size_t memoryBytes() const { return heap_.capacity() * sizeof(Entry); }
+
+  void push(std::uint32_t id, HeapKey key) {
+    std::size_t i = heap_.size();
+    heap_.push_back({key, id});
+    while (i > 0) {
+      const std::size_t parent = (i - 1) / 2;
+      if (!(key < heap_[parent].key)) break;
+      heap_[i] = heap_[parent];
+      i = parent;
+    }
+    heap_[i] = {key, id};
+  }
+  /// Removes the top entry; the heap must not be empty.
+  void pop() {
+    const Entry last = heap_.back();
+    heap_.pop_back();
+    if (!heap_.empty()) siftDown(0, last);
+  }
+  /// pop() then push(id, key) in one sift.
+  void replaceTop(std::uint32_t id, HeapKey key) { siftDown(0, {key, id}); }
+  /// Adds an entry without restoring the heap order; call heapify() before any other operation.
+  void appendUnordered(std::uint32_t id, HeapKey key) { heap_.push_back({key, id}); }
+  /// Restores the heap order after appendUnordered or rebuild, in O(n).
+  void heapify() {
+    for (std::size_t i = heap_.size() / 2; i-- > 0;) siftDown(i, heap_[i]);
+  }
+  /// Keeps the entries for which `keep(entry)` is true, with the key it leaves in them, and
+  /// restores the heap order, in O(n).
+  template <typename Keep>
+  void rebuild(Keep keep) {
+    std::size_t kept = 0;
+    for (Entry& e : heap_) {
+      if (keep(e)) heap_[kept++] = e;
+    }
+    heap_.resize(kept);
+    heapify();
+  }
+
+ private:
+  /// Puts `moving` at position i (whose entry is given up) and sifts it down to its place.
+  void siftDown(std::size_t i, const Entry moving) {
+    const std::size_t n = heap_.size();
+    while (true) {
+      std::size_t child = 2 * i + 1;
+      if (child >= n) break;
+      if (child + 1 < n && heap_[child + 1].key < heap_[child].key) ++child;
+      if (!(heap_[child].key < moving.key)) break;
+      heap_[i] = heap_[child];
+      i = child;
+    }
+    heap_[i] = moving;
+  }
+
+  std::vector<Entry> heap_;
+};
+
+}  // namespace agv::planner
