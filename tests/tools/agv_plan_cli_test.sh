@@ -87,7 +87,7 @@ run dynamic-outside 2 dynamic --scen "$tmp/bad-dyn.scen" --algo astar &&
   expect_err dynamic-outside "bad-dyn.scen:7: query cell (200, 3) is outside the 96 x 80 map"
 run navigate 0 navigate --map "$tmp/w.map" --scen "$tmp/w.map.scen" --algo dstarlite,dstar,astar --sense-radius 8 --limit 5 &&
   expect navigate '"travelMismatches":0,"travelledCostEqual":true' &&
-  expect navigate '"dstarlite":\{"queries":5,"reached":5,' && expect navigate '"speedupVsAstar":' &&
+  expect navigate '"dstarlite":\{"queries":5,"reached":5,' && expect navigate '"speedupVsAstar":' && expect navigate '"firstPlanMs":[0-9.]+,"medianReplanUs"' &&
   expect_err navigate "navigate: 5/5 queries"
 
 # Formats: Moving AI -> ROS -> Moving AI is lossless for free/blocked maps.
