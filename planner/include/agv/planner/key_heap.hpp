@@ -45,7 +45,25 @@ class KeyHeap {
   void pop() {
     const Entry last = heap_.back();
     heap_.pop_back();
-    if (!heap_.empty()) siftDown(0, last);
+    if (heap_.empty()) return;
+    // The hole goes down to a leaf along the smaller children (one comparison a level), and
+    // the last entry, which belongs near the bottom, climbs back from there.
+    const std::size_t n = heap_.size();
+    std::size_t i = 0;
+    while (true) {
+      std::size_t child = 2 * i + 1;
+      if (child >= n) break;
+      if (child + 1 < n && heap_[child + 1].key < heap_[child].key) ++child;
+      heap_[i] = heap_[child];
+      i = child;
+    }
+    while (i > 0) {
+      const std::size_t parent = (i - 1) / 2;
+      if (!(last.key < heap_[parent].key)) break;
+      heap_[i] = heap_[parent];
+      i = parent;
+    }
+    heap_[i] = last;
   }
   /// pop() then push(id, key) in one sift.
   void replaceTop(std::uint32_t id, HeapKey key) { siftDown(0, {key, id}); }
