@@ -23,6 +23,7 @@ add_executable(planner_tests
   planner/dstar_test.cpp
   planner/grid_graph_test.cpp
   planner/indexed_heap_test.cpp
+  planner/key_heap_test.cpp
   planner/inflation_test.cpp
   planner/localization_test.cpp
   planner/map_io_test.cpp
