@@ -30,6 +30,8 @@ class DStarLite final : public Planner {
   DStarLite(const OccupancyGrid& grid, const PlannerOptions& options = {});
   std::string_view name() const override { return "dstarlite"; }
   std::size_t memoryBytes() const override;
+  /// Entries in the heap, dead ones included (for tests and diagnostics).
+  std::size_t openEntries() const { return open_.size(); }
 
  protected:
   void reset() override;
