@@ -146,13 +146,14 @@ void DStarLite::onCostChanged(Node node) {
   if (first_phase_) handOver();
   if (deep_ties_) {
     // The dead entries go while their keys can still be read the old way; the live ones are
-    // keyed the paper's way.
-    open_.rebuild([this](const KeyHeap::Entry& e) { return live(e); });
-    deep_ties_ = false;
+    // keyed the paper's way: k1 is the same in both, k2 the cost-to-goal itself.
     open_.rebuild([this](KeyHeap::Entry& e) {
+      if (!live(e)) return false;
       e.key = keyOf(e.id);
+      e.key.k2 = entryCost(e.key);
       return true;
     });
+    deep_ties_ = false;
   }
   // Every arc whose cost depends on this cell starts at the cell or one of its 8 neighbours
   // (arcs into it, out of it, and the diagonals that pass its corner): recompute their rhs.

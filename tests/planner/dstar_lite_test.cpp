@@ -260,37 +260,44 @@ TEST_CASE("D* Lite's re-plans along the way: the path kept where nothing next to
 TEST_CASE("D* Lite drops its heap's dead entries: a door shut and opened again and again leaves the heap bounded",
           "[planner][dstarlite]") {
   // A wall with two doors; the near one is shut and opened 3000 times, the vehicle re-planning
-  // each time. Every change leaves entries behind that no search takes out (their states changed
-  // since); the heap is rebuilt with its live ones once it has doubled. Every plan must be A*'s.
-  OccupancyGrid grid(90, 90);
-  for (int y = 0; y < 90; ++y) grid.setCost({45, y}, kLethalCost);
-  const Cell near_door{45, 40}, far_door{45, 75};
-  grid.setCost(near_door, kFreeCost);
-  grid.setCost(far_door, kFreeCost);
-  PlannerOptions options;
-  options.canonical_path = true;
-  DStarLite d(grid, options);
-  d.setGoal({85, 40});
-  d.setStart({5, 40});
-  REQUIRE(d.plan().found());
-  std::size_t most = 0;
-  for (int i = 0; i < 3000; ++i) {
-    const std::uint8_t cost = i % 2 == 0 ? kLethalCost : kFreeCost;
-    grid.setCost(near_door, cost);
-    d.updateCell(near_door, cost);
-    const PlanResult p = d.plan();
-    REQUIRE(p.found());
-    most = std::max(most, d.openEntries());
-    if (i % 100 < 2) {  // A* on a few of them: the same cost and path
-      AStar fresh(grid, options);
-      fresh.setGoal({85, 40});
-      fresh.setStart({5, 40});
-      const PlanResult ref = fresh.plan();
-      INFO("change " << i);
-      REQUIRE(p.cost == ref.cost);
-      CHECK(p.path == ref.path);
+  // each time and stepping back and forth (k_m grows, stored keys go stale). Every change leaves
+  // entries behind that no search takes out (their states changed since); a search rebuilds the
+  // heap with its live ones once it has doubled. Every tenth plan is checked against A*; both tie
+  // orders (the first cost change switches the A*-like one to the paper's).
+  for (const bool canonical : {true, false}) {
+    OccupancyGrid grid(90, 90);
+    for (int y = 0; y < 90; ++y) grid.setCost({45, y}, kLethalCost);
+    const Cell near_door{45, 40}, far_door{45, 75}, goal{85, 40};
+    grid.setCost(near_door, kFreeCost);
+    grid.setCost(far_door, kFreeCost);
+    PlannerOptions options;
+    options.canonical_path = canonical;
+    DStarLite d(grid, options);
+    d.setGoal(goal);
+    d.setStart({5, 40});
+    REQUIRE(d.plan().found());
+    std::size_t most = 0;
+    for (int i = 0; i < 3000; ++i) {
+      const std::uint8_t cost = i % 2 == 0 ? kLethalCost : kFreeCost;
+      const Cell start{5 + (i / 2) % 3, 40};
+      grid.setCost(near_door, cost);
+      d.setStart(start);
+      d.updateCell(near_door, cost);
+      const PlanResult p = d.plan();
+      REQUIRE(p.found());
+      most = std::max(most, d.openEntries());
+      if (i % 10 < 2) {
+        AStar fresh(grid, options);
+        fresh.setGoal(goal);
+        fresh.setStart(start);
+        const PlanResult ref = fresh.plan();
+        INFO("canonical " << canonical << ", change " << i);
+        REQUIRE(p.cost == ref.cost);
+        if (canonical) CHECK(p.path == ref.path);
+        CHECK(pathCost(d.graph(), p.path) == p.cost);
+      }
     }
+    INFO("canonical " << canonical << ": at most " << most << " heap entries");
+    CHECK(most <= 5000);  // 4096 and what one change and its search push
   }
-  WARN("at most " << most << " heap entries");
-  CHECK(most <= 3 * 4096);
 }

@@ -51,18 +51,27 @@ TEST_CASE("key heap agrees with a reference under random pushes, pops, replaceme
       ref.erase(ref.find({parts(top.key), top.id}));
       heap.replaceTop(next_id, key);
       ref.insert({parts(key), next_id++});
-    } else {
-      // Drop the odd ids and raise the k2 of the rest, as a re-keying does.
+    } else if (step % 2 == 0) {
+      // Drop the odd ids and turn the order of k2 round for the rest, as D* Lite's switch of
+      // tie order does.
       heap.rebuild([](KeyHeap::Entry& e) {
         if (e.id % 2 == 1) return false;
-        e.key.k2 += 3;
+        e.key.k2 = 100 - e.key.k2;
         return true;
       });
       Ref kept;
       for (const auto& [k, id] : ref) {
-        if (id % 2 == 0) kept.insert({{k.first, k.second + 3}, id});
+        if (id % 2 == 0) kept.insert({{k.first, 100 - k.second}, id});
       }
       ref = std::move(kept);
+    } else {
+      // A batch appended out of order, then the order restored at once.
+      for (int j = 0; j < 20; ++j) {
+        const HeapKey k{static_cast<std::uint64_t>(rng.below(40)), static_cast<std::uint64_t>(rng.below(8))};
+        heap.appendUnordered(next_id, k);
+        ref.insert({parts(k), next_id++});
+      }
+      heap.heapify();
     }
     requireTop(heap, ref);
   }

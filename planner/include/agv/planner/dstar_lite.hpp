@@ -21,10 +21,12 @@ namespace agv::planner {
 ///
 /// State is dense: g and rhs (8 bytes each, side by side), 2 bits of marks, a bit for the last
 /// path and a bit for the cells changed since it per cell, the first search's queue (kept between
-/// goals, as A* keeps its own) and, from the first re-plan on, a heap entry (24 bytes) per open
-/// state and per dead entry not yet dropped. The heap has no index by cell: an entry whose state
-/// changed is left where it is and skipped when it comes up (see live()). A new goal clears the
-/// marks only (a 512x512 map's 64 KiB), not the states.
+/// goals, as A* keeps its own) and, from the first re-plan on (from construction for a planner
+/// made for re-planning), a heap entry (24 bytes) per open state and per dead entry not yet
+/// dropped. The heap has no index by cell: a state that becomes inconsistent, or whose
+/// min(g, rhs) changes while it is, gets a new entry; its old one stays where it is and is
+/// skipped when it comes up (see live()). A new goal clears the marks only (a 512x512 map's
+/// 64 KiB), not the states.
 class DStarLite final : public Planner {
  public:
   DStarLite(const OccupancyGrid& grid, const PlannerOptions& options = {});
@@ -65,8 +67,10 @@ class DStarLite final : public Planner {
   /// An entry stands for its state while the state is inconsistent with the cost-to-goal it was
   /// pushed with: each change of that cost while inconsistent pushes a new entry, so a live
   /// entry's key is the state's key as the paper keeps it (exact, or a lower bound once the start
-  /// moved), and a dead one is skipped. Two live entries of one state expand it once: the
-  /// expansion changes its cost-to-goal or makes it consistent.
+  /// moved), and a dead one is skipped. An older entry of the same cost-to-goal is live again
+  /// when that cost comes back (a lower bound too, re-keyed at the top); of live entries of one
+  /// cost, the first expands the state, which changes that cost or makes the state consistent,
+  /// and so kills the others.
   bool live(const KeyHeap::Entry& e) const {
     const State st = stateOf(e.id);
     return st.g != st.rhs && std::min(st.g, st.rhs) == entryCost(e.key);
@@ -136,9 +140,9 @@ class DStarLite final : public Planner {
   };
   std::vector<State> state_;
   KeyHeap open_;
-  /// The heap is rebuilt with its live entries only when it grows past this (dead entries
-  /// pile up beyond the start's key, where no search goes): twice its size after the last
-  /// rebuild, and at least kMinCompaction.
+  /// A search starts by rebuilding the heap with its live entries only if it holds more than
+  /// this (dead entries pile up beyond the start's key, where no search goes): twice its size
+  /// after the last rebuild or hand-over, and at least kMinCompaction.
   static constexpr std::size_t kMinCompaction = 4096;
   static constexpr std::size_t kReservedEntries = 4096;  ///< made for re-planning: reserved at construction
   std::size_t compact_at_ = kMinCompaction;

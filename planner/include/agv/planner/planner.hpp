@@ -57,9 +57,9 @@ struct PlannerOptions {
   bool canonical_path = false;
   /// The planner will be told of start moves and cost changes and re-plan (a vehicle's, or
   /// `agv-plan navigate`'s): it makes its re-planning state with the rest at construction, so
-  /// that its first re-plan does not (D* Lite's heap index, 4 bytes a cell, 1 MB of a 512 x 512
-  /// map: 1.1 ms of page faults on our 2-core machine). Off (single queries, `agv-plan bench`),
-  /// that state is made at the first re-plan, and never if none comes.
+  /// that its first re-plan does not allocate (D* Lite reserves its heap's first 4096 entries,
+  /// 96 KiB). Off (single queries, `agv-plan bench`), that state is made at the first re-plan,
+  /// and never if none comes.
   bool replanning = false;
 };
 
