@@ -24,22 +24,13 @@ class KeyHeap {
   /// Entries, stale ones included.
   std::size_t size() const { return heap_.size(); }
   void clear() { heap_.clear(); }
-  /// clear(), and gives the entries' memory back.
-  void release() { std::vector<Entry>().swap(heap_); }
   void reserve(std::size_t entries) { heap_.reserve(entries); }
   const Entry& top() const { return heap_.front(); }
   std::size_t memoryBytes() const { return heap_.capacity() * sizeof(Entry); }
 
   void push(std::uint32_t id, HeapKey key) {
-    std::size_t i = heap_.size();
     heap_.push_back({key, id});
-    while (i > 0) {
-      const std::size_t parent = (i - 1) / 2;
-      if (!(key < heap_[parent].key)) break;
-      heap_[i] = heap_[parent];
-      i = parent;
-    }
-    heap_[i] = {key, id};
+    siftUp(heap_.size() - 1, {key, id});
   }
   /// Removes the top entry; the heap must not be empty.
   void pop() {
@@ -57,13 +48,7 @@ class KeyHeap {
       heap_[i] = heap_[child];
       i = child;
     }
-    while (i > 0) {
-      const std::size_t parent = (i - 1) / 2;
-      if (!(last.key < heap_[parent].key)) break;
-      heap_[i] = heap_[parent];
-      i = parent;
-    }
-    heap_[i] = last;
+    siftUp(i, last);
   }
   /// pop() then push(id, key) in one sift.
   void replaceTop(std::uint32_t id, HeapKey key) { siftDown(0, {key, id}); }
@@ -86,6 +71,16 @@ class KeyHeap {
   }
 
  private:
+  /// Puts `moving` at position i (whose entry is given up) and lets it climb to its place.
+  void siftUp(std::size_t i, const Entry moving) {
+    while (i > 0) {
+      const std::size_t parent = (i - 1) / 2;
+      if (!(moving.key < heap_[parent].key)) break;
+      heap_[i] = heap_[parent];
+      i = parent;
+    }
+    heap_[i] = moving;
+  }
   /// Puts `moving` at position i (whose entry is given up) and sifts it down to its place.
   void siftDown(std::size_t i, const Entry moving) {
     const std::size_t n = heap_.size();
