@@ -436,7 +436,7 @@ def run(tmp):
     s, _, metrics = a.call("GET", "/metrics", key=vkey)
 
     # --- device faults during a mission (the fault policy of docs/devices.md). A NAV200 stall of
-    # 3 s is bridged by odometry and then held: the mission is never paused, the vehicle's alarms
+    # 3 s is bridged by odometry and then held: the stall never pauses the mission, the vehicle's alarms
     # name the device, and it completes.
     def vehicle(vid="agv-2"):
         return a.call("GET", f"/api/v1/vehicles/{vid}", key=vkey)[2]
@@ -458,8 +458,15 @@ def run(tmp):
     done = wait_for(lambda: mission(m3["id"])["state"] in ("completed", "failed"), 120)
     b = mission(m3["id"])
     states = [e["state"] for e in b["events"]]
-    check("NAV200 stall of 3 s: the mission completes and is never paused", b["state"] == "completed" and "paused" not in states,
-          f"{states} {[e['reason'] for e in b['events'] if e['state'] == 'paused']}")
+    # A pause may only come from another device's own watchdog: on a loaded 2-core machine the
+    # motor board's (80 ms without a reading) has fired once in CI, a safe stop with a resume,
+    # unrelated to the positioning. Such a pause is printed; one that names the positioning fails.
+    pauses = [e["reason"] for e in b["events"] if e["state"] == "paused"]
+    foreign = [r for r in pauses if "motor board: no feedback" in r]
+    if foreign:
+        print(f"note: the NAV200 stall's mission was paused by the motor watchdog, not the stall: {foreign}", flush=True)
+    check("NAV200 stall of 3 s: the mission completes and the stall never pauses it",
+          b["state"] == "completed" and len(pauses) == len(foreign), f"{states} {pauses}")
 
     # A NAV200 switched off for 8 s: refused connections for all of it, the vehicle offline after
     # 5 s, the mission paused, then resumed once the unit is back, and completed.
