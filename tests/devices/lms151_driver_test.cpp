@@ -94,6 +94,39 @@ TEST_CASE("the driver starts the emulated LMS151 and receives 25 Hz scans", "[de
   CHECK(driver.state() == LinkState::Down);
 }
 
+TEST_CASE("a free-running emulator scans at the ends of its mirror's turns, at its phase", "[devices][lms151]") {
+  // An emulator a quarter, then three quarters of a turn in: its streamed scans are stamped at
+  // that point of each 40 ms turn, whatever the machine's load made of the sending, so that a
+  // site's scanners (and the vehicle loops that run on their scans) do not all wake at once.
+  const double phase = GENERATE(0.25, 0.75);
+  CAPTURE(phase);
+  Lms151EmulatorConfig ec;
+  ec.phase = phase;
+  Lms151Emulator emu(ec, room);
+  Lms151Driver driver(configFor(emu.start(), Dialect::ColaB));
+  std::vector<LaserScan> scans;
+  while (scans.size() < 6) {
+    auto s = waitScan(driver);
+    REQUIRE(s.has_value());
+    scans.push_back(std::move(*s));
+  }
+  constexpr std::int64_t kTurnUs = 40'000;
+  const auto offset = static_cast<std::int64_t>(phase * kTurnUs);
+  for (std::size_t i = 0; i < scans.size(); ++i) {
+    const std::int64_t t = scans[i].device_time_us;
+    CAPTURE(i, t);
+    // Microseconds truncated from seconds: the turn's end itself or a microsecond before it.
+    const std::int64_t into = ((t - offset) % kTurnUs + kTurnUs) % kTurnUs;
+    CHECK((into == 0 || into == kTurnUs - 1));
+    if (i > 0) {
+      const std::int64_t gap = t - static_cast<std::int64_t>(scans[i - 1].device_time_us);
+      CHECK(gap > kTurnUs / 2);  // one scan per turn at most, however late a send
+      CHECK(static_cast<std::uint16_t>(scans[i].scan_counter - scans[i - 1].scan_counter) == 1);
+    }
+  }
+  driver.shutdown();
+}
+
 TEST_CASE("a wrong password is refused the way the device does", "[devices][lms151]") {
   Lms151Emulator emu({}, room);
   Lms151Config config = configFor(emu.start(), Dialect::ColaB);

@@ -1,5 +1,6 @@
 #include "agv/devices/emulators/lms151_emulator.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <numbers>
 
@@ -87,6 +88,16 @@ int Lms151Emulator::start() {
 void Lms151Emulator::stop() {
   host_.stop();
   if (listener_) listener_->close();
+}
+
+Clock::time_point Lms151Emulator::turnEnd(Clock::time_point t, double frequency, bool after) const {
+  if (!(frequency > 0.0)) return t;
+  const double period_s = 100.0 / frequency;
+  const double phase = std::clamp(config_.phase, 0.0, 1.0);
+  const double turns = (std::chrono::duration<double>(t - started_).count()) / period_s - phase;
+  // A nanosecond's slack either way: a time on a turn's end is that turn's.
+  const double k = after ? std::ceil(turns - 1e-9) : std::floor(turns + 1e-9);
+  return started_ + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>((std::max(k, 0.0) + phase) * period_s));
 }
 
 void Lms151Emulator::runSession(io::ByteStream& stream) {
@@ -229,7 +240,7 @@ void Lms151Emulator::runSession(io::ByteStream& stream) {
         }
         s.streaming = on != 0;
         s.stream_dialect = d;
-        s.next_scan = Clock::now();
+        s.next_scan = turnEnd(Clock::now(), s.config.frequency, true);
         streaming_ = s.streaming;
         send(replyCode(d, "sEA", name, on));
       } else if (type == "sRN" && name == "LMDscandata") {
@@ -253,7 +264,10 @@ void Lms151Emulator::runSession(io::ByteStream& stream) {
       const double period_s = 100.0 / s.config.frequency;
       const auto beams = static_cast<std::size_t>((s.config.stop_angle - s.config.start_angle) / s.config.resolution) + 1;
       ScanRequest request;
-      request.time_s = config_.triggered ? trigger_time_s_.load() : std::chrono::duration<double>(t_now - started_).count();
+      // Streamed, a scan is the last whole turn of the mirror (the turn's end its time, however
+      // late the emulator gets to send it); polled, the time of the request.
+      const Clock::time_point turn = stream_due ? turnEnd(t_now, s.config.frequency, false) : t_now;
+      request.time_s = config_.triggered ? trigger_time_s_.load() : std::chrono::duration<double>(turn - started_).count();
       request.angle_min_rad = (s.config.start_angle / 10000.0 - 90.0) * std::numbers::pi / 180.0;
       request.angle_increment_rad = s.config.resolution / 10000.0 * std::numbers::pi / 180.0;
       request.beams = beams;
@@ -298,8 +312,8 @@ void Lms151Emulator::runSession(io::ByteStream& stream) {
       s.stream->writeAll(frame, milliseconds(500));
       ++scans_sent_;
       if (polled) continue;
-      s.next_scan += std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(period_s));
-      if (s.next_scan < t_now) s.next_scan = t_now;  // do not burst after a stall
+      // The next turn's end: late (a stall, a slow source), the turns missed are skipped, not burst.
+      s.next_scan = turn + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(period_s));
     }
   }
 }

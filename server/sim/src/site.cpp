@@ -29,6 +29,10 @@ const std::vector<VehicleEndpoints>& Site::start() {
     lc.bind_address = host;
     lc.port = port(0);
     lc.triggered = options_.lockstep;
+    // Real scanners turn out of step with one another; emulators started together would scan
+    // together, and every vehicle loop (each runs on its scans) would wake in the same instant.
+    // Spread them over the period (a golden-ratio sequence: even for any number of vehicles).
+    lc.phase = std::fmod(static_cast<double>(i) * 0.6180339887498949, 1.0);
     lc.max_range_m = world_.vehicles()[i].params.scanner_range_m;
     lms_.push_back(std::make_unique<Lms151Emulator>(lc, [this, i](const ScanRequest& r, std::vector<float>& ranges,
                                                                   std::vector<float>&) {

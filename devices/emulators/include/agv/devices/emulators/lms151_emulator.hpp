@@ -39,6 +39,11 @@ struct Lms151EmulatorConfig {
   /// false: scans stream at the configured frequency on the wall clock. true: one scan per
   /// triggerScan() (a lockstep simulation clock decides when the mirror has turned once).
   bool triggered = false;
+  /// Where the mirror is in its turn at start(), as a fraction of the scan period (0 to 1): the
+  /// streamed scans come at start + (phase + k) periods, as the mirror turns on whether a scan
+  /// is sent or not. The scanners of a site are not in step; in one process their emulators
+  /// would be unless told (Site spreads them).
+  double phase = 0.0;
 };
 
 /// An LMS151 on TCP: accepts CoLa A and CoLa B on its port and answers each request in its own
@@ -80,6 +85,9 @@ class Lms151Emulator {
 
  private:
   void runSession(io::ByteStream& stream);
+  /// When the mirror ends a turn at `frequency` (1/100 Hz): the first time at or `after` t, or
+  /// the last at or before it.
+  std::chrono::steady_clock::time_point turnEnd(std::chrono::steady_clock::time_point t, double frequency, bool after) const;
 
   Lms151EmulatorConfig config_;
   ScanSource source_;
