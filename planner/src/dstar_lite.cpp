@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <bit>
+#include <cassert>
 #include <limits>
 
 namespace agv::planner {
@@ -274,7 +275,7 @@ bool DStarLite::search(Budget& budget) {
       continue;
     }
     const State at_start = stateOf(start);
-    if (!(top.key < keyOf(start) || at_start.rhs > at_start.g)) break;
+    if (!(top.key < startKey(at_start) || at_start.rhs > at_start.g)) break;
     const Node u = top.id;
     const HeapKey k_new = keyOf(u);
     if (top.key < k_new) {  // keyed before the start moved: a lower bound, keyed again
@@ -323,7 +324,9 @@ bool DStarLite::search(Budget& budget) {
           if (needsEntry(before, state_[s])) enqueue(s, keyOf(s));
         }
       }
-      if (u != goal) state_[u].rhs = bestSuccessor(u);
+      // u's own rhs is a look-ahead over its successors, none of which changed: it stays (the
+      // paper's test for u itself, rhs(u) = c(u, u) + g_old, fails without self-loops).
+      assert((u == goal || state_[u].rhs == bestSuccessor(u)) && "rhs is the look-ahead of g");
       // u's entry is dead now (g went up): a new one if it is still inconsistent.
       if (state_[u].g != state_[u].rhs) enqueue(u, keyOf(u));
     }

@@ -81,6 +81,12 @@ class DStarLite final : public Planner {
   struct State;
   static bool needsEntry(const State& before, const State& after);
   void updateVertex(Node s, const State& before);
+  /// keyOf(start): its heuristic to itself is 0 (no division for its coordinates).
+  HeapKey startKey(const State& st) const {
+    const Cost m = std::min(st.g, st.rhs);
+    if (m == kInfiniteCost) return {kInfiniteCost, kInfiniteCost};
+    return {m + km_, deep_ties_ ? kInfiniteCost - 1 - m : m};
+  }
   /// The first search after a new goal, while every state is over-consistent and keys only
   /// grow: A* on a BucketQueue, which leaves g and rhs as D* Lite's own loop would. A search cut
   /// short by its budget resumes here. Once the start or a cost changes, the states still open

@@ -8,7 +8,7 @@
 
 namespace agv::planner {
 
-/// Binary min-heap of (HeapKey, id) entries with no index by id: no decrease-key and no removal
+/// A 4-ary min-heap of (HeapKey, id) entries with no index by id: no decrease-key and no removal
 /// but at the top. A caller whose entry goes stale pushes a new one and skips the old one when
 /// it comes up (lazy deletion), as D* Lite's loop does. Without the index, a sift moves entries
 /// of the heap's own array only: no write into a per-id array at each level, and no 4 bytes a
@@ -37,14 +37,13 @@ class KeyHeap {
     const Entry last = heap_.back();
     heap_.pop_back();
     if (heap_.empty()) return;
-    // The hole goes down to a leaf along the smaller children (one comparison a level), and
-    // the last entry, which belongs near the bottom, climbs back from there.
+    // The hole goes down to a leaf along the smallest children, and the last entry, which
+    // belongs near the bottom, climbs back from there.
     const std::size_t n = heap_.size();
     std::size_t i = 0;
     while (true) {
-      std::size_t child = 2 * i + 1;
+      const std::size_t child = smallestChild(i, n);
       if (child >= n) break;
-      if (child + 1 < n && heap_[child + 1].key < heap_[child].key) ++child;
       heap_[i] = heap_[child];
       i = child;
     }
@@ -56,7 +55,9 @@ class KeyHeap {
   void appendUnordered(std::uint32_t id, HeapKey key) { heap_.push_back({key, id}); }
   /// Restores the heap order after appendUnordered or rebuild, in O(n).
   void heapify() {
-    for (std::size_t i = heap_.size() / 2; i-- > 0;) siftDown(i, heap_[i]);
+    for (std::size_t i = heap_.size() / kArity + 1; i-- > 0;) {
+      if (i < heap_.size()) siftDown(i, heap_[i]);
+    }
   }
   /// Keeps the entries for which `keep(entry)` is true, with the key it leaves in them, and
   /// restores the heap order, in O(n).
@@ -71,10 +72,24 @@ class KeyHeap {
   }
 
  private:
+  /// Four children a node: half the levels of a binary heap, and a node's children side by side
+  /// (96 bytes), so a sift waits on half as many loads one after the other.
+  static constexpr std::size_t kArity = 4;
+  /// The smallest of i's children, or n if it has none.
+  std::size_t smallestChild(std::size_t i, std::size_t n) const {
+    const std::size_t first = kArity * i + 1;
+    if (first >= n) return n;
+    std::size_t best = first;
+    const std::size_t end = first + kArity < n ? first + kArity : n;
+    for (std::size_t c = first + 1; c < end; ++c) {
+      if (heap_[c].key < heap_[best].key) best = c;
+    }
+    return best;
+  }
   /// Puts `moving` at position i (whose entry is given up) and lets it climb to its place.
   void siftUp(std::size_t i, const Entry moving) {
     while (i > 0) {
-      const std::size_t parent = (i - 1) / 2;
+      const std::size_t parent = (i - 1) / kArity;
       if (!(moving.key < heap_[parent].key)) break;
       heap_[i] = heap_[parent];
       i = parent;
@@ -85,10 +100,8 @@ class KeyHeap {
   void siftDown(std::size_t i, const Entry moving) {
     const std::size_t n = heap_.size();
     while (true) {
-      std::size_t child = 2 * i + 1;
-      if (child >= n) break;
-      if (child + 1 < n && heap_[child + 1].key < heap_[child].key) ++child;
-      if (!(heap_[child].key < moving.key)) break;
+      const std::size_t child = smallestChild(i, n);
+      if (child >= n || !(heap_[child].key < moving.key)) break;
       heap_[i] = heap_[child];
       i = child;
     }
