@@ -73,7 +73,7 @@ class DStarLite final : public Planner {
   /// and so kills the others.
   bool live(const KeyHeap::Entry& e) const {
     const State st = stateOf(e.id);
-    return st.g != st.rhs && std::min(st.g, st.rhs) == entryCost(e.key);
+    return st.g != st.rhs && entryCost(e.key) <= std::min(st.g, st.rhs);
   }
   /// UpdateVertex's insert: a state that became inconsistent, or whose cost-to-goal changed
   /// while inconsistent, needs a new entry (its old one, if any, is dead now). The paper's
@@ -197,7 +197,7 @@ inline DStarLite::State DStarLite::stateOf(Node s) const { return mark(s) == kNe
 
 inline bool DStarLite::needsEntry(const State& before, const State& after) {
   return after.g != after.rhs &&
-         (before.g == before.rhs || std::min(before.g, before.rhs) != std::min(after.g, after.rhs));
+         (before.g == before.rhs || std::min(after.g, after.rhs) < std::min(before.g, before.rhs));
 }
 
 inline void DStarLite::updateVertex(Node s, const State& before) {
