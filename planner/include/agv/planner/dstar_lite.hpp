@@ -23,9 +23,9 @@ namespace agv::planner {
 /// path and a bit for the cells changed since it per cell, the first search's queue (kept between
 /// goals, as A* keeps its own) and, from the first re-plan on (from construction for a planner
 /// made for re-planning), a heap entry (24 bytes) per open state and per dead entry not yet
-/// dropped. The heap has no index by cell: a state that becomes inconsistent, or whose
-/// min(g, rhs) changes while it is, gets a new entry; its old one stays where it is and is
-/// skipped when it comes up (see live()). A new goal clears the marks only (a 512x512 map's
+/// dropped. The heap (4-ary) has no index by cell: a state that becomes inconsistent, or whose
+/// min(g, rhs) falls while it is, gets a new entry; its old one stays where it is and is
+/// skipped when it comes up (see live()). A rise keeps the entry, re-keyed at the top. A new goal clears the marks only (a 512x512 map's
 /// 64 KiB), not the states.
 class DStarLite final : public Planner {
  public:
@@ -64,20 +64,20 @@ class DStarLite final : public Planner {
   }
   /// The cost-to-goal (min(g, rhs)) an entry was pushed with: k2 holds it in either tie order.
   Cost entryCost(const HeapKey& key) const { return deep_ties_ ? kInfiniteCost - 1 - key.k2 : key.k2; }
-  /// An entry stands for its state while the state is inconsistent with the cost-to-goal it was
-  /// pushed with: each change of that cost while inconsistent pushes a new entry, so a live
-  /// entry's key is the state's key as the paper keeps it (exact, or a lower bound once the start
-  /// moved), and a dead one is skipped. An older entry of the same cost-to-goal is live again
-  /// when that cost comes back (a lower bound too, re-keyed at the top); of live entries of one
-  /// cost, the first expands the state, which changes that cost or makes the state consistent,
-  /// and so kills the others.
+  /// An entry stands for its state while the state is inconsistent and its cost-to-goal is at
+  /// least the one the entry was pushed with: its key is then a lower bound of the state's key
+  /// (exact unless the start moved or that cost rose since), re-keyed when it reaches the top.
+  /// A fall of that cost while inconsistent pushes a new entry, and the older, dearer ones are
+  /// dead and skipped when they come up. Of several live entries of one state, the first to
+  /// reach the top with the exact key expands the state, which makes it consistent (the others
+  /// die) or raises its cost (they are re-keyed, or die when it falls again).
   bool live(const KeyHeap::Entry& e) const {
     const State st = stateOf(e.id);
     return st.g != st.rhs && entryCost(e.key) <= std::min(st.g, st.rhs);
   }
-  /// UpdateVertex's insert: a state that became inconsistent, or whose cost-to-goal changed
-  /// while inconsistent, needs a new entry (its old one, if any, is dead now). The paper's
-  /// removal of a consistent state is left to live().
+  /// UpdateVertex's insert: a state that became inconsistent, or whose cost-to-goal fell while
+  /// inconsistent, needs a new entry (its old ones, if any, are dead now); one whose cost rose
+  /// keeps its entry, a lower bound. The paper's removal of a consistent state is left to live().
   struct State;
   static bool needsEntry(const State& before, const State& after);
   void updateVertex(Node s, const State& before);
