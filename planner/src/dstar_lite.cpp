@@ -14,13 +14,14 @@ DStarLite::DStarLite(const OccupancyGrid& grid, const PlannerOptions& options)
       first_(2 * graph_.maxMoveCost()),
       on_path_((graph_.nodeCount() + 63) / 64, 0),
       dirty_bits_((graph_.nodeCount() + 63) / 64, 0),
+      kept_bits_((graph_.nodeCount() + 63) / 64, 0),
       deep_ties_(!options.canonical_path) {
   if (options.replanning) open_.reserve(kReservedEntries);
 }
 
 std::size_t DStarLite::memoryBytes() const {
   return graph_.nodeCount() * (2 * sizeof(Cost) + 2) + marks_.size() + open_.memoryBytes() + first_.memoryBytes() +
-         (on_path_.size() + dirty_bits_.size()) * sizeof(std::uint64_t) + (path_.capacity() + dirty_.capacity()) * sizeof(Node);
+         (on_path_.size() + dirty_bits_.size() + kept_bits_.size()) * sizeof(std::uint64_t) + (path_.capacity() + dirty_.capacity()) * sizeof(Node);
 }
 
 void DStarLite::reset() {
@@ -253,8 +254,16 @@ bool DStarLite::search(Budget& budget) {
     first_.push(goal, graph_.heuristic(goal, start));
   }
   if (first_phase_) return first_done_ || firstSearch(budget);
-  if (open_.size() > compact_at_) {  // dead entries pile up where no search goes: drop them
-    open_.rebuild([this](const KeyHeap::Entry& e) { return live(e); });
+  if (open_.size() > compact_at_) {
+    // Dead entries pile up where no search goes, and so do the live ones of a state whose
+    // cost-to-goal falls and rises again and again out there (each fall pushes one, each rise
+    // keeps them all, lower bounds): keep one live entry a state, any one is a lower bound.
+    open_.rebuild([this](const KeyHeap::Entry& e) {
+      if (!live(e) || bit(kept_bits_, e.id)) return false;
+      setBit(kept_bits_, e.id, true);
+      return true;
+    });
+    open_.forEach([this](const KeyHeap::Entry& e) { setBit(kept_bits_, e.id, false); });
     compact_at_ = std::max(kMinCompaction, 2 * open_.size());
   }
   // The top's entry is given up once its state is being expanded; the first entry pushed after
@@ -278,7 +287,7 @@ bool DStarLite::search(Budget& budget) {
     if (!(top.key < startKey(at_start) || at_start.rhs > at_start.g)) break;
     const Node u = top.id;
     const HeapKey k_new = keyOf(u);
-    if (top.key < k_new) {  // keyed before the start moved: a lower bound, keyed again
+    if (top.key < k_new) {  // keyed before the start moved or its cost rose: a lower bound, keyed again
       open_.replaceTop(u, k_new);
       continue;
     }
@@ -327,7 +336,7 @@ bool DStarLite::search(Budget& budget) {
       // u's own rhs is a look-ahead over its successors, none of which changed: it stays (the
       // paper's test for u itself, rhs(u) = c(u, u) + g_old, fails without self-loops).
       assert((u == goal || state_[u].rhs == bestSuccessor(u)) && "rhs is the look-ahead of g");
-      // u's entry is dead now (g went up): a new one if it is still inconsistent.
+      // u's entry was given up for this expansion: a new one if it is still inconsistent.
       if (state_[u].g != state_[u].rhs) enqueue(u, keyOf(u));
     }
     if (top_given_up) {

@@ -458,13 +458,14 @@ def run(tmp):
     done = wait_for(lambda: mission(m3["id"])["state"] in ("completed", "failed"), 120)
     b = mission(m3["id"])
     states = [e["state"] for e in b["events"]]
-    # A pause may only come from another device's own watchdog: on a loaded 2-core machine the
-    # motor board's (80 ms without a reading) has fired once in CI, a safe stop with a resume,
-    # unrelated to the positioning. Such a pause is printed; one that names the positioning fails.
+    # A pause may only come from the vehicle's check of its motor board (motorSilent: no reading
+    # for two scan periods, 80 ms), which on a loaded 2-core machine has fired once in CI: a safe
+    # stop and resume, the vehicle in error for that alone. Such a pause is printed; any other
+    # (an offline pause, whose reason lists every alarm, included) fails.
     pauses = [e["reason"] for e in b["events"] if e["state"] == "paused"]
-    foreign = [r for r in pauses if "motor board: no feedback" in r]
+    foreign = [r for r in pauses if r.startswith("vehicle agv-2 in error: motor board: no feedback for ")]
     if foreign:
-        print(f"note: the NAV200 stall's mission was paused by the motor watchdog, not the stall: {foreign}", flush=True)
+        print(f"note: the NAV200 stall's mission was paused by the motor-silence check, not the stall: {foreign}", flush=True)
     check("NAV200 stall of 3 s: the mission completes and the stall never pauses it",
           b["state"] == "completed" and len(pauses) == len(foreign), f"{states} {pauses}")
 

@@ -257,6 +257,44 @@ TEST_CASE("D* Lite's re-plans along the way: the path kept where nothing next to
   WARN(replans << " re-plans checked");
 }
 
+TEST_CASE("D* Lite keeps one entry a state when it compacts: a cell flickering beside a still vehicle leaves the heap bounded",
+          "[planner][dstarlite]") {
+  // The cell beside the start is shut and opened 12 000 times, the vehicle standing. States just
+  // off the search's reach see their cost-to-goal rise and fall back each time: every fall
+  // pushes an entry and every rise keeps the older ones as lower bounds, all live. Without one
+  // entry a state at the compaction they grow with the changes (12 058 here); with it, the heap
+  // stays at its compaction size.
+  OccupancyGrid grid(60, 60);
+  PlannerOptions options;
+  options.canonical_path = true;
+  options.replanning = true;
+  DStarLite d(grid, options);
+  const Cell start{30, 30}, goal{55, 30}, flicker{31, 31};
+  d.setGoal(goal);
+  d.setStart(start);
+  REQUIRE(d.plan().found());
+  std::size_t most = 0;
+  for (int i = 0; i < 12000; ++i) {
+    const std::uint8_t cost = i % 2 == 0 ? kLethalCost : kFreeCost;
+    grid.setCost(flicker, cost);
+    d.updateCell(flicker, cost);
+    const PlanResult p = d.plan();
+    REQUIRE(p.found());
+    most = std::max(most, d.openEntries());
+    if (i % 500 < 2) {
+      AStar fresh(grid, options);
+      fresh.setGoal(goal);
+      fresh.setStart(start);
+      const PlanResult ref = fresh.plan();
+      INFO("change " << i);
+      REQUIRE(p.cost == ref.cost);
+      CHECK(p.path == ref.path);
+    }
+  }
+  INFO("at most " << most << " heap entries");
+  CHECK(most <= 5000);
+}
+
 TEST_CASE("D* Lite drops its heap's dead entries: a door shut and opened again and again leaves the heap bounded",
           "[planner][dstarlite]") {
   // A wall with two doors; the near one is shut and opened 3000 times, the vehicle re-planning
@@ -264,7 +302,9 @@ TEST_CASE("D* Lite drops its heap's dead entries: a door shut and opened again a
   // entries behind that no search takes out (their states changed since); a search rebuilds the
   // heap with its live ones once it has doubled. Every tenth plan is checked against A*; both tie
   // orders (the first cost change switches the A*-like one to the paper's).
-  for (const bool canonical : {true, false}) {
+  // A third run keeps the vehicle still: k_m stays, and the states beyond the door see their
+  // cost-to-goal fall and rise again and again, leaving entries that stay lower bounds.
+  for (const auto& [canonical, still] : {std::pair{true, false}, std::pair{false, false}, std::pair{true, true}}) {
     OccupancyGrid grid(90, 90);
     for (int y = 0; y < 90; ++y) grid.setCost({45, y}, kLethalCost);
     const Cell near_door{45, 40}, far_door{45, 75}, goal{85, 40};
@@ -279,7 +319,7 @@ TEST_CASE("D* Lite drops its heap's dead entries: a door shut and opened again a
     std::size_t most = 0;
     for (int i = 0; i < 3000; ++i) {
       const std::uint8_t cost = i % 2 == 0 ? kLethalCost : kFreeCost;
-      const Cell start{5 + (i / 2) % 3, 40};
+      const Cell start{still ? 5 : 5 + (i / 2) % 3, 40};
       grid.setCost(near_door, cost);
       d.setStart(start);
       d.updateCell(near_door, cost);
@@ -291,13 +331,13 @@ TEST_CASE("D* Lite drops its heap's dead entries: a door shut and opened again a
         fresh.setGoal(goal);
         fresh.setStart(start);
         const PlanResult ref = fresh.plan();
-        INFO("canonical " << canonical << ", change " << i);
+        INFO("canonical " << canonical << ", still " << still << ", change " << i);
         REQUIRE(p.cost == ref.cost);
         if (canonical) CHECK(p.path == ref.path);
         CHECK(pathCost(d.graph(), p.path) == p.cost);
       }
     }
-    INFO("canonical " << canonical << ": at most " << most << " heap entries");
+    INFO("canonical " << canonical << ", still " << still << ": at most " << most << " heap entries");
     CHECK(most <= 5000);  // 4096 and what one change and its search push
   }
 }

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <numbers>
 
 #include "agv/devices/io/tcp_stream.hpp"
@@ -92,12 +93,14 @@ void Lms151Emulator::stop() {
 
 Clock::time_point Lms151Emulator::turnEnd(Clock::time_point t, double frequency, bool after) const {
   if (!(frequency > 0.0)) return t;
-  const double period_s = 100.0 / frequency;
-  const double phase = std::clamp(config_.phase, 0.0, 1.0);
-  const double turns = (std::chrono::duration<double>(t - started_).count()) / period_s - phase;
-  // A nanosecond's slack either way: a time on a turn's end is that turn's.
-  const double k = after ? std::ceil(turns - 1e-9) : std::floor(turns + 1e-9);
-  return started_ + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>((std::max(k, 0.0) + phase) * period_s));
+  // In whole nanoseconds: a turn's end computed twice is the same instant, so that a scan sent
+  // at its turn's end is never taken for the turn before.
+  const auto period = static_cast<std::int64_t>(std::llround(100.0 / frequency * 1e9));
+  const auto first = static_cast<std::int64_t>(std::llround(std::clamp(config_.phase, 0.0, 1.0) * static_cast<double>(period)));
+  const std::int64_t since = std::chrono::duration_cast<std::chrono::nanoseconds>(t - started_).count() - first;
+  std::int64_t turns = since >= 0 ? since / period : -((-since + period - 1) / period);  // floor
+  if (after && turns * period < since) ++turns;
+  return started_ + std::chrono::nanoseconds(first + std::max<std::int64_t>(turns, 0) * period);
 }
 
 void Lms151Emulator::runSession(io::ByteStream& stream) {
@@ -261,7 +264,6 @@ void Lms151Emulator::runSession(io::ByteStream& stream) {
     const bool running = s.streaming && s.measuring && t_now >= s.ready_at;
     const bool stream_due = running && (config_.triggered ? trigger_pending_.exchange(false) : t_now >= s.next_scan);
     if (stream_due || s.poll_pending) {
-      const double period_s = 100.0 / s.config.frequency;
       const auto beams = static_cast<std::size_t>((s.config.stop_angle - s.config.start_angle) / s.config.resolution) + 1;
       ScanRequest request;
       // Streamed, a scan is the last whole turn of the mirror (the turn's end its time, however
@@ -313,7 +315,7 @@ void Lms151Emulator::runSession(io::ByteStream& stream) {
       ++scans_sent_;
       if (polled) continue;
       // The next turn's end: late (a stall, a slow source), the turns missed are skipped, not burst.
-      s.next_scan = turn + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(period_s));
+      s.next_scan = turnEnd(turn + std::chrono::nanoseconds(1), s.config.frequency, true);
     }
   }
 }

@@ -20,13 +20,14 @@ namespace agv::planner {
 /// The first search after a new goal runs as A* does (see firstSearch), at A*'s speed.
 ///
 /// State is dense: g and rhs (8 bytes each, side by side), 2 bits of marks, a bit for the last
-/// path and a bit for the cells changed since it per cell, the first search's queue (kept between
-/// goals, as A* keeps its own) and, from the first re-plan on (from construction for a planner
-/// made for re-planning), a heap entry (24 bytes) per open state and per dead entry not yet
-/// dropped. The heap (4-ary) has no index by cell: a state that becomes inconsistent, or whose
-/// min(g, rhs) falls while it is, gets a new entry; its old one stays where it is and is
-/// skipped when it comes up (see live()). A rise keeps the entry, re-keyed at the top. A new goal clears the marks only (a 512x512 map's
-/// 64 KiB), not the states.
+/// path, a bit for the cells changed since it and a bit for the heap's compaction per cell, the
+/// first search's queue (kept between goals, as A* keeps its own) and, from the first re-plan on
+/// (from construction for a planner made for re-planning), a heap entry (24 bytes) per open
+/// state and per dead entry not yet dropped. The heap (4-ary) has no index by cell: a state that
+/// becomes inconsistent, or whose min(g, rhs) falls while it is, gets a new entry; its old one
+/// stays where it is and is skipped when it comes up (see live()). A rise keeps the entry,
+/// re-keyed at the top. A new goal clears the marks only (a 512x512 map's 64 KiB), not the
+/// states.
 class DStarLite final : public Planner {
  public:
   DStarLite(const OccupancyGrid& grid, const PlannerOptions& options = {});
@@ -182,6 +183,7 @@ class DStarLite final : public Planner {
   mutable int path_direction_ = -1;
   mutable std::vector<Node> dirty_;
   mutable std::vector<std::uint64_t> dirty_bits_;  ///< a bit per cell: in dirty_
+  std::vector<std::uint64_t> kept_bits_;  ///< a bit per cell, while a compaction runs: an entry of it kept
   /// While no cost has changed since the goal was set, every state is over-consistent and, as in
   /// A*, any tie-break among equal k1 is exact: break ties towards the start (larger g first),
   /// which expands far fewer states. The first cost change re-keys the queue to the paper's

@@ -59,6 +59,11 @@ class KeyHeap {
       if (i < heap_.size()) siftDown(i, heap_[i]);
     }
   }
+  /// Calls `f(entry)` for every entry, in no particular order.
+  template <typename F>
+  void forEach(F f) const {
+    for (const Entry& e : heap_) f(e);
+  }
   /// Keeps the entries for which `keep(entry)` is true, with the key it leaves in them, and
   /// restores the heap order, in O(n).
   template <typename Keep>

@@ -39,8 +39,8 @@ struct Lms151EmulatorConfig {
   /// false: scans stream at the configured frequency on the wall clock. true: one scan per
   /// triggerScan() (a lockstep simulation clock decides when the mirror has turned once).
   bool triggered = false;
-  /// Where the mirror is in its turn at start(), as a fraction of the scan period (0 to 1): the
-  /// streamed scans come at start + (phase + k) periods, as the mirror turns on whether a scan
+  /// When the mirror's first turn ends after start(), as a fraction of the scan period (0 to 1):
+  /// the streamed scans come at start + (phase + k) periods, as the mirror turns whether a scan
   /// is sent or not. The scanners of a site are not in step; in one process their emulators
   /// would be unless told (Site spreads them).
   double phase = 0.0;
@@ -86,7 +86,7 @@ class Lms151Emulator {
  private:
   void runSession(io::ByteStream& stream);
   /// When the mirror ends a turn at `frequency` (1/100 Hz): the first time at or `after` t, or
-  /// the last at or before it.
+  /// the last at or before it (the first turn's end if none has ended yet).
   std::chrono::steady_clock::time_point turnEnd(std::chrono::steady_clock::time_point t, double frequency, bool after) const;
 
   Lms151EmulatorConfig config_;
