@@ -10,6 +10,23 @@
 using namespace agv::planner;
 using namespace agv::planner::test;
 
+namespace {
+
+/// D* Lite's plan `p` against a fresh A*'s on `grid`: the same cost, a path of that cost, and
+/// with the canonical path the very same cells.
+void checkAgainstAStar(const OccupancyGrid& grid, const PlannerOptions& options, Cell start, Cell goal,
+                       const PlanResult& p, const GridGraph& graph) {
+  AStar fresh(grid, options);
+  fresh.setGoal(goal);
+  fresh.setStart(start);
+  const PlanResult ref = fresh.plan();
+  REQUIRE(p.cost == ref.cost);
+  if (options.canonical_path) CHECK(p.path == ref.path);
+  CHECK(pathCost(graph, p.path) == p.cost);
+}
+
+}  // namespace
+
 TEST_CASE("D* Lite re-plans only the affected area", "[planner][dstarlite]") {
   OccupancyGrid grid(300, 300);
   DStarLite d(grid);
@@ -282,13 +299,8 @@ TEST_CASE("D* Lite keeps one entry a state when it compacts: a cell flickering b
     REQUIRE(p.found());
     most = std::max(most, d.openEntries());
     if (i % 500 < 2) {
-      AStar fresh(grid, options);
-      fresh.setGoal(goal);
-      fresh.setStart(start);
-      const PlanResult ref = fresh.plan();
       INFO("change " << i);
-      REQUIRE(p.cost == ref.cost);
-      CHECK(p.path == ref.path);
+      checkAgainstAStar(grid, options, start, goal, p, d.graph());
     }
   }
   INFO("at most " << most << " heap entries");
@@ -327,14 +339,8 @@ TEST_CASE("D* Lite drops its heap's dead entries: a door shut and opened again a
       REQUIRE(p.found());
       most = std::max(most, d.openEntries());
       if (i % 10 < 2) {
-        AStar fresh(grid, options);
-        fresh.setGoal(goal);
-        fresh.setStart(start);
-        const PlanResult ref = fresh.plan();
         INFO("canonical " << canonical << ", still " << still << ", change " << i);
-        REQUIRE(p.cost == ref.cost);
-        if (canonical) CHECK(p.path == ref.path);
-        CHECK(pathCost(d.graph(), p.path) == p.cost);
+        checkAgainstAStar(grid, options, start, goal, p, d.graph());
       }
     }
     INFO("canonical " << canonical << ", still " << still << ": at most " << most << " heap entries");
