@@ -21,7 +21,7 @@ DStarLite::DStarLite(const OccupancyGrid& grid, const PlannerOptions& options)
 
 std::size_t DStarLite::memoryBytes() const {
   return graph_.nodeCount() * (2 * sizeof(Cost) + 2) + marks_.size() + open_.memoryBytes() + first_.memoryBytes() +
-         (on_path_.size() + dirty_bits_.size() + kept_bits_.size()) * sizeof(std::uint64_t) + (path_.capacity() + dirty_.capacity()) * sizeof(Node);
+         (on_path_.size() + dirty_bits_.size() + kept_bits_.size()) * sizeof(std::uint64_t) + (path_.capacity() + dirty_.capacity() + refreshed_.capacity()) * sizeof(Node);
 }
 
 void DStarLite::reset() {
@@ -143,8 +143,7 @@ void DStarLite::onStartMoved(Node from) {
   if (first_phase_) handOver();  // its f values are for the old start
 }
 
-void DStarLite::onCostChanged(Node node) {
-  if (!initialised_) return;
+void DStarLite::prepareForCostChange() {
   if (first_phase_) handOver();
   if (deep_ties_) {
     // The dead entries go while their keys can still be read the old way; the live ones are
@@ -157,22 +156,48 @@ void DStarLite::onCostChanged(Node node) {
     });
     deep_ties_ = false;
   }
+}
+
+void DStarLite::refresh(Node s) {
+  if (s == goalNode()) return;
+  const Cost best = bestSuccessor(s);
+  if (best == rhs(s)) return;
+  touch(s);
+  changed(s);
+  const State before = state_[s];
+  state_[s].rhs = best;
+  updateVertex(s, before);
+}
+
+void DStarLite::onCostChanged(Node node) {
+  if (!initialised_) return;
+  prepareForCostChange();
   // Every arc whose cost depends on this cell starts at the cell or one of its 8 neighbours
   // (arcs into it, out of it, and the diagonals that pass its corner): recompute their rhs.
   changed(node);
-  const Node goal = goalNode();
-  const auto refresh = [&](Node s) {
-    if (s == goal) return;
-    const Cost best = bestSuccessor(s);
-    if (best == rhs(s)) return;
-    touch(s);
-    changed(s);
-    const State before = state_[s];
-    state_[s].rhs = best;
-    updateVertex(s, before);
-  };
   refresh(node);
   for (int d = 0; d < GridGraph::kDirections; ++d) refresh(graph_.neighbour(node, d));
+}
+
+void DStarLite::onCostsChanged(std::span<const Node> nodes) {
+  if (!initialised_) return;
+  prepareForCostChange();
+  // As onCostChanged, with every cost already in: the cells next to several changed ones (a
+  // wall's, seen at once) are recomputed once, the compaction's bits marking those done.
+  std::vector<Node>& done = refreshed_;
+  done.clear();
+  const auto once = [&](Node s) {
+    if (bit(kept_bits_, s)) return;
+    setBit(kept_bits_, s, true);
+    done.push_back(s);
+    refresh(s);
+  };
+  for (const Node node : nodes) {
+    changed(node);
+    once(node);
+    for (int d = 0; d < GridGraph::kDirections; ++d) once(graph_.neighbour(node, d));
+  }
+  for (const Node s : done) setBit(kept_bits_, s, false);
 }
 
 void DStarLite::handOver() {

@@ -120,9 +120,14 @@ bool Planner::updateCell(Cell cell, std::uint8_t cost) {
 }
 
 std::size_t Planner::updateCells(std::span<const CellChange> changes) {
-  std::size_t changed = 0;
-  for (const CellChange& change : changes) changed += updateCell(change.cell, change.cost) ? 1 : 0;
-  return changed;
+  // Every cost first, then the planner told of them at once (D* Lite recomputes a cell next to
+  // several changed ones once).
+  changed_nodes_.clear();
+  for (const CellChange& change : changes) {
+    if (graph_.inBounds(change.cell) && graph_.setCost(change.cell, change.cost)) changed_nodes_.push_back(graph_.node(change.cell));
+  }
+  if (has_goal_ && !changed_nodes_.empty()) onCostsChanged(changed_nodes_);
+  return changed_nodes_.size();
 }
 
 bool Planner::Budget::spend() {

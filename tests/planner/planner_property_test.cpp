@@ -106,8 +106,9 @@ TEST_CASE("D* and D* Lite equal A* from scratch after every edit", "[planner][pr
             break;
           }
           [[fallthrough]];
-        case 2:  // random cells anywhere, any cost
+        case 2:  // random cells anywhere, any cost; now and then one of them twice (the last cost holds)
           for (int k = 0; k < 1 + rng.below(6); ++k) changes.push_back({randomCell(w.grid, rng), randomCost(rng)});
+          if (rng.below(4) == 0) changes.push_back({changes.front().cell, randomCost(rng)});
           break;
         case 3:  // free a block of cells (cost decreases)
         {

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cstdint>
+#include <span>
 #include <vector>
 
 #include "agv/planner/bucket_queue.hpp"
@@ -40,6 +41,7 @@ class DStarLite final : public Planner {
   void reset() override;
   void onStartMoved(Node from) override;
   void onCostChanged(Node node) override;
+  void onCostsChanged(std::span<const Node> nodes) override;
   bool search(Budget& budget) override;
   /// min(g, rhs): the loop of the optimized version may stop with the start over-consistent
   /// (rhs < g), its cost in rhs; every other state on an optimal path is consistent by then.
@@ -95,6 +97,12 @@ class DStarLite final : public Planner {
   /// re-planned (a query) never builds the heap.
   bool firstSearch(Budget& budget);
   void handOver();
+  /// What a cost change needs first: the first search's open states in the heap, the heap in
+  /// the paper's tie order.
+  void prepareForCostChange();
+  /// rhs(s) recomputed after a cost change next to s, and s queued if it became inconsistent.
+  void refresh(Node s);
+  std::vector<Node> refreshed_;  ///< onCostsChanged's cells recomputed (kept for its capacity)
   /// min over successors s' of c(s, s') + g(s').
   Cost bestSuccessor(Node s) const;
   /// A state as the search sees it: a new one (its mark says so) is infinite, whatever its
@@ -183,7 +191,8 @@ class DStarLite final : public Planner {
   mutable int path_direction_ = -1;
   mutable std::vector<Node> dirty_;
   mutable std::vector<std::uint64_t> dirty_bits_;  ///< a bit per cell: in dirty_
-  std::vector<std::uint64_t> kept_bits_;  ///< a bit per cell, while a compaction runs: an entry of it kept
+  /// A bit per cell, while a compaction runs (an entry of it kept) or onCostsChanged (recomputed).
+  std::vector<std::uint64_t> kept_bits_;
   /// While no cost has changed since the goal was set, every state is over-consistent and, as in
   /// A*, any tie-break among equal k1 is exact: break ties towards the start (larger g first),
   /// which expands far fewer states. The first cost change re-keys the queue to the paper's

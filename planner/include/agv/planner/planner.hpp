@@ -118,6 +118,11 @@ class Planner {
   virtual void onStartMoved(Node from) { (void)from; }
   /// The cost of `node` changed in graph_ (already applied).
   virtual void onCostChanged(Node node) = 0;
+  /// The costs of `nodes` changed in graph_, all of them applied (updateCells): by default
+  /// onCostChanged for each.
+  virtual void onCostsChanged(std::span<const Node> nodes) {
+    for (const Node n : nodes) onCostChanged(n);
+  }
   /// Runs the search until the start's cost-to-goal is final or the budget stops it. Returns false
   /// if stopped by the budget (the reason is in budget.stop_reason).
   virtual bool search(Budget& budget) = 0;
@@ -149,6 +154,7 @@ class Planner {
   Cell start_{};
   Cell goal_{};
   bool has_goal_ = false;
+  std::vector<Node> changed_nodes_;  ///< updateCells' changed cells (kept for its capacity)
 };
 
 template <typename CostToGoal, typename Stop>
