@@ -169,21 +169,15 @@ void DStarLite::refresh(Node s) {
   updateVertex(s, before);
 }
 
-void DStarLite::onCostChanged(Node node) {
-  if (!initialised_) return;
-  prepareForCostChange();
-  // Every arc whose cost depends on this cell starts at the cell or one of its 8 neighbours
-  // (arcs into it, out of it, and the diagonals that pass its corner): recompute their rhs.
-  changed(node);
-  refresh(node);
-  for (int d = 0; d < GridGraph::kDirections; ++d) refresh(graph_.neighbour(node, d));
-}
+void DStarLite::onCostChanged(Node node) { onCostsChanged(std::span<const Node>(&node, 1)); }
 
 void DStarLite::onCostsChanged(std::span<const Node> nodes) {
   if (!initialised_) return;
   prepareForCostChange();
-  // As onCostChanged, with every cost already in: the cells next to several changed ones (a
-  // wall's, seen at once) are recomputed once, the compaction's bits marking those done.
+  // Every arc whose cost depends on a changed cell starts at the cell or one of its 8
+  // neighbours (arcs into it, out of it, and the diagonals that pass its corner): recompute
+  // their rhs, with every cost already in. The cells next to several changed ones (a wall's,
+  // seen at once) are recomputed once, the compaction's bits marking those done.
   std::vector<Node>& done = refreshed_;
   done.clear();
   const auto once = [&](Node s) {
