@@ -170,7 +170,24 @@ std::vector<GridGraph::Node> Planner::descend(int previous_direction, CostToGoal
   // The preference of a direction is minus its cosine with the straight line to the goal; the
   // line's length is the same for all eight, so it is left out (the order is the same).
   constexpr double kInverseLength[2] = {1.0, 0.70710678118654752440};
+  // The cost-to-goal of `at`: no successor's total is below it on an optimal path (the plan
+  // checks that the path's cost is the start's), so a move in the previous direction that
+  // reaches it is the one the full look below would choose: the fewest turns win among equals.
+  // Most cells of a path are passed straight through on one read instead of eight.
+  Cost here_cost = cost_to_goal(at);
   while (at != goal && path.size() <= limit) {
+    if (dir >= 0 && ((graph_.moves(at) >> dir) & 1U) != 0) {
+      const Node next = graph_.neighbour(at, dir);
+      const Cost step = graph_.enterCost(next, dir);
+      const Cost rest = cost_to_goal(next);
+      if (rest != kInfiniteCost && step + rest == here_cost) {
+        at = next;
+        here_cost = rest;
+        path.push_back(at);
+        if (stop(at, dir)) return path;
+        continue;
+      }
+    }
     const Cell here = graph_.cell(at);
     const double gx = goal_cell.x - here.x, gy = goal_cell.y - here.y;
     Cost best = kInfiniteCost;
@@ -194,6 +211,7 @@ std::vector<GridGraph::Node> Planner::descend(int previous_direction, CostToGoal
     if (best_dir < 0) return {};
     at = graph_.neighbour(at, best_dir);
     dir = best_dir;
+    here_cost = best - graph_.enterCost(at, best_dir);
     path.push_back(at);
     if (stop(at, dir)) return path;
   }
