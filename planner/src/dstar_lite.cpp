@@ -163,9 +163,9 @@ void DStarLite::refresh(Node s) {
   const Cost best = bestSuccessor(s);
   if (best == rhs(s)) return;
   touch(s);
-  changed(s);
   const State before = state_[s];
   state_[s].rhs = best;
+  if (std::min(before.g, before.rhs) != std::min(before.g, best)) changed(s);
   updateVertex(s, before);
 }
 
@@ -313,8 +313,8 @@ bool DStarLite::search(Budget& budget) {
     if (!budget.spend()) return false;
     top_given_up = true;
     if (state_[u].g > state_[u].rhs) {
-      // Over-consistent: the cost-to-goal of u is now final; relax its predecessors.
-      changed(u);
+      // Over-consistent: the cost-to-goal of u is now final (min(g, rhs) was rhs already: the
+      // descent sees no change); relax its predecessors.
       state_[u].g = state_[u].rhs;
       const Cost gu = state_[u].g;
       const int ux = graph_.paddedX(u), uy = graph_.paddedY(u);
@@ -327,7 +327,7 @@ bool DStarLite::search(Budget& budget) {
         const State before = stateOf(s);
         if (via < before.rhs) {
           touch(s);
-          changed(s);
+          if (via < before.g) changed(s);  // its cost-to-goal falls
           state_[s].rhs = via;
           if (needsEntry(before, state_[s])) {
             enqueue(s, keyAt(s, ux + GridGraph::kDx[static_cast<std::size_t>(d)],
@@ -346,9 +346,10 @@ bool DStarLite::search(Budget& budget) {
         if (s == goal || rhs(s) == kInfiniteCost) continue;
         const Cost arc = (moves >> d) & 1U ? graph_.enterCost(u, d) : kInfiniteCost;
         if (state_[s].rhs == addCost(arc, g_old)) {
-          changed(s);
           const State before = state_[s];
           state_[s].rhs = bestSuccessor(s);
+          // A consistent s keeps its cost-to-goal (g) until it comes up itself.
+          if (std::min(before.g, before.rhs) != std::min(before.g, state_[s].rhs)) changed(s);
           if (needsEntry(before, state_[s])) enqueue(s, keyOf(s));
         }
       }
