@@ -10,7 +10,7 @@ namespace agv::planner {
 DStarLite::DStarLite(const OccupancyGrid& grid, const PlannerOptions& options)
     : Planner(grid, options),
       state_(graph_.nodeCount()),
-      marks_((graph_.nodeCount() + 3) / 4, 0),
+      marks_(graph_.nodeCount(), 0),
       first_(2 * graph_.maxMoveCost()),
       on_path_((graph_.nodeCount() + 63) / 64, 0),
       dirty_bits_((graph_.nodeCount() + 63) / 64, 0),

@@ -20,14 +20,14 @@ namespace agv::planner {
 ///
 /// The first search after a new goal runs as A* does (see firstSearch), at A*'s speed.
 ///
-/// State is dense: g and rhs (8 bytes each, side by side), 2 bits of marks, a bit for the last
+/// State is dense: g and rhs (8 bytes each, side by side), a byte of marks, a bit for the last
 /// path, a bit for the cells changed since it and a bit for the heap's compaction per cell, the
 /// first search's queue (kept between goals, as A* keeps its own) and, from the first re-plan on
 /// (from construction for a planner made for re-planning), a heap entry (24 bytes) per open
 /// state and per dead entry not yet dropped. The heap (4-ary) has no index by cell: a state that
 /// becomes inconsistent, or whose min(g, rhs) falls while it is, gets a new entry; its old one
 /// stays where it is and is skipped when it comes up (see live()). A rise keeps the entry,
-/// re-keyed at the top. A new goal clears the marks only (a 512x512 map's 64 KiB), not the
+/// re-keyed at the top. A new goal clears the marks only (a 512x512 map's 256 KiB), not the
 /// states.
 class DStarLite final : public Planner {
  public:
@@ -161,7 +161,8 @@ class DStarLite final : public Planner {
   static constexpr std::size_t kMinCompaction = 4096;
   static constexpr std::size_t kReservedEntries = 4096;  ///< made for re-planning: reserved at construction
   std::size_t compact_at_ = kMinCompaction;
-  /// A cell in 2 bits (a 512x512 map's in 64 KiB): new since the reset (g and rhs infinite,
+  /// A cell in a byte (a 512x512 map's in 256 KiB; packed 2 bits a cell took 1.5 % longer on
+  /// maze512 for their shifts): new since the reset (g and rhs infinite,
   /// whatever state_ holds), open or closed in the first search, or touched by the incremental
   /// searches after it. The first search tells most neighbours apart without reading their
   /// 16-byte state, and reset() clears the marks only (no list of touched states, no state
@@ -170,12 +171,8 @@ class DStarLite final : public Planner {
   static constexpr unsigned kOpenMark = 1;
   static constexpr unsigned kClosedMark = 2;
   static constexpr unsigned kTouchedMark = 3;
-  unsigned mark(Node n) const { return (marks_[n >> 2] >> ((n & 3U) * 2)) & 3U; }
-  void setMark(Node n, unsigned m) {
-    std::uint8_t& byte = marks_[n >> 2];
-    const unsigned shift = (n & 3U) * 2;
-    byte = static_cast<std::uint8_t>((byte & ~(3U << shift)) | (m << shift));
-  }
+  unsigned mark(Node n) const { return marks_[n]; }
+  void setMark(Node n, unsigned m) { marks_[n] = static_cast<std::uint8_t>(m); }
   std::vector<std::uint8_t> marks_;
   BucketQueue first_;           ///< open list of firstSearch(), while first_phase_
   bool first_phase_ = false;    ///< the first search is under way in first_, or done and not handed over
