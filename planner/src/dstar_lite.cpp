@@ -123,14 +123,18 @@ std::vector<GridGraph::Node> DStarLite::canonicalPath(int previous_direction) co
   return path_;
 }
 
-Cost DStarLite::bestSuccessor(Node s) const {
+Cost DStarLite::bestSuccessor(Node s, int& from) const {
   Cost best = kInfiniteCost;  // no moves out of a blocked cell
   for (unsigned moves = graph_.moves(s); moves != 0; moves &= moves - 1) {
     const int d = std::countr_zero(moves);
     const Node v = graph_.neighbour(s, d);
     const Cost gv = g(v);
     if (gv == kInfiniteCost) continue;
-    best = std::min(best, gv + graph_.enterCost(v, d));
+    const Cost total = gv + graph_.enterCost(v, d);
+    if (total < best) {
+      best = total;
+      from = d;
+    }
   }
   return best;
 }
@@ -160,11 +164,17 @@ void DStarLite::prepareForCostChange() {
 
 void DStarLite::refresh(Node s) {
   if (s == goalNode()) return;
-  const Cost best = bestSuccessor(s);
-  if (best == rhs(s)) return;
+  int from = 0;
+  const Cost best = bestSuccessor(s, from);
+  if (best == rhs(s)) {
+    // The same cost, maybe from another successor now (the old one's arc dearer, a tie).
+    if (best != kInfiniteCost) setRhsFrom(s, from);
+    return;
+  }
   touch(s);
   const State before = state_[s];
   state_[s].rhs = best;
+  setRhsFrom(s, from);
   if (std::min(before.g, before.rhs) != std::min(before.g, best)) changed(s);
   updateVertex(s, before);
 }
@@ -241,8 +251,9 @@ bool DStarLite::firstSearch(Budget& budget) {
       if (m == kOpenMark) {
         if (via >= state_[s].rhs) continue;
         state_[s].rhs = via;
+        setRhsFrom(s, GridGraph::opposite(d));
       } else {  // first seen: no need to read its state, all infinite since the reset
-        setMark(s, kOpenMark);
+        marks_[s] = static_cast<std::uint8_t>(kOpenMark | static_cast<unsigned>(GridGraph::opposite(d)) << 2);
         state_[s] = {kInfiniteCost, via};
       }
       const int sx = ux + GridGraph::kDx[static_cast<std::size_t>(d)];
@@ -329,6 +340,7 @@ bool DStarLite::search(Budget& budget) {
           touch(s);
           if (via < before.g) changed(s);  // its cost-to-goal falls
           state_[s].rhs = via;
+          setRhsFrom(s, GridGraph::opposite(d));
           if (needsEntry(before, state_[s])) {
             enqueue(s, keyAt(s, ux + GridGraph::kDx[static_cast<std::size_t>(d)],
                              uy + GridGraph::kDy[static_cast<std::size_t>(d)]));
@@ -342,12 +354,18 @@ bool DStarLite::search(Budget& budget) {
       state_[u].g = kInfiniteCost;
       const unsigned moves = graph_.moves(u);
       for (int d = 0; d < GridGraph::kDirections; ++d) {
+        // Only a predecessor whose rhs came from u looks again: another that u ties with keeps
+        // its cost from the other successor, whose g did not change.
         const Node s = graph_.neighbour(u, d);
-        if (s == goal || rhs(s) == kInfiniteCost) continue;
+        if (mark(s) == kNewMark || rhsFrom(s) != static_cast<unsigned>(GridGraph::opposite(d)) || s == goal) continue;
+        if (state_[s].rhs == kInfiniteCost) continue;
         const Cost arc = (moves >> d) & 1U ? graph_.enterCost(u, d) : kInfiniteCost;
+        assert(state_[s].rhs == addCost(arc, g_old) && "rhs comes from the successor it says");
         if (state_[s].rhs == addCost(arc, g_old)) {
           const State before = state_[s];
-          state_[s].rhs = bestSuccessor(s);
+          int from = 0;
+          state_[s].rhs = bestSuccessor(s, from);
+          setRhsFrom(s, from);
           // A consistent s keeps its cost-to-goal (g) until it comes up itself.
           if (std::min(before.g, before.rhs) != std::min(before.g, state_[s].rhs)) changed(s);
           if (needsEntry(before, state_[s])) enqueue(s, keyOf(s));

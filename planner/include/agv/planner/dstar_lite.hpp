@@ -20,9 +20,9 @@ namespace agv::planner {
 ///
 /// The first search after a new goal runs as A* does (see firstSearch), at A*'s speed.
 ///
-/// State is dense: g and rhs (8 bytes each, side by side), a byte of marks, a bit for the last
-/// path, a bit for the cells changed since it and a bit for the heap's compaction per cell, the
-/// first search's queue (kept between goals, as A* keeps its own) and, from the first re-plan on
+/// State is dense: g and rhs (8 bytes each, side by side), a byte of marks and of the direction
+/// rhs was taken from, a bit for the last path, a bit for the cells changed since it and a bit
+/// for the heap's compaction per cell, the first search's queue (kept between goals, as A* keeps its own) and, from the first re-plan on
 /// (from construction for a planner made for re-planning), a heap entry (24 bytes) per open
 /// state and per dead entry not yet dropped. The heap (4-ary) has no index by cell: a state that
 /// becomes inconsistent, or whose min(g, rhs) falls while it is, gets a new entry; its old one
@@ -103,8 +103,13 @@ class DStarLite final : public Planner {
   /// rhs(s) recomputed after a cost change next to s, and s queued if it became inconsistent.
   void refresh(Node s);
   std::vector<Node> refreshed_;  ///< onCostsChanged's cells recomputed (kept for its capacity)
-  /// min over successors s' of c(s, s') + g(s').
-  Cost bestSuccessor(Node s) const;
+  /// min over successors s' of c(s, s') + g(s'), and the direction of an s' that gives it in
+  /// `from` (left as it is if none does).
+  Cost bestSuccessor(Node s, int& from) const;
+  Cost bestSuccessor(Node s) const {
+    int from = 0;
+    return bestSuccessor(s, from);
+  }
   /// A state as the search sees it: a new one (its mark says so) is infinite, whatever its
   /// memory still holds from before the reset.
   State stateOf(Node s) const;
@@ -171,8 +176,15 @@ class DStarLite final : public Planner {
   static constexpr unsigned kOpenMark = 1;
   static constexpr unsigned kClosedMark = 2;
   static constexpr unsigned kTouchedMark = 3;
-  unsigned mark(Node n) const { return marks_[n]; }
-  void setMark(Node n, unsigned m) { marks_[n] = static_cast<std::uint8_t>(m); }
+  static constexpr unsigned kMarkMask = 3;
+  unsigned mark(Node n) const { return marks_[n] & kMarkMask; }
+  void setMark(Node n, unsigned m) { marks_[n] = static_cast<std::uint8_t>((marks_[n] & ~kMarkMask) | m); }
+  /// The rest of a cell's byte: the direction of the successor its rhs was taken from, kept
+  /// wherever rhs is set, so that a rise of that successor's g finds the cells that depend on
+  /// it without reading the others' state (nor recomputing a cell whose rhs another successor
+  /// gives as well). Valid where the mark is not new and rhs is finite.
+  unsigned rhsFrom(Node n) const { return static_cast<unsigned>(marks_[n]) >> 2; }
+  void setRhsFrom(Node n, int d) { marks_[n] = static_cast<std::uint8_t>((marks_[n] & kMarkMask) | static_cast<unsigned>(d) << 2); }
   std::vector<std::uint8_t> marks_;
   BucketQueue first_;           ///< open list of firstSearch(), while first_phase_
   bool first_phase_ = false;    ///< the first search is under way in first_, or done and not handed over
