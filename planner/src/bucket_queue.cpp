@@ -12,6 +12,7 @@ BucketQueue::BucketQueue(Cost window) {
 void BucketQueue::clear() {
   for (auto& runs : buckets_) runs.clear();
   items_.clear();
+  free_ = kNone;
   size_ = 0;
   cursor_ = std::numeric_limits<std::uint64_t>::max();
 }

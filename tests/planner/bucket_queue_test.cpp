@@ -2,6 +2,7 @@
 
 #include <catch2/catch.hpp>
 
+#include <algorithm>
 #include <random>
 #include <vector>
 
@@ -93,4 +94,39 @@ TEST_CASE("bucket queue: pushes before the first pop may come in any order, and 
   CHECK(q.empty());
   q.push(9, 1);  // after clear() any f again
   CHECK(q.pop() == 9);
+}
+
+TEST_CASE("bucket queue: a popped entry's slot is used again, so its memory follows the open list",
+          "[planner][bucket_queue]") {
+  // A long search whose open list stays about 200 entries: 100 000 pushes. Every id comes out
+  // once, in order of f, and the memory is what ~200 entries need, not 100 000.
+  const Cost window = 2 * 1'414'213'562ULL;
+  BucketQueue q(window);
+  std::mt19937_64 rng(11);
+  std::vector<Cost> f_of;
+  std::vector<int> popped;
+  const auto push = [&](Cost f) {
+    q.push(static_cast<BucketQueue::Id>(f_of.size()), f);
+    f_of.push_back(f);
+    popped.push_back(0);
+  };
+  for (int i = 0; i < 200; ++i) push(5'000'000'000ULL + rng() % window);
+  const std::size_t empty_bytes = BucketQueue(window).memoryBytes();
+  std::size_t most_bytes = 0;
+  Cost last_f = 0;
+  while (!q.empty()) {
+    const Cost min_f = q.minF();
+    const BucketQueue::Id id = q.pop();
+    REQUIRE(f_of[id] == min_f);
+    REQUIRE(min_f >= last_f);
+    last_f = min_f;
+    ++popped[id];
+    if (f_of.size() < 100000) push(last_f + rng() % window);  // one out, one in
+    most_bytes = std::max(most_bytes, q.memoryBytes());
+  }
+  CHECK(f_of.size() == 100000);
+  CHECK(std::count(popped.begin(), popped.end(), 1) == 100000);
+  // 200 entries of 8 bytes and the runs (16 bytes each, one an f) of the buckets they fill, at
+  // the most each bucket ever held: under 64 KiB. A slot a push would take 800 000 bytes.
+  CHECK(most_bytes - empty_bytes < 64 * 1024);
 }

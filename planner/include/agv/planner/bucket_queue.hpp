@@ -16,7 +16,8 @@ namespace agv::planner {
 /// a cell wide, covers that window; a bucket keeps its few distinct f values in order, each with
 /// a stack of its entries. Push and pop are O(1). Among equal f the entry pushed last comes first
 /// (deeper first). There is no decrease-key: a state whose cost drops is pushed again, and its
-/// older entry, which comes up later, is the caller's to skip. Not thread-safe.
+/// older entry, which comes up later, is the caller's to skip. A popped entry's slot is used
+/// again: the memory is what the open list held at its largest. Not thread-safe.
 class BucketQueue {
  public:
   using Id = std::uint32_t;
@@ -64,27 +65,43 @@ class BucketQueue {
   std::size_t mask_ = 0;
   /// Bucket number (f >> kBucketShift) at or below the smallest f; the last pop's.
   std::uint64_t cursor_ = std::numeric_limits<std::uint64_t>::max();
-  std::vector<Item> items_;   ///< every entry since clear()
+  /// An item for (id, next): a popped entry's slot if there is one, so that the items take
+  /// as many slots as the queue ever held at once, not one a push (a 512x512 search pushes
+  /// several times its open list), and a search grows no memory once its open list stops
+  /// growing.
+  std::uint32_t newItem(Id id, std::uint32_t next);
+
+  std::vector<Item> items_;   ///< the entries' slots, in use or in the free list
+  std::uint32_t free_ = kNone;  ///< the free slots, linked through Item::next
   std::size_t size_ = 0;
 };
 
 // Inline: these run once or more per expansion.
 
+inline std::uint32_t BucketQueue::newItem(Id id, std::uint32_t next) {
+  if (free_ != kNone) {  // the slot of the last entry popped: still in cache
+    const std::uint32_t item = free_;
+    free_ = items_[item].next;
+    items_[item] = {id, next};
+    return item;
+  }
+  items_.push_back({id, next});
+  return static_cast<std::uint32_t>(items_.size() - 1);
+}
+
 inline void BucketQueue::push(Id id, Cost f) {
   const std::uint64_t bucket = f >> kBucketShift;
   if (bucket < cursor_) cursor_ = bucket;  // only before the first pop: f never falls below it
-  const auto item = static_cast<std::uint32_t>(items_.size());
   std::vector<Run>& runs = buckets_[bucket & mask_];
   ++size_;
   // Runs are in decreasing f, the smallest at the back; a bucket rarely holds more than two.
   std::size_t i = runs.size();
   while (i > 0 && runs[i - 1].f < f) --i;
   if (i > 0 && runs[i - 1].f == f) {
-    items_.push_back({id, runs[i - 1].head});
-    runs[i - 1].head = item;
+    runs[i - 1].head = newItem(id, runs[i - 1].head);
     return;
   }
-  items_.push_back({id, kNone});
+  const std::uint32_t item = newItem(id, kNone);
   runs.insert(runs.begin() + static_cast<std::ptrdiff_t>(i), Run{f, item});
 }
 
@@ -97,7 +114,10 @@ inline BucketQueue::Id BucketQueue::pop() {
   minF();
   std::vector<Run>& runs = buckets_[cursor_ & mask_];
   Run& run = runs.back();
-  const Item item = items_[run.head];
+  const std::uint32_t at = run.head;
+  const Item item = items_[at];
+  items_[at].next = free_;
+  free_ = at;
   run.head = item.next;
   if (run.head == kNone) runs.pop_back();
   --size_;
