@@ -68,7 +68,7 @@ std::size_t DStarLite::lastTouchedIndex(std::size_t from) const {
   return last;
 }
 
-std::vector<GridGraph::Node> DStarLite::canonicalPath(int previous_direction) const {
+std::span<const GridGraph::Node> DStarLite::canonicalPath(int previous_direction) const {
   constexpr std::size_t kNone = std::numeric_limits<std::size_t>::max();
   const Node start = startNode();
   const auto costToGoalOf = [this](Node n) { return costToGoal(n); };

@@ -184,9 +184,10 @@ PlanResult Planner::plan(const PlanBudget& budget, int previous_direction) {
     result.status = PlanStatus::NoPath;
     return result;
   }
-  std::vector<Node> nodes;
-  if (!options_.canonical_path) nodes = nativePath();
-  if (nodes.empty()) nodes = canonicalPath(previous_direction);
+  std::vector<Node> native;
+  if (!options_.canonical_path) native = nativePath();
+  // The canonical path is read where the planner keeps it: no copy.
+  const std::span<const Node> nodes = native.empty() ? canonicalPath(previous_direction) : std::span<const Node>(native);
   if (nodes.empty()) {  // no descent to the goal (costs-to-goal that do not lead there)
     result.status = PlanStatus::NoPath;
     return result;
@@ -212,8 +213,9 @@ PlanResult Planner::plan(const PlanBudget& budget, int previous_direction) {
   return result;
 }
 
-std::vector<GridGraph::Node> Planner::canonicalPath(int previous_direction) const {
-  return descend(previous_direction, [this](Node n) { return costToGoal(n); });
+std::span<const GridGraph::Node> Planner::canonicalPath(int previous_direction) const {
+  canonical_ = descend(previous_direction, [this](Node n) { return costToGoal(n); });
+  return canonical_;
 }
 
 }  // namespace agv::planner

@@ -35,8 +35,9 @@ class AStar final : public Planner {
   bool search(Budget& budget) override;
   Cost costToGoal(Node node) const override;
   std::vector<Node> nativePath() const override;
-  std::vector<Node> canonicalPath(int previous_direction) const override {
-    return descend(previous_direction, [this](Node n) { return seen(n) ? g_[n] : kInfiniteCost; });
+  std::span<const Node> canonicalPath(int previous_direction) const override {
+    canonical_ = descend(previous_direction, [this](Node n) { return seen(n) ? g_[n] : kInfiniteCost; });
+    return canonical_;
   }
 
  private:

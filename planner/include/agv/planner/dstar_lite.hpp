@@ -54,7 +54,7 @@ class DStarLite final : public Planner {
   /// was entered from, so a start moved along the last path, with nothing changed next to the
   /// rest of it, gives that rest again (the common re-plan of a vehicle whose new obstacles lie
   /// off its way). Bit for bit the path a fresh descent returns.
-  std::vector<Node> canonicalPath(int previous_direction) const override;
+  std::span<const Node> canonicalPath(int previous_direction) const override;
 
  private:
   HeapKey keyOf(Node s) const { return keyAt(s, graph_.paddedX(s), graph_.paddedY(s)); }

@@ -137,8 +137,10 @@ class Planner {
   GridGraph graph_;
 
   /// The canonical path: a greedy descent on cost-to-goal. Virtual so that a planner can run
-  /// descend() with its own cost-to-goal inlined (eight lookups per cell of the path).
-  virtual std::vector<Node> canonicalPath(int previous_direction) const;
+  /// descend() with its own cost-to-goal inlined (eight lookups per cell of the path). The
+  /// nodes stay valid until the planner changes (the default keeps them in canonical_).
+  virtual std::span<const Node> canonicalPath(int previous_direction) const;
+  mutable std::vector<Node> canonical_;  ///< the default canonicalPath's (and A*'s) last path
   /// `stop(node, direction)` is asked after every step: true ends the descent there (the caller
   /// splices a known rest on); the path then ends at that node.
   struct NeverStop {
