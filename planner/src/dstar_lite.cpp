@@ -179,9 +179,11 @@ void DStarLite::refresh(Node s) {
   updateVertex(s, before);
 }
 
-void DStarLite::onCostChanged(Node node) { onCostsChanged(std::span<const Node>(&node, 1)); }
+void DStarLite::onCostChanged(Node node) { costsChanged(std::span<const Node>(&node, 1), false); }
 
-void DStarLite::onCostsChanged(std::span<const Node> nodes) {
+void DStarLite::onCostsChanged(std::span<const Node> nodes) { costsChanged(nodes, costsOnlyRose()); }
+
+void DStarLite::costsChanged(std::span<const Node> nodes, bool only_rose) {
   if (!initialised_) return;
   prepareForCostChange();
   // Every arc whose cost depends on a changed cell starts at the cell or one of its 8
@@ -199,7 +201,20 @@ void DStarLite::onCostsChanged(std::span<const Node> nodes) {
   for (const Node node : nodes) {
     changed(node);
     once(node);
-    for (int d = 0; d < GridGraph::kDirections; ++d) once(graph_.neighbour(node, d));
+    for (int d = 0; d < GridGraph::kDirections; ++d) {
+      const Node s = graph_.neighbour(node, d);
+      if (only_rose) {
+        // No move got cheaper: a neighbour's rhs changes only if the move it was taken from
+        // did, the one into the changed cell or a diagonal past its corner (a straight
+        // neighbour's two diagonals beside it). A cell with no finite rhs keeps it.
+        if (mark(s) == kNewMark || state_[s].rhs == kInfiniteCost) continue;
+        const int into = GridGraph::opposite(d);
+        const int from = static_cast<int>(rhsFrom(s));
+        const bool hit = from == into || ((into & 1) == 0 && (from == ((into + 1) & 7) || from == ((into + 7) & 7)));
+        if (!hit) continue;
+      }
+      once(s);
+    }
   }
   for (const Node s : done) setBit(kept_bits_, s, false);
 }

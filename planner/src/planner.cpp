@@ -123,10 +123,19 @@ std::size_t Planner::updateCells(std::span<const CellChange> changes) {
   // Every cost first, then the planner told of them at once (D* Lite recomputes a cell next to
   // several changed ones once).
   changed_nodes_.clear();
+  bool only_rose = true;
   for (const CellChange& change : changes) {
-    if (graph_.inBounds(change.cell) && graph_.setCost(change.cell, change.cost)) changed_nodes_.push_back(graph_.node(change.cell));
+    if (!graph_.inBounds(change.cell)) continue;
+    const std::uint8_t before = graph_.cost(change.cell);
+    if (!graph_.setCost(change.cell, change.cost)) continue;
+    changed_nodes_.push_back(graph_.node(change.cell));
+    only_rose = only_rose && graph_.noCheaper(before, change.cost);
   }
-  if (has_goal_ && !changed_nodes_.empty()) onCostsChanged(changed_nodes_);
+  if (has_goal_ && !changed_nodes_.empty()) {
+    costs_only_rose_ = only_rose;
+    onCostsChanged(changed_nodes_);
+    costs_only_rose_ = false;
+  }
   return changed_nodes_.size();
 }
 

@@ -42,6 +42,8 @@ class DStarLite final : public Planner {
   void onStartMoved(Node from) override;
   void onCostChanged(Node node) override;
   void onCostsChanged(std::span<const Node> nodes) override;
+  /// Recomputes what the cost changes of `nodes` touch; `only_rose`: no move got cheaper.
+  void costsChanged(std::span<const Node> nodes, bool only_rose);
   bool search(Budget& budget) override;
   /// min(g, rhs): the loop of the optimized version may stop with the start over-consistent
   /// (rhs < g), its cost in rhs; every other state on an optimal path is consistent by then.

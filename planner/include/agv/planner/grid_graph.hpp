@@ -109,6 +109,11 @@ class GridGraph {
     if ((d & 1) != 0 && !diagonalClear(u, d)) return kInfiniteCost;
     return enterCost(v, d);
   }
+  /// Whether a cell's cost going from `from` to `to` makes no move cheaper and none possible
+  /// that was not: it blocks the cell, or keeps it passable at no lower cost.
+  bool noCheaper(std::uint8_t from, std::uint8_t to) const {
+    return !passable_[to] || (passable_[from] && move_cost_[0][to] >= move_cost_[0][from] && move_cost_[1][to] >= move_cost_[1][from]);
+  }
   /// The dearest single move on this graph (a diagonal into the dearest passable cell).
   Cost maxMoveCost() const;
   /// Octile distance in cost units, a consistent lower bound on the cost between two nodes.
