@@ -34,6 +34,7 @@ void DStarLite::reset() {
   first_phase_ = false;
   first_done_ = false;
   km_ = 0;
+  ++epoch_;
   initialised_ = false;
   deep_ties_ = !options().canonical_path;
 }
@@ -142,6 +143,7 @@ Cost DStarLite::bestSuccessor(Node s, int& from) const {
 void DStarLite::onStartMoved(Node from) {
   // k_m grows by h(s_last, s_start); stored keys stay lower bounds of the true keys.
   if (initialised_) km_ += graph_.heuristic(from, startNode());
+  ++epoch_;
   start_x_ = graph_.paddedX(startNode());
   start_y_ = graph_.paddedY(startNode());
   if (first_phase_) handOver();  // its f values are for the old start
@@ -156,6 +158,7 @@ void DStarLite::prepareForCostChange() {
       if (!live(e)) return false;
       e.key = keyOf(e.id);
       e.key.k2 = entryCost(e.key);
+      e.tag = epoch_;
       return true;
     });
     deep_ties_ = false;
@@ -226,7 +229,7 @@ void DStarLite::handOver() {
   first_.forEach([this](Node s) {
     if (mark(s) != kOpenMark) return;
     setMark(s, kTouchedMark);
-    open_.appendUnordered(s, keyOf(s));
+    open_.appendUnordered(s, keyOf(s), epoch_);
   });
   open_.heapify();
   compact_at_ = std::max(kMinCompaction, 2 * open_.size());
@@ -316,10 +319,10 @@ bool DStarLite::search(Budget& budget) {
   bool top_given_up = false;
   const auto enqueue = [&](Node s, HeapKey key) {
     if (top_given_up) {
-      open_.replaceTop(s, key);
+      open_.replaceTop(s, key, epoch_);
       top_given_up = false;
     } else {
-      open_.push(s, key);
+      open_.push(s, key, epoch_);
     }
   };
   while (!open_.empty()) {
@@ -331,10 +334,17 @@ bool DStarLite::search(Budget& budget) {
     const State at_start = stateOf(start);
     if (!(top.key < startKey(at_start) || at_start.rhs > at_start.g)) break;
     const Node u = top.id;
-    const HeapKey k_new = keyOf(u);
-    if (top.key < k_new) {  // keyed before the start moved or its cost rose: a lower bound, keyed again
-      open_.replaceTop(u, k_new);
-      continue;
+    // Keyed for this start and k_m at the cost-to-goal it still has: exact. Otherwise keyed
+    // before the start moved or its cost rose, a lower bound, and keyed again.
+    const State su = state_[u];
+    const bool exact = top.tag == epoch_ && entryCost(top.key) == std::min(su.g, su.rhs);
+    assert((!exact || !(top.key < keyOf(u))) && "an entry of this epoch at its cost is exact");
+    if (!exact) {
+      const HeapKey k_new = keyOf(u);
+      if (top.key < k_new) {
+        open_.replaceTop(u, k_new, epoch_);
+        continue;
+      }
     }
     if (!budget.spend()) return false;
     top_given_up = true;

@@ -193,6 +193,10 @@ class DStarLite final : public Planner {
   bool first_done_ = false;     ///< ... done (the start's cost final)
   Cost first_optimal_ = kInfiniteCost;  ///< paper order: the start's cost once final
   Cost km_ = 0;
+  /// Counts the start's moves (and goals): an entry tagged with the present one was keyed for
+  /// this start and k_m, so that its key is exact while its state's cost-to-goal is the one it
+  /// was pushed with, and the search need not key it again.
+  std::uint32_t epoch_ = 0;
   /// The last canonical path (from the then start to the goal), a bit per cell of it, and the
   /// direction its descent started with; the cells changed since (bounded: past it, the path is
   /// forgotten and the next one descended afresh).
@@ -223,7 +227,7 @@ inline bool DStarLite::needsEntry(const State& before, const State& after) {
 }
 
 inline void DStarLite::updateVertex(Node s, const State& before) {
-  if (needsEntry(before, state_[s])) open_.push(s, keyOf(s));
+  if (needsEntry(before, state_[s])) open_.push(s, keyOf(s), epoch_);
 }
 
 }  // namespace agv::planner

@@ -18,6 +18,7 @@ class KeyHeap {
   struct Entry {
     HeapKey key;
     std::uint32_t id;
+    std::uint32_t tag;  ///< the caller's (in what would be padding): D* Lite's start-move epoch
   };
 
   bool empty() const { return heap_.empty(); }
@@ -28,9 +29,9 @@ class KeyHeap {
   const Entry& top() const { return heap_.front(); }
   std::size_t memoryBytes() const { return heap_.capacity() * sizeof(Entry); }
 
-  void push(std::uint32_t id, HeapKey key) {
-    heap_.push_back({key, id});
-    siftUp(heap_.size() - 1, {key, id});
+  void push(std::uint32_t id, HeapKey key, std::uint32_t tag = 0) {
+    heap_.push_back({key, id, tag});
+    siftUp(heap_.size() - 1, {key, id, tag});
   }
   /// Removes the top entry; the heap must not be empty.
   void pop() {
@@ -50,9 +51,9 @@ class KeyHeap {
     siftUp(i, last);
   }
   /// pop() then push(id, key) in one sift.
-  void replaceTop(std::uint32_t id, HeapKey key) { siftDown(0, {key, id}); }
+  void replaceTop(std::uint32_t id, HeapKey key, std::uint32_t tag = 0) { siftDown(0, {key, id, tag}); }
   /// Adds an entry without restoring the heap order; call heapify() before any other operation.
-  void appendUnordered(std::uint32_t id, HeapKey key) { heap_.push_back({key, id}); }
+  void appendUnordered(std::uint32_t id, HeapKey key, std::uint32_t tag = 0) { heap_.push_back({key, id, tag}); }
   /// Restores the heap order after appendUnordered or rebuild, in O(n).
   void heapify() {
     for (std::size_t i = heap_.size() / kArity + 1; i-- > 0;) {
