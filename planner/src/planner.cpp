@@ -162,36 +162,47 @@ bool Planner::Budget::spend() {
 
 PlanResult Planner::plan(const PlanBudget& budget, int previous_direction) {
   PlanResult result;
+  plan(result, budget, previous_direction);
+  return result;
+}
+
+void Planner::plan(PlanResult& result, const PlanBudget& budget, int previous_direction) {
+  // What the last result held goes; its vectors' memory stays for this one.
+  result.status = PlanStatus::NoPath;
+  result.path.clear();
+  result.world_path.clear();
+  result.cost = kInfiniteCost;
+  result.expansions = 0;
   if (!has_goal_ || !graph_.inBounds(start_) || !graph_.inBounds(goal_)) {
     result.status = PlanStatus::OutOfBounds;
-    return result;
+    return;
   }
   if (!graph_.passable(start_)) {
     result.status = PlanStatus::StartBlocked;
-    return result;
+    return;
   }
   if (!graph_.passable(goal_)) {
     result.status = PlanStatus::GoalBlocked;
-    return result;
+    return;
   }
   if (start_ == goal_) {
     result.status = PlanStatus::Found;
-    result.path = {start_};
-    result.world_path = toWorld(geometry_, result.path);
+    result.path.push_back(start_);
+    result.world_path.push_back(geometry_.cellCenter(start_));
     result.cost = 0;
-    return result;
+    return;
   }
   Budget spent{budget, std::chrono::steady_clock::now()};
   const bool finished = search(spent);
   result.expansions = spent.expansions;
   if (!finished) {
     result.status = spent.stop_reason;
-    return result;
+    return;
   }
   result.cost = costToGoal(startNode());
   if (result.cost == kInfiniteCost) {
     result.status = PlanStatus::NoPath;
-    return result;
+    return;
   }
   std::vector<Node> native;
   if (!options_.canonical_path) native = nativePath();
@@ -199,12 +210,13 @@ PlanResult Planner::plan(const PlanBudget& budget, int previous_direction) {
   const std::span<const Node> nodes = native.empty() ? canonicalPath(previous_direction) : std::span<const Node>(native);
   if (nodes.empty()) {  // no descent to the goal (costs-to-goal that do not lead there)
     result.status = PlanStatus::NoPath;
-    return result;
+    return;
   }
   // Cells and world points: the first node's cell by division, each next one by the step from
   // the one before (a path's nodes are neighbours), no division per cell.
-  result.path.resize(nodes.size());
-  result.world_path.resize(nodes.size());
+  // Written once each (reserve and push_back: no zeroing first).
+  result.path.reserve(nodes.size());
+  result.world_path.reserve(nodes.size());
   Cell c = graph_.cell(nodes.front());
   const std::int64_t stride = graph_.stride();
   for (std::size_t i = 0; i < nodes.size(); ++i) {
@@ -214,12 +226,11 @@ PlanResult Planner::plan(const PlanBudget& budget, int previous_direction) {
       c = {c.x + static_cast<int>(step - dy * stride), c.y + dy};
       assert(c == graph_.cell(nodes[i]) && "a path's nodes are neighbours");
     }
-    result.path[i] = c;
-    result.world_path[i] = geometry_.cellCenter(c);
+    result.path.push_back(c);
+    result.world_path.push_back(geometry_.cellCenter(c));
   }
   result.status = PlanStatus::Found;
   assert(pathCost(graph_, result.path) == result.cost && "planner returned a non-optimal path");
-  return result;
 }
 
 std::span<const GridGraph::Node> Planner::canonicalPath(int previous_direction) const {

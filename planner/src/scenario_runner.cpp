@@ -267,7 +267,7 @@ NavigateReport runNavigate(const OccupancyGrid& truth, const std::vector<Scenari
         } else {
           t0 = Clock::now();
           planner->updateCells(changes);
-          plan = planner->plan({}, previous_direction);
+          planner->plan(plan, {}, previous_direction);  // into the last result's memory
           const double us = moved_us + microsSince(t0);
           s.total_plan_ms += us / 1000.0;
           s.expansions += plan.expansions;
