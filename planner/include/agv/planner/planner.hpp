@@ -91,9 +91,8 @@ class Planner {
   /// `previous_direction` (0..7, or -1) is the direction of the vehicle's last move, used by the
   /// canonical path tie-break to keep going straight.
   PlanResult plan(const PlanBudget& budget = {}, int previous_direction = -1);
-  /// The same into `result`, whose vectors' memory is used again: a loop that re-plans
-  /// (a vehicle's, `agv-plan navigate`'s) allocates nothing for its paths once they stop
-  /// growing.
+  /// The same into `result`, whose vectors' memory is used again: a loop that re-plans into
+  /// one result (`agv-plan navigate`'s) allocates nothing for its paths once they stop growing.
   void plan(PlanResult& result, const PlanBudget& budget = {}, int previous_direction = -1);
 
   Cell start() const { return start_; }
