@@ -21,7 +21,7 @@ DStarLite::DStarLite(const OccupancyGrid& grid, const PlannerOptions& options)
 
 std::size_t DStarLite::memoryBytes() const {
   return graph_.nodeCount() * (2 * sizeof(Cost) + 2) + marks_.size() + open_.memoryBytes() + first_.memoryBytes() +
-         (on_path_.size() + dirty_bits_.size() + kept_bits_.size()) * sizeof(std::uint64_t) + (path_.capacity() + dirty_.capacity() + refreshed_.capacity()) * sizeof(Node);
+         (on_path_.size() + dirty_bits_.size() + kept_bits_.size()) * sizeof(std::uint64_t) + (path_.capacity() + descent_.capacity() + dirty_.capacity() + refreshed_.capacity()) * sizeof(Node);
 }
 
 void DStarLite::reset() {
@@ -81,7 +81,8 @@ std::span<const GridGraph::Node> DStarLite::canonicalPath(int previous_direction
     if (entered == previous_direction) k = i;
     break;
   }
-  std::vector<Node> fresh;
+  std::vector<Node>& fresh = descent_;  // its memory kept from call to call
+  fresh.clear();
   if (k < path_.size()) {
     for (std::size_t i = 0; i < k; ++i) setOnPath(path_[i], false);  // behind the start now
     const std::size_t last = lastTouchedIndex(k);
@@ -95,22 +96,23 @@ std::span<const GridGraph::Node> DStarLite::canonicalPath(int previous_direction
       // Changed up to `last`: descend afresh until the descent enters a cell of the kept path
       // beyond it the way the kept path does; from there on the two are the same.
       std::size_t joined = kNone, next = last + 1;
-      fresh = descend(previous_direction, costToGoalOf, [&](Node at, int dir) {
+      descend(fresh, previous_direction, costToGoalOf, [&](Node at, int dir) {
         if (!onPath(at)) return false;
         const auto it = std::find(path_.begin() + static_cast<std::ptrdiff_t>(next), path_.end(), at);
         if (it == path_.end()) return false;
         const auto m = static_cast<std::size_t>(it - path_.begin());
         next = m;
-        if (directionOf(graph_.cell(path_[m - 1]), graph_.cell(path_[m])) != dir) return false;
+        if (graph_.neighbour(path_[m - 1], dir) != at) return false;  // entered another way
         joined = m;
         return true;
       });
       if (joined != kNone) {
         // Spliced: only the cells of the replaced stretch change their bit, not the whole path's.
+        // The descent (which ends at path_[joined]) takes the place of path_[0..joined].
         for (std::size_t i = k; i <= joined; ++i) setOnPath(path_[i], false);
         for (Node n : fresh) setOnPath(n, true);
-        fresh.insert(fresh.end(), path_.begin() + static_cast<std::ptrdiff_t>(joined + 1), path_.end());
-        path_ = std::move(fresh);
+        path_.erase(path_.begin(), path_.begin() + static_cast<std::ptrdiff_t>(joined + 1));
+        path_.insert(path_.begin(), fresh.begin(), fresh.end());
         path_direction_ = previous_direction;
         clearDirty();
         return path_;
@@ -118,7 +120,11 @@ std::span<const GridGraph::Node> DStarLite::canonicalPath(int previous_direction
     }
   }
   forgetPath();
-  path_ = fresh.empty() ? descend(previous_direction, costToGoalOf) : std::move(fresh);
+  if (fresh.empty()) {
+    descend(path_, previous_direction, costToGoalOf);
+  } else {
+    path_.swap(fresh);  // the descent that did not rejoin went all the way
+  }
   for (Node n : path_) setOnPath(n, true);
   path_direction_ = previous_direction;
   return path_;

@@ -234,7 +234,7 @@ void Planner::plan(PlanResult& result, const PlanBudget& budget, int previous_di
 }
 
 std::span<const GridGraph::Node> Planner::canonicalPath(int previous_direction) const {
-  canonical_ = descend(previous_direction, [this](Node n) { return costToGoal(n); });
+  descend(canonical_, previous_direction, [this](Node n) { return costToGoal(n); });
   return canonical_;
 }
 

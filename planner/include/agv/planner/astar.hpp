@@ -36,7 +36,7 @@ class AStar final : public Planner {
   Cost costToGoal(Node node) const override;
   std::vector<Node> nativePath() const override;
   std::span<const Node> canonicalPath(int previous_direction) const override {
-    canonical_ = descend(previous_direction, [this](Node n) { return seen(n) ? g_[n] : kInfiniteCost; });
+    descend(canonical_, previous_direction, [this](Node n) { return seen(n) ? g_[n] : kInfiniteCost; });
     return canonical_;
   }
 

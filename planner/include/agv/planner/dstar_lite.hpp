@@ -202,6 +202,7 @@ class DStarLite final : public Planner {
   /// forgotten and the next one descended afresh).
   static constexpr std::size_t kMaxDirty = 4096;
   mutable std::vector<Node> path_;
+  mutable std::vector<Node> descent_;  ///< a splice's descent (kept for its capacity)
   mutable std::vector<std::uint64_t> on_path_;
   mutable int path_direction_ = -1;
   mutable std::vector<Node> dirty_;

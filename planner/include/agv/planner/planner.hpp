@@ -151,8 +151,9 @@ class Planner {
   struct NeverStop {
     bool operator()(Node, int) const { return false; }
   };
+  /// Into `path` (its memory used again), empty if the descent finds no way to the goal.
   template <typename CostToGoal, typename Stop = NeverStop>
-  std::vector<Node> descend(int previous_direction, CostToGoal cost_to_goal, Stop stop = {}) const;
+  void descend(std::vector<Node>& path, int previous_direction, CostToGoal cost_to_goal, Stop stop = {}) const;
 
  private:
 
@@ -166,10 +167,11 @@ class Planner {
 };
 
 template <typename CostToGoal, typename Stop>
-std::vector<GridGraph::Node> Planner::descend(int previous_direction, CostToGoal cost_to_goal, Stop stop) const {
+void Planner::descend(std::vector<Node>& path, int previous_direction, CostToGoal cost_to_goal, Stop stop) const {
   // Greedy descent on cost-to-goal. Among successors that keep the path optimal, prefer the
   // previous direction (fewest turns), then the direction closest to the straight line to the goal.
-  std::vector<Node> path{startNode()};
+  path.clear();
+  path.push_back(startNode());
   const Node goal = goalNode();
   const Cell goal_cell = goal_;
   int dir = previous_direction;
@@ -192,7 +194,7 @@ std::vector<GridGraph::Node> Planner::descend(int previous_direction, CostToGoal
         at = next;
         here_cost = rest;
         path.push_back(at);
-        if (stop(at, dir)) return path;
+        if (stop(at, dir)) return;
         continue;
       }
     }
@@ -216,15 +218,17 @@ std::vector<GridGraph::Node> Planner::descend(int previous_direction, CostToGoal
         best_dir = d;
       }
     }
-    if (best_dir < 0) return {};
+    if (best_dir < 0) {
+      path.clear();
+      return;
+    }
     at = graph_.neighbour(at, best_dir);
     dir = best_dir;
     here_cost = best - graph_.enterCost(at, best_dir);
     path.push_back(at);
-    if (stop(at, dir)) return path;
+    if (stop(at, dir)) return;
   }
-  if (at != goal) return {};
-  return path;
+  if (at != goal) path.clear();
 }
 
 
