@@ -231,8 +231,9 @@ void DStarLite::costsChanged(std::span<const Node> nodes, bool only_rose) {
 void DStarLite::handOver() {
   // The states still open (rhs set, g infinite) go to the heap, each once (their mark says so
   // after the first), keyed as D* Lite keys them now (the start and k_m may have moved since
-  // they were pushed).
-  first_.forEach([this](Node s) {
+  // they were pushed). The queue's slots are read in memory order: a free one holds a state
+  // popped, closed since (the first search never opens a closed state again).
+  first_.forEachSlot([this](Node s) {
     if (mark(s) != kOpenMark) return;
     setMark(s, kTouchedMark);
     open_.appendUnordered(s, keyOf(s), epoch_);

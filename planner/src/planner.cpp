@@ -192,7 +192,8 @@ void Planner::plan(PlanResult& result, const PlanBudget& budget, int previous_di
     result.cost = 0;
     return;
   }
-  Budget spent{budget, std::chrono::steady_clock::now()};
+  // The clock is read only for a time budget (a re-plan without one reads none).
+  Budget spent{budget, budget.max_seconds > 0.0 ? std::chrono::steady_clock::now() : std::chrono::steady_clock::time_point{}};
   const bool finished = search(spent);
   result.expansions = spent.expansions;
   if (!finished) {

@@ -46,6 +46,13 @@ class BucketQueue {
       }
     }
   }
+  /// Calls `visit(id)` for every slot in memory order: the entries in the queue and those popped
+  /// since clear() whose slot is free (a caller that can tell them apart reads memory in order
+  /// instead of following the buckets' links).
+  template <typename Visit>
+  void forEachSlot(Visit visit) const {
+    for (const Item& item : items_) visit(item.id);
+  }
   std::size_t memoryBytes() const;
 
  private:
