@@ -102,9 +102,14 @@ void Planner::setGoal(Cell goal) {
 
 void Planner::setStart(Cell start) {
   if (start == start_) return;
-  const Cell from = start_;
   start_ = start;
-  if (graph_.inBounds(from) && graph_.inBounds(start)) onStartMoved(graph_.node(from));
+  // The planner hears of moves between cells of the map: a start that left it for a while (a
+  // pose at the map's edge) moved from the last one it had on it (D* Lite's k_m counts from
+  // there; before, such a move went untold, and keys were no longer lower bounds).
+  if (!graph_.inBounds(start)) return;
+  const Cell from = on_map_start_;
+  on_map_start_ = start;
+  if (graph_.inBounds(from) && !(from == start)) onStartMoved(graph_.node(from));
 }
 
 bool Planner::updateWater(Cell cell, bool water) {

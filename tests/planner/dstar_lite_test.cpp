@@ -112,7 +112,8 @@ TEST_CASE("D* Lite state stays within 32 bytes per cell", "[planner][dstarlite]"
 
 TEST_CASE("D* Lite keeps no heap index per cell: a re-planned 512x512 planner holds under 21 bytes a cell",
           "[planner][dstarlite]") {
-  // g and rhs (16 bytes), the graph's cost and moves (2), marks and path bits (0.5), the first
+  // g and rhs (16 bytes), the graph's cost and moves (2), the marks' byte and three bits (for
+  // the path, the cells changed since and the compaction's), the first
   // search's queue kept (at most 1) and the heap's entries: an index of 4 bytes a cell, as the
   // heap had before, would not fit.
   const OccupancyGrid grid = randomGrid(512, 512, 0.1, 8, false);
@@ -243,16 +244,26 @@ TEST_CASE("D* Lite's re-plans along the way: the path kept where nothing next to
     if (truth.cost(goal) == kLethalCost || truth.cost(at) == kLethalCost) continue;
     d.setGoal(goal);
     int direction = -1;
+    // Half the drives tell the planner cell by cell, half in one batch a step as navigate and a
+    // vehicle do (a batch of rises only recomputes the neighbours whose rhs came through it).
+    const bool batched = seed % 2 == 1;
+    std::vector<CellChange> seen;
     for (int step = 0; step < 400 && !(at == goal); ++step) {
       const int r = 4;
+      seen.clear();
       for (int dy = -r; dy <= r; ++dy) {
         for (int dx = -r; dx <= r; ++dx) {
           const Cell c{at.x + dx, at.y + dy};
           if (dx * dx + dy * dy > r * r || !truth.inBounds(c) || known.cost(c) == truth.cost(c)) continue;
           known.setCost(c, truth.cost(c));
-          d.updateCell(c, truth.cost(c));
+          if (batched) {
+            seen.push_back({c, truth.cost(c)});
+          } else {
+            d.updateCell(c, truth.cost(c));
+          }
         }
       }
+      if (batched) d.updateCells(seen);
       d.setStart(at);
       const PlanResult p = d.plan({}, direction);
       ++replans;
@@ -346,4 +357,58 @@ TEST_CASE("D* Lite drops its heap's dead entries: a door shut and opened again a
     INFO("canonical " << canonical << ", still " << still << ": at most " << most << " heap entries");
     CHECK(most <= 5000);  // 4096 and what one change and its search push
   }
+}
+
+TEST_CASE("D* Lite re-plans right after its start went off the map and came back elsewhere",
+          "[planner][dstarlite]") {
+  // A vehicle's pose can leave the map for a moment (localization at the edge): the planner is
+  // told of a start outside it, then of one inside again, far from the last. The move counts
+  // from the last start on the map (k_m, the keys' epoch): every path is A*'s from scratch.
+  std::size_t checked = 0;
+  for (std::uint64_t seed = 1; seed <= 60; ++seed) {
+    const OccupancyGrid truth = randomGrid(50, 40, 0.2, seed, false);
+    SplitMix64 rng(seed * 7919);
+    OccupancyGrid known(truth.width(), truth.height());
+    PlannerOptions options;
+    options.canonical_path = true;
+    DStarLite d(known, options);
+    const Cell goal{rng.below(50), rng.below(40)};
+    if (truth.cost(goal) == kLethalCost) continue;
+    d.setGoal(goal);
+    Cell at{rng.below(50), rng.below(40)};
+    for (int round = 0; round < 12; ++round) {
+      if (truth.cost(at) != kLethalCost) {
+        d.setStart(at);
+        (void)d.plan();
+      }
+      // Learn a patch of the map, leave it, come back somewhere else.
+      std::vector<CellChange> seen;
+      const Cell c{rng.below(50), rng.below(40)};
+      for (int dy = -3; dy <= 3; ++dy) {
+        for (int dx = -3; dx <= 3; ++dx) {
+          const Cell q{c.x + dx, c.y + dy};
+          if (!truth.inBounds(q) || known.cost(q) == truth.cost(q)) continue;
+          known.setCost(q, truth.cost(q));
+          seen.push_back({q, truth.cost(q)});
+        }
+      }
+      d.updateCells(seen);
+      d.setStart({-1 - rng.below(5), rng.below(40)});
+      at = {rng.below(50), rng.below(40)};
+      if (known.cost(at) == kLethalCost) continue;
+      d.setStart(at);
+      const PlanResult p = d.plan();
+      AStar fresh(known, options);
+      fresh.setGoal(goal);
+      fresh.setStart(at);
+      const PlanResult ref = fresh.plan();
+      INFO("seed " << seed << " round " << round);
+      REQUIRE(p.status == ref.status);
+      if (!p.found()) continue;
+      CHECK(p.cost == ref.cost);
+      CHECK(p.path == ref.path);
+      ++checked;
+    }
+  }
+  CHECK(checked > 300);
 }

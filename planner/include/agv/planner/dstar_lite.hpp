@@ -22,8 +22,9 @@ namespace agv::planner {
 ///
 /// State is dense: g and rhs (8 bytes each, side by side), a byte of marks and of the direction
 /// rhs was taken from, a bit for the last path, a bit for the cells changed since it and a bit
-/// for the heap's compaction per cell, the first search's queue (kept between goals, as A* keeps its own) and, from the first re-plan on
-/// (from construction for a planner made for re-planning), a heap entry (24 bytes) per open
+/// for the heap's compaction per cell, the first search's queue (kept between goals, as A*
+/// keeps its own) and, from the first re-plan on (from construction for a planner made for
+/// re-planning), a heap entry (24 bytes, the start-move epoch it was keyed in) per open
 /// state and per dead entry not yet dropped. The heap (4-ary) has no index by cell: a state that
 /// becomes inconsistent, or whose min(g, rhs) falls while it is, gets a new entry; its old one
 /// stays where it is and is skipped when it comes up (see live()). A rise keeps the entry,
@@ -104,7 +105,7 @@ class DStarLite final : public Planner {
   void prepareForCostChange();
   /// rhs(s) recomputed after a cost change next to s, and s queued if it became inconsistent.
   void refresh(Node s);
-  std::vector<Node> refreshed_;  ///< onCostsChanged's cells recomputed (kept for its capacity)
+  std::vector<Node> refreshed_;  ///< costsChanged's cells recomputed (kept for its capacity)
   /// min over successors s' of c(s, s') + g(s'), and the direction of an s' that gives it in
   /// `from` (left as it is if none does).
   Cost bestSuccessor(Node s, int& from) const;
@@ -184,7 +185,8 @@ class DStarLite final : public Planner {
   /// The rest of a cell's byte: the direction of the successor its rhs was taken from, kept
   /// wherever rhs is set, so that a rise of that successor's g finds the cells that depend on
   /// it without reading the others' state (nor recomputing a cell whose rhs another successor
-  /// gives as well). Valid where the mark is not new and rhs is finite.
+  /// gives as well). Valid where the mark is not new and rhs is finite, but at the goal (rhs 0,
+  /// taken from no successor).
   unsigned rhsFrom(Node n) const { return static_cast<unsigned>(marks_[n]) >> 2; }
   void setRhsFrom(Node n, int d) { marks_[n] = static_cast<std::uint8_t>((marks_[n] & kMarkMask) | static_cast<unsigned>(d) << 2); }
   std::vector<std::uint8_t> marks_;
@@ -207,7 +209,7 @@ class DStarLite final : public Planner {
   mutable int path_direction_ = -1;
   mutable std::vector<Node> dirty_;
   mutable std::vector<std::uint64_t> dirty_bits_;  ///< a bit per cell: in dirty_
-  /// A bit per cell, while a compaction runs (an entry of it kept) or onCostsChanged (recomputed).
+  /// A bit per cell, while a compaction runs (an entry of it kept) or costsChanged (recomputed).
   std::vector<std::uint64_t> kept_bits_;
   /// While no cost has changed since the goal was set, every state is over-consistent and, as in
   /// A*, any tie-break among equal k1 is exact: break ties towards the start (larger g first),

@@ -160,6 +160,7 @@ class Planner {
   PlannerOptions options_;
   OccupancyGrid geometry_;  ///< size, resolution and origin of the map (no costs), for world paths
   Cell start_{};
+  Cell on_map_start_{};  ///< the last start inside the map (setStart)
   Cell goal_{};
   bool has_goal_ = false;
   std::vector<Node> changed_nodes_;  ///< updateCells' changed cells (kept for its capacity)
@@ -180,10 +181,12 @@ void Planner::descend(std::vector<Node>& path, int previous_direction, CostToGoa
   // The preference of a direction is minus its cosine with the straight line to the goal; the
   // line's length is the same for all eight, so it is left out (the order is the same).
   constexpr double kInverseLength[2] = {1.0, 0.70710678118654752440};
-  // The cost-to-goal of `at`: no successor's total is below it on an optimal path (the plan
-  // checks that the path's cost is the start's), so a move in the previous direction that
-  // reaches it is the one the full look below would choose: the fewest turns win among equals.
-  // Most cells of a path are passed straight through on one read instead of eight.
+  // The cost-to-goal of `at`: no successor's total is below it once the search has stopped
+  // (A*'s open costs are upper bounds; an inconsistent state of D* or D* Lite is keyed no lower
+  // than the start, which with a consistent heuristic puts its total at or above), so a move in
+  // the previous direction that reaches it is the one the full look below would choose: the
+  // fewest turns win among equals. Most cells of a path are passed straight through on one read
+  // instead of eight.
   Cost here_cost = cost_to_goal(at);
   while (at != goal && path.size() <= limit) {
     if (dir >= 0 && ((graph_.moves(at) >> dir) & 1U) != 0) {
