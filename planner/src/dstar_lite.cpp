@@ -188,11 +188,9 @@ void DStarLite::refresh(Node s) {
   updateVertex(s, before);
 }
 
-void DStarLite::onCostChanged(Node node) { costsChanged(std::span<const Node>(&node, 1), false); }
+void DStarLite::onCostChanged(Node node) { onCostsChanged(std::span<const Node>(&node, 1), false); }
 
-void DStarLite::onCostsChanged(std::span<const Node> nodes) { costsChanged(nodes, costsOnlyRose()); }
-
-void DStarLite::costsChanged(std::span<const Node> nodes, bool only_rose) {
+void DStarLite::onCostsChanged(std::span<const Node> nodes, bool only_rose) {
   if (!initialised_) return;
   prepareForCostChange();
   // Every arc whose cost depends on a changed cell starts at the cell or one of its 8
@@ -214,13 +212,9 @@ void DStarLite::costsChanged(std::span<const Node> nodes, bool only_rose) {
       const Node s = graph_.neighbour(node, d);
       if (only_rose) {
         // No move got cheaper: a neighbour's rhs changes only if the move it was taken from
-        // did, the one into the changed cell or a diagonal past its corner (a straight
-        // neighbour's two diagonals beside it). A cell with no finite rhs keeps it.
+        // did, one that goes through the changed cell. A cell with no finite rhs keeps it.
         if (mark(s) == kNewMark || state_[s].rhs == kInfiniteCost) continue;
-        const int into = GridGraph::opposite(d);
-        const int from = static_cast<int>(rhsFrom(s));
-        const bool hit = from == into || ((into & 1) == 0 && (from == ((into + 1) & 7) || from == ((into + 7) & 7)));
-        if (!hit) continue;
+        if (((GridGraph::movesThrough(GridGraph::opposite(d)) >> rhsFrom(s)) & 1U) == 0) continue;
       }
       once(s);
     }
@@ -278,7 +272,7 @@ bool DStarLite::firstSearch(Budget& budget) {
         state_[s].rhs = via;
         setRhsFrom(s, GridGraph::opposite(d));
       } else {  // first seen: no need to read its state, all infinite since the reset
-        marks_[s] = static_cast<std::uint8_t>(kOpenMark | static_cast<unsigned>(GridGraph::opposite(d)) << 2);
+        setMarkAndFrom(s, kOpenMark, GridGraph::opposite(d));
         state_[s] = {kInfiniteCost, via};
       }
       const int sx = ux + GridGraph::kDx[static_cast<std::size_t>(d)];

@@ -136,11 +136,7 @@ std::size_t Planner::updateCells(std::span<const CellChange> changes) {
     changed_nodes_.push_back(graph_.node(change.cell));
     only_rose = only_rose && graph_.noCheaper(before, change.cost);
   }
-  if (has_goal_ && !changed_nodes_.empty()) {
-    costs_only_rose_ = only_rose;
-    onCostsChanged(changed_nodes_);
-    costs_only_rose_ = false;
-  }
+  if (has_goal_ && !changed_nodes_.empty()) onCostsChanged(changed_nodes_, only_rose);
   return changed_nodes_.size();
 }
 

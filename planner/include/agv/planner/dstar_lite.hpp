@@ -42,9 +42,7 @@ class DStarLite final : public Planner {
   void reset() override;
   void onStartMoved(Node from) override;
   void onCostChanged(Node node) override;
-  void onCostsChanged(std::span<const Node> nodes) override;
-  /// Recomputes what the cost changes of `nodes` touch; `only_rose`: no move got cheaper.
-  void costsChanged(std::span<const Node> nodes, bool only_rose);
+  void onCostsChanged(std::span<const Node> nodes, bool only_rose) override;
   bool search(Budget& budget) override;
   /// min(g, rhs): the loop of the optimized version may stop with the start over-consistent
   /// (rhs < g), its cost in rhs; every other state on an optimal path is consistent by then.
@@ -105,7 +103,7 @@ class DStarLite final : public Planner {
   void prepareForCostChange();
   /// rhs(s) recomputed after a cost change next to s, and s queued if it became inconsistent.
   void refresh(Node s);
-  std::vector<Node> refreshed_;  ///< costsChanged's cells recomputed (kept for its capacity)
+  std::vector<Node> refreshed_;  ///< onCostsChanged's cells recomputed (kept for its capacity)
   /// min over successors s' of c(s, s') + g(s'), and the direction of an s' that gives it in
   /// `from` (left as it is if none does).
   Cost bestSuccessor(Node s, int& from) const;
@@ -188,7 +186,8 @@ class DStarLite final : public Planner {
   /// gives as well). Valid where the mark is not new and rhs is finite, but at the goal (rhs 0,
   /// taken from no successor).
   unsigned rhsFrom(Node n) const { return static_cast<unsigned>(marks_[n]) >> 2; }
-  void setRhsFrom(Node n, int d) { marks_[n] = static_cast<std::uint8_t>((marks_[n] & kMarkMask) | static_cast<unsigned>(d) << 2); }
+  void setRhsFrom(Node n, int d) { setMarkAndFrom(n, mark(n), d); }
+  void setMarkAndFrom(Node n, unsigned m, int d) { marks_[n] = static_cast<std::uint8_t>(m | static_cast<unsigned>(d) << 2); }
   std::vector<std::uint8_t> marks_;
   BucketQueue first_;           ///< open list of firstSearch(), while first_phase_
   bool first_phase_ = false;    ///< the first search is under way in first_, or done and not handed over
@@ -209,7 +208,7 @@ class DStarLite final : public Planner {
   mutable int path_direction_ = -1;
   mutable std::vector<Node> dirty_;
   mutable std::vector<std::uint64_t> dirty_bits_;  ///< a bit per cell: in dirty_
-  /// A bit per cell, while a compaction runs (an entry of it kept) or costsChanged (recomputed).
+  /// A bit per cell, while a compaction runs (an entry of it kept) or onCostsChanged (recomputed).
   std::vector<std::uint64_t> kept_bits_;
   /// While no cost has changed since the goal was set, every state is over-consistent and, as in
   /// A*, any tie-break among equal k1 is exact: break ties towards the start (larger g first),

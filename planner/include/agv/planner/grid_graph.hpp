@@ -109,6 +109,12 @@ class GridGraph {
     if ((d & 1) != 0 && !diagonalClear(u, d)) return kInfiniteCost;
     return enterCost(v, d);
   }
+  /// The moves out of a node whose cost or existence depends on its neighbour in direction `d`:
+  /// the move into it and, for a straight neighbour, the two diagonals past its corner (the
+  /// sides diagonalClear checks), as a mask of directions.
+  static constexpr unsigned movesThrough(int d) {
+    return (d & 1) != 0 ? 1U << d : (1U << d) | (1U << ((d + 1) & 7)) | (1U << ((d + 7) & 7));
+  }
   /// Whether a cell's cost going from `from` to `to` makes no move cheaper and none possible
   /// that was not: it blocks the cell, or keeps it passable at no lower cost.
   bool noCheaper(std::uint8_t from, std::uint8_t to) const {

@@ -121,13 +121,13 @@ class Planner {
   virtual void onStartMoved(Node from) { (void)from; }
   /// The cost of `node` changed in graph_ (already applied).
   virtual void onCostChanged(Node node) = 0;
-  /// The costs of `nodes` changed in graph_, all of them applied (updateCells): by default
-  /// onCostChanged for each. costsOnlyRose() says whether no move got cheaper or appeared.
-  virtual void onCostsChanged(std::span<const Node> nodes) {
+  /// The costs of `nodes` changed in graph_, all of them applied (updateCells); `only_rose`:
+  /// every change blocked its cell or kept it passable at no lower cost (no move got cheaper
+  /// or appeared). By default onCostChanged for each.
+  virtual void onCostsChanged(std::span<const Node> nodes, bool only_rose) {
+    (void)only_rose;
     for (const Node n : nodes) onCostChanged(n);
   }
-  /// During onCostsChanged: every change blocked its cell or kept it passable at no lower cost.
-  bool costsOnlyRose() const { return costs_only_rose_; }
   /// Runs the search until the start's cost-to-goal is final or the budget stops it. Returns false
   /// if stopped by the budget (the reason is in budget.stop_reason).
   virtual bool search(Budget& budget) = 0;
@@ -164,7 +164,6 @@ class Planner {
   Cell goal_{};
   bool has_goal_ = false;
   std::vector<Node> changed_nodes_;  ///< updateCells' changed cells (kept for its capacity)
-  bool costs_only_rose_ = false;     ///< see costsOnlyRose()
 };
 
 template <typename CostToGoal, typename Stop>
